@@ -1,0 +1,3 @@
+"""synthetic_video package."""
+
+__all__: list[str] = []
