@@ -19,7 +19,7 @@ Aerodynamics
 With v' = R v, speed V = |v|, in-plane speed Vp = |(v'x, v'y)| and Q = 1/2 rho A V^2::
 
     alpha = atan2(-v'z, Vp)                                     angle of attack
-    xh    = (v'x, v'y, 0) / Vp   (x' when Vp == 0)              in-plane "forward"
+    xh    = (v'x, v'y, 0) / Vp   (0 when Vp == 0, see rhs_into) in-plane "forward"
     e_L   = sin(alpha) xh + cos(alpha) n                        lift direction, e_L . v = 0
     F     = Q (CL e_L - CD v/V) - m g z_hat                     lab frame: dv/dt = F/m
 
@@ -82,7 +82,12 @@ def angle_of_attack(state: np.ndarray) -> float:
     return math.atan2(-vzp, math.sqrt(vxp * vxp + vyp * vyp))
 
 
-@nb.njit(cache=True)
+# error_model="numpy": a zero division yields inf/nan (caught by the integrators' finiteness
+# checks) instead of raising inside a compiled kernel. The fast-math subset below (FMA
+# contraction, reciprocal division, reassociation, no signed zeros; never 'nnan'/'ninf', so
+# NaN/inf still propagate) changes results at the 1e-16 relative level and makes the kernel
+# ~10% faster; it is shared by the compiled integrator and the scipy reference.
+@nb.njit(cache=True, error_model="numpy", fastmath={"contract", "arcp", "reassoc", "nsz"})
 def rhs_into(state: np.ndarray, coef: np.ndarray, disc: np.ndarray, out: np.ndarray) -> None:
     """Write d(state)/dt into ``out`` (length 12). Autonomous: no explicit time."""
     vx, vy, vz = state[3], state[4], state[5]
@@ -107,11 +112,16 @@ def rhs_into(state: np.ndarray, coef: np.ndarray, disc: np.ndarray, out: np.ndar
     V = math.sqrt(V2)
     Vp = math.sqrt(vxp * vxp + vyp * vyp)
 
-    # In-plane forward axis xh (plane coordinates); fall back to x' when v is along n.
+    # In-plane forward axis xh (plane coordinates). When v is along n (alpha = +-90 deg) the
+    # axis is undefined. Fix (integrator owner, issue 2): the original fallback xh = x' put the
+    # whole lift Q CL(90 deg) (~ 3 Q for the seed set) sideways along an arbitrary axis, so a
+    # flat disc falling straight down drifted along +x. Use the symmetric limit instead (the
+    # average of xh over all in-plane directions, 0): no in-plane lift and no roll/pitch
+    # moment there; drag, gravity and spin-down are unaffected. Only Vp <= 1e-9 m/s changes.
     if Vp > _VP_EPS:
         hx, hy = vxp / Vp, vyp / Vp
     else:
-        hx, hy = 1.0, 0.0
+        hx, hy = 0.0, 0.0
     alpha = math.atan2(-vzp, Vp)
     Q = 0.5 * rho * area * V2
 

@@ -8,15 +8,17 @@ Timelines
 ---------
 ``time``  : duration, seconds of flight (everywhere). Never logged with another type.
 ``frame`` : sequence, the frame index within one camera's video.
+``step``  : sequence, the emcee step index (posterior parameter traces).
 
 Entity tree
 -----------
-``world/truth``                     true 3D path (and disc orientation)
+``world/truth``                     true trajectory: ``.../path`` line strip, ``.../disc``
+                                    Transform3D + ellipsoid (``.../disc/marker`` spin mark)
 ``world/track/raw``                 raw 3D measurements
 ``world/track/smoothed``            smoothed 3D track (with sigma)
 ``world/cameras/<name>``            Transform3D + Pinhole; ``.../video`` AssetVideo +
                                     VideoFrameReference; ``.../video/detections`` 2D overlays
-``plots/<name>``                    scalar time series
+``plots/<name>``                    scalar time series (``plots/<quantity>/<trajectory>``)
 ``posterior/...``                   parameter traces and predictive paths
 """
 
@@ -31,10 +33,12 @@ import rerun.blueprint as rrb
 
 TIME = "time"
 FRAME = "frame"
+STEP = "step"
 
 WORLD = "world"
 TRUTH = "world/truth"
 TRUTH_DISC = "world/truth/disc"
+TRUTH_DISC_RIM = "world/truth/disc/rim"  # the true disc rim (3D line strip per time)
 TRACK_RAW = "world/track/raw"
 TRACK_SMOOTHED = "world/track/smoothed"
 CAMERAS = "world/cameras"
@@ -64,8 +68,46 @@ def plot_path(*parts: str) -> str:
     return "/".join((PLOTS, *parts))
 
 
+def trajectory_line_path(entity: str) -> str:
+    """3D path (line strip) of a trajectory logged under ``entity`` (e.g. ``world/truth``)."""
+    return f"{entity}/path"
+
+
+def disc_path(entity: str) -> str:
+    """The disc body (Transform3D + flat ellipsoid) of a trajectory; ``TRUTH_DISC`` for truth."""
+    return f"{entity}/disc"
+
+
+def disc_marker_path(entity: str) -> str:
+    """A radial mark painted on the disc (child of :func:`disc_path`) that shows its spin."""
+    return f"{disc_path(entity)}/marker"
+
+
+def trajectory_label(entity: str) -> str:
+    """Short label of a trajectory entity: ``world/truth`` -> ``truth``."""
+    prefix = f"{WORLD}/"
+    label = entity[len(prefix):] if entity.startswith(prefix) else entity
+    return label.replace("/", "_")
+
+
+#: Scalar quantities of a trajectory, each plotted under ``plots/<quantity>/<label>`` so that
+#: several trajectories (truth, track, fit) share one plot per quantity.
+TRAJECTORY_QUANTITIES: tuple[str, ...] = ("z", "speed", "alpha")
+
+
+def quantity_plot_path(quantity: str, entity: str) -> str:
+    """Scalar series of one trajectory quantity: ``plots/<quantity>/<label of entity>``."""
+    return plot_path(quantity, trajectory_label(entity))
+
+
 def posterior_trace_path(parameter: str) -> str:
+    """Scalar trace of one fitted parameter (logged on the ``step`` timeline)."""
     return f"{POSTERIOR_TRACES}/{parameter}"
+
+
+def posterior_predictive_path(what: str = "paths") -> str:
+    """3D posterior-predictive paths (``what="paths"``) or the posterior-mean path (``"mean"``)."""
+    return f"{POSTERIOR_PREDICTIVE}/{what}"
 
 
 def set_time(rec: rr.RecordingStream, seconds: float) -> None:
@@ -76,6 +118,11 @@ def set_time(rec: rr.RecordingStream, seconds: float) -> None:
 def set_frame(rec: rr.RecordingStream, index: int) -> None:
     """Set the ``frame`` timeline (a sequence)."""
     rec.set_time(FRAME, sequence=int(index))
+
+
+def set_step(rec: rr.RecordingStream, index: int) -> None:
+    """Set the ``step`` timeline (a sequence: emcee step index)."""
+    rec.set_time(STEP, sequence=int(index))
 
 
 def open_recording(application_id: str, path: str | os.PathLike, *,
@@ -97,3 +144,25 @@ def close_recording(rec: rr.RecordingStream) -> None:
     """Flush and disconnect a recording stream opened by :func:`open_recording`."""
     rec.flush()
     rec.disconnect()
+
+
+# --- camera-sweep curves (added for synthetic_video.sweep; additive) -------------------------
+#: Duration timeline of the sweep curves: the camera's frame interval 1/fps, seconds.
+#: (Frame rates such as 7.5 fps are not integers, so no sequence timeline fits; a frame
+#: interval is a genuine duration.) Only ``sweep.rrd`` uses it.
+FRAME_INTERVAL = "frame_interval"
+SWEEP_PLOTS = "plots/sweep"
+
+
+def sweep_plot_path(condition: str, parameter: str, what: str) -> str:
+    """Scalar series of a sweep: ``plots/sweep/<condition>/<parameter>/<what>``.
+
+    ``condition`` (e.g. ``sigma=5cm``) is reduced to ``[A-Za-z0-9_-]`` for the entity path.
+    """
+    safe = "".join(c if c.isalnum() or c in "_-" else "_" for c in condition)
+    return f"{SWEEP_PLOTS}/{safe}/{parameter}/{what}"
+
+
+def set_frame_interval(rec: rr.RecordingStream, fps: float) -> None:
+    """Set the ``frame_interval`` timeline to ``1 / fps`` seconds (a duration)."""
+    rec.set_time(FRAME_INTERVAL, duration=1.0 / float(fps))

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -9,8 +10,19 @@ import numpy as np
 
 from .coefficients import COEFFICIENT_NAMES, Coefficients, resolve_coefficients
 from .disc import Disc, resolve_disc
+from .integrator import (
+    DEFAULT_ATOL,
+    DEFAULT_MAX_STEPS,
+    DEFAULT_RTOL,
+    STATUS_LANDED,
+    STATUS_NAMES,
+    STATUS_OK,
+    STATUS_THETA,
+    integrate_batch,
+    integrate_one,
+)
 from .reference import integrate_reference
-from .state import N_STATE, InitialState, as_state_vector, validate_initial_state
+from .state import N_STATE, THETA_LIMIT, InitialState, as_state_vector, validate_initial_state
 from .trajectory import Trajectory
 
 
@@ -35,7 +47,9 @@ def simulate(
     coefficients: Coefficients | str | None = None,
     disc: Disc | None = None,
     ground: float = 0.0,
-    method: str = "reference",
+    method: str = "compiled",
+    rtol: float = DEFAULT_RTOL,
+    atol: float = DEFAULT_ATOL,
 ) -> Trajectory:
     """Simulate one throw of the Hummel model.
 
@@ -53,12 +67,24 @@ def simulate(
     ground : float
         Ground height, m; the flight stops at the first downward crossing of ``z = ground``.
     method : {"compiled", "reference"}
-        ``compiled``: the numba integrator; ``reference``: scipy DOP853 at rtol = atol = 1e-12.
+        ``compiled`` (default): the numba Dormand-Prince 5(4) integrator
+        (:mod:`dynamics.integrator`); ``reference``: scipy DOP853 at rtol = atol = 1e-12.
+    rtol, atol : float
+        Tolerances of the compiled integrator's local error control (ignored by
+        ``reference``). The defaults (1e-6, 1e-7) keep it within 1e-6 m of the reference
+        over 3 s for spin-stabilised throws (|dgamma| >~ 30 rad/s); a violent low-spin
+        tumble can drift a few 1e-6 m, use ``rtol=1e-7`` there.
 
     Returns
     -------
     Trajectory
         States at the requested times up to landing, with ``landed`` and ``landing_time``.
+
+    Raises
+    ------
+    ValueError
+        For bad input (naming the field), or when theta reaches the Euler-angle singularity
+        ``|theta| >= THETA_LIMIT`` during the flight (or the compiled integrator fails).
     """
     state0 = as_state_vector(initial_state)
     t = validate_times(times)
@@ -66,12 +92,35 @@ def simulate(
     validate_initial_state(state0, ground=ground)
     coef = resolve_coefficients(coefficients).to_array()
     dvec = resolve_disc(disc).to_array()
-    if method == "reference":
+    if method == "compiled":
+        rtol, atol = _validate_tolerances(rtol, atol)
+        status, states, t_land, s_land = integrate_one(state0, t, coef, dvec, ground, rtol, atol,
+                                                       DEFAULT_MAX_STEPS)
+        if status == STATUS_THETA:
+            t_fail = t[states.shape[0] - 1] if states.shape[0] else t[0]
+            raise ValueError(
+                f"theta reached the Euler-angle singularity (|theta| = {THETA_LIMIT:.4f} rad) "
+                f"after t = {t_fail:.4f} s"
+            )
+        if status not in (STATUS_OK, STATUS_LANDED):
+            raise ValueError(f"integration failed: {STATUS_NAMES[status]} "
+                             f"(after {states.shape[0]} of {t.size} samples)")
+        landed = status == STATUS_LANDED
+    elif method == "reference":
         states, landed, t_land, s_land = integrate_reference(state0, t, coef, dvec, ground=ground)
     else:
         raise ValueError(f"unknown method {method!r}; use 'compiled' or 'reference'")
     return Trajectory(t=t[: states.shape[0]], states=states, landed=landed,
                       landing_time=t_land, landing_state=s_land)
+
+
+def _validate_tolerances(rtol: float, atol: float) -> tuple[float, float]:
+    rtol, atol = float(rtol), float(atol)
+    if not (math.isfinite(rtol) and 1e-14 <= rtol < 1.0):
+        raise ValueError(f"rtol must be in [1e-14, 1), got {rtol}")
+    if not (math.isfinite(atol) and atol > 0.0):
+        raise ValueError(f"atol must be a positive finite number, got {atol}")
+    return rtol, atol
 
 
 @dataclass(frozen=True)
@@ -118,6 +167,8 @@ def simulate_batch(
     coefficients: Any,
     disc: Disc | None = None,
     ground: float = 0.0,
+    rtol: float = DEFAULT_RTOL,
+    atol: float = DEFAULT_ATOL,
 ) -> BatchResult:
     """Simulate many flights at once (for MCMC ensembles and sweeps).
 
@@ -132,11 +183,15 @@ def simulate_batch(
     disc : Disc, optional
     ground : float
         Ground height, m.
+    rtol, atol : float
+        Tolerances of the compiled integrator (as :func:`simulate`).
 
     Returns
     -------
     BatchResult
-        Failed flights are flagged in ``ok`` (never raise), so samplers can return -inf.
+        Failed flights (theta singularity, non-finite state, step cap, a state starting
+        under ground or at the singularity) are flagged ``ok = False`` (never raise), so
+        samplers can return -inf. Flights run in parallel (numba ``prange``).
     """
     t = validate_times(times)
     if isinstance(coefficients, (Coefficients, str)) or coefficients is None:
@@ -148,20 +203,9 @@ def simulate_batch(
     if s0.shape[0] != c.shape[0]:
         raise ValueError(f"{s0.shape[0]} initial states but {c.shape[0]} coefficient vectors")
     dvec = resolve_disc(disc).to_array()
-    n, T = s0.shape[0], t.shape[0]
-    out = np.full((n, T, N_STATE), np.nan)
-    n_valid = np.zeros(n, dtype=np.int64)
-    landed = np.zeros(n, dtype=bool)
-    t_land = np.full(n, np.nan)
-    s_land = np.full((n, N_STATE), np.nan)
-    ok = np.zeros(n, dtype=bool)
-    for i in range(n):
-        try:
-            st, ld, tl, sl = integrate_reference(s0[i], t, c[i], dvec, ground=float(ground))
-        except (ValueError, RuntimeError):
-            continue
-        k = st.shape[0]
-        out[i, :k] = st
-        n_valid[i], landed[i], t_land[i], s_land[i] = k, ld, tl, sl
-        ok[i] = bool(np.all(np.isfinite(st)))
-    return BatchResult(out, n_valid, landed, t_land, s_land, ok)
+    rtol, atol = _validate_tolerances(rtol, atol)
+    states, status, n_valid, t_land, s_land = integrate_batch(
+        s0, t, c, dvec, float(ground), rtol, atol, DEFAULT_MAX_STEPS)
+    ok = (status == STATUS_OK) | (status == STATUS_LANDED)
+    landed = status == STATUS_LANDED
+    return BatchResult(states, n_valid, landed, t_land, s_land, ok)

@@ -122,6 +122,41 @@ def validate_initial_state(state: np.ndarray, *, ground: float = 0.0) -> None:
         )
 
 
+def parse_throw(text: str) -> InitialState:
+    """Parse a throw given as ``name=value`` pairs, e.g. ``"x=0,z=1,vx=10,theta=-0.25,dgamma=50"``.
+
+    Names are the state fields (:data:`STATE_NAMES`; SI units, radians, lab frame); pairs
+    are separated by commas; fields not given take the :class:`InitialState` defaults
+    (all 0 except z = 1 m). Unknown, repeated or non-numeric fields raise ``ValueError``
+    naming the field. Shared by the ``simulate-throw`` and ``render-throw`` commands.
+    """
+    if not isinstance(text, str):
+        raise ValueError(f"throw must be a string of name=value pairs, got {type(text).__name__}")
+    values: dict[str, float] = {}
+    for part in text.split(","):
+        part = part.strip()
+        if not part:
+            continue
+        name, sep, raw = part.partition("=")
+        name, raw = name.strip(), raw.strip()
+        if not sep or not name:
+            raise ValueError(f"throw item {part!r} must look like name=value (e.g. vx=10)")
+        if name not in STATE_NAMES:
+            raise ValueError(
+                f"unknown throw field {name!r}; expected names from: {' '.join(STATE_NAMES)}"
+            )
+        if name in values:
+            raise ValueError(f"throw field {name} is given twice")
+        try:
+            value = float(raw)
+        except ValueError:
+            raise ValueError(f"throw field {name} must be a number, got {raw!r}") from None
+        if not math.isfinite(value):
+            raise ValueError(f"throw field {name} must be finite, got {raw!r}")
+        values[name] = value
+    return InitialState.from_mapping(values)
+
+
 #: The seed thesis's reference throw: z = 1 m, vx = 10 m/s, theta = -0.25 rad (nose up),
 #: dgamma = 50 rad/s (counter-clockwise seen from above), everything else 0.
 REFERENCE_THROW = InitialState(x=0.0, y=0.0, z=1.0, vx=10.0, theta=-0.25, dgamma=50.0)

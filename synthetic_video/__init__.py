@@ -1,3 +1,33 @@
-"""synthetic_video package."""
+"""Synthetic camera footage of a simulated disc flight (H.264 MP4 + rig + truth + rerun file).
 
-__all__: list[str] = []
+``render_throw`` films a throw or trajectory with every camera of a rig; ``standard_rig``
+gives rigs that frame the reference throw; ``example_dir`` is the shipped example render.
+"""
+
+from .disc_image import DiscPainter, pixel_truth, rim_points
+from .encode import VideoWriter
+from .example import example_dir
+from .render import TRUTH_COLUMNS, RenderResult, render_throw
+from .rigs import RIG_NAMES, single_rig, standard_rig, stereo_rig
+from .scene import SensorNoise, Walkers, render_background
+from .timing import FlightSampler, n_frames
+
+__all__ = [
+    "RIG_NAMES",
+    "TRUTH_COLUMNS",
+    "DiscPainter",
+    "FlightSampler",
+    "RenderResult",
+    "SensorNoise",
+    "VideoWriter",
+    "Walkers",
+    "example_dir",
+    "n_frames",
+    "pixel_truth",
+    "render_background",
+    "render_throw",
+    "rim_points",
+    "single_rig",
+    "standard_rig",
+    "stereo_rig",
+]

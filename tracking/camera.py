@@ -136,7 +136,7 @@ class Camera:
 
         Points behind the camera (z_cam <= 0) give ``nan``.
         """
-        pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+        pts = np.ascontiguousarray(np.asarray(points, dtype=np.float64).reshape(-1, 3))
         if pts.shape[0] == 0:
             return np.empty((0, 2))
         uv, _ = cv2.projectPoints(pts, self.rvec, self.t, self.K, self.dist)

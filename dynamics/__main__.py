@@ -1,0 +1,7 @@
+"""``python -m dynamics``: the ``simulate-throw`` command."""
+
+import sys
+
+from .cli import main
+
+sys.exit(main())

@@ -1,0 +1,81 @@
+"""H.264 MP4 writing with PyAV/libx264 (yuv420p), with exact frame timestamps."""
+
+from __future__ import annotations
+
+import os
+from fractions import Fraction
+
+import av
+import cv2
+import numpy as np
+
+
+def frame_rate(fps: float) -> Fraction:
+    """``fps`` as an exact-enough fraction (e.g. 120 -> 120/1, 29.97 -> 2997/100)."""
+    return Fraction(float(fps)).limit_denominator(100000)
+
+
+class VideoWriter:
+    """Write RGB frames to an H.264 MP4, frame ``k`` at container time ``k / fps`` s.
+
+    RGB is converted to BT.601 limited-range yuv420p with OpenCV (what decoders assume for
+    untagged streams), encoded by libx264 with ``crf`` and ``preset``.
+
+    Parameters
+    ----------
+    path : path-like
+        Output ``.mp4``.
+    image_size : (int, int)
+        Width, height in pixels (even).
+    fps : float
+        Frames per second.
+    crf : int
+        libx264 constant rate factor (0 lossless ... 51; 18 is visually lossless).
+    preset : str
+        libx264 preset (``ultrafast`` ... ``veryslow``).
+    """
+
+    def __init__(self, path: str | os.PathLike, image_size: tuple[int, int], fps: float, *,
+                 crf: int = 18, preset: str = "ultrafast") -> None:
+        self.width, self.height = (int(v) for v in image_size)
+        if self.width % 2 or self.height % 2:
+            raise ValueError(f"H.264 yuv420p needs an even image size, got {self.width}x{self.height}")
+        self.rate = frame_rate(fps)
+        self.container = av.open(os.fspath(path), mode="w")
+        self.stream = self.container.add_stream("libx264", rate=self.rate)
+        self.stream.width, self.stream.height = self.width, self.height
+        self.stream.pix_fmt = "yuv420p"
+        self.stream.codec_context.time_base = 1 / self.rate
+        self.stream.options = {"crf": str(int(crf)), "preset": str(preset)}
+        cc = self.stream.codec_context
+        # BT.601 (SMPTE 170M) limited range: the matrix cv2.COLOR_RGB2YUV_I420 uses
+        cc.color_primaries, cc.color_trc, cc.colorspace, cc.color_range = 6, 6, 6, 1
+        self.count = 0
+
+    def write(self, rgb: np.ndarray) -> None:
+        """Encode one (H, W, 3) uint8 RGB frame."""
+        if rgb.shape != (self.height, self.width, 3) or rgb.dtype != np.uint8:
+            raise ValueError(f"frame must be ({self.height}, {self.width}, 3) uint8, "
+                             f"got {rgb.shape} {rgb.dtype}")
+        yuv = cv2.cvtColor(rgb, cv2.COLOR_RGB2YUV_I420)
+        frame = av.VideoFrame.from_ndarray(yuv, format="yuv420p")
+        frame.pts = self.count
+        frame.time_base = 1 / self.rate
+        for packet in self.stream.encode(frame):
+            self.container.mux(packet)
+        self.count += 1
+
+    def close(self) -> None:
+        """Flush the encoder and close the file."""
+        for packet in self.stream.encode():
+            self.container.mux(packet)
+        self.container.close()
+
+    def __enter__(self) -> VideoWriter:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if exc[0] is None:
+            self.close()
+        else:
+            self.container.close()

@@ -1,0 +1,348 @@
+"""Render camera footage of one simulated flight: :func:`render_throw`.
+
+Outputs (one folder, written to a temporary sibling and renamed into place when complete):
+
+``camN.mp4``
+    H.264 (libx264, yuv420p) video per camera; frame ``k`` at container time ``k / fps`` s,
+    i.e. flight time ``time_offset + k / fps``.
+``rig.json``
+    The rig (OpenCV conventions) with each camera's ``video`` field.
+``truth.csv``
+    One row per camera and frame, columns :data:`TRUTH_COLUMNS`: ``camera, frame, t`` (s of
+    flight of the disc's capture: frame centre, plus the rolling-shutter delay of the disc's
+    row), the 12 dynamics columns ``x y z vx vy vz phi theta gamma dphi dtheta dgamma`` (lab
+    frame, SI, radians) at ``t``, and pixel truth: ``u, v`` the projection of the disc centre
+    (distorted pixels, OpenCV convention: pixel centres at integers, u right, v down),
+    ``major, minor`` the full axis lengths (px) of the rim's ellipse and ``angle`` (degrees)
+    in :func:`cv2.fitEllipse` conventions -- ``((u_e, v_e), (minor, major), angle)`` is the
+    RotatedRect fitEllipse returns for the projected rim, so ``angle`` is the direction of the
+    minor axis from +u towards +v in [0, 180) (major axis at ``angle - 90``) -- and
+    ``visible`` (1 if the centre is in front of the camera and inside the image, else 0).
+``render.rrd``
+    Rerun recording: true 3D path and disc, camera frusta, videos, true 2D centres, plots,
+    with a blueprint.
+
+After landing the disc rests flat on the ground at its landing point (it stays in the shot).
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import os
+import shutil
+import sys
+import time
+import uuid
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from tqdm import tqdm
+
+from dynamics import Disc
+from dynamics.state import STATE_NAMES
+from tracking.camera import Camera
+from tracking.rig import Rig, save_rig
+
+from .disc_image import DiscPainter, pixel_truth
+from .encode import VideoWriter
+from .scene import SensorNoise, Walkers, render_background
+from .timing import FlightSampler, n_frames, subframe_offsets
+
+TRUTH_COLUMNS: tuple[str, ...] = ("camera", "frame", "t", *STATE_NAMES,
+                                  "u", "v", "major", "minor", "angle", "visible")
+
+_BLUR_STEP_PX = 0.3  # largest disc displacement between blur samples, px
+_MAX_BLUR_SAMPLES = 48
+
+
+@dataclass(frozen=True)
+class RenderResult:
+    """What :func:`render_throw` wrote.
+
+    Attributes
+    ----------
+    out : Path
+        The output folder.
+    rig : Rig
+        The rig with ``video`` fields, ``base_dir = out``.
+    videos : dict of str -> Path
+        MP4 per camera name.
+    truth_csv : Path
+    rrd : Path or None
+    n_frames : dict of str -> int
+        Frames per camera.
+    visible_frames : dict of str -> int
+        Frames per camera where the disc centre is in the image.
+    blur_samples : dict of str -> int
+        Sub-frame samples per frame (1 = no blur).
+    landing_time : float
+        s (``nan`` if the disc did not land within the clip).
+    timings : dict of str -> float
+        Wall-clock seconds: ``simulate``, ``background`` (scene textures), ``frames`` (the
+        per-frame render + encode loops of all cameras), ``rrd``.
+    warnings : tuple of str
+    """
+
+    out: Path
+    rig: Rig
+    videos: dict[str, Path]
+    truth_csv: Path
+    rrd: Path | None
+    n_frames: dict[str, int]
+    visible_frames: dict[str, int]
+    blur_samples: dict[str, int]
+    landing_time: float
+    timings: dict[str, float] = field(default_factory=dict)
+    warnings: tuple[str, ...] = field(default_factory=tuple)
+
+
+@dataclass
+class _Plan:
+    camera: Camera
+    frame_times: np.ndarray  # (nf,) frame centres, s
+    capture_times: np.ndarray  # (nf,) disc capture times (rolling shutter), s
+    sample_times: np.ndarray  # (nf, n_sub) blur sample times, s
+    states: np.ndarray | None = None  # (nf, 12) at capture times
+    samples: np.ndarray | None = None  # (nf, n_sub, 12)
+
+
+def _check_out(out: Path, overwrite: bool) -> None:
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"output {out} exists and is not a folder")
+    if out.is_dir() and any(out.iterdir()) and not overwrite:
+        raise ValueError(f"output folder {out} exists and is not empty (use overwrite / --overwrite)")
+
+
+def _plan(camera: Camera, sampler: FlightSampler, coarse_t: np.ndarray, coarse_p: np.ndarray,
+          *, duration: float, blur: bool, rolling_shutter: float) -> _Plan:
+    nf = n_frames(camera.fps, duration)
+    tf = camera.frame_times(nf)
+    uvc = camera.project(coarse_p)
+    h = camera.height
+    tc = tf.copy()
+    if rolling_shutter > 0:
+        vc = uvc[:, 1]
+        ok = np.isfinite(vc)
+        if ok.sum() >= 2:
+            for _ in range(3):  # fixed point: the disc's row decides when it is captured
+                v = np.interp(tc, coarse_t[ok], vc[ok])
+                tc = tf + rolling_shutter * (np.clip(v, 0, h - 1) / (h - 1) - 0.5)
+    n_sub = 1
+    if blur and camera.exposure > 0:
+        du = np.gradient(uvc, coarse_t, axis=0)
+        speed = np.linalg.norm(du, axis=1)
+        inside = camera.in_view(np.where(np.isfinite(uvc), uvc, -1.0), margin=-50)
+        vmax = float(np.nanmax(np.where(inside, speed, 0.0))) if inside.any() else 0.0
+        n_sub = int(np.clip(math.ceil(vmax * camera.exposure / _BLUR_STEP_PX) + 1, 2, _MAX_BLUR_SAMPLES))
+    st = tc[:, None] + subframe_offsets(camera.exposure, n_sub)[None, :]
+    return _Plan(camera, tf, tc, st)
+
+
+def _validate(rig: Any, duration: float, noise: float, distractors: int, rolling_shutter: float,
+              crf: int) -> None:
+    if not isinstance(rig, Rig):
+        raise ValueError(f"rig must be a tracking.Rig, got {type(rig).__name__}")
+    if not (math.isfinite(duration) and duration > 0):
+        raise ValueError(f"duration must be > 0 s, got {duration}")
+    if not (math.isfinite(noise) and noise >= 0):
+        raise ValueError(f"noise must be >= 0 DN, got {noise}")
+    if int(distractors) != distractors or distractors < 0:
+        raise ValueError(f"distractors must be a whole number >= 0, got {distractors}")
+    if not (math.isfinite(rolling_shutter) and rolling_shutter >= 0):
+        raise ValueError(f"rolling_shutter must be >= 0 s, got {rolling_shutter}")
+    for cam in rig:
+        if rolling_shutter > 1.0 / cam.fps:
+            raise ValueError(f"rolling_shutter {rolling_shutter} s exceeds camera {cam.name!r}'s "
+                             f"frame period 1/fps = {1.0 / cam.fps:g} s")
+        if cam.width % 2 or cam.height % 2:
+            raise ValueError(f"camera {cam.name!r}: H.264 needs an even image size, got "
+                             f"{cam.width}x{cam.height}")
+    if not 0 <= int(crf) <= 51:
+        raise ValueError(f"crf must be in 0..51, got {crf}")
+
+
+def render_throw(
+    throw_or_trajectory: Any,
+    rig: Rig,
+    out: str | os.PathLike,
+    *,
+    duration: float = 3.0,
+    coefficients: Any = "seed",
+    noise: float = 2.0,
+    blur: bool = True,
+    seed: int = 0,
+    overwrite: bool = False,
+    progress: bool = False,
+    distractors: int = 0,
+    rolling_shutter: float = 0.0,
+    crf: int = 18,
+    preset: str = "ultrafast",
+    disc: Disc | None = None,
+    write_rrd: bool = True,
+) -> RenderResult:
+    """Film a simulated flight with every camera of ``rig``.
+
+    Parameters
+    ----------
+    throw_or_trajectory : InitialState, array-like of 12, mapping, or Trajectory
+        The throw (state at t = 0 s, lab frame, SI; simulated at exactly the camera sample
+        times) or a precomputed trajectory (cubic-spline interpolated).
+    rig : Rig
+        Cameras (their fps, exposure, time_offset decide when frames are taken).
+    out : path-like
+        Output folder (see the module docstring for its contents).
+    duration : float
+        Clip length, s: each camera records ``round(duration * fps)`` frames from its
+        ``time_offset``.
+    coefficients : str or Coefficients
+        Aerodynamic coefficients for a throw (literature-set name or object).
+    noise : float
+        Gaussian sensor noise, DN (standard deviation per RGB channel, 0-255 scale).
+    blur : bool
+        Average the disc over the exposure (sub-frame samples every <= 0.3 px of motion).
+    seed : int
+        Seeds the field texture, distractors and noise (deterministic output).
+    overwrite : bool
+        Replace a non-empty ``out``.
+    progress : bool
+        tqdm progress bar on stderr.
+    distractors : int
+        Number of people walking across the far field.
+    rolling_shutter : float
+        Readout time from the first to the last row, s (0 = global shutter; <= 1/fps).
+    crf, preset
+        libx264 quality (0-51) and speed preset.
+    disc : Disc, optional
+        Disc (its ``diameter`` sets the drawn size) and environment for the simulation.
+    write_rrd : bool
+        Write ``render.rrd``.
+
+    Returns
+    -------
+    RenderResult
+
+    Raises
+    ------
+    ValueError
+        Bad inputs (nothing is written).
+    """
+    duration, noise, rolling_shutter = float(duration), float(noise), float(rolling_shutter)
+    _validate(rig, duration, noise, distractors, rolling_shutter, crf)
+    out = Path(out)
+    _check_out(out, overwrite)
+    disc_obj = disc if disc is not None else Disc()
+    sampler = FlightSampler(throw_or_trajectory, coefficients=coefficients, disc=disc_obj)
+    t_start = time.perf_counter()
+    # ---- when does each camera look: a coarse pass (2 ms grid) sizes blur and rolling shutter
+    t_lo = min(0.0, min(c.time_offset for c in rig) - 0.01)
+    t_hi = max(c.time_offset + duration + 0.01 for c in rig)
+    coarse_t = np.arange(t_lo, t_hi + 0.002, 0.002)
+    coarse_p = sampler.positions(coarse_t)
+    plans = [_plan(c, sampler, coarse_t, coarse_p, duration=duration, blur=blur,
+                   rolling_shutter=rolling_shutter) for c in rig]
+    # ---- one continuous trajectory at every needed time of every camera
+    all_t = np.concatenate([np.concatenate([p.capture_times, p.sample_times.ravel()]) for p in plans])
+    all_s = sampler.states(all_t)
+    i = 0
+    for p in plans:
+        nf, ns = p.sample_times.shape
+        p.states = all_s[i:i + nf]
+        p.samples = all_s[i + nf:i + nf + nf * ns].reshape(nf, ns, 12)
+        i += nf + nf * ns
+    timings = {"simulate": time.perf_counter() - t_start, "background": 0.0, "frames": 0.0, "rrd": 0.0}
+
+    tmp = out.parent / f".{out.name}.tmp-{uuid.uuid4().hex[:8]}"
+    tmp.mkdir(parents=True)
+    try:
+        result = _write_all(tmp, out, rig, plans, sampler, (coarse_t, coarse_p), disc_obj.diameter,
+                            noise=noise,
+                            seed=seed, progress=progress, distractors=int(distractors), crf=crf,
+                            preset=preset, write_rrd=write_rrd, timings=timings)
+        if out.exists():
+            shutil.rmtree(out)
+        os.replace(tmp, out)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    for w in result.warnings:
+        warnings.warn(w, stacklevel=2)
+    return result
+
+
+def _write_all(tmp: Path, out: Path, rig: Rig, plans: list[_Plan], sampler: FlightSampler,
+               path: tuple[np.ndarray, np.ndarray], diameter: float, *, noise: float, seed: int,
+               progress: bool, distractors: int, crf: int, preset: str, write_rrd: bool,
+               timings: dict[str, float]) -> RenderResult:
+    cams = tuple(p.camera.with_(video=f"{p.camera.name}.mp4") for p in plans)
+    out_rig = Rig(cams, base_dir=out.resolve())
+    save_rig(out_rig, tmp / "rig.json")
+    truths = [pixel_truth(p.camera, p.states, diameter) for p in plans]
+    with (tmp / "truth.csv").open("w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(TRUTH_COLUMNS)
+        for p, tr in zip(plans, truths, strict=True):
+            for k in range(len(p.capture_times)):
+                w.writerow([p.camera.name, k, f"{p.capture_times[k]:.9f}",
+                            *(f"{v:.10g}" for v in p.states[k]),
+                            *(f"{tr[c][k]:.6f}" for c in ("u", "v", "major", "minor", "angle")),
+                            int(tr["visible"][k])])
+    visible = {p.camera.name: int(tr["visible"].sum()) for p, tr in zip(plans, truths, strict=True)}
+    warn: list[str] = []
+    if not any(visible.values()):
+        warn.append("the disc never enters any camera's view (truth.csv is still written; "
+                    "check the rig's poses and the throw)")
+    total = sum(len(p.frame_times) for p in plans)
+    walkers = Walkers(distractors, seed=seed) if distractors else None
+    with tqdm(total=total, disable=not progress, file=sys.stderr, unit="frame",
+              desc="render-throw") as bar:
+        for ci, p in enumerate(plans):
+            _render_camera(tmp / f"{p.camera.name}.mp4", p, diameter, noise=noise, seed=seed,
+                           index=ci, walkers=walkers, crf=crf, preset=preset, bar=bar, timings=timings)
+    rrd = None
+    t0 = time.perf_counter()
+    if write_rrd:
+        from .rrd import log_render
+        log_render(tmp / "render.rrd", out_rig, {c.name: tmp / c.video for c in cams},
+                   [(p.camera, p.states, p.capture_times, tr) for p, tr in zip(plans, truths, strict=True)],
+                   *path, diameter)
+        rrd = out / "render.rrd"
+    timings["rrd"] = time.perf_counter() - t0
+    return RenderResult(
+        out=out, rig=out_rig, videos={c.name: out / c.video for c in cams},
+        truth_csv=out / "truth.csv", rrd=rrd,
+        n_frames={p.camera.name: len(p.frame_times) for p in plans}, visible_frames=visible,
+        blur_samples={p.camera.name: p.sample_times.shape[1] for p in plans},
+        landing_time=sampler.landing_time, timings=timings, warnings=tuple(warn))
+
+
+def _render_camera(path: Path, plan: _Plan, diameter: float, *, noise: float, seed: int, index: int,
+                   walkers: Walkers | None, crf: int, preset: str, bar: Any,
+                   timings: dict[str, float]) -> None:
+    """Stream one camera's frames into ``path``: cached background, repaint only dirty boxes."""
+    cam = plan.camera
+    t0 = time.perf_counter()
+    bg = render_background(cam, seed=seed)
+    buf = bg.copy()
+    scratch = np.empty_like(bg)
+    sensor = SensorNoise(noise, cam.image_size, seed=seed * 1000 + index)
+    painter = DiscPainter(cam, diameter)
+    dirty: list[tuple[int, int, int, int]] = []
+    t1 = time.perf_counter()
+    timings["background"] += t1 - t0
+    with VideoWriter(path, cam.image_size, cam.fps, crf=crf, preset=preset) as writer:
+        for k in range(len(plan.frame_times)):
+            for x0, y0, x1, y1 in dirty:
+                buf[y0:y1, x0:x1] = bg[y0:y1, x0:x1]
+            dirty = walkers.draw(buf, cam, float(plan.frame_times[k])) if walkers else []
+            painted = painter.paint(buf, plan.samples[k])
+            if painted is not None:
+                (x0, y0, x1, y1), pix = painted
+                buf[y0:y1, x0:x1] = pix
+                dirty.append((x0, y0, x1, y1))
+            writer.write(sensor.apply(buf, scratch))
+            bar.update(1)
+    timings["frames"] += time.perf_counter() - t1
