@@ -1,6 +1,5 @@
 """Flight dynamics of a spinning disc: the Hummel (2003) 6-DOF model (z-up lab frame, SI)."""
 
-from .cli import load_initial_state
 from .coefficients import (
     COEFFICIENT_NAMES,
     FITTABLE_NAMES,
@@ -24,6 +23,7 @@ from .state import (
     as_state_vector,
     parse_throw,
 )
+from .statefile import load_initial_state
 from .trajectory import CSV_HEADER, Trajectory
 
 __all__ = [

@@ -11,40 +11,29 @@ complete. Bad input prints one line ``error: ...`` and exits with status 2.
 from __future__ import annotations
 
 import argparse
-import json
 import math
-import shutil
 import sys
-import tempfile
 from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 from tqdm import tqdm
 
+from .cliutil import Parser, atomic_output_dir, check_output_dir, run_main
 from .coefficients import LITERATURE
 from .recording import close_recording, open_recording
 from .rrlog import log_trajectory, trajectory_blueprint
 from .simulate import simulate
-from .state import STATE_NAMES, InitialState, parse_throw
-from .trajectory import Trajectory
+from .state import STATE_NAMES, parse_throw
+from .statefile import load_initial_state
 
 CSV_NAME = "trajectory.csv"
 RRD_NAME = "simulate.rrd"
 DEFAULT_THROW = "x=0,z=1,vx=10,theta=-0.25,dgamma=50"
 
 
-class _UsageError(Exception):
-    pass
-
-
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str):  # one-line errors, no usage dump
-        raise _UsageError(message)
-
-
 def _parser() -> argparse.ArgumentParser:
-    p = _Parser(
+    p = Parser(
         prog="simulate-throw",
         description="Simulate one flying-disc throw with the Hummel 6-DOF model and write "
                     f"{CSV_NAME} (t,x,y,z,vx,vy,vz,phi,theta,gamma,dphi,dtheta,dgamma; SI, "
@@ -68,32 +57,6 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
-def load_initial_state(path: Path) -> InitialState:
-    """An initial state from a JSON file (twelve named fields) or a dynamics CSV (first row)."""
-    if not path.is_file():
-        raise ValueError(f"--initial-state file {path} does not exist")
-    if path.suffix.lower() == ".json":
-        try:
-            data = json.loads(path.read_text())
-        except json.JSONDecodeError as exc:
-            raise ValueError(f"--initial-state {path} is not valid JSON: {exc}") from None
-        if not isinstance(data, dict):
-            raise ValueError(f"--initial-state {path} must hold a JSON object of state fields")
-        missing = [n for n in STATE_NAMES if n not in data]
-        if missing:
-            raise ValueError(f"--initial-state {path} is missing field(s) {', '.join(missing)}")
-        for name, value in data.items():
-            if not isinstance(value, int | float) or isinstance(value, bool):
-                raise ValueError(f"--initial-state field {name} must be a number, got {value!r}")
-        return InitialState.from_mapping(data)
-    if path.suffix.lower() == ".csv":
-        traj = Trajectory.from_csv(path)
-        if len(traj) == 0:
-            raise ValueError(f"--initial-state {path} has no rows")
-        return InitialState.from_array(traj.states[0])
-    raise ValueError(f"--initial-state {path} must be a .json or .csv file")
-
-
 def _sample_times(duration: float, fps: float) -> np.ndarray:
     if not (math.isfinite(duration) and duration > 0):
         raise ValueError(f"--duration must be a positive number of seconds, got {duration}")
@@ -108,23 +71,17 @@ def _sample_times(duration: float, fps: float) -> np.ndarray:
 def run(args: argparse.Namespace) -> Path:
     """Simulate and write the outputs; returns the output folder."""
     out: Path = args.out
-    if out.exists() and not args.overwrite:
-        raise ValueError(f"--out {out} already exists (use --overwrite to replace it)")
-    if out.exists() and not out.is_dir():
-        raise ValueError(f"--out {out} exists and is not a folder")
+    check_output_dir(out, overwrite=args.overwrite)
     if args.initial_state is not None:
         state = load_initial_state(args.initial_state)
     else:
         state = parse_throw(args.throw if args.throw is not None else DEFAULT_THROW)
     times = _sample_times(args.duration, args.fps)
-    out.parent.mkdir(parents=True, exist_ok=True)
     # Progress on stderr, only when it is a terminal (disable=None).
     with tqdm(total=3, desc="simulate-throw", file=sys.stderr, leave=False, disable=None) as bar:
         traj = simulate(state, times, coefficients=args.coefficients, ground=args.ground)
         bar.update()
-        tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".tmp", dir=out.parent))
-        try:
-            tmp.chmod(0o755)  # mkdtemp makes it private; the result is an ordinary folder
+        with atomic_output_dir(out, overwrite=args.overwrite) as tmp:
             traj.to_csv(tmp / CSV_NAME)
             bar.update()
             rec = open_recording("simulate", tmp / RRD_NAME, blueprint=trajectory_blueprint())
@@ -133,17 +90,6 @@ def run(args: argparse.Namespace) -> Path:
             finally:
                 close_recording(rec)
             bar.update()
-            if out.exists():
-                old = out.with_name(f".{out.name}.old")
-                shutil.rmtree(old, ignore_errors=True)
-                out.rename(old)
-                tmp.rename(out)
-                shutil.rmtree(old, ignore_errors=True)
-            else:
-                tmp.rename(out)
-        except BaseException:
-            shutil.rmtree(tmp, ignore_errors=True)
-            raise
     landed = f"landed at t = {traj.landing_time:.4f} s" if traj.landed else "still airborne"
     print(f"wrote {out / CSV_NAME} and {out / RRD_NAME}: {len(traj)} samples, {landed}")
     return out
@@ -151,13 +97,7 @@ def run(args: argparse.Namespace) -> Path:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``simulate-throw`` / ``python -m dynamics``; returns the exit status."""
-    try:
-        args = _parser().parse_args(argv)
-        run(args)
-    except (_UsageError, ValueError, OSError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
-    return 0
+    return run_main(lambda: run(_parser().parse_args(argv)) and 0)
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -38,7 +38,6 @@ STEP = "step"
 WORLD = "world"
 TRUTH = "world/truth"
 TRUTH_DISC = "world/truth/disc"
-TRUTH_DISC_RIM = "world/truth/disc/rim"  # the true disc rim (3D line strip per time)
 TRACK_RAW = "world/track/raw"
 TRACK_SMOOTHED = "world/track/smoothed"
 CAMERAS = "world/cameras"

@@ -8,12 +8,11 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
+from dynamics import Disc, Trajectory, log_trajectory
 from dynamics.recording import (
-    PLOTS,
     TIME,
+    TRAJECTORY_QUANTITIES,
     TRUTH,
-    TRUTH_DISC,
-    TRUTH_DISC_RIM,
     WORLD,
     camera_overlay_path,
     camera_path,
@@ -25,9 +24,14 @@ from tracking.camera import Camera
 from tracking.rig import Rig
 from tracking.rrlog import log_rig, log_video, to_rerun_pixels
 
-from .disc_image import rim_points
-
 TRUTH_OVERLAY = "truth"  # camera_overlay_path(name, TRUTH_OVERLAY): true 2D disc centre
+
+
+def disc_with_diameter(diameter: float) -> Disc:
+    """The default disc scaled to ``diameter`` (m), for drawing only."""
+    import math
+
+    return Disc(area=math.pi * diameter**2 / 4)
 
 
 def render_blueprint(rig: Rig) -> rrb.Blueprint:
@@ -37,7 +41,8 @@ def render_blueprint(rig: Rig) -> rrb.Blueprint:
         rrb.Horizontal(
             rrb.Spatial3DView(origin=WORLD, name="world"),
             rrb.Vertical(*cams),
-            rrb.TimeSeriesView(origin=PLOTS, name="truth"),
+            rrb.Vertical(*[rrb.TimeSeriesView(origin=plot_path(q), name=q)
+                           for q in TRAJECTORY_QUANTITIES]),
             column_shares=[2, 2, 1],
         ),
         collapse_panels=True,
@@ -58,7 +63,8 @@ def log_render(path: str | os.PathLike, rig: Rig, videos: dict[str, os.PathLike]
     cameras : list of (camera, states (n, 12), times (n,) s, pixel truth dict)
         The true disc at every frame of every camera (3D disc, plots, 2D centres).
     path_t, path_xyz : ndarray (m,), (m, 3)
-        A dense sampling of the true path, s and m (the 3D line).
+        A dense sampling of the true path, s and m (unused: the path is drawn through the
+        frame-time states).
     diameter : float
         m.
     """
@@ -69,21 +75,9 @@ def log_render(path: str | os.PathLike, rig: Rig, videos: dict[str, os.PathLike]
             log_video(rec, cam, videos[cam.name])
         times, first = np.unique(np.concatenate([c[2] for c in cameras]), return_index=True)
         states = np.concatenate([c[1] for c in cameras])[first]
-        keep = (path_t >= min(times[0], 0.0)) & (path_t <= times[-1])
-        rec.log(TRUTH, rr.LineStrips3D([path_xyz[keep]], colors=[[255, 200, 40]], radii=0.01),
-                static=True)
-        rec.send_columns(TRUTH_DISC, indexes=[rr.TimeColumn(TIME, duration=times)],
-                         columns=rr.Points3D.columns(positions=states[:, 0:3]))
-        rims = rim_points(states, diameter)[:, ::2]  # every other rim point is plenty in 3D
-        for t, rim in zip(times, rims, strict=True):
-            rec.set_time(TIME, duration=float(t))
-            rec.log(TRUTH_DISC_RIM, rr.LineStrips3D([np.vstack([rim, rim[:1]])],
-                                                         colors=[[240, 90, 40]], radii=0.004))
-        speed = np.linalg.norm(states[:, 3:6], axis=1)
-        for name, values in (("z", states[:, 2]), ("speed", speed), ("phi", states[:, 6]),
-                             ("theta", states[:, 7])):
-            rec.send_columns(plot_path("truth", name), indexes=[rr.TimeColumn(TIME, duration=times)],
-                             columns=rr.Scalars.columns(scalars=values))
+        # The truth, logged the same way as every other trajectory (dynamics.rrlog).
+        log_trajectory(rec, Trajectory(t=times, states=states), entity=TRUTH,
+                       disc=disc_with_diameter(diameter))
         for cam, _, t_cam, truth in cameras:
             ok = np.asarray(truth["visible"], dtype=bool)
             if ok.any():

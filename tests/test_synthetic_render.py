@@ -18,7 +18,8 @@ from dynamics.recording import (
     camera_overlay_path,
     camera_path,
     camera_video_path,
-    plot_path,
+    quantity_plot_path,
+    trajectory_line_path,
 )
 from synthetic_video import TRUTH_COLUMNS, render_background, render_throw, single_rig
 from synthetic_video.disc_image import pixel_truth, rim_points
@@ -281,9 +282,9 @@ def test_render_rrd_verifies_and_holds_the_expected_entities(sharp):
         camera_path("cam0"): {"Transform3D:translation", "Transform3D:mat3x3", "Pinhole:image_from_camera"},
         camera_video_path("cam0"): {"AssetVideo:blob", "VideoFrameReference:timestamp"},
         camera_overlay_path("cam0", TRUTH_OVERLAY): {"Points2D:positions"},
-        TRUTH: {"LineStrips3D:strips"},
-        TRUTH_DISC: {"Points3D:positions"},
-        plot_path("truth", "z"): {"Scalars:scalars"},
+        trajectory_line_path(TRUTH): {"LineStrips3D:strips"},
+        TRUTH_DISC: {"Transform3D:translation", "Transform3D:quaternion"},
+        quantity_plot_path("z", TRUTH): {"Scalars:scalars"},
     }
     for entity, columns in expect.items():
         assert columns <= got.get(entity, set()), entity
