@@ -1,3 +1,67 @@
-"""inference package."""
+"""Bayesian inference of disc coefficients from a 3D track: priors, likelihood, emcee, reports.
 
-__all__: list[str] = []
+``fit`` samples the posterior in memory; ``run_fit`` also writes ``posterior.json``, the chain,
+``corner.png``, ``predictive.png`` and ``fit.rrd``; ``fit-throw`` is the command.
+
+Likelihood: the raw (independent) measurements with their noise sigma are the default and are
+calibrated; a diagonal likelihood on the smoothed track is not (its samples are correlated), see
+:data:`inference.fitting.DEFAULT_LIKELIHOOD`. Footage mode (initial state unknown) priors are
+documented in :mod:`inference.initial`.
+"""
+
+from .calibration import coverage_summary, covers
+from .data import MEASUREMENT_COLUMNS, TRACK_COLUMNS, TrackData
+from .fitting import DEFAULT_LIKELIHOOD, build_posterior, fit, resolve_likelihood, starting_points
+from .initial import ANGLE_PRIORS, footage_priors, quadratic_fit
+from .likelihood import TrackLikelihood
+from .parameters import DEFAULT_FREE, INITIAL_NAMES, ParameterSpace, literature_mean, parse_free
+from .posterior import LogPosterior
+from .priors import DEFAULT_BOUNDS, Prior, PriorSet, default_prior, load_priors, parse_prior
+from .report import load_chain, write_chain, write_posterior_json
+from .result import PERCENTILES, Posterior
+from .run import run_fit
+from .sampler import ChainResult, Optimum, initial_ball, jacobian, optimize, run_sampler
+from .synthetic import synthetic_track, true_positions
+
+__all__ = [
+    "ANGLE_PRIORS",
+    "ChainResult",
+    "DEFAULT_BOUNDS",
+    "DEFAULT_FREE",
+    "DEFAULT_LIKELIHOOD",
+    "INITIAL_NAMES",
+    "LogPosterior",
+    "MEASUREMENT_COLUMNS",
+    "Optimum",
+    "PERCENTILES",
+    "ParameterSpace",
+    "Posterior",
+    "Prior",
+    "PriorSet",
+    "TRACK_COLUMNS",
+    "TrackData",
+    "TrackLikelihood",
+    "build_posterior",
+    "coverage_summary",
+    "covers",
+    "default_prior",
+    "fit",
+    "footage_priors",
+    "initial_ball",
+    "jacobian",
+    "literature_mean",
+    "load_chain",
+    "load_priors",
+    "optimize",
+    "parse_free",
+    "parse_prior",
+    "quadratic_fit",
+    "resolve_likelihood",
+    "run_fit",
+    "run_sampler",
+    "starting_points",
+    "synthetic_track",
+    "true_positions",
+    "write_chain",
+    "write_posterior_json",
+]

@@ -1,6 +1,39 @@
 """Find the disc in video, recover 3D positions from calibrated cameras, and smooth them."""
 
 from .camera import Camera
+from .detect import BackgroundModel, Blob, measure_blobs
+from .pipeline import DiscNotFoundError, Measurement, track
 from .rig import Rig, load_rig, save_rig
+from .rrlog import log_camera, log_rig, log_video, to_rerun_pixels
+from .smoother import NoiseModel, TrackSmoother
+from .track_result import MEASUREMENT_HEADER, TRACK_HEADER, Track
+from .triangulate import Observation, triangulate_dlt
+from .video import Frame, VideoInfo, iter_frames, probe_video
 
-__all__ = ["Camera", "Rig", "load_rig", "save_rig"]
+__all__ = [
+    "BackgroundModel",
+    "Blob",
+    "Camera",
+    "DiscNotFoundError",
+    "Frame",
+    "MEASUREMENT_HEADER",
+    "Measurement",
+    "NoiseModel",
+    "Observation",
+    "Rig",
+    "TRACK_HEADER",
+    "Track",
+    "TrackSmoother",
+    "VideoInfo",
+    "iter_frames",
+    "load_rig",
+    "log_camera",
+    "log_rig",
+    "log_video",
+    "measure_blobs",
+    "probe_video",
+    "save_rig",
+    "to_rerun_pixels",
+    "track",
+    "triangulate_dlt",
+]

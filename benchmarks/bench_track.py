@@ -1,0 +1,129 @@
+"""Benchmark: ``track`` on 1080p H.264 footage vs. plain OpenCV decoding of the same file.
+
+Prints (no assertions):
+
+* frames/s of ``cv2.VideoCapture`` decode-only (the physical limit), of the tracking front end
+  (PyAV threaded decode + background model + ROI detection + association, i.e. everything that
+  touches frames), and of the whole ``tracking.track`` call (plus noise estimation, RTS
+  smoothing and the outputs), first and second time in the process (the first includes numba's
+  one-off start-up); the ratios against decode-only (target >= 0.6);
+* peak memory (RSS, and tracemalloc peak of Python/numpy allocations) of the front end for a
+  clip and one twice as long, each in a fresh process (it should not grow with clip length).
+
+Run: ``python benchmarks/bench_track.py [--seconds 1.0] [--keep DIR]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+CHILD = r"""
+import json, resource, sys, tracemalloc
+from tracking.detect_video import detect_video
+from tracking.rig import load_rig
+from dynamics import Disc
+tracemalloc.start()
+rig = load_rig(sys.argv[1])
+ct, _ = detect_video(rig.video_path(rig[0]), name=rig[0].name, camera=rig[0],
+                     diameter=Disc().diameter)
+peak = tracemalloc.get_traced_memory()[1]
+print(json.dumps({"frames": ct.frames_read, "detections": len(ct.detections),
+                  "rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+                  "tracemalloc_mb": peak / 2**20}))
+"""
+
+
+def render(out: Path, seconds: float) -> Path:
+    from dynamics import REFERENCE_THROW
+    from synthetic_video import render_throw, single_rig
+
+    if not (out / "rig.json").is_file():
+        render_throw(REFERENCE_THROW, single_rig(), out, duration=seconds, noise=2.0, blur=True,
+                     seed=0, write_rrd=False, overwrite=True)
+    return out
+
+
+def decode_only(path: Path) -> tuple[int, float]:
+    import cv2
+
+    cap = cv2.VideoCapture(str(path))
+    n, t0 = 0, time.perf_counter()
+    while True:
+        ok, _ = cap.read()
+        if not ok:
+            break
+        n += 1
+    cap.release()
+    return n, time.perf_counter() - t0
+
+
+def front_end(rig_path: Path) -> tuple[int, float, int]:
+    from dynamics import Disc
+    from tracking.detect_video import detect_video
+    from tracking.rig import load_rig
+
+    rig = load_rig(rig_path)
+    t0 = time.perf_counter()
+    ct, _ = detect_video(rig.video_path(rig[0]), name=rig[0].name, camera=rig[0],
+                         diameter=Disc().diameter)
+    return ct.frames_read, time.perf_counter() - t0, len(ct.detections)
+
+
+def whole(rig_path: Path, out: Path) -> tuple[int, float]:
+    from tracking import track
+
+    t0 = time.perf_counter()
+    tr = track([], rig=rig_path, out=out, overwrite=True, recording=False)
+    return sum(tr.summary["frames_read"].values()), time.perf_counter() - t0
+
+
+def memory(rig_path: Path) -> dict:
+    res = subprocess.run([sys.executable, "-c", CHILD, str(rig_path)], capture_output=True,
+                         text=True, check=True)
+    return json.loads(res.stdout.strip().splitlines()[-1])
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seconds", type=float, default=1.0, help="short clip length, s")
+    ap.add_argument("--keep", help="folder to keep the rendered clips in (reused if present)")
+    args = ap.parse_args()
+    base = Path(args.keep) if args.keep else Path(tempfile.mkdtemp(prefix="bench_track_"))
+    short = render(base / "short", args.seconds)
+    long = render(base / "long", 2 * args.seconds)
+    video = short / "cam0.mp4"
+
+    decode_only(video)  # warm the page cache
+    n_dec, t_dec = min((decode_only(video) for _ in range(3)), key=lambda r: r[1])
+    n_fe, t_fe, n_det = min((front_end(short / "rig.json") for _ in range(3)), key=lambda r: r[1])
+    n_all, t_all = whole(short / "rig.json", base / "track_out")
+    # the first call in a process also pays numba's one-off initialisation (typing registries,
+    # loading the compiled filter from its on-disk cache, ~0.2 s); the second one does not
+    n_all2, t_all2 = whole(short / "rig.json", base / "track_out")
+    fps_dec, fps_fe, fps_all = n_dec / t_dec, n_fe / t_fe, n_all / t_all
+    print(f"clip: {video} (1920x1080 H.264, {n_dec} frames)")
+    print(f"OpenCV decode-only        : {fps_dec:8.1f} frames/s")
+    print(f"track front end (detect)  : {fps_fe:8.1f} frames/s  ratio {fps_fe / fps_dec:.2f}"
+          f"  ({n_det}/{n_fe} frames with the disc)")
+    print(f"track, whole call         : {fps_all:8.1f} frames/s  ratio {fps_all / fps_dec:.2f}"
+          "  (incl. noise estimation + RTS smoothing + outputs)")
+    print(f"track, whole call, 2nd    : {n_all2 / t_all2:8.1f} frames/s  ratio "
+          f"{n_all2 / t_all2 / fps_dec:.2f}  (same call again in this process: without numba's "
+          "one-off start-up)")
+    m1, m2 = memory(short / "rig.json"), memory(long / "rig.json")
+    print(f"peak memory, {m1['frames']:4d} frames : RSS {m1['rss_mb']:7.1f} MB, "
+          f"tracemalloc {m1['tracemalloc_mb']:6.1f} MB")
+    print(f"peak memory, {m2['frames']:4d} frames : RSS {m2['rss_mb']:7.1f} MB, "
+          f"tracemalloc {m2['tracemalloc_mb']:6.1f} MB")
+    print(f"memory ratio long/short   : RSS {m2['rss_mb'] / m1['rss_mb']:.2f}, "
+          f"tracemalloc {m2['tracemalloc_mb'] / m1['tracemalloc_mb']:.2f}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,207 @@
+"""Observed 3D track data for a fit: smoothed samples and (optionally) the raw measurements.
+
+Positions are lab-frame metres (z up, ground z = 0), times seconds, sigmas metres.
+"""
+
+from __future__ import annotations
+
+import csv
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+TRACK_COLUMNS: tuple[str, ...] = ("t", "x", "y", "z", "sigma_x", "sigma_y", "sigma_z")
+MEASUREMENT_COLUMNS: tuple[str, ...] = ("t", "X", "Y", "Z", "sigma_X", "sigma_Y", "sigma_Z")
+
+
+def _as_series(t: Any, positions: Any, sigma: Any, cov: Any, what: str
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]:
+    """Validate one (t, positions, sigma, cov) set; raise ValueError with one clear line."""
+    t = np.asarray(t, dtype=np.float64).reshape(-1)
+    p = np.asarray(positions, dtype=np.float64)
+    s = np.asarray(sigma, dtype=np.float64)
+    n = t.shape[0]
+    if p.shape != (n, 3):
+        raise ValueError(f"{what}: positions must have shape ({n}, 3) to match t, got {p.shape}")
+    if s.shape != (n, 3):
+        raise ValueError(f"{what}: sigma must have shape ({n}, 3) to match t, got {s.shape}")
+    if not np.all(np.isfinite(t)) or (n > 1 and not np.all(np.diff(t) > 0)):
+        raise ValueError(f"{what}: times must be finite and strictly increasing")
+    bad_p = np.flatnonzero(~np.all(np.isfinite(p), axis=1))
+    if bad_p.size:
+        raise ValueError(f"{what}: non-finite position in row(s) {_rows(bad_p)}; remove those samples")
+    bad_s = np.flatnonzero(~np.all(np.isfinite(s) & (s > 0), axis=1))
+    if bad_s.size:
+        raise ValueError(f"{what}: NaN or non-positive sigma in row(s) {_rows(bad_s)}; "
+                         "every sigma must be a positive number of metres")
+    c = None
+    if cov is not None:
+        c = np.asarray(cov, dtype=np.float64)
+        if c.shape != (n, 3, 3):
+            raise ValueError(f"{what}: cov must have shape ({n}, 3, 3), got {c.shape}")
+        if not np.all(np.isfinite(c)):
+            raise ValueError(f"{what}: cov contains non-finite values")
+        c = 0.5 * (c + np.transpose(c, (0, 2, 1)))
+        try:
+            np.linalg.cholesky(c)
+        except np.linalg.LinAlgError:
+            raise ValueError(f"{what}: every cov matrix must be positive definite") from None
+    return np.ascontiguousarray(t), np.ascontiguousarray(p), np.ascontiguousarray(s), c
+
+
+def _rows(idx: np.ndarray) -> str:
+    shown = ", ".join(str(int(i) + 1) for i in idx[:5])
+    return shown + (f" and {idx.size - 5} more" if idx.size > 5 else "")
+
+
+@dataclass(frozen=True)
+class TrackData:
+    """A 3D track to fit: smoothed samples with sigma, and optionally the raw measurements.
+
+    Parameters
+    ----------
+    t : ndarray, shape (n,)
+        Sample times of the (smoothed) track, s, strictly increasing.
+    positions : ndarray, shape (n, 3)
+        Lab-frame positions x y z, m.
+    sigma : ndarray, shape (n, 3)
+        Per-axis standard deviations of ``positions``, m (positive).
+    cov : ndarray, shape (n, 3, 3), optional
+        Full per-sample covariance, m^2; used instead of ``sigma`` when given.
+    raw_t, raw_positions, raw_sigma, raw_cov : optional
+        The raw (triangulated, unsmoothed) measurements with their noise estimate, same
+        layout; these are statistically independent samples, which the ``raw`` likelihood
+        uses.
+    """
+
+    t: np.ndarray
+    positions: np.ndarray
+    sigma: np.ndarray
+    cov: np.ndarray | None = None
+    raw_t: np.ndarray | None = None
+    raw_positions: np.ndarray | None = None
+    raw_sigma: np.ndarray | None = None
+    raw_cov: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        t, p, s, c = _as_series(self.t, self.positions, self.sigma, self.cov, "track")
+        if t.shape[0] == 0:
+            raise ValueError("track: no samples")
+        for k, v in (("t", t), ("positions", p), ("sigma", s), ("cov", c)):
+            object.__setattr__(self, k, v)
+        if self.raw_t is not None and np.asarray(self.raw_t).size == 0:
+            for k in ("raw_t", "raw_positions", "raw_sigma", "raw_cov"):
+                object.__setattr__(self, k, None)
+        if self.raw_t is not None or self.raw_positions is not None:
+            if self.raw_t is None or self.raw_positions is None or self.raw_sigma is None:
+                raise ValueError("raw measurements need raw_t, raw_positions and raw_sigma together")
+            rt, rp, rs, rc = _as_series(self.raw_t, self.raw_positions, self.raw_sigma,
+                                        self.raw_cov, "raw measurements")
+            for k, v in (("raw_t", rt), ("raw_positions", rp), ("raw_sigma", rs), ("raw_cov", rc)):
+                object.__setattr__(self, k, v)
+
+    def __len__(self) -> int:
+        return int(self.t.shape[0])
+
+    @property
+    def has_raw(self) -> bool:
+        """Whether raw (independent) measurements are attached."""
+        return self.raw_t is not None and self.raw_t.shape[0] > 0
+
+    def series(self, which: str) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]:
+        """``(t, positions, sigma, cov)`` of ``which`` = ``"raw"`` or ``"smoothed"``."""
+        if which == "smoothed":
+            return self.t, self.positions, self.sigma, self.cov
+        if which == "raw":
+            if not self.has_raw:
+                raise ValueError("likelihood 'raw' needs raw measurements; pass a measurements CSV "
+                                 "(--measurements M.csv) or use --likelihood smoothed")
+            return self.raw_t, self.raw_positions, self.raw_sigma, self.raw_cov
+        raise ValueError(f"unknown likelihood {which!r}; use 'raw' or 'smoothed'")
+
+    def check_size(self, n_parameters: int, which: str) -> None:
+        """Raise ValueError when there are fewer than 3 samples per fitted parameter."""
+        t = self.series(which)[0]
+        if t.shape[0] < 3 * n_parameters:
+            raise ValueError(f"{which} data has {t.shape[0]} samples but fitting {n_parameters} "
+                             f"parameters needs at least {3 * n_parameters} (3 per parameter)")
+
+    # ---------------------------------------------------------------- constructors
+    @classmethod
+    def from_track(cls, track: Any) -> TrackData:
+        """Build from a tracking ``Track`` (duck-typed: ``.t .positions .sigma .cov .raw_*``)."""
+        if isinstance(track, TrackData):
+            return track
+        try:
+            t, p, s = track.t, track.positions, track.sigma
+        except AttributeError:
+            raise ValueError(f"track must be TrackData or have .t .positions .sigma, got "
+                             f"{type(track).__name__}") from None
+        raw = {k: getattr(track, k, None) for k in ("raw_t", "raw_positions", "raw_sigma", "raw_cov")}
+        if raw["raw_t"] is not None and np.asarray(raw["raw_t"]).size:
+            # Sort by time and keep one raw point per time.
+            rt = np.asarray(raw["raw_t"], dtype=np.float64).reshape(-1)
+            _, first = np.unique(rt, return_index=True)
+            raw = {k: (None if v is None else np.asarray(v, dtype=np.float64)[first])
+                   for k, v in raw.items()}
+        return cls(t=t, positions=p, sigma=s, cov=getattr(track, "cov", None), **raw)
+
+    @classmethod
+    def from_csv(cls, track_csv: str | os.PathLike, measurements_csv: str | os.PathLike | None = None
+                 ) -> TrackData:
+        """Read ``track.csv`` (``t,x,y,z,sigma_x,sigma_y,sigma_z``) and optionally the raw points.
+
+        ``measurements.csv`` has one row per camera detection
+        (``t,camera,frame,u,v,major,minor,angle,X,Y,Z,sigma_X,sigma_Y,sigma_Z``); the raw 3D
+        point is repeated on each camera's row of a triangulated time and empty otherwise, so
+        rows are de-duplicated by ``t`` and rows without a 3D point are dropped.
+        """
+        cols = _read_csv(track_csv, TRACK_COLUMNS)
+        pos = np.column_stack([cols["x"], cols["y"], cols["z"]])
+        sig = np.column_stack([cols["sigma_x"], cols["sigma_y"], cols["sigma_z"]])
+        raw = {}
+        if measurements_csv is not None:
+            m = _read_csv(measurements_csv, MEASUREMENT_COLUMNS)
+            xyz = np.column_stack([m["X"], m["Y"], m["Z"]])
+            sxyz = np.column_stack([m["sigma_X"], m["sigma_Y"], m["sigma_Z"]])
+            keep = np.all(np.isfinite(xyz), axis=1) & np.isfinite(m["t"])
+            tt, xyz, sxyz = m["t"][keep], xyz[keep], sxyz[keep]
+            _, first = np.unique(tt, return_index=True)   # sorted unique times, first occurrence
+            raw = dict(raw_t=tt[first], raw_positions=xyz[first], raw_sigma=sxyz[first])
+            if raw["raw_t"].size == 0:
+                raise ValueError(f"{measurements_csv}: no triangulated 3D points (X,Y,Z all empty)")
+        order = np.argsort(cols["t"], kind="stable")
+        return cls(t=cols["t"][order], positions=pos[order], sigma=sig[order], **raw)
+
+
+def _read_csv(path: str | os.PathLike, required: tuple[str, ...]) -> dict[str, np.ndarray]:
+    """Columns of a CSV as float arrays (empty cells -> nan); check required columns."""
+    path = Path(path)
+    if not path.is_file():
+        raise ValueError(f"{path} does not exist")
+    with path.open(newline="") as fh:
+        reader = csv.reader(fh)
+        try:
+            header = [h.strip() for h in next(reader)]
+        except StopIteration:
+            raise ValueError(f"{path} is empty; expected header {','.join(required)}") from None
+        missing = [c for c in required if c not in header]
+        if missing:
+            raise ValueError(f"{path} is missing column(s) {', '.join(missing)} "
+                             f"(needs {','.join(required)})")
+        idx = [header.index(c) for c in required]
+        rows = []
+        for lineno, row in enumerate(reader, start=2):
+            if not row or all(not c.strip() for c in row):
+                continue
+            try:
+                rows.append([float(row[i]) if i < len(row) and row[i].strip() else np.nan
+                             for i in idx])
+            except ValueError:
+                raise ValueError(f"{path} line {lineno}: non-numeric value in {','.join(required)}"
+                                 ) from None
+    arr = np.array(rows, dtype=np.float64).reshape(-1, len(required))
+    return {c: arr[:, k] for k, c in enumerate(required)}

@@ -1,0 +1,228 @@
+"""High-level fits: :func:`fit` (in memory) and :func:`run_fit` (writes the output folder)."""
+
+from __future__ import annotations
+
+import itertools
+import os
+import time
+import warnings
+from collections.abc import Iterable, Iterator
+from contextlib import contextmanager
+from typing import Any
+
+import numpy as np
+
+from dynamics import (
+    COEFFICIENT_NAMES,
+    Coefficients,
+    Disc,
+    InitialState,
+    as_state_vector,
+    resolve_coefficients,
+)
+from dynamics.state import DGAMMA, THETA
+
+from .data import TrackData
+from .initial import START_SPIN, START_THETA, footage_priors
+from .likelihood import TrackLikelihood
+from .parameters import ParameterSpace, literature_mean, parse_free
+from .posterior import LogPosterior
+from .priors import Prior, PriorSet, default_prior, load_priors
+from .result import Posterior
+from .sampler import initial_ball, optimize, run_sampler
+
+#: Default likelihood when raw measurements are attached. Measured with
+#: ``scripts/calibration_known_throw.py`` (thesis experiment, 30 + 60 noise seeds): ``raw``
+#: covers the truth in 68.6 % / 93.6 % of 68 % / 95 % intervals; ``smoothed`` (diagonal
+#: likelihood on an RTS-smoothed track with the smoother's sigma) only 15 % / 34 %.
+DEFAULT_LIKELIHOOD = "raw"
+
+
+def resolve_likelihood(likelihood: str | None, data: TrackData) -> str:
+    """``raw`` when raw measurements exist (the calibrated choice), else ``smoothed``."""
+    if likelihood is None:
+        return DEFAULT_LIKELIHOOD if data.has_raw else "smoothed"
+    if likelihood not in ("raw", "smoothed"):
+        raise ValueError(f"unknown likelihood {likelihood!r}; use 'raw' or 'smoothed'")
+    return likelihood
+
+
+def build_posterior(data: TrackData | Any, *, initial_state: Any = None, t0: float | None = None,
+                    free: str | Iterable[str] | None = None,
+                    coefficients: Coefficients | str = "seed",
+                    priors: dict[str, Prior] | str | os.PathLike | None = None,
+                    likelihood: str | None = None, disc: Disc | None = None, ground: float = 0.0,
+                    ) -> tuple[LogPosterior, TrackData, str, np.ndarray | None]:
+    """Assemble the :class:`LogPosterior` of a fit (see :func:`fit` for the parameters).
+
+    Returns ``(logpost, data, likelihood_name, footage_centre)``.
+    """
+    data = TrackData.from_track(data)
+    which = resolve_likelihood(likelihood, data)
+    if likelihood is None and which == "smoothed":
+        warnings.warn("no raw measurements given: fitting the track samples with a diagonal "
+                      "likelihood, which overstates the information if they are smoothed "
+                      "(correlated); pass the measurements CSV for the calibrated raw likelihood",
+                      RuntimeWarning, stacklevel=3)
+    t, y, s, c = data.series(which)
+    free_names = parse_free(free)
+    base = resolve_coefficients(coefficients).to_array()
+    state = None if initial_state is None else as_state_vector(initial_state)
+    space = ParameterSpace(free=free_names, base=base, initial_state=state)
+    data.check_size(space.ndim, which)
+    t_start = float(t[0]) if t0 is None else float(t0)
+    pri: dict[str, Prior] = {n: default_prior(n) for n in free_names}
+    centre = None
+    if space.footage:
+        fp, centre = footage_priors(t, y, s, t0=t_start)
+        pri.update(fp)
+    if priors is not None:
+        user = load_priors(priors)
+        extra = sorted(set(user) - set(space.names))
+        if extra:
+            raise ValueError(f"prior given for {', '.join(extra)}, which is not a free parameter "
+                             f"(free: {', '.join(space.names)})")
+        pri.update(user)
+    like = TrackLikelihood(t, y, s, c, t0=t_start, disc=disc, ground=ground)
+    return LogPosterior(space, PriorSet(space.names, pri), like), data, which, centre
+
+
+def starting_points(logpost: LogPosterior, *, start: Coefficients | str | None,
+                    centre: np.ndarray | None) -> list[np.ndarray]:
+    """Least-squares starting points: literature values (never the truth) for the coefficients;
+    in footage mode, the initial-state prior centre with a few pitch/spin guesses."""
+    space = logpost.space
+    if start is None:
+        # Mean of the literature sets, moved inside the prior support where it falls outside
+        # (to 10 % of the range from the violated bound).
+        c0 = literature_mean().to_array()[space.coef_index]
+        k = c0.shape[0]
+        lo, hi = logpost.priors.low[:k], logpost.priors.high[:k]
+        span = np.where(np.isfinite(hi - lo), hi - lo, 1.0)
+        c0 = np.clip(c0, np.where(np.isfinite(lo), lo + 0.1 * span, -np.inf),
+                     np.where(np.isfinite(hi), hi - 0.1 * span, np.inf))
+    else:
+        c0 = resolve_coefficients(start).to_array()[space.coef_index]
+    if not space.footage:
+        return [c0]
+    pts = []
+    for th, spin in itertools.product(START_THETA, START_SPIN):
+        s0 = centre.copy()
+        s0[THETA], s0[DGAMMA] = th, spin
+        pts.append(np.concatenate([c0, s0]))
+    return pts
+
+
+@contextmanager
+def numba_threads(threads: int | None) -> Iterator[None]:
+    """Temporarily set numba's thread count for the batch integrator (``None``: unchanged)."""
+    if threads is None:
+        yield
+        return
+    import numba
+
+    old = numba.get_num_threads()
+    numba.set_num_threads(max(1, min(int(threads), numba.config.NUMBA_NUM_THREADS)))
+    try:
+        yield
+    finally:
+        numba.set_num_threads(old)
+
+
+def fit(data: TrackData | Any, *, initial_state: InitialState | dict | np.ndarray | None = None,
+        t0: float | None = None, free: str | Iterable[str] | None = None,
+        coefficients: Coefficients | str = "seed",
+        priors: dict[str, Any] | str | os.PathLike | None = None, walkers: int = 32,
+        steps: int | None = None, max_steps: int = 50_000, check_every: int = 500,
+        likelihood: str | None = None, seed: int = 0, start: Coefficients | str | None = None,
+        ball: float = 0.1, disc: Disc | None = None, ground: float = 0.0, moves: Any = None,
+        threads: int | None = None, progress: bool = True) -> Posterior:
+    """Sample the posterior of disc coefficients given a 3D track (no files written).
+
+    Parameters
+    ----------
+    data : TrackData or tracking Track
+        The observed track (lab frame, m; times s).
+    initial_state : InitialState, mapping or array of 12, optional
+        Known throw (state at ``t0``). ``None``: footage mode, the 12 initial-state values
+        are nuisance parameters ``x0 ... dgamma0`` with the priors of :mod:`inference.initial`.
+    t0 : float, optional
+        Time of the initial state, s (default: the first data time).
+    free : str or sequence of str, optional
+        Free coefficients (default ``CL0,CLa,CD0,CDa``); the others are fixed at ``coefficients``.
+    coefficients : Coefficients or set name
+        The fixed coefficient set (default ``seed``).
+    priors : mapping or JSON path, optional
+        Per-parameter priors overriding the defaults (see :func:`inference.priors.parse_prior`).
+    walkers : int
+        emcee walkers (>= 2 ndim).
+    steps : int, optional
+        Fixed chain length; default: run to convergence (``> 50 tau``, tau stable to 1 %).
+    max_steps, check_every : int
+        Cap and check interval of the convergence run.
+    likelihood : {"raw", "smoothed"}, optional
+        Which series to fit; default ``raw`` if raw measurements exist, else ``smoothed``.
+    seed : int
+        Seeds the walker ball and emcee.
+    start : Coefficients or set name, optional
+        Least-squares start for the free coefficients (default: the mean of the literature sets,
+        moved inside the prior support where needed). An explicit start outside the prior
+        raises ValueError.
+    ball : float
+        Initial walker spread in units of the Laplace widths at the optimum.
+    disc : Disc, optional
+    ground : float
+        Ground height, m.
+    moves : emcee moves, optional
+        Default StretchMove.
+    threads : int, optional
+        numba threads for the batch integrator during the fit (default: numba's setting).
+        On a busy machine 1 is faster for small ensembles (no parallel barrier waits).
+    progress : bool
+        tqdm progress bar on stderr.
+
+    Returns
+    -------
+    Posterior
+    """
+    walkers = int(walkers)
+    logpost, data, which, centre = build_posterior(
+        data, initial_state=initial_state, t0=t0, free=free, coefficients=coefficients,
+        priors=priors, likelihood=likelihood, disc=disc, ground=ground)
+    if walkers < 2 * logpost.ndim:
+        raise ValueError(f"walkers must be at least 2 * ndim = {2 * logpost.ndim}, got {walkers}")
+    with numba_threads(threads):
+        opt = optimize(logpost, starting_points(logpost, start=start, centre=centre))
+        rng = np.random.default_rng(seed)
+        p0 = initial_ball(logpost, opt.x, opt.cov, walkers, rng=rng, scale=ball)
+        t_start = time.perf_counter()
+        chain = run_sampler(logpost, p0, seed=seed, steps=steps, max_steps=max_steps,
+                            check_every=check_every, moves=moves, progress=progress)
+        wall = time.perf_counter() - t_start
+    space = logpost.space
+    settings = {
+        "mode": "footage" if space.footage else "known_throw",
+        "free": list(space.free),
+        "coefficients": (coefficients if isinstance(coefficients, str)
+                         else "custom"),
+        "fixed_coefficients": {n: float(v) for n, v in zip(COEFFICIENT_NAMES, space.base, strict=True)
+                               if n not in space.free},
+        "initial_state": (None if space.footage else
+                          InitialState.from_array(space.initial_state).as_dict()),
+        "t0": logpost.likelihood.t0,
+        "likelihood": which,
+        "n_samples_fitted": int(logpost.likelihood.t.shape[0]),
+        "priors": logpost.priors.to_dict(),
+        "walkers": walkers,
+        "steps": steps,
+        "max_steps": max_steps,
+        "check_every": check_every,
+        "seed": seed,
+        "threads": threads,
+        "start": (start if isinstance(start, str) else "literature mean" if start is None else "custom"),
+        "ball": ball,
+        "ground": ground,
+        "after_landing": "data after the model's landing compared with its landing point",
+    }
+    return Posterior(names=space.names, samples=chain.samples, chain=chain, optimum=opt,
+                     logpost=logpost, settings=settings, wall_time=wall)

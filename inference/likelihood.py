@@ -1,0 +1,134 @@
+"""Gaussian likelihood of a 3D track given model flights from the dynamics batch integrator.
+
+For data positions ``y_i`` (lab frame, m) with covariance ``S_i`` and model positions
+``m_i(theta)`` at the same times::
+
+    ln L(theta) = -1/2 sum_i r_i^T S_i^-1 r_i,     r_i = y_i - m_i(theta)
+
+(the constant ``-1/2 sum ln det(2 pi S_i)`` is dropped). ``S_i = diag(sigma_i^2)`` unless a
+full covariance is given; residuals are whitened with ``L_i^-1`` where ``S_i = L_i L_i^T``.
+
+After the model disc lands (first downward crossing of ``z = ground``) it stays at its landing
+point, so data samples later than the model's landing time are compared with the model's
+landing position. This matches a disc that lies where it fell, and keeps the likelihood
+continuous in ``theta`` (the flight reaches the landing point at the landing time).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from functools import partial
+
+import numpy as np
+
+from dynamics import BatchResult, Disc, simulate_batch
+from dynamics.state import THETA, THETA_LIMIT, Z
+
+#: Integrator tolerances of the forward model. Against a tight-tolerance reference they give
+#: position errors of ~3e-8 m on the thesis throw (see ``tests/test_inference_inputs.py``),
+#: 1e-4 of a 0.3 mm tracking sigma and 1e-6 of the thesis's 5 cm, at about half the cost of
+#: the integrator's default tolerances.
+MODEL_RTOL = 1e-4
+MODEL_ATOL = 1e-5
+
+
+class TrackLikelihood:
+    """Forward model and Gaussian likelihood for one observed series.
+
+    Parameters
+    ----------
+    t : ndarray, shape (m,)
+        Observation times, s, strictly increasing.
+    positions : ndarray, shape (m, 3)
+        Observed lab positions, m.
+    sigma : ndarray, shape (m, 3)
+        Per-axis standard deviations, m (used when ``cov`` is None).
+    cov : ndarray, shape (m, 3, 3), optional
+        Full per-sample covariances, m^2.
+    t0 : float
+        Time of the initial state, s (``<= t[0]``).
+    disc : Disc, optional
+    ground : float
+        Ground height, m.
+    simulator : callable, optional
+        The batch integrator, with the signature of :func:`dynamics.simulate_batch` (default:
+        it at ``MODEL_RTOL`` / ``MODEL_ATOL``); benchmarks swap in the scipy reference.
+    """
+
+    def __init__(self, t: np.ndarray, positions: np.ndarray, sigma: np.ndarray,
+                 cov: np.ndarray | None = None, *, t0: float, disc: Disc | None = None,
+                 ground: float = 0.0, simulator: Callable[..., BatchResult] | None = None) -> None:
+        self.simulator = (partial(simulate_batch, rtol=MODEL_RTOL, atol=MODEL_ATOL)
+                          if simulator is None else simulator)
+        self.t = np.asarray(t, dtype=np.float64)
+        self.y = np.asarray(positions, dtype=np.float64)
+        self.sigma = np.asarray(sigma, dtype=np.float64)
+        self.cov = None if cov is None else np.asarray(cov, dtype=np.float64)
+        self.t0 = float(t0)
+        if self.t0 > self.t[0]:
+            raise ValueError(f"the initial state time t0 = {self.t0:g} s is after the first "
+                             f"data sample ({self.t[0]:g} s)")
+        self.disc = disc
+        self.ground = float(ground)
+        # Simulate from t0; drop the t0 sample when it is not itself a data time.
+        self.offset = 0 if self.t0 == self.t[0] else 1
+        self.sim_times = self.t if self.offset == 0 else np.concatenate([[self.t0], self.t])
+        if self.cov is None:
+            self._winv = None
+        else:
+            self._winv = np.linalg.inv(np.linalg.cholesky(self.cov))   # L_i^-1, (m, 3, 3)
+
+    @property
+    def n_data(self) -> int:
+        """Number of scalar observations (3 per sample)."""
+        return 3 * self.t.shape[0]
+
+    def predict(self, states: np.ndarray, coefs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Model positions at the data times, ``(positions (n, m, 3), ok (n,))``.
+
+        ``ok`` is False for flights that failed, started under the ground or at the Euler
+        singularity, or stopped before the last data time without landing; their positions
+        are ``nan``.
+        """
+        states = np.atleast_2d(states)
+        coefs = np.atleast_2d(coefs)
+        n, m = states.shape[0], self.t.shape[0]
+        out = np.full((n, m, 3), np.nan)
+        usable = (np.all(np.isfinite(states), axis=1) & np.all(np.isfinite(coefs), axis=1)
+                  & (states[:, Z] >= self.ground) & (np.abs(states[:, THETA]) < THETA_LIMIT))
+        ok = np.zeros(n, dtype=bool)
+        idx = np.flatnonzero(usable)
+        if idx.size == 0:
+            return out, ok
+        try:
+            res = self.simulator(states[idx], self.sim_times, coefficients=coefs[idx],
+                                 disc=self.disc, ground=self.ground)
+        except (ValueError, RuntimeError, FloatingPointError, ZeroDivisionError):
+            return out, ok
+        pos = res.states[:, self.offset:, 0:3].copy()
+        sample = np.arange(m)[None, :] + self.offset
+        after = sample >= res.n_valid[:, None]
+        land = np.broadcast_to(res.landing_state[:, None, 0:3], pos.shape)
+        pos = np.where(after[:, :, None], land, pos)
+        good = (np.asarray(res.ok, dtype=bool)
+                & (res.landed | (res.n_valid >= self.sim_times.shape[0]))
+                & np.all(np.isfinite(pos), axis=(1, 2)))
+        out[idx] = np.where(good[:, None, None], pos, np.nan)
+        ok[idx] = good
+        return out, ok
+
+    def whitened(self, model_positions: np.ndarray) -> np.ndarray:
+        """Whitened residuals ``L_i^-1 (y_i - m_i)`` flattened to (n, 3 m)."""
+        r = self.y[None, :, :] - model_positions
+        if self._winv is None:
+            w = r / self.sigma[None, :, :]
+        else:
+            w = np.einsum("mij,nmj->nmi", self._winv, r)
+        return w.reshape(w.shape[0], -1)
+
+    def log_like(self, states: np.ndarray, coefs: np.ndarray) -> np.ndarray:
+        """ln L for each flight (n,); ``-inf`` (never nan) for failed flights."""
+        pos, ok = self.predict(states, coefs)
+        w = self.whitened(pos)
+        chi2 = np.sum(w * w, axis=1)
+        return np.where(ok & np.isfinite(chi2), -0.5 * chi2, -np.inf)

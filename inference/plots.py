@@ -1,0 +1,57 @@
+"""Figures of a fit: the corner plot and the posterior-predictive check (matplotlib Agg)."""
+
+from __future__ import annotations
+
+import os
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+import corner  # noqa: E402
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from .result import Posterior  # noqa: E402
+
+
+def corner_plot(post: Posterior, path: str | os.PathLike, *, truths: np.ndarray | None = None,
+                max_params: int = 10) -> None:
+    """Corner plot of the free parameters (at most ``max_params``: coefficients first)."""
+    k = min(len(post.names), max_params)
+    fig = corner.corner(post.samples[:, :k], labels=list(post.names[:k]),
+                        truths=None if truths is None else np.asarray(truths)[:k],
+                        quantiles=[0.16, 0.5, 0.84], show_titles=True, title_fmt=".4f")
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+
+
+def predictive_plot(post: Posterior, path: str | os.PathLike, *, n_paths: int = 50, seed: int = 0
+                    ) -> None:
+    """Data with 1-sigma bars against posterior-predictive paths: x, y, z over time, and a top view."""
+    like = post.logpost.likelihood
+    times, paths = post.predictive(n_paths, seed=seed)
+    fig, axes = plt.subplots(2, 2, figsize=(11, 8))
+    labels = ("x (m)", "y (m)", "z (m)")
+    for ax_i, ax in enumerate(axes.flat[:3]):
+        for p in paths:
+            ax.plot(times, p[:, ax_i], color="C1", alpha=0.15, lw=0.8)
+        ax.errorbar(like.t, like.y[:, ax_i], yerr=like.sigma[:, ax_i], fmt=".", ms=2, color="C0",
+                    elinewidth=0.5, alpha=0.7, label="data (1 sigma)")
+        ax.set_xlabel("t (s)")
+        ax.set_ylabel(labels[ax_i])
+    axes.flat[0].plot([], [], color="C1", label=f"posterior predictive ({len(paths)} paths)")
+    axes.flat[0].legend(loc="best", fontsize=8)
+    top = axes.flat[3]
+    for p in paths:
+        top.plot(p[:, 0], p[:, 1], color="C1", alpha=0.15, lw=0.8)
+    top.errorbar(like.y[:, 0], like.y[:, 1], xerr=like.sigma[:, 0], yerr=like.sigma[:, 1], fmt=".",
+                 ms=2, color="C0", elinewidth=0.5, alpha=0.7)
+    top.set_xlabel("x (m)")
+    top.set_ylabel("y (m)")
+    top.set_title("top view")
+    top.set_aspect("equal", adjustable="datalim")
+    fig.suptitle(f"posterior predictive ({post.settings.get('likelihood', '')} likelihood)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)

@@ -1,0 +1,264 @@
+"""Accuracy and honesty of ``track`` on footage rendered by ``synthetic_video``, against its truth.
+
+Every number asserted here is measured against the renderer's ``truth.csv`` (3D position at
+each frame time and the projected pixel centre), never against the tracker's own output.
+Honesty: the normalised errors ``(truth - estimate) / sigma`` over the track (all three axes
+pooled) must have a standard deviation in [0.7, 1.4].
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import shutil
+import subprocess
+from pathlib import Path
+
+import av
+import cv2
+import numpy as np
+import pytest
+
+from dynamics import REFERENCE_THROW
+from dynamics.recording import (
+    TRACK_RAW,
+    TRACK_SMOOTHED,
+    camera_overlay_path,
+    camera_path,
+    camera_video_path,
+    plot_path,
+)
+from synthetic_video import render_throw, single_rig, stereo_rig
+from tracking import Track, track
+from tracking.track_result import MEASUREMENT_HEADER, TRACK_HEADER
+
+
+def read_truth(folder: Path) -> list[dict]:
+    with (folder / "truth.csv").open() as fh:
+        return list(csv.DictReader(fh))
+
+
+def truth_positions(rows: list[dict], times: np.ndarray) -> np.ndarray:
+    by_t = {round(float(r["t"]), 6): [float(r[k]) for k in "xyz"] for r in rows}
+    return np.array([by_t[round(float(t), 6)] for t in times])
+
+
+def errors(tr: Track, rows: list[dict]) -> dict:
+    e = truth_positions(rows, tr.t) - tr.positions
+    er = truth_positions(rows, tr.raw_t) - tr.raw_positions
+    return {"rmse": float(np.sqrt(np.mean(np.sum(e**2, axis=1)))),
+            "rmse_axis": np.sqrt(np.mean(e**2, axis=0)),
+            "raw_rmse": float(np.sqrt(np.mean(np.sum(er**2, axis=1)))),
+            "z_std": float(np.std(e / tr.sigma)), "raw_z_std": float(np.std(er / tr.raw_sigma))}
+
+
+def render(tmp: Path, name: str, rig, **kw) -> Path:
+    out = tmp / name
+    render_throw(REFERENCE_THROW, rig, out, write_rrd=False, **kw)
+    return out
+
+
+@pytest.fixture(scope="module")
+def stereo1080(tmp_path_factory):
+    """The default stereo rig (1080p, ~10 m range, 120 fps), 0.6 s, sensor noise and blur."""
+    tmp = tmp_path_factory.mktemp("st1080")
+    clip = render(tmp, "clip", stereo_rig(), duration=0.6, noise=2.0, blur=True, seed=11)
+    out = tmp / "track"
+    tr = track([], rig=clip / "rig.json", out=out)
+    return clip, out, tr
+
+
+@pytest.fixture(scope="module")
+def stereo_clean(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("stclean")
+    clip = render(tmp, "clip", stereo_rig(resolution=(640, 360)), duration=0.6, noise=0.0,
+                  blur=False, seed=12)
+    return clip, track([], rig=clip / "rig.json", recording=False)
+
+
+@pytest.fixture(scope="module", params=[True, False], ids=["noise+blur", "clean"])
+def mono(request, tmp_path_factory):
+    noisy = request.param
+    tmp = tmp_path_factory.mktemp("mono")
+    clip = render(tmp, "clip", single_rig(resolution=(960, 540)), duration=0.6,
+                  noise=2.0 if noisy else 0.0, blur=noisy, seed=13)
+    return clip, track([], rig=clip / "rig.json", recording=False)
+
+
+# ---------------------------------------------------------------- stereo 1080p
+
+
+def test_stereo_detects_the_disc_in_every_frame_it_is_fully_in_view(stereo1080):
+    clip, out, tr = stereo1080
+    rows = read_truth(clip)
+    with (out / "measurements.csv").open() as fh:
+        meas = {(r["camera"], int(r["frame"])): r for r in csv.DictReader(fh)}
+    full = [r for r in rows if r["visible"] == "1"
+            and 0 < float(r["u"]) - float(r["major"]) / 2 and float(r["u"]) + float(r["major"]) / 2 < 1919
+            and 0 < float(r["v"]) - float(r["major"]) / 2 and float(r["v"]) + float(r["major"]) / 2 < 1079]
+    assert len(full) > 100
+    found = [r for r in full if (r["camera"], int(r["frame"])) in meas]
+    rate = len(found) / len(full)
+    assert rate >= 0.99, rate
+    # and each detection is the disc: centre within 1 px of the projected truth
+    d = [np.hypot(float(meas[k]["u"]) - float(r["u"]), float(meas[k]["v"]) - float(r["v"]))
+         for r in found for k in [(r["camera"], int(r["frame"]))]]
+    assert max(d) < 1.0, max(d)
+
+
+def test_stereo_3d_accuracy_and_honesty(stereo1080):
+    clip, _, tr = stereo1080
+    m = errors(tr, read_truth(clip))
+    print("stereo 1080p:", m)
+    assert m["rmse"] <= 0.01  # smoothed, m
+    assert m["raw_rmse"] <= 0.03  # raw triangulated, m
+    assert 0.7 <= m["z_std"] <= 1.4, m["z_std"]
+    assert 0.7 <= m["raw_z_std"] <= 1.4, m["raw_z_std"]
+
+
+def test_stereo_outputs(stereo1080):
+    clip, out, tr = stereo1080
+    assert (out / "track.csv").read_text().splitlines()[0] == ",".join(TRACK_HEADER)
+    assert (out / "measurements.csv").read_text().splitlines()[0] == ",".join(MEASUREMENT_HEADER)
+    summary = json.loads((out / "track.json").read_text())
+    for key in ("frames_read", "detections", "gaps", "noise", "rms_reprojection_px",
+                "dropped_outliers"):
+        assert key in summary
+    assert summary["frames_read"] == {"cam0": 72, "cam1": 72}
+    assert 0 < summary["rms_reprojection_px"] < 1.0
+    assert summary["noise"]["sigma_px"] > 0 and summary["noise"]["q_jerk_m2_s5"] > 0
+    # round trip through the CSVs
+    back = Track.from_csv(out / "track.csv", out / "measurements.csv")
+    np.testing.assert_allclose(back.t, tr.t, atol=1e-8)
+    np.testing.assert_allclose(back.positions, tr.positions, atol=1e-8)
+    np.testing.assert_allclose(back.sigma, tr.sigma, rtol=1e-6)
+    np.testing.assert_allclose(back.raw_positions, tr.raw_positions, atol=1e-8)
+    assert tr.cov.shape == (len(tr), 3, 3) and tr.velocities.shape == (len(tr), 3)
+    # the smoothed velocity is the flight's (truth vx ~ 10 m/s at release)
+    rows = read_truth(clip)
+    v_true = np.array([[float(r[k]) for k in ("vx", "vy", "vz")] for r in rows if r["camera"] == "cam0"])
+    assert np.sqrt(np.mean((v_true[5:-5] - tr.velocities[5:-5]) ** 2)) < 0.3
+
+
+def test_stereo_recording_verifies(stereo1080):
+    _, out, _ = stereo1080
+    rerun = shutil.which("rerun")
+    assert rerun is not None
+    res = subprocess.run([rerun, "rrd", "verify", str(out / "track.rrd")], capture_output=True,
+                         text=True, timeout=120)
+    assert res.returncode == 0, res.stderr
+    assert (out / "track.rrd").stat().st_size > 100_000  # the two videos are embedded
+    # read it back: every entity the tracker promises is in the file
+    printed = subprocess.run([rerun, "rrd", "print", str(out / "track.rrd")], capture_output=True,
+                             text=True, timeout=120).stdout
+    expected = [TRACK_RAW, TRACK_SMOOTHED, plot_path("track", "reprojection_px"),
+                plot_path("track", "sigma_y_m")]
+    for cam in ("cam0", "cam1"):
+        expected += [camera_path(cam), camera_video_path(cam), camera_overlay_path(cam, "detections"),
+                     camera_overlay_path(cam, "ellipse")]
+    for entity in expected:
+        assert entity in printed, entity
+    assert "AssetVideo" in printed and "Ellipsoids3D" in printed and "Pinhole" in printed
+
+
+# ---------------------------------------------------------------- without noise / blur
+
+
+def test_stereo_clean_accuracy_and_honesty(stereo_clean):
+    clip, tr = stereo_clean
+    m = errors(tr, read_truth(clip))
+    print("stereo 640x360 clean:", m)
+    assert m["rmse"] <= 0.01 and m["raw_rmse"] <= 0.03
+    assert 0.7 <= m["z_std"] <= 1.4, m["z_std"]
+
+
+# ---------------------------------------------------------------- single camera
+
+MONO_BOUND = np.array([0.3, 0.6, 0.15])  # m, per axis (y is mostly depth for this camera)
+
+
+def test_mono_rmse_per_axis(mono):
+    clip, tr = mono
+    m = errors(tr, read_truth(clip))
+    print("mono 960x540:", m)
+    assert np.all(m["rmse_axis"] < MONO_BOUND), m["rmse_axis"]
+    assert tr.summary["mode"] == "mono" and tr.summary["noise"]["sigma_size_px"] > 0
+
+
+def test_mono_honesty(mono):
+    clip, tr = mono
+    m = errors(tr, read_truth(clip))
+    assert 0.7 <= m["z_std"] <= 1.4, m["z_std"]
+
+
+# ---------------------------------------------------------------- a second object crossing
+
+
+def _add_crossing_object(src: Path, dst: Path, truth: list[dict]) -> None:
+    """Re-encode cam0 with a second disc-like bright ellipse crossing the disc's path."""
+    rows = [r for r in truth if r["camera"] == "cam0"]
+    k_cross = len(rows) // 2
+    uc, vc = float(rows[k_cross]["u"]), float(rows[k_cross]["v"])
+    major = float(rows[k_cross]["major"])
+    with av.open(str(src)) as cin, av.open(str(dst), "w") as cout:
+        sin = cin.streams.video[0]
+        so = cout.add_stream("libx264", rate=120)
+        so.width, so.height, so.pix_fmt = sin.codec_context.width, sin.codec_context.height, "yuv420p"
+        for k, frame in enumerate(cin.decode(sin)):
+            img = frame.to_ndarray(format="rgb24")
+            # moves up through the disc's path, crossing it at frame k_cross (6 px / frame)
+            u, v = uc + 2.0, vc + 6.0 * (k_cross - k)
+            cv2.ellipse(img, (int(u * 16), int(v * 16)), (int(major * 8), int(major * 2)), 0, 0, 360,
+                        (250, 248, 240), -1, cv2.LINE_AA, 4)
+            f = av.VideoFrame.from_ndarray(img, format="rgb24")
+            f.pts = k
+            for p in so.encode(f):
+                cout.mux(p)
+        for p in so.encode():
+            cout.mux(p)
+
+
+def test_a_second_object_crossing_does_not_capture_the_track(tmp_path):
+    clip = render(tmp_path, "clip", stereo_rig(resolution=(640, 360)), duration=0.6, noise=2.0,
+                  blur=True, seed=14, distractors=4)
+    rows = read_truth(clip)
+    busy = tmp_path / "busy"
+    shutil.copytree(clip, busy)
+    _add_crossing_object(clip / "cam0.mp4", busy / "cam0.mp4", rows)
+    tr = track([], rig=busy / "rig.json", recording=False, out=tmp_path / "o")
+    m = errors(tr, rows)
+    # a jump to the other object would be decimetres off (it crosses ~0.3 m from the disc);
+    # frames where the two blobs touch are lost or dropped, so the bound is 2 cm here
+    assert m["rmse"] <= 0.02, m
+    assert m["z_std"] <= 1.4, m["z_std"]  # not overconfident (the disturbance inflates sigma)
+    with (tmp_path / "o" / "measurements.csv").open() as fh:
+        used = [r for r in csv.DictReader(fh) if r["used"] == "1"]
+    tru = {(r["camera"], int(r["frame"])): r for r in rows}
+    d = [np.hypot(float(r["u"]) - float(tru[(r["camera"], int(r["frame"]))]["u"]),
+                  float(r["v"]) - float(tru[(r["camera"], int(r["frame"]))]["v"])) for r in used]
+    assert max(d) < 1.5  # no kept measurement is of the other object
+    cam0 = [r for r in used if r["camera"] == "cam0"]
+    assert len(cam0) >= 0.8 * sum(1 for r in rows if r["camera"] == "cam0")  # the disc kept
+
+
+def test_disc_leaving_one_view_mid_clip(tmp_path):
+    # cam1 sees only the first part of the flight: its track ends cleanly with a gap to the end
+    # of the clip; the 3D track goes on with cam0 (with a wider sigma, still honest)
+    from tracking import Camera, Rig
+
+    base = stereo_rig(resolution=(640, 360))
+    cam1 = Camera.look_at("cam1", position=(2.0, 8.0, 1.6), target=(1.5, -0.85, 1.0), hfov_deg=25.0,
+                          image_size=(640, 360), fps=120.0, exposure=0.002)
+    clip = render(tmp_path, "clip", Rig((base[0], cam1)), duration=0.6, noise=2.0, blur=True, seed=15)
+    rows = read_truth(clip)
+    leaves = min(int(r["frame"]) for r in rows if r["camera"] == "cam1" and r["visible"] == "0")
+    assert 10 < leaves < 60
+    tr = track([], rig=clip / "rig.json", recording=False)
+    gaps = [g for g in tr.summary["gaps"] if g["camera"] == "cam1" and g.get("at_end")]
+    assert len(gaps) == 1 and leaves - 3 <= gaps[0]["from_frame"] < leaves
+    assert tr.summary["detections"]["cam0"] == 72
+    assert len(tr) == 72  # every cam0 time is a sample
+    m = errors(tr, rows)
+    assert m["z_std"] <= 1.4, m
+    sig = tr.sigma
+    assert np.median(sig[-10:]) > 2 * np.median(sig[: leaves - 5])  # one view: wider sigma

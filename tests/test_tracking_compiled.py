@@ -1,0 +1,106 @@
+"""The compiled forward pass used for noise estimation is the same filter as the reference one.
+
+:meth:`TrackSmoother.run_fast` (numba, :mod:`tracking.fast_filter`) runs the hundreds of passes
+of the likelihood search; :meth:`TrackSmoother.run` (numpy, the camera model's
+``cv2.projectPoints``) is the pass that feeds the RTS smoother. On real footage (rendered,
+H.264 through PyAV, detected by the real front end) both must give the same log-likelihood,
+filtered states, covariances (relative) and gate decisions, to 1e-9.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from dynamics import REFERENCE_THROW
+from synthetic_video import render_throw, single_rig, stereo_rig
+from tracking import Camera
+from tracking.fast_filter import camera_arrays, predict_major_points, project_points
+from tracking.pipeline import detect_all, make_smoother, resolve_inputs
+from tracking.smoother import NoiseModel
+from tracking.triangulate import predict_major
+
+TOL = 1e-9
+
+
+def _smoother(tmp, rig, seed):
+    render_throw(REFERENCE_THROW, rig, tmp, duration=0.3, noise=2.0, blur=True, seed=seed,
+                 write_rrd=False)
+    paths, rig = resolve_inputs([], tmp / "rig.json")
+    meas, _ = detect_all(paths, rig)
+    return make_smoother(meas, rig)[0]
+
+
+@pytest.fixture(scope="module")
+def mono_sm(tmp_path_factory):
+    return _smoother(tmp_path_factory.mktemp("cmono") / "clip", single_rig(resolution=(640, 360)), 21)
+
+
+@pytest.fixture(scope="module")
+def stereo_sm(tmp_path_factory):
+    return _smoother(tmp_path_factory.mktemp("cstereo") / "clip", stereo_rig(resolution=(640, 360)), 22)
+
+
+def _assert_same(ref, fast):
+    ll_r, X_r, P_r, used_r = ref
+    ll_f, X_f, P_f, used_f = fast
+    assert np.isfinite(ll_r)
+    assert abs(ll_r - ll_f) <= TOL, (ll_r, ll_f)
+    assert np.max(np.abs(X_r - X_f)) <= TOL
+    # covariances: to 1e-9 of each step's largest entry (the diffuse prior's are ~400)
+    scale = np.max(np.abs(P_r), axis=(1, 2))
+    assert np.all(np.max(np.abs(P_r - P_f), axis=(1, 2)) <= TOL * scale)
+    assert used_r == used_f
+
+
+NOISES = [NoiseModel(0.3, 20.0, 0.2, 0.02, 1.0), NoiseModel(0.05, 5.0, 0.5, 0.1, 0.5)]
+
+
+@pytest.mark.parametrize("noise", NOISES, ids=["noise-a", "noise-b"])
+@pytest.mark.parametrize("which", ["mono_sm", "stereo_sm"])
+def test_compiled_pass_equals_reference(which, noise, request):
+    sm = request.getfixturevalue(which)
+    assert len(sm.groups) >= 30
+    for kw in ({"gate": True}, {"gate": False}):
+        _assert_same(sm.run(noise, **kw), sm.run_fast(noise, **kw))
+    used = sm.run(noise, gate=True)[3]
+    _assert_same(sm.run(noise, gate=False, fixed=used), sm.run_fast(noise, gate=False, fixed=used))
+
+
+def test_compiled_gate_rejects_the_same_outliers(stereo_sm, tmp_path):
+    """Measurements moved by 40 px are gated out identically (per camera, and to the track end)."""
+    from tracking.smoother import TrackSmoother
+    from tracking.triangulate import Observation
+
+    moved = []
+    for k, g in enumerate(stereo_sm.groups):
+        moved.append([Observation(t=o.t, camera=o.camera, u=o.u + (40.0 if k % 7 == 3 and o.camera == 1
+                                                                    else 0.0),
+                                  v=o.v, major=o.major, direction=o.direction, frame=o.frame)
+                      for o in g])
+    sm = TrackSmoother(stereo_sm.cameras, moved, diameter=stereo_sm.diameter, use_size=False)
+    noise = NOISES[0]
+    ref, fast = sm.run(noise, gate=True), sm.run_fast(noise, gate=True)
+    _assert_same(ref, fast)
+    dropped = [(k, i) for k, u in enumerate(ref[3]) for i, kept in enumerate(u) if not kept]
+    assert dropped and all(k % 7 == 3 for k, _ in dropped)
+
+
+def test_compiled_projection_equals_camera_project():
+    cam = Camera.look_at("d", position=(0.5, -8.0, 1.5), target=(0.0, 0.0, 1.0), hfov_deg=60.0)
+    cam = cam.with_(dist=np.array([-0.12, 0.03, 1e-3, -5e-4, 2e-3]), K=cam.K + [[0, 0, 3.0], [0, 40, -2.0],
+                                                                               [0, 0, 0]])
+    rng = np.random.default_rng(0)
+    X = rng.uniform([-3, -2, 0], [3, 4, 3], size=(200, 3))
+    X[0] = cam.center - 2.0 * cam.R[2]  # behind the camera
+    c = camera_arrays([cam])
+    uv = project_points(0, X, c["R"], c["t"], c["intr"], c["dist"])
+    ref = cam.project(X)
+    assert np.array_equal(np.isnan(uv), np.isnan(ref)) and np.isnan(ref[0]).all()
+    ok = ~np.isnan(ref[:, 0])
+    assert np.max(np.abs(uv[ok] - ref[ok])) <= 1e-9 * np.max(np.abs(ref[ok]))
+    for direction in [(1.0, 0.0), (0.6, 0.8), (float("nan"), float("nan"))]:
+        m = predict_major_points(0, X[1:], direction[0], direction[1], 0.27, c["R"], c["t"],
+                                 c["intr"], c["dist"], c["Rown"], c["centre"])
+        m_ref = predict_major(cam, X[1:], direction, 0.27)
+        assert np.max(np.abs(m - m_ref)) <= 1e-9 * np.max(m_ref)

@@ -1,0 +1,98 @@
+"""``track``: follow the disc in video and write its 3D track with honest sigma.
+
+Examples::
+
+    track cam0.mp4 cam1.mp4 --rig rig.json --out run1
+    track --rig rig.json --out run1                 # videos named in the rig
+    track --example                                 # the built-in example footage
+    track --detections dets.csv --rig rig.json --out run2 [--fps 120]
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="track", description="Track a flying disc in video: detection, 3D recovery from a "
+        "calibrated rig, Kalman/RTS smoothing with noise estimated from the data.")
+    p.add_argument("videos", nargs="*", metavar="VIDEO",
+                   help="one video per rig camera, in rig order (default: the rig's videos)")
+    p.add_argument("--rig", help="rig JSON (cameras: K, dist, R, t, fps, ...); without it only the "
+                   "pixel track is written")
+    p.add_argument("--out", help="output folder (default: ./track_out, or ./track_example)")
+    p.add_argument("--example", action="store_true", help="track the built-in example footage")
+    p.add_argument("--detections", metavar="FILE",
+                   help="2D detections CSV (measurements.csv layout: t,camera,u,v required) instead "
+                   "of videos")
+    p.add_argument("--fps", type=float, help="frame rate for frame-indexed --detections, frames/s")
+    p.add_argument("--seed", type=int, default=0, help="random seed (used by --fit)")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing output folder")
+    p.add_argument("--fit", action="store_true", help="fit the aerodynamic model to the track "
+                   "(needs the inference package)")
+    p.add_argument("--no-rrd", action="store_true", help="skip track.rrd")
+    return p
+
+
+def _run(args: argparse.Namespace) -> int:
+    from .pipeline import track
+
+    videos = list(args.videos)
+    rig = args.rig
+    out = args.out
+    if args.example:
+        if videos or args.detections:
+            raise ValueError("--example takes no VIDEO or --detections")
+        try:
+            from synthetic_video import example_dir
+        except ImportError:
+            raise ValueError("--example needs synthetic_video.example_dir (built-in footage)") from None
+        ex = Path(example_dir())
+        if not (ex / "rig.json").is_file():
+            raise ValueError(f"the built-in example footage is missing ({ex / 'rig.json'})")
+        rig = rig or ex / "rig.json"
+        out = out or "track_example"
+    if args.fit:
+        try:
+            import inference
+            run_fit = inference.run_fit
+        except (ImportError, AttributeError):
+            raise ValueError("--fit needs the inference package (inference.run_fit)") from None
+    out = out or "track_out"
+    tr = track(videos, rig=rig, out=out, progress=True, detections=args.detections, fps=args.fps,
+               overwrite=args.overwrite, recording=not args.no_rrd)
+    s = tr.summary
+    if s.get("mode") == "pixels":
+        print(f"note: {s['message']}", file=sys.stderr)
+        print(f"wrote {out}: pixel track of {s['detections_total']} detections")
+        return 0
+    print(f"wrote {out}: {len(tr)} samples, {len(tr.raw_t)} raw 3D points, "
+          f"rms reprojection {s['rms_reprojection_px']:.3f} px, "
+          f"median sigma {1000 * float(__import__('numpy').median(tr.sigma)):.1f} mm, "
+          f"dropped {s['dropped_outliers']} outlier(s), {len(s['gaps'])} gap(s)")
+    if args.fit:
+        # the fit writes its own folder (posterior, plots and fit.rrd) inside the track's
+        post = run_fit(tr, out_dir=Path(out) / "fit", recording=None, seed=args.seed,
+                       overwrite=args.overwrite)
+        print(f"wrote {Path(out) / 'fit'}: {type(post).__name__}")
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the ``track`` command; returns the exit status."""
+    args = _parser().parse_args(argv)
+    try:
+        return _run(args)
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print("error: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

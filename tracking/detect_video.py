@@ -1,0 +1,147 @@
+"""Run detection and association over one camera's video, streaming.
+
+Background samples: every 4th of the first 25 frames (a bounded look-ahead buffer), then a ring
+of every 12th frame that refreshes the median every 84 frames. Memory is constant in clip
+length (at most 25 full frames are held).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections import deque
+from collections.abc import Callable
+
+import numpy as np
+
+from .associate import CameraTrack, DiscAssociator
+from .camera import Camera
+from .detect import BackgroundModel, axes_from_moments
+from .video import iter_frames
+
+WARMUP = 25
+WARMUP_STEP = 4
+RING_STEP = 12
+RING_SIZE = 7
+
+
+def size_range_px(camera: Camera | None, diameter: float, image_size: tuple[int, int]
+                  ) -> tuple[float, float]:
+    """Plausible full major axis of the disc, px: ranges 0.7-150 m with a rig, else image-based."""
+    w, h = image_size
+    if camera is None:
+        return 4.0, 0.5 * min(w, h)
+    f = 0.5 * (camera.K[0, 0] + camera.K[1, 1])
+    return max(3.0, f * diameter / 150.0), min(0.9 * min(w, h), f * diameter / 0.7)
+
+
+def detect_video(path: str | os.PathLike, *, name: str, camera: Camera | None, diameter: float,
+                 time_offset: float = 0.0,
+                 on_frame: Callable[[int], None] | None = None) -> tuple[CameraTrack, np.ndarray]:
+    """Detect the disc in every frame of one video.
+
+    Parameters
+    ----------
+    path : path-like
+        Video file.
+    name : str
+        Camera name (for reports).
+    camera : Camera or None
+        Calibrated camera (sets the plausible disc size), or None without a rig.
+    diameter : float
+        Disc diameter, m.
+    time_offset : float
+        Flight time of the first frame, s (frame time = offset + container pts time).
+    on_frame : callable, optional
+        Called with the frame index after each frame (progress bars).
+
+    Returns
+    -------
+    (CameraTrack, ndarray)
+        Accepted detections with gaps/counts, and every frame's flight time (s).
+    """
+    frames = iter_frames(path)
+    assoc: DiscAssociator | None = None
+    buffer: list = []
+    ring: deque = deque(maxlen=RING_SIZE)
+    bg: BackgroundModel | None = None
+    times: list[float] = []
+
+    def run(fr) -> None:
+        t = time_offset + fr.t
+        times.append(t)
+        assoc.process(fr.index, t, fr.image, bg)
+        if fr.index % RING_STEP == 0:
+            ring.append(fr.image.copy())
+        if fr.index > WARMUP and fr.index % (RING_STEP * RING_SIZE) == 0 and len(ring) == RING_SIZE:
+            _refresh(list(ring))
+        if on_frame is not None:
+            on_frame(fr.index)
+
+    def _refresh(samples) -> None:
+        nonlocal bg
+        bg = BackgroundModel(samples)
+
+    for fr in frames:
+        if bg is None:
+            buffer.append(fr)
+            if len(buffer) < WARMUP:
+                continue
+            bg = BackgroundModel([b.image for b in buffer[::WARMUP_STEP]])
+            assoc = _make_assoc(name, camera, diameter, buffer[0].image.shape)
+            for b in buffer:
+                run(b)
+            buffer = []
+        else:
+            run(fr)
+    if bg is None:  # clip shorter than the warm-up
+        step = max(1, len(buffer) // 7)
+        bg = BackgroundModel([b.image for b in buffer[::step]])
+        assoc = _make_assoc(name, camera, diameter, buffer[0].image.shape)
+        for b in buffer:
+            run(b)
+    result = assoc.finish()
+    return result, np.asarray(times)
+
+
+def _make_assoc(name: str, camera: Camera | None, diameter: float, shape) -> DiscAssociator:
+    h, w = shape[:2]
+    return DiscAssociator(name, size_range=size_range_px(camera, diameter, (w, h)))
+
+
+def deblurred_axes(track: CameraTrack, exposure: float) -> list[tuple[float, float, float]]:
+    """Major/minor axes (px) and major-axis direction (deg) with motion blur removed.
+
+    A blur of image displacement ``l`` (px, = image velocity x exposure) convolves the disc with
+    a segment, adding ``l l^T / 12`` to its second moments: ``M_disc = M - l l^T / 12``. The image
+    velocity comes from central differences of neighbouring detections.
+    """
+    dets = track.detections
+    out = []
+    n = len(dets)
+    for i, d in enumerate(dets):
+        b = d.blob
+        if exposure <= 0 or n < 2:
+            out.append((b.major, b.minor, b.angle))
+            continue
+        j0, j1 = max(0, i - 1), min(n - 1, i + 1)
+        if j0 == j1 or dets[j1].t == dets[j0].t or dets[j1].frame - dets[j0].frame > 3:
+            out.append((b.major, b.minor, b.angle))
+            continue
+        vel = np.array([dets[j1].blob.u - dets[j0].blob.u, dets[j1].blob.v - dets[j0].blob.v]) \
+            / (dets[j1].t - dets[j0].t)
+        ell = vel * exposure
+        muu = b.m_uu - ell[0] ** 2 / 12
+        muv = b.m_uv - ell[0] * ell[1] / 12
+        mvv = b.m_vv - ell[1] ** 2 / 12
+        if muu <= 0 or mvv <= 0 or muu * mvv - muv * muv <= 0:
+            out.append((b.major, b.minor, b.angle))
+            continue
+        out.append(axes_from_moments(muu, muv, mvv))
+    return out
+
+
+def direction_of(angle_deg: float) -> tuple[float, float]:
+    """Unit image vector along the major axis at ``angle_deg`` (+u towards +v)."""
+    a = math.radians(angle_deg)
+    return math.cos(a), math.sin(a)

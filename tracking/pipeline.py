@@ -1,0 +1,268 @@
+"""``track``: videos (or external 2D detections) -> smoothed 3D track with honest sigma.
+
+Steps: per-camera streaming detection and gated association (:mod:`tracking.detect_video`),
+pixel-measurement fusion with estimated noise and RTS smoothing (:mod:`tracking.smoother`),
+outputs written atomically (:mod:`tracking.outputs`).
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .detect_video import deblurred_axes, detect_video, direction_of
+from .rig import Rig, load_rig
+from .smoother import TrackSmoother, group_observations, reprojection_errors
+from .track_result import Track
+from .triangulate import Observation
+from .video import probe_video
+
+
+class DiscNotFoundError(ValueError):
+    """No camera found the disc (the summary is still written)."""
+
+
+@dataclass
+class Measurement:
+    """One 2D detection: flight time (s), camera, frame, centre (px), ellipse (px, degrees).
+
+    ``angle`` follows :func:`cv2.fitEllipse` with ``size = (minor, major)``: the direction of
+    the minor axis, degrees from +u towards +v in [0, 180) (the major axis is at angle - 90).
+    """
+
+    t: float
+    camera: str
+    frame: int
+    u: float
+    v: float
+    major: float = float("nan")
+    minor: float = float("nan")
+    angle: float = float("nan")
+
+
+def _disc_diameter() -> float:
+    from dynamics import Disc
+
+    return float(Disc().diameter)
+
+
+def resolve_inputs(videos: Sequence[str | os.PathLike], rig: Rig | str | os.PathLike | None
+                   ) -> tuple[list[Path], Rig | None]:
+    """Check videos against the rig (count and image size); videos default to the rig's."""
+    if rig is not None and not isinstance(rig, Rig):
+        rig = load_rig(rig)
+    paths = [Path(v) for v in videos]
+    if not paths and rig is not None:
+        missing = [c.name for c in rig if c.video is None]
+        if missing:
+            raise ValueError(f"no VIDEO given and rig camera(s) {', '.join(missing)} name no video")
+        paths = [rig.video_path(c) for c in rig]
+    if not paths:
+        raise ValueError("give at least one VIDEO (or a --rig whose cameras name their videos)")
+    if rig is not None and len(rig) != len(paths):
+        raise ValueError(f"the rig has {len(rig)} camera(s) ({', '.join(rig.names)}) but "
+                         f"{len(paths)} video(s) were given; give one video per camera, in rig order")
+    for i, p in enumerate(paths):
+        info = probe_video(p)
+        if rig is not None:
+            cam = rig[i]
+            if (info.width, info.height) != tuple(cam.image_size):
+                raise ValueError(f"video {p} is {info.width}x{info.height} but rig camera {cam.name} "
+                                 f"has image_size {cam.image_size[0]}x{cam.image_size[1]}")
+    return paths, rig
+
+
+def detect_all(paths: list[Path], rig: Rig | None, *, progress: bool = False
+               ) -> tuple[list[Measurement], dict[str, Any]]:
+    """Detect the disc in each video; returns the measurements and per-camera counts."""
+    from tqdm import tqdm
+
+    diameter = _disc_diameter()
+    meas: list[Measurement] = []
+    info: dict[str, Any] = {"frames_read": {}, "detections": {}, "gaps": [], "rejected_blobs": {},
+                            "videos": {}, "frame_times": {}}
+    for i, p in enumerate(paths):
+        cam = rig[i] if rig is not None else None
+        name = cam.name if cam is not None else f"cam{i}"
+        n_hint = probe_video(p).n_frames or None
+        bar = tqdm(total=n_hint, desc=f"track {name}", unit="frame", disable=not progress,
+                   leave=False)
+        try:
+            ct, times = detect_video(p, name=name, camera=cam, diameter=diameter,
+                                     time_offset=cam.time_offset if cam is not None else 0.0,
+                                     on_frame=lambda _k, bar=bar: bar.update(1))
+        finally:
+            bar.close()
+        axes = deblurred_axes(ct, cam.exposure if cam is not None else 0.0)
+        for d, (major, minor, major_dir) in zip(ct.detections, axes, strict=True):
+            meas.append(Measurement(t=d.t, camera=name, frame=d.frame, u=d.blob.u, v=d.blob.v,
+                                    major=major, minor=minor, angle=(major_dir + 90.0) % 180.0))
+        info["frames_read"][name] = ct.frames_read
+        info["detections"][name] = len(ct.detections)
+        info["rejected_blobs"][name] = ct.rejected_blobs
+        info["gaps"].extend(ct.gaps)
+        info["videos"][name] = str(p)
+        info["frame_times"][name] = times
+    return meas, info
+
+
+def make_smoother(meas: list[Measurement], rig: Rig) -> tuple[TrackSmoother, list[list[Observation]]]:
+    """The :class:`TrackSmoother` of 2D measurements and their observations grouped by time."""
+    diameter = _disc_diameter()
+    index = {c.name: i for i, c in enumerate(rig)}
+    use_size = len(rig) == 1
+    obs = []
+    for m in meas:
+        if m.camera not in index:
+            raise ValueError(f"detections name camera {m.camera!r}, not in the rig ({', '.join(rig.names)})")
+        major = m.major if use_size else float("nan")
+        direction = direction_of(m.angle - 90.0) if np.isfinite(m.angle) else (float("nan"),) * 2
+        obs.append(Observation(t=m.t, camera=index[m.camera], u=m.u, v=m.v, major=major,
+                               direction=direction, frame=m.frame))
+    if use_size and not any(np.isfinite(o.major) for o in obs):
+        raise ValueError("a single camera needs the disc's apparent size (a 'major' column) for depth")
+    groups = group_observations(obs)
+    return TrackSmoother(list(rig.cameras), groups, diameter=diameter, use_size=use_size), groups
+
+
+def smooth_measurements(meas: list[Measurement], rig: Rig) -> dict[str, Any]:
+    """3D recovery + noise estimation + RTS smoothing of 2D measurements (any cameras of the rig)."""
+    sm, groups = make_smoother(meas, rig)
+    noise, used = sm.estimate_noise()
+    res = sm.smooth(noise, used)
+    reproj = reprojection_errors(list(rig.cameras), groups, res.states[:, :3], res.used)
+    return {"groups": groups, "result": res, "reprojection": reproj}
+
+
+def _summary_base(rig: Rig | None, info: dict[str, Any]) -> dict[str, Any]:
+    return {
+        "cameras": rig.names if rig is not None else list(info.get("frames_read", {})),
+        "videos": info.get("videos", {}),
+        "frames_read": info.get("frames_read", {}),
+        "detections": info.get("detections", {}),
+        "rejected_blobs": info.get("rejected_blobs", {}),
+        "gaps": info.get("gaps", []),
+    }
+
+
+def track(videos: Sequence[str | os.PathLike] = (), *, rig: Rig | str | os.PathLike | None = None,
+          out: str | os.PathLike | None = None, progress: bool = False,
+          detections: str | os.PathLike | None = None, fps: float | None = None,
+          overwrite: bool = False, recording: bool = True) -> Track:
+    """Track the disc: videos (or a detections CSV) -> :class:`Track`.
+
+    Parameters
+    ----------
+    videos : sequence of path-like
+        One video per rig camera, in rig order (default: the rig's own ``video`` entries).
+    rig : Rig or path, optional
+        Calibrated cameras; without it only the pixel track is produced.
+    out : path-like, optional
+        Output folder (``track.csv``, ``measurements.csv``, ``track.json``, ``track.rrd``);
+        written to a temporary folder and renamed into place when complete.
+    progress : bool
+        Show a tqdm bar per video (stderr).
+    detections : path-like, optional
+        External 2D detections (``measurements.csv`` layout; ``t, camera, u, v`` required, or
+        ``frame`` with ``fps``) instead of videos; needs ``rig``.
+    fps : float, optional
+        Frame rate for ``frame``-indexed detections, frames/s.
+    overwrite : bool
+        Replace an existing ``out`` folder.
+    recording : bool
+        Write ``track.rrd``.
+
+    Returns
+    -------
+    Track
+        Smoothed track (empty 3D arrays without a rig) with ``summary``.
+
+    Raises
+    ------
+    ValueError
+        Bad input (message says what to fix); :class:`DiscNotFoundError` if no detection.
+    """
+    from . import outputs
+
+    if out is not None:
+        outputs.check_target(out, overwrite=overwrite)
+    if detections is not None:
+        if rig is None:
+            raise ValueError("--detections needs --rig (3D recovery needs calibrated cameras)")
+        if not isinstance(rig, Rig):
+            rig = load_rig(rig)
+        meas = outputs.read_detections(detections, rig=rig, fps=fps)
+        info: dict[str, Any] = {"detections": {}, "frames_read": {}}
+        for m in meas:
+            info["detections"][m.camera] = info["detections"].get(m.camera, 0) + 1
+        paths: list[Path] = []
+        source = {"detections": str(detections)}
+    else:
+        paths, rig = resolve_inputs(videos, rig)
+        meas, info = detect_all(paths, rig, progress=progress)
+        source = {}
+    summary = {**source, **_summary_base(rig, info)}
+    summary["detections_total"] = len(meas)
+    n_frames = sum(summary["frames_read"].values()) if summary["frames_read"] else 0
+    summary["detection_rate"] = (len(meas) / n_frames) if n_frames else None
+
+    if not meas:
+        summary["mode"] = "none"
+        summary["message"] = "the disc was never found"
+        tr = Track(t=np.empty(0), positions=np.empty((0, 3)), velocities=np.empty((0, 3)),
+                   cov=np.empty((0, 3, 3)), summary=summary)
+        if out is not None:
+            outputs.write_outputs(out, tr, meas, None, rig, paths, overwrite=overwrite,
+                                  recording=False)
+        where = f"; summary written to {Path(out) / 'track.json'}" if out is not None else ""
+        what = ", ".join(map(str, paths)) or "the detections"
+        raise DiscNotFoundError(f"the disc was never found in {what}{where}")
+    if rig is None:
+        summary["mode"] = "pixels"
+        summary["message"] = "3D needs --rig: only the pixel track (measurements.csv) was written"
+        tr = Track(t=np.empty(0), positions=np.empty((0, 3)), velocities=np.empty((0, 3)),
+                   cov=np.empty((0, 3, 3)), summary=summary)
+        if out is not None:
+            outputs.write_outputs(out, tr, meas, None, rig, paths, overwrite=overwrite,
+                                  recording=recording)
+        return tr
+
+    sm = smooth_measurements(meas, rig)
+    res, groups, reproj = sm["result"], sm["groups"], sm["reprojection"]
+    dropped = [{"t": float(o.t), "camera": rig[o.camera].name, "frame": int(o.frame),
+                "u": float(o.u), "v": float(o.v)}
+               for g, u in zip(groups, res.used, strict=True) for o, k in zip(g, u, strict=True) if not k]
+    summary.update({
+        "mode": "mono" if len(rig) == 1 else "stereo" if len(rig) == 2 else f"{len(rig)}-view",
+        "samples": len(res.t),
+        "raw_points": len(res.raw_t),
+        "noise": {"sigma_px": res.noise.sigma_px, "q_jerk_m2_s5": res.noise.q,
+                  "sigma_size_px": res.noise.sigma_size, "sigma_bias_px": res.noise.sigma_bias,
+                  "tau_s": res.noise.tau,
+                  "method": "max innovation log-likelihood (Nelder-Mead), outliers gated at p=1e-4"},
+        "rms_reprojection_px": float(np.sqrt(np.nanmean(reproj ** 2))) if np.any(np.isfinite(reproj))
+        else None,
+        "dropped_outliers": len(dropped),
+        "dropped": dropped,
+        "log_likelihood": res.loglik,
+    })
+    # the track spans the first to the last time with a kept measurement (dropped leading or
+    # trailing detections, e.g. another object before lock or the disc at rest after landing)
+    any_used = np.array([any(u) for u in res.used])
+    k0, k1 = int(np.argmax(any_used)), len(any_used) - int(np.argmax(any_used[::-1]))
+    sl = slice(k0, k1)
+    summary["samples"] = k1 - k0
+    tr = Track(t=res.t[sl], positions=res.states[sl, 0:3], velocities=res.states[sl, 3:6],
+               cov=res.covs[sl, 0:3, 0:3], raw_t=res.raw_t, raw_positions=res.raw_positions,
+               raw_cov=res.raw_cov, summary=summary)
+    reproj = reproj[sl]
+    tr._reprojection = reproj  # per-sample RMS px, for the recording
+    tr._groups, tr._raw_group, tr._used = groups, res.raw_group, res.used
+    if out is not None:
+        outputs.write_outputs(out, tr, meas, sm, rig, paths, overwrite=overwrite, recording=recording)
+    return tr

@@ -1,0 +1,518 @@
+"""Fusion of pixel measurements into a smoothed 3D track: UKF update, linear CA predict, RTS.
+
+State ``s = (x, y, z, vx, vy, vz, ax, ay, az)`` (world, m, m/s, m/s^2). Process model: constant
+acceleration driven by white jerk of spectral density ``q`` (m^2/s^5) per axis,
+
+    s_{k+1} = F(dt) s_k + w,  F = [[I, dt I, dt^2/2 I], [0, I, dt I], [0, 0, I]],
+    Q(dt) = q [[dt^5/20, dt^4/8, dt^3/6], [dt^4/8, dt^3/3, dt^2/2], [dt^3/6, dt^2/2, dt]] (x) I,
+
+so missing frames (a longer ``dt``) widen the covariance. Measurement update: the unscented
+transform of the position marginal through :meth:`Camera.project` (every camera seeing the disc
+at that time stacked; for a single camera also the apparent major axis), noise
+``R = diag(sigma_px^2 ..., sigma_size^2)``; since ``h`` depends on position only, the state
+cross-covariance is ``P[:, :3] P33^-1 P_pos,z``. Mono, stereo and unsynchronised cameras use this
+one path. Outliers: an innovation with ``d^2 = y^T S^-1 y`` above the chi-square gate
+(p = 1e-4) is dropped (per camera if the stacked group fails).
+
+Detection errors are correlated from frame to frame (the background texture and codec blocks
+under the disc change slowly), so each measured quantity carries, besides white noise, a
+first-order Gauss-Markov error ``b`` (one per camera axis): state-augmented,
+``b_{k+1} = phi b_k + w``, ``phi = exp(-dt/tau)``, ``var w = sigma_b^2 (1 - phi^2)`` (stationary
+std ``sigma_b``); the measurement is ``z = h(x) + b + white``. Ignoring this correlation would
+make the smoother average errors that do not average out, i.e. overconfident.
+
+Noise estimation: ``sigma_px``, ``q``, ``sigma_b``, ``tau`` (and the size's) maximise the innovation
+log-likelihood ``sum_k -1/2 (y_k^T S_k^-1 y_k + log det 2 pi S_k)`` (Nelder-Mead over log
+parameters, scipy). Smoothing: :func:`filterpy.kalman.rts_smoother` (its ``Fs[k]``, ``Qs[k]``
+map step ``k`` to ``k+1``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from filterpy.common import Q_continuous_white_noise
+from filterpy.kalman import MerweScaledSigmaPoints, rts_smoother
+from scipy.optimize import minimize
+from scipy.stats import chi2
+
+from . import fast_filter
+from .camera import Camera
+from .triangulate import (
+    Observation,
+    measurement_function,
+    measurement_vector,
+    mono_from_size,
+    refine_point,
+    triangulate_dlt,
+)
+
+GATE_P = 1e-4
+# Nelder-Mead stopping tolerances (log-parameter, log-likelihood)
+XATOL, FATOL = 1e-2, 2e-2
+END_AFTER = 8  # consecutive fully rejected measurement times that end the track
+
+
+@dataclass(frozen=True)
+class NoiseModel:
+    """Measurement and process noise.
+
+    ``sigma_px`` white pixel noise of the centre (px); ``q`` jerk spectral density (m^2/s^5);
+    ``sigma_bias``, ``tau`` stationary std (px) and correlation time (s) of the correlated
+    centre error; ``sigma_size`` white major-axis noise (px, single camera only).
+    """
+
+    sigma_px: float
+    q: float
+    sigma_bias: float = 0.0
+    tau: float = 0.05
+    sigma_size: float = float("nan")
+
+    def total_px(self) -> float:
+        """Marginal std of one centre coordinate, px."""
+        return float(np.hypot(self.sigma_px, self.sigma_bias))
+
+    def total_size(self) -> float:
+        return float(self.sigma_size)
+
+
+@dataclass
+class SmoothResult:
+    t: np.ndarray
+    states: np.ndarray
+    covs: np.ndarray
+    noise: NoiseModel
+    used: list[list[bool]]
+    loglik: float
+    raw_t: np.ndarray = field(default_factory=lambda: np.empty(0))
+    raw_positions: np.ndarray = field(default_factory=lambda: np.empty((0, 3)))
+    raw_cov: np.ndarray = field(default_factory=lambda: np.empty((0, 3, 3)))
+    raw_group: np.ndarray = field(default_factory=lambda: np.empty(0, int))
+
+
+def _F(dt: float) -> np.ndarray:
+    f1 = np.array([[1.0, dt, dt * dt / 2], [0.0, 1.0, dt], [0.0, 0.0, 1.0]])
+    return np.kron(f1, np.eye(3))
+
+
+def _Q(dt: float, q: float) -> np.ndarray:
+    return Q_continuous_white_noise(dim=3, dt=dt, spectral_density=q, block_size=3, order_by_dim=False)
+
+
+def group_observations(obs: list[Observation], *, tol: float = 1e-6) -> list[list[Observation]]:
+    """Group observations taken at the same time (within ``tol`` s), sorted by time."""
+    obs = sorted(obs, key=lambda o: (o.t, o.camera))
+    groups: list[list[Observation]] = []
+    for o in obs:
+        if groups and abs(o.t - groups[-1][0].t) <= tol and all(p.camera != o.camera for p in groups[-1]):
+            groups[-1].append(o)
+        else:
+            groups.append([o])
+    return groups
+
+
+class TrackSmoother:
+    """Pixel-measurement fusion for one clip.
+
+    Parameters
+    ----------
+    cameras : list of Camera
+    groups : list of list of Observation
+        Measurements grouped by time (see :func:`group_observations`).
+    diameter : float
+        Disc diameter, m.
+    use_size : bool
+        Use the apparent major axis (depth from size; needed with a single camera).
+    """
+
+    def __init__(self, cameras: list[Camera], groups: list[list[Observation]], *, diameter: float,
+                 use_size: bool) -> None:
+        if not groups:
+            raise ValueError("no measurements to smooth")
+        self.cameras, self.groups, self.diameter, self.use_size = cameras, groups, diameter, use_size
+        self.t = np.array([g[0].t for g in groups])
+        self._points = MerweScaledSigmaPoints(3, alpha=1.0, beta=2.0, kappa=0.0)
+        self._h = [[measurement_function(cameras, [o], use_size=use_size, diameter=diameter)
+                    for o in g] for g in groups]
+        self._z = [[measurement_vector([o], use_size=use_size) for o in g] for g in groups]
+        # correlated-error states: (u, v) per camera, then the size per camera (mono)
+        nc = len(cameras)
+        self.nb = 2 * nc
+        self.n = 9 + self.nb
+        self._bidx = [[self._bias_index(o, self._z[k][i][1]) for i, o in enumerate(g)]
+                      for k, g in enumerate(groups)]
+        self.x0, self.P0 = self._initial_state()
+        # per-step transition pieces (times are fixed): F(dt) and Q(dt) for q = 1
+        dts = np.diff(self.t)
+        self._Fca = [_F(dt) for dt in dts]
+        self._Q1 = [_Q(dt, 1.0) for dt in dts]
+        self._dts = dts
+        # sigma points of the 3-D position marginal: x +- sqrt(n + lambda) columns of chol(P33)
+        # (filterpy's MerweScaledSigmaPoints layout and weights, alpha = 1, kappa = 0)
+        self._spread = np.sqrt(self._points.alpha**2 * (3 + self._points.kappa))
+        self._compiled_inputs()
+
+    def _compiled_inputs(self) -> None:
+        """Flat arrays of the measurements for :func:`fast_filter.forward` (same data as ``_z``/``_h``)."""
+        if len(self.cameras) > 16:
+            raise ValueError(f"at most 16 cameras are supported, got {len(self.cameras)}")
+        obs = [o for g in self.groups for o in g]
+        size = [self.use_size and bool(np.isfinite(o.major)) for o in obs]
+        self._gstart = np.cumsum([0] + [len(g) for g in self.groups]).astype(np.int64)
+        self._obs_cam = np.array([o.camera for o in obs], dtype=np.int64)
+        self._obs_z = np.array([[o.u, o.v, o.major if s else np.nan] for o, s in zip(obs, size, strict=True)],
+                               dtype=np.float64).reshape(-1, 3)
+        self._obs_dir = np.array([o.direction for o in obs], dtype=np.float64).reshape(-1, 2)
+        self._obs_size = np.array(size, dtype=np.bool_)
+        self._cam = fast_filter.camera_arrays(self.cameras)
+        self._Fs = np.array(self._Fca, dtype=np.float64).reshape(-1, 9, 9)
+        self._Qs1 = np.array(self._Q1, dtype=np.float64).reshape(-1, 9, 9)
+        # gate threshold by innovation dimension m (index m; up to 3 per camera)
+        self._chi2 = np.concatenate([[np.inf], chi2.ppf(1 - GATE_P, np.arange(1, 3 * 16 + 1))])
+
+    def _bias_index(self, o: Observation, is_size: np.ndarray) -> np.ndarray:
+        return np.asarray([9 + 2 * o.camera, 9 + 2 * o.camera + 1])
+
+    # ------------------------------------------------------------------ initial state
+    def _quick_point(self, g: list[Observation], *, max_rms_px: float = np.inf) -> np.ndarray | None:
+        """DLT (>= 2 cameras) or pinhole range from size (1 camera), refined on the full model.
+
+        Returns None if the refined point reprojects worse than ``max_rms_px`` (inconsistent views).
+        """
+        o = g[0]
+        if len(g) >= 2:
+            X0 = triangulate_dlt(self.cameras, g)
+        elif self.use_size and np.isfinite(o.major) and o.major > 0:
+            X0 = mono_from_size(self.cameras[o.camera], o, self.diameter)
+        else:
+            return None
+        h = measurement_function(self.cameras, g, use_size=self.use_size, diameter=self.diameter)
+        z, _ = measurement_vector(g, use_size=self.use_size)
+        try:
+            X, _, chi = refine_point(h, z, np.ones_like(z), X0, iterations=8)
+        except np.linalg.LinAlgError:
+            return None
+        if not np.all(np.isfinite(X)) or np.sqrt(chi / len(z)) > max_rms_px:
+            return None
+        return X
+
+    def _initial_state(self) -> tuple[np.ndarray, np.ndarray]:
+        """Rough start: a quadratic fitted to the first consistent raw points (outliers removed)."""
+        ts, ps = [], []
+        for g in self.groups:
+            p = self._quick_point(g, max_rms_px=3.0)
+            if p is not None:
+                ts.append(g[0].t)
+                ps.append(p)
+            if len(ts) >= 15:
+                break
+        if len(ts) < 5 and len(self.cameras) > 1:
+            # unsynchronised cameras: pair each observation with the nearest-in-time one of
+            # another camera (within 1.5 frame intervals) for this rough start only
+            ts, ps = self._paired_start()
+        if len(ts) < 1:
+            raise ValueError("3D recovery needs two cameras seeing the disc at the same time "
+                             "(consistently), or one camera with the disc's apparent size")
+        ts, ps = np.asarray(ts) - self.t[0], np.asarray(ps)
+        x0 = np.zeros(self.n)
+        if len(ts) >= 5:
+            keep = np.ones(len(ts), bool)
+            A = np.column_stack([np.ones_like(ts), ts, ts * ts / 2])
+            for _ in range(3):  # iteratively drop points far from the fit (another object)
+                coef, *_ = np.linalg.lstsq(A[keep], ps[keep], rcond=None)
+                r = np.linalg.norm(A @ coef - ps, axis=1)
+                new = r <= max(3.0 * np.median(r[keep]), 0.02)
+                if new.sum() < 4 or np.array_equal(new, keep):
+                    break
+                keep = new
+            x0[0:3], x0[3:6], x0[6:9] = coef[0], coef[1], coef[2]
+            spread = float(np.sqrt(np.mean(r[keep] ** 2))) + 0.05
+        else:
+            x0[0:3] = ps[0]
+            spread = 0.5
+        # diffuse prior around the rough start (the data dominate after a few frames)
+        P0 = np.zeros((self.n, self.n))
+        P0[:9, :9] = np.diag([(3 * spread) ** 2] * 3 + [5.0**2] * 3 + [20.0**2] * 3)
+        return x0, P0
+
+    def _paired_start(self) -> tuple[list[float], list[np.ndarray]]:
+        obs = [o for g in self.groups for o in g]
+        dt = float(np.median(np.diff(self.t))) if len(self.t) > 1 else 0.01
+        tol = 1.5 * max(dt, 1e-6) * len(self.cameras)
+        ts, ps = [], []
+        for i, o in enumerate(obs):
+            others = [p for p in obs[i + 1:i + 8] if p.camera != o.camera and abs(p.t - o.t) <= tol]
+            if not others:
+                continue
+            q = min(others, key=lambda p: abs(p.t - o.t))
+            X = self._quick_point([o, q], max_rms_px=3.0)
+            if X is not None:
+                ts.append(0.5 * (o.t + q.t))
+                ps.append(X)
+            if len(ts) >= 15:
+                break
+        return ts, ps
+
+    # ------------------------------------------------------------------ filter
+    def _noise_vectors(self, noise: NoiseModel) -> tuple[np.ndarray, np.ndarray]:
+        """Per bias state: stationary std; and the white std for (u, v, size) entries."""
+        sb = np.full(self.nb, noise.sigma_bias)
+        return sb, np.array([noise.sigma_px, noise.sigma_px, noise.sigma_size])
+
+    def _FQ(self, k: int, noise: NoiseModel, sb: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Transition and process noise from sample k-1 to k."""
+        dt = self._dts[k - 1]
+        F = np.eye(self.n)
+        Q = np.zeros((self.n, self.n))
+        F[:9, :9] = self._Fca[k - 1]
+        Q[:9, :9] = noise.q * self._Q1[k - 1]
+        phi = np.exp(-dt / noise.tau)
+        F[9:, 9:] = np.eye(self.nb) * phi
+        Q[9:, 9:] = np.diag(sb**2 * (1 - phi * phi))
+        return F, Q
+
+    def _innovation(self, x: np.ndarray, P: np.ndarray, k: int, idx: list[int], white: np.ndarray):
+        """Innovation y, its covariance S and the state cross-covariance for observations idx."""
+        z = np.concatenate([self._z[k][i][0] for i in idx])
+        is_size = np.concatenate([self._z[k][i][1] for i in idx])
+        bidx = np.concatenate([self._bidx[k][i] for i in idx])
+        has_b = ~is_size
+        hs = [self._h[k][i] for i in idx]
+        P33 = 0.5 * (P[:3, :3] + P[:3, :3].T)
+        L = np.linalg.cholesky(P33) * self._spread
+        sig = np.vstack([x[:3], x[:3] + L.T, x[:3] - L.T])
+        Z = np.hstack([hh(sig) for hh in hs])
+        Wm, Wc = self._points.Wm, self._points.Wc
+        zhat = Wm @ Z
+        zhat[has_b] += x[bidx]
+        dZ = Z - Wm @ Z
+        Szz = (Wc[:, None] * dZ).T @ dZ  # unscented covariance of h(position)
+        Cpz = (Wc[:, None] * (sig - x[:3])).T @ dZ  # (3, m)
+        A = np.linalg.solve(P33, Cpz).T  # statistical linearisation of h, (m, 3)
+        m = len(z)
+        H = np.zeros((m, self.n))
+        H[:, :3] = A
+        H[np.arange(m)[has_b], bidx] += 1.0
+        PHt = P @ H.T
+        S = H @ PHt - A @ P33 @ A.T + Szz
+        w = np.where(is_size, white[2], white[0])
+        S[np.diag_indices(m)] += w * w
+        return z - zhat, S, PHt
+
+    def run(self, noise: NoiseModel, *, gate: bool = True, fixed: list[list[bool]] | None = None):
+        """One forward pass. Returns (loglik, posteriors Xs, Ps, used-flags per observation)."""
+        n = len(self.groups)
+        Xs, Ps = np.zeros((n, self.n)), np.zeros((n, self.n, self.n))
+        x, P = self.x0.copy(), self.P0.copy()
+        sb, white = self._noise_vectors(noise)
+        P[9:, 9:] = np.diag(sb**2)
+        ll = 0.0
+        used: list[list[bool]] = []
+        ended, run_rejected = False, 0
+        for k, g in enumerate(self.groups):
+            if k > 0:
+                F, Q = self._FQ(k, noise, sb)
+                x, P = F @ x, F @ P @ F.T + Q
+            if fixed is not None:
+                keep = list(fixed[k])
+            elif ended:
+                keep = [False] * len(g)
+            elif gate:
+                keep = self._gate(x, P, k, white)
+                # END_AFTER measurement times in a row all rejected: the disc stopped following
+                # the flight model (landing) or the detections switched to another object; the
+                # track ends at the last kept measurement and the rest is dropped
+                run_rejected = 0 if any(keep) else run_rejected + 1
+                ended = run_rejected >= END_AFTER
+            else:
+                keep = [True] * len(g)
+            idx = [i for i, kk in enumerate(keep) if kk]
+            if idx:
+                y, S, PHt = self._innovation(x, P, k, idx, white)
+                if not np.all(np.isfinite(y)) or not np.all(np.isfinite(S)):
+                    keep = [False] * len(g)
+                else:
+                    sign, logdet = np.linalg.slogdet(S)
+                    if sign <= 0:
+                        return -np.inf, Xs, Ps, used + [keep] * (n - k)
+                    Sinv = np.linalg.inv(S)
+                    ll += -0.5 * (y @ Sinv @ y + logdet + len(y) * np.log(2 * np.pi))
+                    K = PHt @ Sinv
+                    x = x + K @ y
+                    P = P - K @ S @ K.T
+                    P = 0.5 * (P + P.T)
+            Xs[k], Ps[k] = x, P
+            used.append(keep)
+        return ll, Xs, Ps, used
+
+    def run_fast(self, noise: NoiseModel, *, gate: bool = True, fixed: list[list[bool]] | None = None):
+        """:meth:`run` compiled (:func:`fast_filter.forward`): the same filter, same returns."""
+        mode = 2 if fixed is not None else 0 if gate else 1
+        flat = (np.fromiter((u for f in fixed for u in f), dtype=np.bool_, count=len(self._obs_cam))
+                if fixed is not None else np.zeros(len(self._obs_cam), np.bool_))
+        c = self._cam
+        sigma_size = noise.sigma_size if self.use_size else np.nan
+        ll, Xs, Ps, used, _ = fast_filter.forward(
+            self.x0, self.P0, self._Fs, self._Qs1, self._dts, float(noise.q), float(noise.tau),
+            float(noise.sigma_bias), float(noise.sigma_px), float(sigma_size), self._gstart,
+            self._obs_cam, self._obs_z, self._obs_dir, self._obs_size, float(self.diameter),
+            c["R"], c["t"], c["intr"], c["dist"], c["Rown"], c["centre"], self._points.Wm,
+            self._points.Wc, float(self._spread), mode, flat, self._chi2, END_AFTER)
+        ul = used.tolist()
+        return ll, Xs, Ps, [ul[a:b] for a, b in zip(self._gstart[:-1], self._gstart[1:], strict=True)]
+
+    def _gate(self, x: np.ndarray, P: np.ndarray, k: int, white: np.ndarray) -> list[bool]:
+        g = self.groups[k]
+
+        def test(idx: list[int]) -> bool:
+            y, S, _ = self._innovation(x, P, k, idx, white)
+            if not np.all(np.isfinite(y)):
+                return False
+            return float(y @ np.linalg.solve(S, y)) < chi2.ppf(1 - GATE_P, len(y))
+
+        all_idx = list(range(len(g)))
+        if test(all_idx):
+            return [True] * len(g)
+        return [test([i]) for i in all_idx] if len(g) > 1 else [False]
+
+    # ------------------------------------------------------------------ noise estimation
+    def _pack(self, noise: NoiseModel) -> np.ndarray:
+        th = [noise.sigma_px, noise.q, noise.sigma_bias, noise.tau]
+        if self.use_size:
+            th += [noise.sigma_size]
+        return np.log(th)
+
+    def _unpack(self, theta: np.ndarray) -> NoiseModel:
+        e = np.exp(theta)
+        if self.use_size:
+            return NoiseModel(e[0], e[1], e[2], e[3], e[4])
+        return NoiseModel(e[0], e[1], e[2], e[3])
+
+    def estimate_noise(self, *, initial: NoiseModel | None = None, max_rounds: int = 2
+                       ) -> tuple[NoiseModel, list[list[bool]]]:
+        """Maximum-likelihood noise (innovation likelihood) with outliers gated out.
+
+        Alternates: gate with the current noise -> optimise the likelihood of the kept
+        measurements -> gate again, until the kept set no longer changes. ``tau`` is kept
+        within [1/2 frame, clip length].
+        """
+        dt_min = float(np.median(np.diff(self.t))) if len(self.t) > 1 else 0.01
+        span = max(float(self.t[-1] - self.t[0]), 2 * dt_min)
+        lo_tau, hi_tau = np.log(0.5 * dt_min), np.log(span)
+        if initial is None:
+            # stage 1: white noise only (the correlated part switched off), from a rough start
+            noise = NoiseModel(1.0, 100.0, 1e-6, dt_min, 1.0 if self.use_size else float("nan"))
+            _, _, _, used = self.run_fast(noise, gate=True)
+            white = [0, 1] + ([4] if self.use_size else [])
+            white_fit = self._optimise(noise, used, white, lo_tau, hi_tau)
+            # stage 2 starts by splitting the white noise into white and correlated halves
+            s = np.sqrt(0.5)
+            noise = NoiseModel(white_fit.sigma_px * s, white_fit.q, white_fit.sigma_px * s,
+                               3 * dt_min, white_fit.sigma_size)
+        else:
+            white_fit = noise = initial
+        _, _, _, used = self.run_fast(noise, gate=True)
+        free = list(range(len(self._pack(noise))))
+        for _ in range(max_rounds):
+            noise = self._optimise(noise, used, free, lo_tau, hi_tau)
+            # the white-only fit is nested (sigma_bias -> 0): if the joint search ended below
+            # it, it stopped in a local optimum; restart from the white fit
+            ll_joint = self.run_fast(noise, gate=False, fixed=used)[0]
+            start_b = NoiseModel(white_fit.sigma_px, white_fit.q, 0.05 * white_fit.sigma_px,
+                                 3 * dt_min, white_fit.sigma_size)
+            if self.run_fast(start_b, gate=False, fixed=used)[0] > ll_joint - 0.5:
+                alt = self._optimise(start_b, used, free, lo_tau, hi_tau)
+                if self.run_fast(alt, gate=False, fixed=used)[0] > ll_joint:
+                    noise = alt
+            _, _, _, new_used = self.run_fast(noise, gate=True)
+            if new_used == used:
+                break
+            used = new_used
+        return noise, used
+
+    def _optimise(self, noise: NoiseModel, used: list[list[bool]], free: list[int], lo_tau: float,
+                  hi_tau: float) -> NoiseModel:
+        """Nelder-Mead on the log parameters listed in ``free`` (others held)."""
+        full = self._pack(noise)
+
+        def nll(th):
+            theta = full.copy()
+            theta[free] = th
+            if np.any(np.abs(theta) > 25) or not lo_tau - 1e-9 <= theta[3] <= hi_tau + 1e-9:
+                return 1e30
+            ll, *_ = self.run_fast(self._unpack(theta), gate=False, fixed=used)
+            return -ll if np.isfinite(ll) else 1e30
+
+        # initial simplex: a factor e (1 in log) along each parameter; scipy's default (5 % of
+        # each value) collapses for log-parameters near 0
+        x0 = full[free]
+        simplex = np.vstack([x0, x0 + np.eye(len(free))])
+        res = minimize(nll, x0, method="Nelder-Mead",
+                       options={"xatol": XATOL, "fatol": FATOL, "maxiter": 60 * len(free),
+                                "initial_simplex": simplex})
+        theta = full.copy()
+        theta[free] = res.x
+        return self._unpack(theta)
+
+    # ------------------------------------------------------------------ smoothing
+    def smooth(self, noise: NoiseModel, used: list[list[bool]]) -> SmoothResult:
+        """Forward filter with the given kept set, then RTS smoothing; plus raw 3D points.
+
+        Raw points: per-time weighted least squares on the kept measurements, each with its
+        marginal noise (white and correlated parts: ``sigma_px^2 + sigma_bias^2``).
+        """
+        ll, Xs, Ps, used = self.run(noise, gate=False, fixed=used)
+        n = len(self.groups)
+        sb, _ = self._noise_vectors(noise)
+        FQ = [self._FQ(k, noise, sb) for k in range(1, n)]
+        Fs = [f for f, _ in FQ] + [np.eye(self.n)]
+        Qs = [q for _, q in FQ] + [np.zeros((self.n, self.n))]
+        xs, Pss, _, _ = rts_smoother(Xs, Ps, Fs, Qs)
+        res = SmoothResult(t=self.t.copy(), states=xs[:, :9], covs=Pss[:, :9, :9], noise=noise,
+                           used=used, loglik=ll)
+        rt, rp, rc, rg = [], [], [], []
+        for k in range(n):
+            idx = [i for i, u in enumerate(used[k]) if u]
+            obs = [self.groups[k][i] for i in idx]
+            if not obs:
+                continue
+            z = np.concatenate([self._z[k][i][0] for i in idx])
+            if len(z) < 3:
+                continue
+            is_size = np.concatenate([self._z[k][i][1] for i in idx])
+            sig = np.where(is_size, noise.total_size() if self.use_size else 1.0, noise.total_px())
+            hs = [self._h[k][i] for i in idx]
+            # Gauss-Newton from the smoothed position (close to the weighted least-squares point,
+            # so few iterations; the converged point does not depend on the start); from the
+            # DLT / size start if the smoothed one is not finite
+            X0 = xs[k, :3]
+            if not np.all(np.isfinite(X0)):
+                X0 = self._quick_point(obs)
+                if X0 is None or not np.all(np.isfinite(X0)):
+                    continue
+            try:
+                X, C, _ = refine_point(lambda X, hs=hs: np.hstack([hh(X) for hh in hs]), z, sig, X0)
+            except np.linalg.LinAlgError:
+                continue
+            if np.all(np.isfinite(X)) and np.all(np.isfinite(C)):
+                rt.append(self.t[k])
+                rp.append(X)
+                rc.append(C)
+                rg.append(k)
+        if rt:
+            res.raw_t, res.raw_positions = np.asarray(rt), np.asarray(rp)
+            res.raw_cov, res.raw_group = np.asarray(rc), np.asarray(rg, int)
+        return res
+
+
+def reprojection_errors(cameras: list[Camera], groups: list[list[Observation]], positions: np.ndarray,
+                        used: list[list[bool]]) -> np.ndarray:
+    """Per-time RMS pixel distance between kept measurements and the projected track, px."""
+    out = np.full(len(groups), np.nan)
+    for k, g in enumerate(groups):
+        d = [np.hypot(*(cameras[o.camera].project(positions[k])[0] - [o.u, o.v]))
+             for o, u in zip(g, used[k], strict=True) if u]
+        if d:
+            out[k] = float(np.sqrt(np.mean(np.square(d))))
+    return out

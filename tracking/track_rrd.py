@@ -1,0 +1,107 @@
+"""``track.rrd``: the tracking result as a rerun recording (names from :mod:`dynamics.recording`).
+
+* cameras (frusta) and their videos via :mod:`tracking.rrlog` (AssetVideo + frame references),
+* 2D detections over each image: centre points and the fitted ellipse as a closed line strip,
+* raw 3D points (radius = mean sigma) and the smoothed track as sigma ellipsoids, on ``time``,
+* scalar plots: RMS reprojection error (px) and smoothed sigma per axis (m) over time,
+* a blueprint: the 3D scene, one 2D view per camera, and the plots.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from pathlib import Path
+
+import numpy as np
+import rerun as rr
+import rerun.blueprint as rrb
+
+from dynamics.recording import (
+    PLOTS,
+    TIME,
+    TRACK_RAW,
+    TRACK_SMOOTHED,
+    WORLD,
+    camera_overlay_path,
+    camera_video_path,
+    close_recording,
+    open_recording,
+    plot_path,
+)
+
+from .rig import Rig
+
+
+def blueprint(names: list[str]) -> rrb.Blueprint:
+    """3D scene | each camera's video with overlays | plots."""
+    history = rrb.VisibleTimeRange(TIME, start=rrb.TimeRangeBoundary.infinite(),
+                                   end=rrb.TimeRangeBoundary.cursor_relative())
+    views = [rrb.Spatial3DView(origin=WORLD, name="3D", time_ranges=[history])]
+    cams = [rrb.Spatial2DView(origin=camera_video_path(n), name=n) for n in names]
+    if cams:
+        views.append(rrb.Vertical(*cams))
+    views.append(rrb.TimeSeriesView(origin=PLOTS, name="plots"))
+    return rrb.Blueprint(rrb.Horizontal(*views), collapse_panels=True)
+
+
+def _ellipse(u: float, v: float, major: float, minor: float, angle: float, n: int = 32) -> np.ndarray:
+    """Closed polyline (n+1, 2) of an ellipse; ``angle`` = minor-axis direction (deg)."""
+    if not all(math.isfinite(x) for x in (major, minor, angle)):
+        return np.empty((0, 2))
+    a = math.radians(angle - 90.0)
+    s = np.linspace(0, 2 * math.pi, n + 1)
+    ca, sa = math.cos(a), math.sin(a)
+    x, y = 0.5 * major * np.cos(s), 0.5 * minor * np.sin(s)
+    return np.column_stack([u + ca * x - sa * y, v + sa * x + ca * y])
+
+
+def write_recording(path: str | os.PathLike, track, meas: list, rig: Rig | None,
+                    videos: list[Path]) -> None:
+    """Write ``track.rrd`` for a :class:`Track` and its 2D measurements."""
+    from . import rrlog
+
+    names = rig.names if rig is not None else sorted({m.camera for m in meas})
+    rec = open_recording("track", path, blueprint=blueprint(names))
+    try:
+        if rig is not None:
+            rrlog.log_rig(rec, rig)
+            for cam, vid in zip(rig, videos, strict=False):
+                try:
+                    rrlog.log_video(rec, cam, vid)
+                except Exception:  # noqa: BLE001 - a codec rerun cannot embed: overlays still logged
+                    pass
+        for m in meas:
+            rec.set_time(TIME, duration=float(m.t))
+            uv = rrlog.to_rerun_pixels([[m.u, m.v]])
+            rec.log(camera_overlay_path(m.camera, "detections"),
+                    rr.Points2D(uv, radii=2.0, colors=[255, 40, 40]))
+            ell = _ellipse(m.u, m.v, m.major, m.minor, m.angle)
+            if len(ell):
+                rec.log(camera_overlay_path(m.camera, "ellipse"),
+                        rr.LineStrips2D([rrlog.to_rerun_pixels(ell)], colors=[255, 220, 0]))
+        if len(track):
+            sig = track.sigma
+            for k in range(len(track)):
+                rec.set_time(TIME, duration=float(track.t[k]))
+                rec.log(TRACK_SMOOTHED, rr.Ellipsoids3D(centers=[track.positions[k]],
+                                                        half_sizes=[np.maximum(sig[k], 1e-4)],
+                                                        colors=[40, 200, 255], fill_mode="solid"))
+            rs = track.raw_sigma
+            for j in range(len(track.raw_t)):
+                rec.set_time(TIME, duration=float(track.raw_t[j]))
+                rec.log(TRACK_RAW, rr.Points3D([track.raw_positions[j]],
+                                               radii=[float(max(np.mean(rs[j]), 1e-3))],
+                                               colors=[255, 120, 0]))
+            times = rr.TimeColumn(TIME, duration=track.t)
+            for i, ax in enumerate("xyz"):
+                rec.send_columns(plot_path("track", f"sigma_{ax}_m"), indexes=[times],
+                                 columns=rr.Scalars.columns(scalars=sig[:, i]))
+            reproj = getattr(track, "_reprojection", None)
+            if reproj is not None and np.any(np.isfinite(reproj)):
+                ok = np.isfinite(reproj)
+                rec.send_columns(plot_path("track", "reprojection_px"),
+                                 indexes=[rr.TimeColumn(TIME, duration=track.t[ok])],
+                                 columns=rr.Scalars.columns(scalars=reproj[ok]))
+    finally:
+        close_recording(rec)
