@@ -30,10 +30,8 @@ from __future__ import annotations
 import csv
 import math
 import os
-import shutil
 import sys
 import time
-import uuid
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -43,6 +41,7 @@ import numpy as np
 from tqdm import tqdm
 
 from dynamics import Disc
+from dynamics.cliutil import atomic_output_dir
 from dynamics.state import STATE_NAMES
 from tracking.camera import Camera
 from tracking.rig import Rig, save_rig
@@ -255,19 +254,11 @@ def render_throw(
         i += nf + nf * ns
     timings = {"simulate": time.perf_counter() - t_start, "background": 0.0, "frames": 0.0, "rrd": 0.0}
 
-    tmp = out.parent / f".{out.name}.tmp-{uuid.uuid4().hex[:8]}"
-    tmp.mkdir(parents=True)
-    try:
+    with atomic_output_dir(out, overwrite=overwrite) as tmp:
         result = _write_all(tmp, out, rig, plans, sampler, (coarse_t, coarse_p), disc_obj.diameter,
                             noise=noise,
                             seed=seed, progress=progress, distractors=int(distractors), crf=crf,
                             preset=preset, write_rrd=write_rrd, timings=timings)
-        if out.exists():
-            shutil.rmtree(out)
-        os.replace(tmp, out)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
     for w in result.warnings:
         warnings.warn(w, stacklevel=2)
     return result

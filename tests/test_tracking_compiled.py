@@ -64,7 +64,10 @@ def test_compiled_pass_equals_reference(which, noise, request):
     for kw in ({"gate": True}, {"gate": False}):
         _assert_same(sm.run(noise, **kw), sm.run_fast(noise, **kw))
     used = sm.run(noise, gate=True)[3]
-    _assert_same(sm.run(noise, gate=False, fixed=used), sm.run_fast(noise, gate=False, fixed=used))
+    fast = sm.run_fast(noise, gate=False, fixed=used)
+    _assert_same(sm.run(noise, gate=False, fixed=used), fast)
+    # the likelihood-only variant of the search (no per-step posteriors stored): same number
+    assert sm.run_fast(noise, gate=False, fixed=used, states=False)[0] == fast[0]
 
 
 def test_compiled_gate_rejects_the_same_outliers(stereo_sm, tmp_path):

@@ -93,7 +93,7 @@ def test_detections_by_frame_need_fps(scene, capsys):
     _write(path, ["frame", "camera", "u", "v"], [[r[0], r[2], r[3], r[4]] for r in rows])
     rc = main(["--detections", str(path), "--rig", str(tmp / "rig.json"), "--out", str(tmp / "x")])
     err = capsys.readouterr().err
-    assert rc == 1 and err.startswith("error: ") and "--fps" in err
+    assert rc == 2 and err.startswith("error: ") and "--fps" in err
     assert not (tmp / "x").exists()
     out = tmp / "out_f"
     rc = main(["--detections", str(path), "--rig", str(tmp / "rig.json"), "--fps", "120",
@@ -114,7 +114,7 @@ def test_bad_detection_files(scene, capsys, header, rows, words):
     _write(path, header, rows)
     rc = main(["--detections", str(path), "--rig", str(tmp / "rig.json"), "--out", str(tmp / "b")])
     err = capsys.readouterr().err.strip()
-    assert rc == 1 and err.startswith("error: ") and "\n" not in err
+    assert rc == 2 and err.startswith("error: ") and "\n" not in err
     for w in words:
         assert w in err
     assert not (tmp / "b").exists()
@@ -124,7 +124,7 @@ def test_detections_need_a_rig(scene, capsys):
     tmp = scene[0]
     rc = main(["--detections", str(tmp / "dets_t.csv"), "--out", str(tmp / "c")])
     err = capsys.readouterr().err
-    assert rc == 1 and "--rig" in err
+    assert rc == 2 and "--rig" in err
 
 
 def test_unsynchronised_cameras_use_the_same_path(scene, capsys):

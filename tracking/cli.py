@@ -14,9 +14,11 @@ import argparse
 import sys
 from pathlib import Path
 
+from dynamics.cliutil import Parser, run_main
+
 
 def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
+    p = Parser(
         prog="track", description="Track a flying disc in video: detection, 3D recovery from a "
         "calibrated rig, Kalman/RTS smoothing with noise estimated from the data.")
     p.add_argument("videos", nargs="*", metavar="VIDEO",
@@ -55,15 +57,21 @@ def _run(args: argparse.Namespace) -> int:
             raise ValueError(f"the built-in example footage is missing ({ex / 'rig.json'})")
         rig = rig or ex / "rig.json"
         out = out or "track_example"
+    extra = None
     if args.fit:
         try:
-            import inference
-            run_fit = inference.run_fit
-        except (ImportError, AttributeError):
+            from inference import run_fit
+        except ImportError:
             raise ValueError("--fit needs the inference package (inference.run_fit)") from None
+
+        def extra(track_result, folder: Path, rec) -> None:
+            # Footage mode: the fit goes into the same output folder (fit/) and the same
+            # recording (track.rrd) as the track, before the folder is renamed into place.
+            run_fit(track_result, out_dir=folder / "fit", recording=rec, seed=args.seed,
+                    progress=True)
     out = out or "track_out"
     tr = track(videos, rig=rig, out=out, progress=True, detections=args.detections, fps=args.fps,
-               overwrite=args.overwrite, recording=not args.no_rrd)
+               overwrite=args.overwrite, recording=not args.no_rrd, extra=extra)
     s = tr.summary
     if s.get("mode") == "pixels":
         print(f"note: {s['message']}", file=sys.stderr)
@@ -72,27 +80,11 @@ def _run(args: argparse.Namespace) -> int:
     print(f"wrote {out}: {len(tr)} samples, {len(tr.raw_t)} raw 3D points, "
           f"rms reprojection {s['rms_reprojection_px']:.3f} px, "
           f"median sigma {1000 * float(__import__('numpy').median(tr.sigma)):.1f} mm, "
-          f"dropped {s['dropped_outliers']} outlier(s), {len(s['gaps'])} gap(s)")
-    if args.fit:
-        # the fit writes its own folder (posterior, plots and fit.rrd) inside the track's
-        post = run_fit(tr, out_dir=Path(out) / "fit", recording=None, seed=args.seed,
-                       overwrite=args.overwrite)
-        print(f"wrote {Path(out) / 'fit'}: {type(post).__name__}")
+          f"dropped {s['dropped_outliers']} outlier(s), {len(s['gaps'])} gap(s)"
+          + (f"; fit in {Path(out) / 'fit'}" if args.fit else ""))
     return 0
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Entry point of the ``track`` command; returns the exit status."""
-    args = _parser().parse_args(argv)
-    try:
-        return _run(args)
-    except ValueError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 1
-    except KeyboardInterrupt:
-        print("error: interrupted", file=sys.stderr)
-        return 130
-
-
-if __name__ == "__main__":
-    sys.exit(main())
+    """Entry point of the ``track`` command; returns the exit status (2 on bad input)."""
+    return run_main(lambda: _run(_parser().parse_args(argv)))

@@ -1,7 +1,9 @@
 """Compiled (numba) forward pass of :class:`tracking.smoother.TrackSmoother` for noise estimation.
 
-The same filter as :meth:`TrackSmoother.run_reference` (the readable numpy version, which the
-tests compare with this one to 1e-9 on real clips), step for step:
+The same filter as :meth:`TrackSmoother.run` (the readable numpy version through
+:meth:`Camera.project`, which feeds the RTS smoother; ``tests/test_tracking_compiled.py``
+compares the two to 1e-9 on real clips), step for step, written as scalar loops without
+allocations per step:
 
 * predict ``x = F x``, ``P = F P F^T + Q`` (constant acceleration + Gauss-Markov errors);
 * unscented transform of the position marginal (filterpy's ``MerweScaledSigmaPoints`` weights
@@ -10,13 +12,15 @@ tests compare with this one to 1e-9 on real clips), step for step:
   covariance ``S = H P H^T - A P33 A^T + Szz + R``;
 * the chi-square gate (all cameras of a time, then each alone) and the track end after
   ``END_AFTER`` fully rejected times;
-* the innovation log-likelihood ``-1/2 (y^T S^-1 y + log det S + m log 2 pi)``.
+* the innovation log-likelihood ``-1/2 (y^T S^-1 y + log det S + m log 2 pi)``, with ``S^-1`` and
+  ``log det S`` from the Cholesky factor of ``S`` (the pass returns ``-inf`` if ``S`` is not
+  positive definite; the reference, if ``det S <= 0``).
 
 The projection is :func:`cv2.projectPoints`' pinhole with ``k1 k2 p1 p2 k3`` distortion written
 out in closed form (``x' = x/z``, ``r^2 = x'^2 + y'^2``, ``x'' = x' (1 + k1 r^2 + k2 r^4 + k3 r^6)
 + 2 p1 x'y' + p2 (r^2 + 2x'^2)``, ``u = fx x'' + cx``; likewise ``v``), with the rotation matrix
-that OpenCV rebuilds from the camera's Rodrigues vector; a test checks it against
-:meth:`Camera.project`.
+that OpenCV rebuilds from the camera's Rodrigues vector (and, like OpenCV, without the skew
+``K[0, 1]``); a test checks it against :meth:`Camera.project`.
 """
 
 from __future__ import annotations
@@ -224,8 +228,9 @@ def _innovation(x, P, idx, nidx, obs_cam, obs_z, obs_dir, obs_size, diameter, R,
 @nb.njit(cache=True, error_model="numpy")
 def forward(x0, P0, Fs, Qs1, dts, q, tau, sigma_bias, sigma_px, sigma_size, gstart, obs_cam, obs_z,
             obs_dir, obs_size, diameter, R, t, intr, dist, Rown, centre, Wm, Wc, spread, mode, fixed,
-            chi2_table, end_after):
-    """One forward pass. ``mode`` 0: gate, 1: all kept, 2: ``fixed`` kept flags (per observation).
+            chi2_table, end_after, store):
+    """One forward pass. ``mode`` 0: gate, 1: all kept, 2: ``fixed`` kept flags (per observation);
+    ``store`` False skips writing the per-step states (Xs, Ps then hold one dummy row).
 
     Returns (loglik, Xs, Ps, used flags per observation, ok); ok False (loglik -inf) if an
     innovation covariance is not positive definite.
@@ -235,8 +240,8 @@ def forward(x0, P0, Fs, Qs1, dts, q, tau, sigma_bias, sigma_px, sigma_size, gsta
     nobs = obs_cam.shape[0]
     nbias = n - 9
     MM = chi2_table.shape[0]
-    Xs = np.zeros((ng, n))
-    Ps = np.zeros((ng, n, n))
+    Xs = np.zeros((ng if store else 1, n))
+    Ps = np.zeros((ng if store else 1, n, n))
     used = np.zeros(nobs, np.bool_)
     # work arrays
     x = x0.copy()
@@ -392,33 +397,12 @@ def forward(x0, P0, Fs, Qs1, dts, q, tau, sigma_bias, sigma_px, sigma_size, gsta
                         v = 0.5 * (P[r, c] + P[c, r]) - 0.5 * (acc1 + acc2)
                         P[r, c] = v
                         P[c, r] = v
-        for i in range(n):
-            Xs[k, i] = x[i]
-            for c in range(n):
-                Ps[k, i, c] = P[i, c]
+        if store:
+            for i in range(n):
+                Xs[k, i] = x[i]
+                for c in range(n):
+                    Ps[k, i, c] = P[i, c]
     return ll, Xs, Ps, used, True
-
-
-def warm_up() -> None:
-    """Load the compiled :func:`forward` (from numba's on-disk cache, else compile it) by one
-    call on a tiny problem, so that the first real call does not pay for it.
-
-    :func:`tracking.track` runs this in a background thread while the videos are decoded.
-    """
-    n = 11
-    cam = camera_arrays([Camera(name="w", image_size=(64, 48), K=np.array(
-        [[50.0, 0.0, 32.0], [0.0, 50.0, 24.0], [0.0, 0.0, 1.0]]), t=np.array([0.0, 0.0, 5.0]))])
-    x0 = np.zeros(n)
-    P0 = np.eye(n)
-    Fs = np.eye(9).reshape(1, 9, 9).copy()
-    Qs1 = np.eye(9).reshape(1, 9, 9).copy()
-    chi2 = np.full(49, 10.0)
-    forward(x0, P0, Fs, Qs1, np.array([0.01]), 1.0, 0.05, 0.1, 0.1, 1.0,
-            np.array([0, 1, 2], dtype=np.int64), np.zeros(2, np.int64),
-            np.array([[32.0, 24.0, 10.0], [32.0, 24.0, 10.0]]), np.array([[1.0, 0.0], [1.0, 0.0]]),
-            np.array([True, True]), 0.27, cam["R"], cam["t"], cam["intr"], cam["dist"], cam["Rown"],
-            cam["centre"], np.full(7, 1.0 / 7), np.full(7, 1.0 / 7), 1.7, 0,
-            np.zeros(2, np.bool_), chi2, 8)
 
 
 @nb.njit(cache=True, error_model="numpy")

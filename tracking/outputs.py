@@ -12,12 +12,12 @@ import csv
 import json
 import math
 import os
-import shutil
-import tempfile
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from dynamics.cliutil import atomic_output_dir
 
 from .rig import Rig
 from .track_result import MEASUREMENT_HEADER
@@ -73,16 +73,17 @@ def write_measurements(path: Path, meas: list, sm: dict | None, rig: Rig | None)
 
 
 def write_outputs(out: str | os.PathLike, track, meas: list, sm: dict | None, rig: Rig | None,
-                  videos: list[Path], *, overwrite: bool, recording: bool = True) -> Path:
-    """Write every output into a temporary folder beside ``out`` and rename it into place."""
+                  videos: list[Path], *, overwrite: bool, recording: bool = True,
+                  extra=None) -> Path:
+    """Write every output into a temporary folder beside ``out`` and rename it into place.
+
+    ``extra(track, folder, rec)``, if given, runs last inside the temporary folder with the
+    open ``track.rrd`` stream (``None`` without a recording); ``track --fit`` uses it so the fit
+    lands in the same folder and recording.
+    """
     out = Path(out)
     check_target(out, overwrite=overwrite)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".tmp", dir=out.parent))
-    try:
-        umask = os.umask(0)
-        os.umask(umask)
-        tmp.chmod(0o777 & ~umask)
+    with atomic_output_dir(out, overwrite=overwrite) as tmp:
         if len(track):
             track.to_csv(tmp / "track.csv")
         if meas:
@@ -91,13 +92,10 @@ def write_outputs(out: str | os.PathLike, track, meas: list, sm: dict | None, ri
         if recording and meas:
             from .track_rrd import write_recording
 
-            write_recording(tmp / "track.rrd", track, meas, rig, videos)
-        if out.exists():
-            shutil.rmtree(out)
-        os.replace(tmp, out)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
+            write_recording(tmp / "track.rrd", track, meas, rig, videos,
+                            extra=None if extra is None else (lambda rec: extra(track, tmp, rec)))
+        elif extra is not None:
+            extra(track, tmp, None)
     return out
 
 

@@ -153,7 +153,7 @@ def _summary_base(rig: Rig | None, info: dict[str, Any]) -> dict[str, Any]:
 def track(videos: Sequence[str | os.PathLike] = (), *, rig: Rig | str | os.PathLike | None = None,
           out: str | os.PathLike | None = None, progress: bool = False,
           detections: str | os.PathLike | None = None, fps: float | None = None,
-          overwrite: bool = False, recording: bool = True) -> Track:
+          overwrite: bool = False, recording: bool = True, extra=None) -> Track:
     """Track the disc: videos (or a detections CSV) -> :class:`Track`.
 
     Parameters
@@ -176,6 +176,9 @@ def track(videos: Sequence[str | os.PathLike] = (), *, rig: Rig | str | os.PathL
         Replace an existing ``out`` folder.
     recording : bool
         Write ``track.rrd``.
+    extra : callable, optional
+        ``extra(track, folder, rec)`` runs inside the temporary output folder with the open
+        ``track.rrd`` stream before it is renamed into place (``track --fit`` uses it).
 
     Returns
     -------
@@ -264,5 +267,6 @@ def track(videos: Sequence[str | os.PathLike] = (), *, rig: Rig | str | os.PathL
     tr._reprojection = reproj  # per-sample RMS px, for the recording
     tr._groups, tr._raw_group, tr._used = groups, res.raw_group, res.used
     if out is not None:
-        outputs.write_outputs(out, tr, meas, sm, rig, paths, overwrite=overwrite, recording=recording)
+        outputs.write_outputs(out, tr, meas, sm, rig, paths, overwrite=overwrite, recording=recording,
+                              extra=extra)
     return tr

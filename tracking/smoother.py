@@ -346,11 +346,23 @@ class TrackSmoother:
             used.append(keep)
         return ll, Xs, Ps, used
 
-    def run_fast(self, noise: NoiseModel, *, gate: bool = True, fixed: list[list[bool]] | None = None):
-        """:meth:`run` compiled (:func:`fast_filter.forward`): the same filter, same returns."""
+    def run_fast(self, noise: NoiseModel, *, gate: bool = True, fixed: list[list[bool]] | None = None,
+                 states: bool = True):
+        """:meth:`run` compiled (:func:`fast_filter.forward`): the same filter, same returns.
+
+        With ``states=False`` only the log-likelihood and the used flags are meaningful (the
+        per-step posteriors are not stored; for the likelihood search).
+        """
         mode = 2 if fixed is not None else 0 if gate else 1
-        flat = (np.fromiter((u for f in fixed for u in f), dtype=np.bool_, count=len(self._obs_cam))
-                if fixed is not None else np.zeros(len(self._obs_cam), np.bool_))
+        return self._run_flat(noise, mode, self._flatten(fixed), states)
+
+    def _flatten(self, fixed: list[list[bool]] | None) -> np.ndarray:
+        """Kept flags per observation (group order) as one bool array (all False if None)."""
+        if fixed is None:
+            return np.zeros(len(self._obs_cam), np.bool_)
+        return np.fromiter((u for f in fixed for u in f), dtype=np.bool_, count=len(self._obs_cam))
+
+    def _run_flat(self, noise: NoiseModel, mode: int, flat: np.ndarray, states: bool):
         c = self._cam
         sigma_size = noise.sigma_size if self.use_size else np.nan
         ll, Xs, Ps, used, _ = fast_filter.forward(
@@ -358,7 +370,7 @@ class TrackSmoother:
             float(noise.sigma_bias), float(noise.sigma_px), float(sigma_size), self._gstart,
             self._obs_cam, self._obs_z, self._obs_dir, self._obs_size, float(self.diameter),
             c["R"], c["t"], c["intr"], c["dist"], c["Rown"], c["centre"], self._points.Wm,
-            self._points.Wc, float(self._spread), mode, flat, self._chi2, END_AFTER)
+            self._points.Wc, float(self._spread), mode, flat, self._chi2, END_AFTER, states)
         ul = used.tolist()
         return ll, Xs, Ps, [ul[a:b] for a, b in zip(self._gstart[:-1], self._gstart[1:], strict=True)]
 
@@ -435,13 +447,14 @@ class TrackSmoother:
                   hi_tau: float) -> NoiseModel:
         """Nelder-Mead on the log parameters listed in ``free`` (others held)."""
         full = self._pack(noise)
+        flat = self._flatten(used)
 
         def nll(th):
             theta = full.copy()
             theta[free] = th
             if np.any(np.abs(theta) > 25) or not lo_tau - 1e-9 <= theta[3] <= hi_tau + 1e-9:
                 return 1e30
-            ll, *_ = self.run_fast(self._unpack(theta), gate=False, fixed=used)
+            ll, *_ = self._run_flat(self._unpack(theta), 2, flat, False)
             return -ll if np.isfinite(ll) else 1e30
 
         # initial simplex: a factor e (1 in log) along each parameter; scipy's default (5 % of

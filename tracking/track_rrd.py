@@ -57,8 +57,11 @@ def _ellipse(u: float, v: float, major: float, minor: float, angle: float, n: in
 
 
 def write_recording(path: str | os.PathLike, track, meas: list, rig: Rig | None,
-                    videos: list[Path]) -> None:
-    """Write ``track.rrd`` for a :class:`Track` and its 2D measurements."""
+                    videos: list[Path], *, extra=None) -> None:
+    """Write ``track.rrd`` for a :class:`Track` and its 2D measurements.
+
+    ``extra(rec)``, if given, logs more into the open stream before it is closed.
+    """
     from . import rrlog
 
     names = rig.names if rig is not None else sorted({m.camera for m in meas})
@@ -103,5 +106,7 @@ def write_recording(path: str | os.PathLike, track, meas: list, rig: Rig | None,
                 rec.send_columns(plot_path("track", "reprojection_px"),
                                  indexes=[rr.TimeColumn(TIME, duration=track.t[ok])],
                                  columns=rr.Scalars.columns(scalars=reproj[ok]))
+        if extra is not None:
+            extra(rec)
     finally:
         close_recording(rec)
