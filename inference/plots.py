@@ -28,10 +28,14 @@ def corner_plot(post: Posterior, path: str | os.PathLike, *, truths: np.ndarray 
 
 def predictive_plot(post: Posterior, path: str | os.PathLike, *, n_paths: int = 50, seed: int = 0
                     ) -> None:
-    """Data with 1-sigma bars against posterior-predictive paths: x, y, z over time, and a top view."""
+    """Data with 1-sigma bars against posterior-predictive paths: x, y, z over time, a top view,
+    and the residuals (data minus the median predictive path at the data times, mm) with the
+    data's 1-sigma band, where a misfit far smaller than the flight shows."""
     like = post.logpost.likelihood
     times, paths = post.predictive(n_paths, seed=seed)
-    fig, axes = plt.subplots(2, 2, figsize=(11, 8))
+    fig = plt.figure(figsize=(11, 11))
+    grid = fig.add_gridspec(3, 2, height_ratios=[1, 1, 0.8])
+    axes = np.array([[fig.add_subplot(grid[r, c]) for c in range(2)] for r in range(2)])
     labels = ("x (m)", "y (m)", "z (m)")
     for ax_i, ax in enumerate(axes.flat[:3]):
         for p in paths:
@@ -51,6 +55,21 @@ def predictive_plot(post: Posterior, path: str | os.PathLike, *, n_paths: int = 
     top.set_ylabel("y (m)")
     top.set_title("top view")
     top.set_aspect("equal", adjustable="datalim")
+    res_ax = fig.add_subplot(grid[2, :])
+    _, at_data = post.predictive(n_paths, times=like.t, seed=seed)
+    if at_data.shape[0]:
+        resid_mm = 1e3 * (like.y - np.median(at_data, axis=0))
+        for ax_i, name in enumerate("xyz"):
+            color = f"C{ax_i + 2}"
+            res_ax.fill_between(like.t, -1e3 * like.sigma[:, ax_i], 1e3 * like.sigma[:, ax_i],
+                                color=color, alpha=0.12, lw=0)
+            res_ax.plot(like.t, resid_mm[:, ax_i], ".", ms=2, color=color,
+                        label=f"{name}: rms {np.sqrt(np.mean(resid_mm[:, ax_i] ** 2)):.2f} mm")
+        res_ax.axhline(0.0, color="k", lw=0.6)
+        res_ax.legend(loc="best", fontsize=8, ncol=3)
+    res_ax.set_xlabel("t (s)")
+    res_ax.set_ylabel("data - model (mm)")
+    res_ax.set_title("residuals against the median predictive path (bands: data 1 sigma)")
     fig.suptitle(f"posterior predictive ({post.settings.get('likelihood', '')} likelihood)")
     fig.tight_layout()
     fig.savefig(path, dpi=90)
