@@ -20,8 +20,11 @@ The scheme (Dormand & Prince 1980; Hairer, Norsett & Wanner, *Solving ODEs I*, I
   a step size underflow, or an initial state that is non-finite, under the ground or at the
   singularity.
 
-The right-hand side is :func:`dynamics.model.rhs_into`, the same kernel the scipy reference
-path calls. Choice of Dormand-Prince 5(4) over DOP853, by ``benchmarks/bench_dynamics.py``:
+The right-hand side is :func:`dynamics.model.rhs_derived_into` (with the coefficient/disc
+factors derived once per flight), the kernel :func:`dynamics.model.rhs_into` wraps for the
+scipy reference path: one definition, inlined into the step here.
+
+Choice of Dormand-Prince 5(4) over DOP853, by ``benchmarks/bench_dynamics.py``:
 to reach <= 1e-6 m over the 3 s reference flight scipy's RK45 (the same DP5 pair) needs 884
 right-hand-side calls and DOP853 1013 (its dense output costs 3 more calls a step), so the
 lower-order pair is the faster one at this accuracy.
@@ -38,7 +41,7 @@ import math
 import numba as nb
 import numpy as np
 
-from .model import rhs_into
+from .model import N_DERIVED, derive_parameters_into, rhs_derived_into
 from .state import THETA_LIMIT
 
 # Status codes returned by the kernels (BatchResult.ok is status in (OK, LANDED)).
@@ -101,15 +104,17 @@ P = np.array([
 D1, D3, D4, D5, D6, D7 = (P[0, 3], P[2, 3], P[3, 3], P[4, 3], P[5, 3], P[6, 3])
 
 # Fast-math flags that cannot create or hide NaN/inf (no 'nnan'/'ninf'): FMA contraction,
-# reciprocal division, reassociation of the stage sums (changes results at ~1e-16 relative).
-_FM = {"contract", "arcp", "reassoc", "nsz"}
+# reciprocal division, no signed zeros (changes results at ~1e-16 relative). The same set as
+# dynamics.model's right-hand side, which is inlined into these kernels. Not 'reassoc': it
+# lets the optimiser reorder sums differently in different calling contexts.
+_FM = {"contract", "arcp", "nsz"}
 
 _SAFETY, _MIN_FACTOR, _MAX_FACTOR = 0.9, 0.2, 10.0
 _ERR_EXP = -1.0 / 5.0  # error estimate is O(h^5)
 
 
 @nb.njit(cache=True, error_model="numpy")
-def _initial_step(y, f0, coef, disc, rtol, atol, span, work, f1):
+def _initial_step(y, f0, par, rtol, atol, span, work, f1):
     """Hairer's starting step (Solving ODEs I, II.4; as scipy's select_initial_step)."""
     d0 = 0.0
     d1 = 0.0
@@ -123,7 +128,7 @@ def _initial_step(y, f0, coef, disc, rtol, atol, span, work, f1):
     h0 = min(h0, span)
     for i in range(_N):
         work[i] = y[i] + h0 * f0[i]
-    rhs_into(work, coef, disc, f1)
+    rhs_derived_into(work, par, f1)
     d2 = 0.0
     for i in range(_N):
         sc = atol + abs(y[i]) * rtol
@@ -136,7 +141,7 @@ def _initial_step(y, f0, coef, disc, rtol, atol, span, work, f1):
     return min(100.0 * h0, h1, span)
 
 
-@nb.njit(cache=True, fastmath=_FM, error_model="numpy")
+@nb.njit(cache=True, fastmath=_FM, error_model="numpy", inline="always")
 def _dense_coefficients(y, yn, h, k1, k3, k4, k5, k6, k7, q):
     """Monomial coefficients of the dense output: y(t + s h) = y + sum_j q[j] s^(j+1).
 
@@ -156,31 +161,14 @@ def _dense_coefficients(y, yn, h, k1, k3, k4, k5, k6, k7, q):
         q[3, i] = r5
 
 
-@nb.njit(cache=True, fastmath=_FM, error_model="numpy")
-def _dense_fill(y, q, t, h, times, idx, t_stop, inclusive, out):
-    """Write the dense state at every ``times[idx:]`` up to ``t_stop`` into ``out``.
-
-    ``inclusive`` selects ``<= t_stop`` (ground, step end) or ``< t_stop`` (singularity).
-    Returns the index of the first time not written.
-    """
-    T = times.shape[0]
-    inv_h = 1.0 / h
-    while idx < T and (times[idx] <= t_stop if inclusive else times[idx] < t_stop):
-        s = (times[idx] - t) * inv_h
-        for i in range(_N):
-            out[idx, i] = y[i] + s * (q[0, i] + s * (q[1, i] + s * (q[2, i] + s * q[3, i])))
-        idx += 1
-    return idx
-
-
-@nb.njit(cache=True, fastmath=_FM, error_model="numpy")
+@nb.njit(cache=True, fastmath=_FM, error_model="numpy", inline="always")
 def _dense_eval1(y, q, s, out):
     """out = state at fraction s in [0, 1] of the step (dense-output polynomial)."""
     for i in range(_N):
         out[i] = y[i] + s * (q[0, i] + s * (q[1, i] + s * (q[2, i] + s * q[3, i])))
 
 
-@nb.njit(cache=True, error_model="numpy")
+@nb.njit(cache=True, error_model="numpy", inline="always")
 def _crossing_fraction(y, q, h, comp, target, sign):
     """Fraction s in [0, 1] of the step where ``g(s) = sign (y_comp(s) - target)`` first hits 0.
 
@@ -218,32 +206,32 @@ def _crossing_fraction(y, q, h, comp, target, sign):
     return s
 
 
-@nb.njit(cache=True, fastmath=_FM, error_model="numpy")
-def _dp5_step(y, h, coef, disc, k1, k2, k3, k4, k5, k6, k7, w, yn):
+@nb.njit(cache=True, fastmath=_FM, error_model="numpy", inline="always")
+def _dp5_step(y, h, par, k1, k2, k3, k4, k5, k6, k7, w, yn):
     """One Dormand-Prince step of size h from y (k1 = f(y) given): yn and stages k2..k7.
 
     k7 = f(yn) is the next step's k1 (FSAL).
     """
     for i in range(_N):
         w[i] = y[i] + h * A21 * k1[i]
-    rhs_into(w, coef, disc, k2)
+    rhs_derived_into(w, par, k2)
     for i in range(_N):
         w[i] = y[i] + h * (A31 * k1[i] + A32 * k2[i])
-    rhs_into(w, coef, disc, k3)
+    rhs_derived_into(w, par, k3)
     for i in range(_N):
         w[i] = y[i] + h * (A41 * k1[i] + A42 * k2[i] + A43 * k3[i])
-    rhs_into(w, coef, disc, k4)
+    rhs_derived_into(w, par, k4)
     for i in range(_N):
         w[i] = y[i] + h * (A51 * k1[i] + A52 * k2[i] + A53 * k3[i] + A54 * k4[i])
-    rhs_into(w, coef, disc, k5)
+    rhs_derived_into(w, par, k5)
     for i in range(_N):
         w[i] = y[i] + h * (A61 * k1[i] + A62 * k2[i] + A63 * k3[i] + A64 * k4[i]
                            + A65 * k5[i])
-    rhs_into(w, coef, disc, k6)
+    rhs_derived_into(w, par, k6)
     for i in range(_N):
         yn[i] = y[i] + h * (B1 * k1[i] + B3 * k3[i] + B4 * k4[i] + B5 * k5[i]
                             + B6 * k6[i])
-    rhs_into(yn, coef, disc, k7)
+    rhs_derived_into(yn, par, k7)
 
 
 @nb.njit(cache=True, fastmath=_FM, error_model="numpy")
@@ -278,18 +266,24 @@ def integrate_into(state0, times, coef, disc, ground, rtol, atol, max_steps,
         ``landing_time`` is ``nan`` unless ``status == STATUS_LANDED``.
     """
     T = times.shape[0]
-    # Stage vectors as separate 1-D arrays (no row views -> no refcounting in the hot loop).
-    k1 = np.empty(_N)
-    k2 = np.empty(_N)
-    k3 = np.empty(_N)
-    k4 = np.empty(_N)
-    k5 = np.empty(_N)
-    k6 = np.empty(_N)
-    k7 = np.empty(_N)
-    q = np.empty((4, _N))
-    y = np.empty(_N)
-    yn = np.empty(_N)
-    w = np.empty(_N)
+    # All work vectors are rows of one buffer, made once per flight: the compiler then sees
+    # fixed offsets into one allocation (provably disjoint rows), so it can vectorise the
+    # stage combinations across the 12 components.
+    buf = np.empty((14, _N))
+    y = buf[0]
+    k1 = buf[1]
+    k2 = buf[2]
+    k3 = buf[3]
+    k4 = buf[4]
+    k5 = buf[5]
+    k6 = buf[6]
+    k7 = buf[7]
+    w = buf[8]
+    yn = buf[9]
+    q = buf[10:14]
+    # Coefficient/disc factors of the right-hand side, once per flight.
+    par = np.empty(N_DERIVED)
+    derive_parameters_into(coef, disc, par)
     for i in range(_N):
         y[i] = state0[i]
         out[0, i] = state0[i]
@@ -304,11 +298,11 @@ def integrate_into(state0, times, coef, disc, ground, rtol, atol, max_steps,
     t = times[0]
     t_end = times[T - 1]
     idx = 1
-    rhs_into(y, coef, disc, k1)
+    rhs_derived_into(y, par, k1)
     for i in range(_N):
         if not math.isfinite(k1[i]):
             return STATUS_NONFINITE, 1, math.nan
-    h = _initial_step(y, k1, coef, disc, rtol, atol, t_end - t, w, k2)
+    h = _initial_step(y, k1, par, rtol, atol, t_end - t, w, k2)
     rejected = False
     steps = 0
     while True:
@@ -320,7 +314,7 @@ def integrate_into(state0, times, coef, disc, ground, rtol, atol, max_steps,
         last = t + h >= t_end
         if last:
             h = t_end - t
-        _dp5_step(y, h, coef, disc, k1, k2, k3, k4, k5, k6, k7, w, yn)
+        _dp5_step(y, h, par, k1, k2, k3, k4, k5, k6, k7, w, yn)
         # Scaled RMS error norm of the embedded 4th-order estimate.
         acc = 0.0
         for i in range(_N):
@@ -335,7 +329,7 @@ def integrate_into(state0, times, coef, disc, ground, rtol, atol, max_steps,
                 # step-size underflow or below, when a finite accepted state turns non-finite.
                 h *= _MIN_FACTOR
             else:
-                h *= max(_MIN_FACTOR, _SAFETY * err ** _ERR_EXP)
+                h *= max(_MIN_FACTOR, _SAFETY * math.exp(_ERR_EXP * math.log(err)))
             rejected = True
             continue
         # Accepted step [t, t + h].
@@ -355,13 +349,26 @@ def integrate_into(state0, times, coef, disc, ground, rtol, atol, max_steps,
                 s_sing = _crossing_fraction(y, q, h, _TH, _THETA_LIMIT, -1.0)
             else:
                 s_sing = _crossing_fraction(y, q, h, _TH, -_THETA_LIMIT, 1.0)
-        if singular and s_sing < s_land:
+        stop_singular = singular and s_sing < s_land
+        if stop_singular:
             # Samples strictly before theta reaches the limit, then stop.
-            idx = _dense_fill(y, q, t, h, times, idx, t + s_sing * h, False, out)
+            t_stop = t + s_sing * h
+        else:
+            # Samples in (t, t_stop].
+            t_stop = t + s_land * h if landed else t_new
+        # Dense output y(t + s h) at the samples in this step, written out here rather than in
+        # a helper so the hot loop passes no arrays to a callee (no reference counting).
+        inv_h = 1.0 / h
+        while idx < T:
+            tj = times[idx]
+            if tj > t_stop or (stop_singular and tj == t_stop):
+                break
+            s = (tj - t) * inv_h
+            for i in range(_N):
+                out[idx, i] = y[i] + s * (q[0, i] + s * (q[1, i] + s * (q[2, i] + s * q[3, i])))
+            idx += 1
+        if stop_singular:
             return STATUS_THETA, idx, math.nan
-        t_stop = t + s_land * h if landed else t_new
-        # Samples in (t, t_stop].
-        idx = _dense_fill(y, q, t, h, times, idx, t_stop, True, out)
         if landed:
             _dense_eval1(y, q, s_land, land_state)
             return STATUS_LANDED, idx, t_stop
@@ -372,30 +379,57 @@ def integrate_into(state0, times, coef, disc, ground, rtol, atol, max_steps,
         for i in range(_N):
             y[i] = yn[i]
             k1[i] = k7[i]
+        # err^(-1/5) as exp(log(err) / -5): two cheap libm calls instead of pow.
         if err == 0.0:
             factor = _MAX_FACTOR
         else:
-            factor = min(_MAX_FACTOR, _SAFETY * err ** _ERR_EXP)
+            factor = min(_MAX_FACTOR, _SAFETY * math.exp(_ERR_EXP * math.log(err)))
         if rejected:
             factor = min(1.0, factor)
         h *= factor
         rejected = False
 
 
-@nb.njit(cache=True, error_model="numpy")
 def integrate_one(state0, times, coef, disc, ground, rtol, atol, max_steps):
     """One flight; returns ``(status, states[:n_valid], landing_time, landing_state)``.
 
     See :func:`integrate_into` for the arguments (units: SI, lab frame).
+
+    A Python wrapper (not compiled) on purpose: the flight then runs the one compiled
+    :func:`integrate_into`, the same machine code :func:`integrate_batch` calls per flight.
+    A compiled caller could have the optimiser inline and re-vectorise it in its own context,
+    which with FMA contraction changes results in the last bits, so that a single flight and
+    the same flight in a batch would no longer agree exactly.
     """
     out = np.empty((times.shape[0], _N))
     land = np.full(_N, np.nan)
     status, n, t_land = integrate_into(state0, times, coef, disc, ground, rtol, atol,
                                        max_steps, out, land)
-    return status, out[:n].copy(), t_land, land
+    # A flight that used every sample returns its buffer as is (no copy).
+    return status, (out if n == out.shape[0] else out[:n].copy()), t_land, land
 
 
 @nb.njit(cache=True, parallel=True, error_model="numpy")
+def _integrate_batch_into(states0, times, coefs, disc, ground, rtol, atol, max_steps,
+                          states, status, n_valid, t_land, s_land):
+    """Kernel of :func:`integrate_batch`: fills the preallocated outputs, one flight each.
+
+    Each flight writes only its own rows (no shared writes between threads).
+    """
+    n = states0.shape[0]
+    T = times.shape[0]
+    for k in nb.prange(n):
+        st, nv, tl = integrate_into(states0[k], times, coefs[k], disc, ground, rtol, atol,
+                                    max_steps, states[k], s_land[k])
+        status[k] = st
+        n_valid[k] = nv
+        t_land[k] = tl
+        # Rows after the last valid sample are nan (filled here, in parallel, not up front).
+        for j in range(nv, T):
+            for i in range(_N):
+                states[k, j, i] = np.nan
+
+
 def integrate_batch(states0, times, coefs, disc, ground, rtol, atol, max_steps):
     """Many flights in parallel (``prange`` over flights), each with its own state and coefficients.
 
@@ -410,6 +444,13 @@ def integrate_batch(states0, times, coefs, disc, ground, rtol, atol, max_steps):
     -------
     (states, status, n_valid, landing_time, landing_state)
         ``states`` float64[n, T, 12] with ``nan`` after each flight's last valid sample.
+
+    Notes
+    -----
+    The outputs are allocated here by numpy, not inside the compiled kernel: numpy advises
+    the kernel to back large arrays with transparent huge pages, which makes first-touching
+    the ``n * T * 12`` output (86 MB for 1000 flights x 901 samples) about twice as cheap as
+    numba's allocator (4 KiB page faults).
     """
     n = states0.shape[0]
     T = times.shape[0]
@@ -418,16 +459,8 @@ def integrate_batch(states0, times, coefs, disc, ground, rtol, atol, max_steps):
     n_valid = np.zeros(n, dtype=np.int64)
     t_land = np.full(n, np.nan)
     s_land = np.full((n, _N), np.nan)
-    for k in nb.prange(n):
-        st, nv, tl = integrate_into(states0[k], times, coefs[k], disc, ground, rtol, atol,
-                                    max_steps, states[k], s_land[k])
-        status[k] = st
-        n_valid[k] = nv
-        t_land[k] = tl
-        # Rows after the last valid sample are nan (filled here, in parallel, not up front).
-        for j in range(nv, T):
-            for i in range(_N):
-                states[k, j, i] = np.nan
+    _integrate_batch_into(states0, times, coefs, disc, ground, rtol, atol, max_steps,
+                          states, status, n_valid, t_land, s_land)
     return states, status, n_valid, t_land, s_land
 
 
@@ -450,10 +483,12 @@ def integrate_fixed(state0, t_end, n_steps, coef, disc):
     y = state0.copy()
     yn = np.empty(_N)
     h = t_end / n_steps
-    rhs_into(y, coef, disc, k1)
+    par = np.empty(N_DERIVED)
+    derive_parameters_into(coef, disc, par)
+    rhs_derived_into(y, par, k1)
     emax = 0.0
     for _ in range(n_steps):
-        _dp5_step(y, h, coef, disc, k1, k2, k3, k4, k5, k6, k7, w, yn)
+        _dp5_step(y, h, par, k1, k2, k3, k4, k5, k6, k7, w, yn)
         for i in range(_N):
             e = abs(h * (E1 * k1[i] + E3 * k3[i] + E4 * k4[i] + E5 * k5[i] + E6 * k6[i]
                          + E7 * k7[i]))

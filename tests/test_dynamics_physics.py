@@ -187,3 +187,67 @@ def test_angular_velocity_formula_matches_rotation_finite_difference():
         w_expected = np.array([cg * w_plane[0] + sg * w_plane[1], -sg * w_plane[0] + cg * w_plane[1],
                                w_plane[2]])
         np.testing.assert_allclose(w_body, w_expected, rtol=0, atol=1e-5)
+
+
+def _rhs_textbook(state, coef, disc):
+    """The model's equations written plainly (divisions, atan2), as in dynamics.model's docstring."""
+    vx, vy, vz = state[3:6]
+    phi, theta = state[6], state[7]
+    dphi, dtheta, dgamma = state[9:12]
+    m, area, d, Ixx, Izz, rho, g = disc
+    CL0, CLa, CD0, CDa, CM0, CMa, CMq, CRr, CRp, CNr, alpha0 = coef
+    cp, sp, ct, st = math.cos(phi), math.sin(phi), math.cos(theta), math.sin(theta)
+    R = np.array([[ct, sp * st, -st * cp], [0.0, cp, sp], [st, -sp * ct, cp * ct]])
+    vp = R @ np.array([vx, vy, vz])
+    V = math.sqrt(vx * vx + vy * vy + vz * vz)
+    Vp = math.hypot(vp[0], vp[1])
+    hx, hy = (vp[0] / Vp, vp[1] / Vp) if Vp > 1e-9 else (0.0, 0.0)
+    alpha = math.atan2(-vp[2], Vp)
+    Q = 0.5 * rho * area * V * V
+    CL = CL0 + CLa * alpha
+    CD = CD0 + CDa * (alpha - alpha0) ** 2
+    sa, ca = -vp[2] / V, Vp / V
+    F = Q * (CL * np.array([sa * hx, sa * hy, ca]) - CD * vp / V)
+    acc = R.T @ F / m - np.array([0.0, 0.0, g])
+    w1, w2, w3 = dphi * ct, dtheta, dphi * st + dgamma
+    p, q, r = w1 * hx + w2 * hy, w1 * hy - w2 * hx, -w3
+    m_roll = (math.sqrt(d / g) * CRr * r + CRp * p) * Q * d
+    m_pitch = (CM0 + CMa * alpha + CMq * q) * Q * d
+    Mx, My, Mz = m_roll * hx + m_pitch * hy, m_roll * hy - m_pitch * hx, CNr * w3
+    ddphi = (Mx - Izz * dtheta * w3 + 2.0 * Ixx * dphi * dtheta * st) / (Ixx * ct)
+    ddtheta = (My + Izz * dphi * ct * w3 - Ixx * dphi * dphi * st * ct) / Ixx
+    ddgamma = Mz / Izz - ddphi * st - dphi * dtheta * ct
+    return np.concatenate([[vx, vy, vz], acc, [dphi, dtheta, dgamma, ddphi, ddtheta, ddgamma]])
+
+
+def test_compiled_rhs_equals_the_textbook_equations():
+    """The optimised kernel (hoisted constants, no divisions, inlined atan) is the same model."""
+    from dynamics.model import derive_parameters, rhs_derived_into, rhs_into
+
+    rng = np.random.default_rng(11)
+    disc = dy.DEFAULT_DISC.to_array()
+    out, out2 = np.empty(12), np.empty(12)
+    for name in ("seed", "hummel2003"):
+        coef = dy.LITERATURE[name].to_array()
+        par = derive_parameters(coef, disc)
+        for _ in range(300):
+            s = np.concatenate([rng.normal(0, 3, 3), rng.normal(0, 10, 3),
+                                rng.uniform(-1.3, 1.3, 3), rng.normal(0, 20, 3)])
+            want = _rhs_textbook(s, coef, disc)
+            rhs_into(s, coef, disc, out)
+            rhs_derived_into(s, par, out2)
+            np.testing.assert_allclose(out, want, rtol=1e-12, atol=1e-12 * np.abs(want).max())
+            np.testing.assert_allclose(out2, out, rtol=1e-14, atol=1e-14 * np.abs(want).max())
+
+
+def test_inlined_atan_is_within_one_ulp_of_libm():
+    from dynamics.model import _atan
+
+    x = np.concatenate([np.logspace(-300, 300, 4001), np.linspace(0.0, 5.0, 20001),
+                        [0.66, np.nextafter(0.66, 1.0), 2.414213562373095, 1e308]])
+    x = np.concatenate([x, -x])
+    got = np.array([_atan(v) for v in x])
+    want = np.arctan(x)
+    assert np.all(np.abs(got - want) <= np.spacing(np.abs(want)))
+    assert _atan(np.inf) == np.pi / 2 and _atan(-np.inf) == -np.pi / 2
+    assert np.isnan(_atan(np.nan))
