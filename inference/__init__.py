@@ -10,6 +10,7 @@ documented in :mod:`inference.initial`.
 """
 
 from .calibration import coverage_summary, covers
+from .correlated import ErrorCorrelation, TemporalWhitener
 from .data import MEASUREMENT_COLUMNS, TRACK_COLUMNS, TrackData
 from .fitting import DEFAULT_LIKELIHOOD, build_posterior, fit, resolve_likelihood, starting_points
 from .initial import ANGLE_PRIORS, footage_priors, quadratic_fit
@@ -29,6 +30,7 @@ __all__ = [
     "DEFAULT_BOUNDS",
     "DEFAULT_FREE",
     "DEFAULT_LIKELIHOOD",
+    "ErrorCorrelation",
     "INITIAL_NAMES",
     "LogPosterior",
     "MEASUREMENT_COLUMNS",
@@ -39,6 +41,7 @@ __all__ = [
     "Prior",
     "PriorSet",
     "TRACK_COLUMNS",
+    "TemporalWhitener",
     "TrackData",
     "TrackLikelihood",
     "build_posterior",

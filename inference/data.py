@@ -6,12 +6,15 @@ Positions are lab-frame metres (z up, ground z = 0), times seconds, sigmas metre
 from __future__ import annotations
 
 import csv
+import json
 import os
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from .correlated import ErrorCorrelation
 
 TRACK_COLUMNS: tuple[str, ...] = ("t", "x", "y", "z", "sigma_x", "sigma_y", "sigma_z")
 MEASUREMENT_COLUMNS: tuple[str, ...] = ("t", "X", "Y", "Z", "sigma_X", "sigma_Y", "sigma_Z")
@@ -73,8 +76,10 @@ class TrackData:
         Full per-sample covariance, m^2; used instead of ``sigma`` when given.
     raw_t, raw_positions, raw_sigma, raw_cov : optional
         The raw (triangulated, unsmoothed) measurements with their noise estimate, same
-        layout; these are statistically independent samples, which the ``raw`` likelihood
-        uses.
+        layout, which the ``raw`` likelihood uses.
+    raw_correlation : ErrorCorrelation or mapping, optional
+        Temporal correlation of the raw measurements' errors (``{"fraction": f, "tau_s": tau}``
+        as in ``track.json``'s ``raw_correlation``); None: independent samples.
     """
 
     t: np.ndarray
@@ -85,6 +90,7 @@ class TrackData:
     raw_positions: np.ndarray | None = None
     raw_sigma: np.ndarray | None = None
     raw_cov: np.ndarray | None = None
+    raw_correlation: ErrorCorrelation | None = None
 
     def __post_init__(self) -> None:
         t, p, s, c = _as_series(self.t, self.positions, self.sigma, self.cov, "track")
@@ -102,6 +108,7 @@ class TrackData:
                                         self.raw_cov, "raw measurements")
             for k, v in (("raw_t", rt), ("raw_positions", rp), ("raw_sigma", rs), ("raw_cov", rc)):
                 object.__setattr__(self, k, v)
+        object.__setattr__(self, "raw_correlation", as_correlation(self.raw_correlation))
 
     def __len__(self) -> int:
         return int(self.t.shape[0])
@@ -122,6 +129,10 @@ class TrackData:
             return self.raw_t, self.raw_positions, self.raw_sigma, self.raw_cov
         raise ValueError(f"unknown likelihood {which!r}; use 'raw' or 'smoothed'")
 
+    def correlation(self, which: str) -> ErrorCorrelation | None:
+        """Temporal error correlation of series ``which`` (only raw measurements carry one)."""
+        return self.raw_correlation if which == "raw" else None
+
     def check_size(self, n_parameters: int, which: str) -> None:
         """Raise ValueError when there are fewer than 3 samples per fitted parameter."""
         t = self.series(which)[0]
@@ -141,13 +152,15 @@ class TrackData:
             raise ValueError(f"track must be TrackData or have .t .positions .sigma, got "
                              f"{type(track).__name__}") from None
         raw = {k: getattr(track, k, None) for k in ("raw_t", "raw_positions", "raw_sigma", "raw_cov")}
+        corr = getattr(track, "raw_correlation", None)
         if raw["raw_t"] is not None and np.asarray(raw["raw_t"]).size:
             # Sort by time and keep one raw point per time.
             rt = np.asarray(raw["raw_t"], dtype=np.float64).reshape(-1)
             _, first = np.unique(rt, return_index=True)
             raw = {k: (None if v is None else np.asarray(v, dtype=np.float64)[first])
                    for k, v in raw.items()}
-        return cls(t=t, positions=p, sigma=s, cov=getattr(track, "cov", None), **raw)
+        return cls(t=t, positions=p, sigma=s, cov=getattr(track, "cov", None), raw_correlation=corr,
+                   **raw)
 
     @classmethod
     def from_csv(cls, track_csv: str | os.PathLike, measurements_csv: str | os.PathLike | None = None
@@ -157,7 +170,9 @@ class TrackData:
         ``measurements.csv`` has one row per camera detection
         (``t,camera,frame,u,v,major,minor,angle,X,Y,Z,sigma_X,sigma_Y,sigma_Z``); the raw 3D
         point is repeated on each camera's row of a triangulated time and empty otherwise, so
-        rows are de-duplicated by ``t`` and rows without a 3D point are dropped.
+        rows are de-duplicated by ``t`` and rows without a 3D point are dropped. The raw points'
+        temporal error correlation is read from the ``raw_correlation`` entry of the
+        ``track.json`` beside ``measurements.csv`` when there is one (independent otherwise).
         """
         cols = _read_csv(track_csv, TRACK_COLUMNS)
         pos = np.column_stack([cols["x"], cols["y"], cols["z"]])
@@ -173,8 +188,32 @@ class TrackData:
             raw = dict(raw_t=tt[first], raw_positions=xyz[first], raw_sigma=sxyz[first])
             if raw["raw_t"].size == 0:
                 raise ValueError(f"{measurements_csv}: no triangulated 3D points (X,Y,Z all empty)")
+            raw["raw_correlation"] = _summary_correlation(Path(measurements_csv).with_name("track.json"))
         order = np.argsort(cols["t"], kind="stable")
         return cls(t=cols["t"][order], positions=pos[order], sigma=sig[order], **raw)
+
+
+def as_correlation(value: Any) -> ErrorCorrelation | None:
+    """``ErrorCorrelation`` from itself, a ``{"fraction", "tau_s"}`` mapping, or None."""
+    if value is None or isinstance(value, ErrorCorrelation):
+        return value
+    try:
+        return ErrorCorrelation(float(value["fraction"]), float(value["tau_s"]))
+    except (KeyError, TypeError):
+        raise ValueError(f"raw_correlation must be an ErrorCorrelation or a mapping with 'fraction' "
+                         f"and 'tau_s', got {value!r}") from None
+
+
+def _summary_correlation(path: Path) -> ErrorCorrelation | None:
+    """The ``raw_correlation`` of a ``track.json`` summary, if the file exists and has one."""
+    if not path.is_file():
+        return None
+    try:
+        summary = json.loads(path.read_text())
+    except (OSError, ValueError):
+        raise ValueError(f"{path} is not a readable JSON track summary") from None
+    corr = summary.get("raw_correlation") if isinstance(summary, dict) else None
+    return as_correlation(corr) if corr else None
 
 
 def _read_csv(path: str | os.PathLike, required: tuple[str, ...]) -> dict[str, np.ndarray]:

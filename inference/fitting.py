@@ -83,7 +83,8 @@ def build_posterior(data: TrackData | Any, *, initial_state: Any = None, t0: flo
             raise ValueError(f"prior given for {', '.join(extra)}, which is not a free parameter "
                              f"(free: {', '.join(space.names)})")
         pri.update(user)
-    like = TrackLikelihood(t, y, s, c, t0=t_start, disc=disc, ground=ground)
+    like = TrackLikelihood(t, y, s, c, t0=t_start, disc=disc, ground=ground,
+                           correlation=data.correlation(which))
     return LogPosterior(space, PriorSet(space.names, pri), like), data, which, centre
 
 
@@ -211,6 +212,9 @@ def fit(data: TrackData | Any, *, initial_state: InitialState | dict | np.ndarra
                           InitialState.from_array(space.initial_state).as_dict()),
         "t0": logpost.likelihood.t0,
         "likelihood": which,
+        "error_correlation": (None if logpost.likelihood.correlation is None else
+                              {"fraction": logpost.likelihood.correlation.fraction,
+                               "tau_s": logpost.likelihood.correlation.tau}),
         "n_samples_fitted": int(logpost.likelihood.t.shape[0]),
         "priors": logpost.priors.to_dict(),
         "walkers": walkers,

@@ -8,6 +8,12 @@ For data positions ``y_i`` (lab frame, m) with covariance ``S_i`` and model posi
 (the constant ``-1/2 sum ln det(2 pi S_i)`` is dropped). ``S_i = diag(sigma_i^2)`` unless a
 full covariance is given; residuals are whitened with ``L_i^-1`` where ``S_i = L_i L_i^T``.
 
+With an :class:`~inference.correlated.ErrorCorrelation` the samples are not independent: each
+component of the per-sample whitened residuals ``u_i = L_i^-1 r_i`` is a series with correlation
+``(1 - f) delta + f exp(-|dt| / tau)`` and ``ln L = -1/2 sum_components u^T C^-1 u``, evaluated in
+O(m) by :class:`~inference.correlated.TemporalWhitener` (``u -> C^-1/2 u``). Without it (or
+``f = 0``) the independent likelihood above is used unchanged.
+
 After the model disc lands (first downward crossing of ``z = ground``) it stays at its landing
 point, so data samples later than the model's landing time are compared with the model's
 landing position. This matches a disc that lies where it fell, and keeps the likelihood
@@ -23,6 +29,8 @@ import numpy as np
 
 from dynamics import BatchResult, Disc, simulate_batch
 from dynamics.state import THETA, THETA_LIMIT, Z
+
+from .correlated import ErrorCorrelation, TemporalWhitener
 
 #: Integrator tolerances of the forward model. Against a tight-tolerance reference they give
 #: position errors of ~3e-8 m on the thesis throw (see ``tests/test_inference_inputs.py``),
@@ -53,11 +61,14 @@ class TrackLikelihood:
     simulator : callable, optional
         The batch integrator, with the signature of :func:`dynamics.simulate_batch` (default:
         it at ``MODEL_RTOL`` / ``MODEL_ATOL``); benchmarks swap in the scipy reference.
+    correlation : ErrorCorrelation, optional
+        Temporal correlation of the (per-sample whitened) errors; None: independent samples.
     """
 
     def __init__(self, t: np.ndarray, positions: np.ndarray, sigma: np.ndarray,
                  cov: np.ndarray | None = None, *, t0: float, disc: Disc | None = None,
-                 ground: float = 0.0, simulator: Callable[..., BatchResult] | None = None) -> None:
+                 ground: float = 0.0, simulator: Callable[..., BatchResult] | None = None,
+                 correlation: ErrorCorrelation | None = None) -> None:
         self.simulator = (partial(simulate_batch, rtol=MODEL_RTOL, atol=MODEL_ATOL)
                           if simulator is None else simulator)
         self.t = np.asarray(t, dtype=np.float64)
@@ -77,6 +88,9 @@ class TrackLikelihood:
             self._winv = None
         else:
             self._winv = np.linalg.inv(np.linalg.cholesky(self.cov))   # L_i^-1, (m, 3, 3)
+        self.correlation = correlation
+        self._temporal = (None if correlation is None or correlation.independent
+                          else TemporalWhitener(self.t, correlation))
 
     @property
     def n_data(self) -> int:
@@ -118,12 +132,17 @@ class TrackLikelihood:
         return out, ok
 
     def whitened(self, model_positions: np.ndarray) -> np.ndarray:
-        """Whitened residuals ``L_i^-1 (y_i - m_i)`` flattened to (n, 3 m)."""
+        """Whitened residuals flattened to (n, 3 m): ``L_i^-1 (y_i - m_i)``, then ``C^-1/2`` in time.
+
+        Their sum of squares is ``-2 ln L``; with independent samples only the first step applies.
+        """
         r = self.y[None, :, :] - model_positions
         if self._winv is None:
             w = r / self.sigma[None, :, :]
         else:
             w = np.einsum("mij,nmj->nmi", self._winv, r)
+        if self._temporal is not None:
+            w = self._temporal.whiten(w)
         return w.reshape(w.shape[0], -1)
 
     def log_like(self, states: np.ndarray, coefs: np.ndarray) -> np.ndarray:

@@ -237,6 +237,7 @@ def track(videos: Sequence[str | os.PathLike] = (), *, rig: Rig | str | os.PathL
 
     sm = smooth_measurements(meas, rig)
     res, groups, reproj = sm["result"], sm["groups"], sm["reprojection"]
+    raw_corr = res.noise.raw_correlation() if len(rig) >= 2 else None
     dropped = [{"t": float(o.t), "camera": rig[o.camera].name, "frame": int(o.frame),
                 "u": float(o.u), "v": float(o.v)}
                for g, u in zip(groups, res.used, strict=True) for o, k in zip(g, u, strict=True) if not k]
@@ -248,6 +249,11 @@ def track(videos: Sequence[str | os.PathLike] = (), *, rig: Rig | str | os.PathL
                   "sigma_size_px": res.noise.sigma_size, "sigma_bias_px": res.noise.sigma_bias,
                   "tau_s": res.noise.tau,
                   "method": "max innovation log-likelihood (Nelder-Mead), outliers gated at p=1e-4"},
+        # with one camera the depth comes from the (white) size, so the pixel error's correlation
+        # does not carry over to every component: not stated (independent) there
+        "raw_correlation": None if raw_corr is None else {
+            **raw_corr, "model": "per component of the covariance-whitened raw point error: "
+                                 "(1 - fraction) delta + fraction exp(-|dt| / tau_s)"},
         "rms_reprojection_px": float(np.sqrt(np.nanmean(reproj ** 2))) if np.any(np.isfinite(reproj))
         else None,
         "dropped_outliers": len(dropped),
@@ -262,7 +268,7 @@ def track(videos: Sequence[str | os.PathLike] = (), *, rig: Rig | str | os.PathL
     summary["samples"] = k1 - k0
     tr = Track(t=res.t[sl], positions=res.states[sl, 0:3], velocities=res.states[sl, 3:6],
                cov=res.covs[sl, 0:3, 0:3], raw_t=res.raw_t, raw_positions=res.raw_positions,
-               raw_cov=res.raw_cov, summary=summary)
+               raw_cov=res.raw_cov, raw_correlation=raw_corr, summary=summary)
     reproj = reproj[sl]
     tr._reprojection = reproj  # per-sample RMS px, for the recording
     tr._groups, tr._raw_group, tr._used = groups, res.raw_group, res.used

@@ -76,6 +76,20 @@ class NoiseModel:
     def total_size(self) -> float:
         return float(self.sigma_size)
 
+    def raw_correlation(self) -> dict[str, float]:
+        """Temporal correlation of the raw 3D points' errors: ``{"fraction": f, "tau_s": tau}``.
+
+        Every centre coordinate's error is white (``sigma_px``) plus the Gauss-Markov part
+        (``sigma_bias``, ``tau``), and a raw point is their weighted least squares, so each
+        component of its error (whitened by the raw covariance) has the correlation
+        ``(1 - f) delta + f exp(-|dt| / tau)`` with ``f = sigma_bias^2 / (sigma_bias^2 + sigma_px^2)``
+        (exact while the viewing geometry changes little over ``tau``; for two or more cameras:
+        with one, the depth from the white size error does not share it). ``f`` is kept below
+        ``1 - 1e-6`` (a sliver of white noise keeps the correlation matrix well conditioned).
+        """
+        vw, vb = self.sigma_px**2, self.sigma_bias**2
+        return {"fraction": float(min(vb / (vw + vb), 1.0 - 1e-6)), "tau_s": float(self.tau)}
+
 
 @dataclass
 class SmoothResult:
@@ -473,7 +487,8 @@ class TrackSmoother:
         """Forward filter with the given kept set, then RTS smoothing; plus raw 3D points.
 
         Raw points: per-time weighted least squares on the kept measurements, each with its
-        marginal noise (white and correlated parts: ``sigma_px^2 + sigma_bias^2``).
+        marginal noise (white and correlated parts: ``sigma_px^2 + sigma_bias^2``); their errors
+        are correlated in time as :meth:`NoiseModel.raw_correlation` states.
         """
         ll, Xs, Ps, used = self.run(noise, gate=False, fixed=used)
         n = len(self.groups)

@@ -37,6 +37,11 @@ class Track:
         Raw 3D points (triangulated, or from size with one camera), m.
     raw_cov : (m, 3, 3) array
         Their covariance, propagated from the estimated pixel noise, m^2.
+    raw_correlation : dict, optional
+        Temporal correlation of the raw points' errors, ``{"fraction": f, "tau_s": tau}``: each
+        component of ``raw_cov^-1/2 (raw - true)`` has correlation ``(1 - f) delta + f
+        exp(-|dt| / tau)`` between raw times (from the fitted noise model; see
+        :meth:`tracking.smoother.NoiseModel.raw_correlation`); None: not known.
     summary : dict
         What ``track.json`` holds (frames read, detections, gaps, noise, reprojection error...).
     """
@@ -48,6 +53,7 @@ class Track:
     raw_t: np.ndarray = field(default_factory=lambda: np.empty(0))
     raw_positions: np.ndarray = field(default_factory=lambda: np.empty((0, 3)))
     raw_cov: np.ndarray = field(default_factory=lambda: np.empty((0, 3, 3)))
+    raw_correlation: dict[str, float] | None = None
     summary: dict[str, Any] = field(default_factory=dict)
 
     def __len__(self) -> int:
