@@ -217,8 +217,7 @@ def track(videos: Sequence[str | os.PathLike] = (), *, rig: Rig | str | os.PathL
     if not meas:
         summary["mode"] = "none"
         summary["message"] = "the disc was never found"
-        tr = Track(t=np.empty(0), positions=np.empty((0, 3)), velocities=np.empty((0, 3)),
-                   cov=np.empty((0, 3, 3)), summary=summary)
+        tr = Track.empty(summary)
         if out is not None:
             outputs.write_outputs(out, tr, meas, None, rig, paths, overwrite=overwrite,
                                   recording=False)
@@ -228,8 +227,7 @@ def track(videos: Sequence[str | os.PathLike] = (), *, rig: Rig | str | os.PathL
     if rig is None:
         summary["mode"] = "pixels"
         summary["message"] = "3D needs --rig: only the pixel track (measurements.csv) was written"
-        tr = Track(t=np.empty(0), positions=np.empty((0, 3)), velocities=np.empty((0, 3)),
-                   cov=np.empty((0, 3, 3)), summary=summary)
+        tr = Track.empty(summary)
         if out is not None:
             outputs.write_outputs(out, tr, meas, None, rig, paths, overwrite=overwrite,
                                   recording=recording)

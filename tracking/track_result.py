@@ -69,6 +69,12 @@ class Track:
         """1-sigma of the raw 3D points (m, 3), m."""
         return _sigma(self.raw_cov)
 
+    @classmethod
+    def empty(cls, summary: dict) -> Track:
+        """A track with no samples (the disc was not found, or only pixels were tracked)."""
+        return cls(t=np.empty(0), positions=np.empty((0, 3)), velocities=np.empty((0, 3)),
+                   cov=np.empty((0, 3, 3)), summary=summary)
+
     def to_csv(self, path: str | os.PathLike) -> None:
         """Write ``t,x,y,z,sigma_x,sigma_y,sigma_z`` (s, m)."""
         data = np.column_stack([self.t, self.positions, self.sigma]) if len(self) else np.empty((0, 7))
