@@ -40,6 +40,14 @@ MODEL_RTOL = 1e-4
 MODEL_ATOL = 1e-5
 
 
+def positions_held_at_landing(res: BatchResult, *, first: int = 0) -> np.ndarray:
+    """Model positions (n, T - first, 3), m, from sample ``first`` on; samples after a flight's
+    landing are its landing point (a landed disc stays where it landed)."""
+    pos = res.states[:, first:, 0:3]
+    after = (np.arange(first, res.states.shape[1])[None, :] >= res.n_valid[:, None])
+    return np.where(after[:, :, None], res.landing_state[:, None, 0:3], pos)
+
+
 class TrackLikelihood:
     """Forward model and Gaussian likelihood for one observed series.
 
@@ -119,11 +127,7 @@ class TrackLikelihood:
                                  disc=self.disc, ground=self.ground)
         except (ValueError, RuntimeError, FloatingPointError, ZeroDivisionError):
             return out, ok
-        pos = res.states[:, self.offset:, 0:3].copy()
-        sample = np.arange(m)[None, :] + self.offset
-        after = sample >= res.n_valid[:, None]
-        land = np.broadcast_to(res.landing_state[:, None, 0:3], pos.shape)
-        pos = np.where(after[:, :, None], land, pos)
+        pos = positions_held_at_landing(res, first=self.offset)
         good = (np.asarray(res.ok, dtype=bool)
                 & (res.landed | (res.n_valid >= self.sim_times.shape[0]))
                 & np.all(np.isfinite(pos), axis=(1, 2)))

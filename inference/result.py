@@ -9,6 +9,7 @@ import numpy as np
 
 from dynamics import simulate_batch
 
+from .likelihood import positions_held_at_landing
 from .posterior import LogPosterior
 from .sampler import ChainResult, Optimum
 
@@ -115,9 +116,7 @@ class Posterior:
         pick = rng.choice(self.samples.shape[0], size=min(n, self.samples.shape[0]), replace=False)
         states, coefs = self.logpost.space.unpack(self.samples[pick])
         res = simulate_batch(states, times, coefficients=coefs, disc=like.disc, ground=like.ground)
-        pos = res.states[:, :, 0:3]
-        after = np.arange(times.shape[0])[None, :] >= res.n_valid[:, None]
-        pos = np.where(after[:, :, None], res.landing_state[:, None, 0:3], pos)
+        pos = positions_held_at_landing(res)
         keep = res.ok & np.all(np.isfinite(pos), axis=(1, 2))
         return times, pos[keep]
 

@@ -18,6 +18,7 @@ import warnings
 from pathlib import Path
 
 from dynamics import REFERENCE_THROW
+from dynamics.cliutil import Parser, run_main
 from dynamics.state import parse_throw
 from tracking.rig import Rig, load_rig
 
@@ -25,17 +26,8 @@ from .render import render_throw
 from .rigs import RIG_NAMES, standard_rig
 
 
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str) -> None:  # one line, exit 2, no usage dump
-        raise _CliError(message)
-
-
-class _CliError(Exception):
-    pass
-
-
 def _parser() -> argparse.ArgumentParser:
-    p = _Parser(prog="render-throw", description=__doc__.split("\n\n")[0],
+    p = Parser(prog="render-throw", description=__doc__.split("\n\n")[0],
                 epilog=__doc__.split("::")[1], formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--out", required=True, help="output folder (must not exist or be empty)")
     p.add_argument("--fps", type=float, default=None, help="frame rate, frames/s (default 120; "
@@ -97,29 +89,28 @@ def _build_rig(args: argparse.Namespace) -> Rig:
     return Rig(tuple(cams))
 
 
-def main(argv: list[str] | None = None) -> int:
-    """Entry point of ``render-throw``; returns the exit status (0 ok, 2 bad input)."""
-    try:
-        args = _parser().parse_args(argv)
-        rig = _build_rig(args)
-        throw = REFERENCE_THROW if args.throw is None else parse_throw(args.throw)
-        with warnings.catch_warnings(record=True) as caught:
-            warnings.simplefilter("always")
-            result = render_throw(
-                throw, rig, args.out, duration=args.duration, coefficients=args.coefficients,
-                noise=args.noise, blur=not args.no_blur, seed=args.seed, overwrite=args.overwrite,
-                progress=not args.quiet, distractors=args.distractors,
-                rolling_shutter=args.rolling_shutter, crf=args.crf, preset=args.preset,
-            )
-        for w in caught:
-            print(f"warning: {w.message}", file=sys.stderr)
-    except (_CliError, ValueError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+def _run(args: argparse.Namespace) -> int:
+    rig = _build_rig(args)
+    throw = REFERENCE_THROW if args.throw is None else parse_throw(args.throw)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        result = render_throw(
+            throw, rig, args.out, duration=args.duration, coefficients=args.coefficients,
+            noise=args.noise, blur=not args.no_blur, seed=args.seed, overwrite=args.overwrite,
+            progress=not args.quiet, distractors=args.distractors,
+            rolling_shutter=args.rolling_shutter, crf=args.crf, preset=args.preset,
+        )
+    for w in caught:
+        print(f"warning: {w.message}", file=sys.stderr)
     frames = ", ".join(f"{k} {v} frames ({result.visible_frames[k]} with the disc)"
                        for k, v in result.n_frames.items())
     print(f"wrote {result.out}: {frames}", file=sys.stderr)
     return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of ``render-throw``; returns the exit status (0 ok, 2 bad input)."""
+    return run_main(lambda: _run(_parser().parse_args(argv)))
 
 
 if __name__ == "__main__":
