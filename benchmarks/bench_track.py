@@ -7,6 +7,9 @@ Prints (no assertions):
   touches frames), and of the whole ``tracking.track`` call (plus noise estimation, RTS
   smoothing and the outputs), first and second time in the process (the first includes numba's
   one-off start-up); the ratios against decode-only (target >= 0.6);
+* the back end's stages on the clip's detections (smoother set-up, noise estimation with its
+  count of compiled filter passes, smoothing with the raw points), wall time in this process
+  (best of 3, after the calls above: without numba's start-up);
 * peak memory (RSS, and tracemalloc peak of Python/numpy allocations) of the front end for a
   clip and one twice as long, each in a fresh process (it should not grow with clip length).
 
@@ -22,6 +25,8 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+
+import numpy as np
 
 CHILD = r"""
 import json, resource, sys, tracemalloc
@@ -83,6 +88,26 @@ def whole(rig_path: Path, out: Path) -> tuple[int, float]:
     return sum(tr.summary["frames_read"].values()), time.perf_counter() - t0
 
 
+def back_end(rig_path: Path) -> dict[str, float]:
+    from tracking.pipeline import detect_all, make_smoother, resolve_inputs
+
+    paths, rig = resolve_inputs([], rig_path)
+    meas, _ = detect_all(paths, rig)
+    best: dict[str, float] = {}
+    for _ in range(3):
+        t0 = time.perf_counter()
+        sm, _ = make_smoother(meas, rig)
+        t1 = time.perf_counter()
+        noise, used = sm.estimate_noise()
+        t2 = time.perf_counter()
+        sm.smooth(noise, used)
+        t3 = time.perf_counter()
+        got = {"setup": t1 - t0, "noise": t2 - t1, "smooth": t3 - t2}
+        best = {k: min(v, best.get(k, np.inf)) for k, v in got.items()}
+        best["passes"] = sm.passes
+    return best
+
+
 def memory(rig_path: Path) -> dict:
     res = subprocess.run([sys.executable, "-c", CHILD, str(rig_path)], capture_output=True,
                          text=True, check=True)
@@ -116,6 +141,10 @@ def main() -> None:
     print(f"track, whole call, 2nd    : {n_all2 / t_all2:8.1f} frames/s  ratio "
           f"{n_all2 / t_all2 / fps_dec:.2f}  (same call again in this process: without numba's "
           "one-off start-up)")
+    be = back_end(short / "rig.json")
+    print(f"back end stages (best of 3): set-up {1e3 * be['setup']:.1f} ms, noise estimation "
+          f"{1e3 * be['noise']:.1f} ms ({be['passes']} filter passes), smoothing + raw points "
+          f"{1e3 * be['smooth']:.1f} ms")
     m1, m2 = memory(short / "rig.json"), memory(long / "rig.json")
     print(f"peak memory, {m1['frames']:4d} frames : RSS {m1['rss_mb']:7.1f} MB, "
           f"tracemalloc {m1['tracemalloc_mb']:6.1f} MB")

@@ -1,10 +1,12 @@
 """The compiled forward pass used for noise estimation is the same filter as the reference one.
 
-:meth:`TrackSmoother.run_fast` (numba, :mod:`tracking.fast_filter`) runs the hundreds of passes
-of the likelihood search; :meth:`TrackSmoother.run` (numpy, the camera model's
-``cv2.projectPoints``) is the pass that feeds the RTS smoother. On real footage (rendered,
-H.264 through PyAV, detected by the real front end) both must give the same log-likelihood,
-filtered states, covariances (relative) and gate decisions, to 1e-9.
+:meth:`TrackSmoother.run_fast` (numba, :mod:`tracking.fast_filter`) runs the passes of the
+likelihood search (batched by :mod:`tracking.fast_batch`) and the one that feeds the RTS smoother;
+:meth:`TrackSmoother.run` (numpy, the camera model's ``cv2.projectPoints``) is the readable
+reference. On real footage (rendered, H.264 through PyAV, detected by the real front end) both
+must give the same log-likelihood, filtered states, covariances (relative) and gate decisions,
+to 1e-9. Likewise the compiled raw 3D points and rough-start points (:mod:`tracking.fast_points`)
+against :func:`tracking.triangulate.refine_point`, and the found noise is a likelihood maximum.
 """
 
 from __future__ import annotations
@@ -107,3 +109,93 @@ def test_compiled_projection_equals_camera_project():
                                  c["intr"], c["dist"], c["Rown"], c["centre"])
         m_ref = predict_major(cam, X[1:], direction, 0.27)
         assert np.max(np.abs(m - m_ref)) <= 1e-9 * np.max(m_ref)
+
+
+# ---------------------------------------------------------------- noise search and raw points
+
+
+@pytest.mark.parametrize("which", ["mono_sm", "stereo_sm"])
+def test_batched_passes_equal_single_passes(which, request):
+    """One call of fast_batch.forward_many gives each row's single-pass log-likelihood, exactly,
+    and per-time terms that sum to it."""
+    sm = request.getfixturevalue(which)
+    used = sm.run_fast(NOISES[0], gate=True)[3]
+    flat = sm._flatten(used)
+    thetas = np.array([sm._pack(nz) for nz in NOISES] + [sm._pack(NOISES[0]) + 1e-6])
+    ll, terms = sm._loglik_many(thetas, flat)
+    for th, got, tk in zip(thetas, ll, terms, strict=True):
+        want = sm.run_fast(sm._unpack(th), gate=False, fixed=used, states=False)[0]
+        assert np.isfinite(want) and got == want
+        assert abs(tk.sum() - want) <= 1e-9 * max(1.0, abs(want))
+    # times without a kept measurement contribute nothing
+    none = np.array([not any(u) for u in used])
+    assert np.all(terms[:, none] == 0.0)
+
+
+@pytest.mark.parametrize("which", ["mono_sm", "stereo_sm"])
+def test_compiled_raw_points_equal_reference(which, request):
+    """smooth()'s compiled raw points are refine_point's (numpy, Camera.project) to 1e-9."""
+    sm = request.getfixturevalue(which)
+    noise = NOISES[1]
+    used = sm.run_fast(noise, gate=True)[3]
+    res = sm.smooth(noise, used)
+    ref = {k: sm.raw_point(k, res.used[k], noise, res.states[k, :3]) for k in range(len(sm.groups))}
+    ref = {k: v for k, v in ref.items() if v is not None}
+    assert len(ref) >= 20 and sorted(ref) == list(res.raw_group)
+    for j, k in enumerate(res.raw_group):
+        X, C = ref[k]
+        assert np.max(np.abs(res.raw_positions[j] - X)) <= 1e-9
+        # covariances from central-difference Jacobians (step 1e-4 m): rounding of ~1e-13 px
+        # becomes ~1e-9 of the entries
+        assert np.max(np.abs(res.raw_cov[j] - C)) <= 1e-7 * np.max(np.abs(C))
+
+
+@pytest.mark.parametrize("which", ["mono_sm", "stereo_sm"])
+def test_compiled_quick_points_equal_reference(which, request):
+    sm = request.getfixturevalue(which)
+    ts, ps = [], []
+    for g in sm.groups:
+        p = sm._quick_point(g, max_rms_px=3.0)
+        if p is not None:
+            ts.append(g[0].t)
+            ps.append(p)
+        if len(ts) >= 15:
+            break
+    got_t, got_p = sm._quick_points(max_rms_px=3.0, count=15, chunk=8)
+    assert len(ts) == 15 and got_t == ts
+    assert np.max(np.abs(np.asarray(got_p) - np.asarray(ps))) <= 1e-9
+
+
+def test_transition_matrices_equal_filterpy():
+    from filterpy.common import Q_continuous_white_noise
+
+    from tracking.smoother import transition_ca
+
+    dts = np.array([1 / 120, 1 / 30, 0.0137, 0.2])
+    F, Q = transition_ca(dts)
+    for k, dt in enumerate(dts):
+        f1 = np.array([[1.0, dt, dt * dt / 2], [0.0, 1.0, dt], [0.0, 0.0, 1.0]])
+        assert np.array_equal(F[k], np.kron(f1, np.eye(3)))
+        assert np.array_equal(Q[k], Q_continuous_white_noise(dim=3, dt=dt, spectral_density=1.0,
+                                                              block_size=3, order_by_dim=False))
+
+
+@pytest.mark.parametrize("which", ["mono_sm", "stereo_sm"])
+def test_noise_estimate_is_a_likelihood_maximum(which, request):
+    """A tight Nelder-Mead polish from the estimate (the kept set held) gains < 0.05 in log-likelihood."""
+    from scipy.optimize import minimize
+
+    sm = request.getfixturevalue(which)
+    noise, used = sm.estimate_noise()
+    flat = sm._flatten(used)
+    th0 = sm._pack(noise)
+    ll0 = sm.run_fast(noise, gate=False, fixed=used)[0]
+
+    def nll(th):
+        return -sm._loglik_many(th[None], flat)[0][0]
+
+    simplex = np.vstack([th0, th0 + 0.3 * np.eye(len(th0))])
+    res = minimize(nll, th0, method="Nelder-Mead",
+                   options={"xatol": 1e-4, "fatol": 1e-5, "maxiter": 4000, "initial_simplex": simplex})
+    assert np.isfinite(ll0)
+    assert -res.fun - ll0 < 0.05, (ll0, -res.fun)

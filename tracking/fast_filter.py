@@ -1,7 +1,8 @@
-"""Compiled (numba) forward pass of :class:`tracking.smoother.TrackSmoother` for noise estimation.
+"""Compiled (numba) forward pass of :class:`tracking.smoother.TrackSmoother` (noise estimation and
+the pass that feeds the RTS smoother).
 
-The same filter as :meth:`TrackSmoother.run` (the readable numpy version through
-:meth:`Camera.project`, which feeds the RTS smoother; ``tests/test_tracking_compiled.py``
+The same filter as :meth:`TrackSmoother.run` (the readable numpy reference through
+:meth:`Camera.project`; ``tests/test_tracking_compiled.py``
 compares the two to 1e-9 on real clips), step for step, written as scalar loops without
 allocations per step:
 
@@ -47,11 +48,8 @@ def camera_arrays(cameras: list[Camera]) -> dict[str, np.ndarray]:
 
 
 @nb.njit(cache=True, inline="always", error_model="numpy")
-def project_xyz(c, X0, X1, X2, R, t, intr, dist):
-    """Distorted pixel (u, v) of world point (X0, X1, X2) in camera c; nan behind the camera."""
-    x = R[c, 0, 0] * X0 + R[c, 0, 1] * X1 + R[c, 0, 2] * X2 + t[c, 0]
-    y = R[c, 1, 0] * X0 + R[c, 1, 1] * X1 + R[c, 1, 2] * X2 + t[c, 1]
-    z = R[c, 2, 0] * X0 + R[c, 2, 1] * X1 + R[c, 2, 2] * X2 + t[c, 2]
+def _pixel(c, x, y, z, intr, dist):
+    """Distorted pixel (u, v) of camera-frame point (x, y, z) of camera c; nan behind it."""
     if z <= 0.0:
         return np.nan, np.nan
     iz = 1.0 / z
@@ -63,6 +61,15 @@ def project_xyz(c, X0, X1, X2, R, t, intr, dist):
     xd = xp * radial + p1 * a1 + p2 * (r2 + 2.0 * xp * xp)
     yd = yp * radial + p1 * (r2 + 2.0 * yp * yp) + p2 * a1
     return xd * intr[c, 0] + intr[c, 2], yd * intr[c, 1] + intr[c, 3]
+
+
+@nb.njit(cache=True, inline="always", error_model="numpy")
+def project_xyz(c, X0, X1, X2, R, t, intr, dist):
+    """Distorted pixel (u, v) of world point (X0, X1, X2) in camera c; nan behind the camera."""
+    x = R[c, 0, 0] * X0 + R[c, 0, 1] * X1 + R[c, 0, 2] * X2 + t[c, 0]
+    y = R[c, 1, 0] * X0 + R[c, 1, 1] * X1 + R[c, 1, 2] * X2 + t[c, 1]
+    z = R[c, 2, 0] * X0 + R[c, 2, 1] * X1 + R[c, 2, 2] * X2 + t[c, 2]
+    return _pixel(c, x, y, z, intr, dist)
 
 
 @nb.njit(cache=True, error_model="numpy")
@@ -77,23 +84,30 @@ def project_points(c, X, R, t, intr, dist):
 @nb.njit(cache=True, inline="always", error_model="numpy")
 def _major(c, X0, X1, X2, a0, a1, diameter, R, t, intr, dist, Rown, centre):
     """Predicted major axis (px): image of the diameter perpendicular to the line of sight that
-    images along (a0, a1) (see :func:`tracking.triangulate.predict_major`)."""
+    images along (a0, a1) (see :func:`tracking.triangulate.predict_major`).
+
+    With ``d = X - centre`` and ``e = R^T K^-1 (a, 0)``: ``e_perp = e - (d.e / d.d) d``, the ends
+    ``X +- (D/2) e_perp / |e_perp|``, projected as ``R X + t +- R (D/2) e_perp / |e_perp|``.
+    """
     if not (math.isfinite(a0) and math.isfinite(a1)):
         a0, a1 = 1.0, 0.0
     d0, d1, d2 = X0 - centre[c, 0], X1 - centre[c, 1], X2 - centre[c, 2]
-    dn = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
-    d0, d1, d2 = d0 / dn, d1 / dn, d2 / dn
     c0, c1 = a0 / intr[c, 0], a1 / intr[c, 1]  # K^-1 (a, 0) in camera axes (fx, fy)
     e0 = Rown[c, 0, 0] * c0 + Rown[c, 1, 0] * c1  # R^T (c0, c1, 0)
     e1 = Rown[c, 0, 1] * c0 + Rown[c, 1, 1] * c1
     e2 = Rown[c, 0, 2] * c0 + Rown[c, 1, 2] * c1
-    de = d0 * e0 + d1 * e1 + d2 * e2
-    e0, e1, e2 = e0 - de * d0, e1 - de * d1, e2 - de * d2
-    en = math.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
-    h = 0.5 * diameter
-    h0, h1, h2 = h * (e0 / en), h * (e1 / en), h * (e2 / en)
-    up, vp = project_xyz(c, X0 + h0, X1 + h1, X2 + h2, R, t, intr, dist)
-    um, vm = project_xyz(c, X0 - h0, X1 - h1, X2 - h2, R, t, intr, dist)
+    k = (d0 * e0 + d1 * e1 + d2 * e2) / (d0 * d0 + d1 * d1 + d2 * d2)
+    e0, e1, e2 = e0 - k * d0, e1 - k * d1, e2 - k * d2
+    sc = 0.5 * diameter / math.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
+    h0, h1, h2 = sc * e0, sc * e1, sc * e2
+    x = R[c, 0, 0] * X0 + R[c, 0, 1] * X1 + R[c, 0, 2] * X2 + t[c, 0]
+    y = R[c, 1, 0] * X0 + R[c, 1, 1] * X1 + R[c, 1, 2] * X2 + t[c, 1]
+    z = R[c, 2, 0] * X0 + R[c, 2, 1] * X1 + R[c, 2, 2] * X2 + t[c, 2]
+    hx = R[c, 0, 0] * h0 + R[c, 0, 1] * h1 + R[c, 0, 2] * h2
+    hy = R[c, 1, 0] * h0 + R[c, 1, 1] * h1 + R[c, 1, 2] * h2
+    hz = R[c, 2, 0] * h0 + R[c, 2, 1] * h1 + R[c, 2, 2] * h2
+    up, vp = _pixel(c, x + hx, y + hy, z + hz, intr, dist)
+    um, vm = _pixel(c, x - hx, y - hy, z - hz, intr, dist)
     return math.sqrt((up - um) ** 2 + (vp - vm) ** 2)
 
 
@@ -228,9 +242,11 @@ def _innovation(x, P, idx, nidx, obs_cam, obs_z, obs_dir, obs_size, diameter, R,
 @nb.njit(cache=True, error_model="numpy")
 def forward(x0, P0, Fs, Qs1, dts, q, tau, sigma_bias, sigma_px, sigma_size, gstart, obs_cam, obs_z,
             obs_dir, obs_size, diameter, R, t, intr, dist, Rown, centre, Wm, Wc, spread, mode, fixed,
-            chi2_table, end_after, store):
+            chi2_table, end_after, store, terms):
     """One forward pass. ``mode`` 0: gate, 1: all kept, 2: ``fixed`` kept flags (per observation);
-    ``store`` False skips writing the per-step states (Xs, Ps then hold one dummy row).
+    ``store`` False skips writing the per-step states (Xs, Ps then hold one dummy row); ``terms``,
+    if not empty (length: the number of groups), receives each time's log-likelihood term (0
+    where nothing is kept; they sum to the log-likelihood).
 
     Returns (loglik, Xs, Ps, used flags per observation, ok); ok False (loglik -inf) if an
     innovation covariance is not positive definite.
@@ -260,6 +276,9 @@ def forward(x0, P0, Fs, Qs1, dts, q, tau, sigma_bias, sigma_px, sigma_size, gsta
     for i in range(nbias):
         P[9 + i, 9 + i] = sigma_bias * sigma_bias
     ll = 0.0
+    keep_terms = terms.shape[0] > 0
+    if keep_terms:
+        terms[:] = 0.0
     ended = False
     run_rejected = 0
     log2pi = math.log(2 * math.pi)
@@ -375,7 +394,10 @@ def forward(x0, P0, Fs, Qs1, dts, q, tau, sigma_bias, sigma_px, sigma_size, gsta
                 d2 = 0.0
                 for i in range(m):
                     d2 += y[i] * yt[i]
-                ll += -0.5 * (d2 + logdet + m * log2pi)
+                term = -0.5 * (d2 + logdet + m * log2pi)
+                ll += term
+                if keep_terms:
+                    terms[k] = term
                 # K = P H^T S^-1; x += K y; P -= K S K^T (= P H^T S^-1 H P), symmetrised
                 for r in range(n):
                     for j in range(m):

@@ -22,9 +22,11 @@ std ``sigma_b``); the measurement is ``z = h(x) + b + white``. Ignoring this cor
 make the smoother average errors that do not average out, i.e. overconfident.
 
 Noise estimation: ``sigma_px``, ``q``, ``sigma_b``, ``tau`` (and the size's) maximise the innovation
-log-likelihood ``sum_k -1/2 (y_k^T S_k^-1 y_k + log det 2 pi S_k)`` (Nelder-Mead over log
-parameters, scipy). Smoothing: :func:`filterpy.kalman.rts_smoother` (its ``Fs[k]``, ``Qs[k]``
-map step ``k`` to ``k+1``).
+log-likelihood ``sum_k -1/2 (y_k^T S_k^-1 y_k + log det 2 pi S_k)`` over log parameters
+(:mod:`tracking.noise_fit`: quasi-Newton with forward-difference gradients, each evaluation a
+compiled filter pass; Nelder-Mead from where it stops if it does not converge). Smoothing:
+:func:`filterpy.kalman.rts_smoother` (its ``Fs[k]``, ``Qs[k]`` map step ``k`` to ``k+1``) after the
+compiled forward pass.
 """
 
 from __future__ import annotations
@@ -32,12 +34,10 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-from filterpy.common import Q_continuous_white_noise
 from filterpy.kalman import MerweScaledSigmaPoints, rts_smoother
-from scipy.optimize import minimize
 from scipy.stats import chi2
 
-from . import fast_filter
+from . import fast_batch, fast_filter, fast_points, noise_fit
 from .camera import Camera
 from .triangulate import (
     Observation,
@@ -49,8 +49,7 @@ from .triangulate import (
 )
 
 GATE_P = 1e-4
-# Nelder-Mead stopping tolerances (log-parameter, log-likelihood)
-XATOL, FATOL = 1e-2, 2e-2
+_NO_TERMS = np.empty(0)  # fast_filter.forward's per-time terms not wanted
 END_AFTER = 8  # consecutive fully rejected measurement times that end the track
 
 
@@ -105,13 +104,27 @@ class SmoothResult:
     raw_group: np.ndarray = field(default_factory=lambda: np.empty(0, int))
 
 
-def _F(dt: float) -> np.ndarray:
-    f1 = np.array([[1.0, dt, dt * dt / 2], [0.0, 1.0, dt], [0.0, 0.0, 1.0]])
-    return np.kron(f1, np.eye(3))
+def transition_ca(dts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``F(dt)`` and ``Q(dt)`` for ``q = 1`` (module docstring) for each step ``dt`` (s): (k, 9, 9) each.
 
+    ``F = f1 (x) I3``, ``f1 = [[1, dt, dt^2/2], [0, 1, dt], [0, 0, 1]]``;
+    ``Q = Qb (x) I3``, ``Qb = [[dt^5/20, dt^4/8, dt^3/6], [dt^4/8, dt^3/3, dt^2/2], [dt^3/6, dt^2/2, dt]]``
+    (filterpy's ``Q_continuous_white_noise(dim=3, block_size=3, order_by_dim=False)``, the same
+    expressions).
+    """
+    dt = np.asarray(dts, dtype=np.float64)
+    one, zero = np.ones_like(dt), np.zeros_like(dt)
+    f1 = np.array([[one, dt, dt * dt / 2], [zero, one, dt], [zero, zero, one]])
+    qb = np.array([[dt**5 / 20.0, dt**4 / 8.0, dt**3 / 6.0],
+                   [dt**4 / 8.0, dt**3 / 3.0, dt**2 / 2.0],
+                   [dt**3 / 6.0, dt**2 / 2.0, dt]])
+    eye = np.eye(3)
 
-def _Q(dt: float, q: float) -> np.ndarray:
-    return Q_continuous_white_noise(dim=3, dt=dt, spectral_density=q, block_size=3, order_by_dim=False)
+    def kron_i3(b: np.ndarray) -> np.ndarray:  # (3, 3, k) -> (k, 9, 9): b[i, j] * delta_ab
+        return np.ascontiguousarray((b.transpose(2, 0, 1)[:, :, None, :, None]
+                                     * eye[None, None, :, None, :]).reshape(-1, 9, 9))
+
+    return kron_i3(f1), kron_i3(qb)
 
 
 def group_observations(obs: list[Observation], *, tol: float = 1e-6) -> list[list[Observation]]:
@@ -156,16 +169,16 @@ class TrackSmoother:
         self.n = 9 + self.nb
         self._bidx = [[self._bias_index(o, self._z[k][i][1]) for i, o in enumerate(g)]
                       for k, g in enumerate(groups)]
-        self.x0, self.P0 = self._initial_state()
         # per-step transition pieces (times are fixed): F(dt) and Q(dt) for q = 1
         dts = np.diff(self.t)
-        self._Fca = [_F(dt) for dt in dts]
-        self._Q1 = [_Q(dt, 1.0) for dt in dts]
+        self._Fca, self._Q1 = transition_ca(dts)
         self._dts = dts
         # sigma points of the 3-D position marginal: x +- sqrt(n + lambda) columns of chol(P33)
         # (filterpy's MerweScaledSigmaPoints layout and weights, alpha = 1, kappa = 0)
         self._spread = np.sqrt(self._points.alpha**2 * (3 + self._points.kappa))
         self._compiled_inputs()
+        self.x0, self.P0 = self._initial_state()
+        self.passes = 0  # compiled forward passes run so far (noise search and gating)
 
     def _compiled_inputs(self) -> None:
         """Flat arrays of the measurements for :func:`fast_filter.forward` (same data as ``_z``/``_h``)."""
@@ -180,8 +193,7 @@ class TrackSmoother:
         self._obs_dir = np.array([o.direction for o in obs], dtype=np.float64).reshape(-1, 2)
         self._obs_size = np.array(size, dtype=np.bool_)
         self._cam = fast_filter.camera_arrays(self.cameras)
-        self._Fs = np.array(self._Fca, dtype=np.float64).reshape(-1, 9, 9)
-        self._Qs1 = np.array(self._Q1, dtype=np.float64).reshape(-1, 9, 9)
+        self._Fs, self._Qs1 = self._Fca, self._Q1
         # gate threshold by innovation dimension m (index m; up to 3 per camera)
         self._chi2 = np.concatenate([[np.inf], chi2.ppf(1 - GATE_P, np.arange(1, 3 * 16 + 1))])
 
@@ -194,12 +206,8 @@ class TrackSmoother:
 
         Returns None if the refined point reprojects worse than ``max_rms_px`` (inconsistent views).
         """
-        o = g[0]
-        if len(g) >= 2:
-            X0 = triangulate_dlt(self.cameras, g)
-        elif self.use_size and np.isfinite(o.major) and o.major > 0:
-            X0 = mono_from_size(self.cameras[o.camera], o, self.diameter)
-        else:
+        X0 = self._start_point(g)
+        if X0 is None:
             return None
         h = measurement_function(self.cameras, g, use_size=self.use_size, diameter=self.diameter)
         z, _ = measurement_vector(g, use_size=self.use_size)
@@ -211,16 +219,49 @@ class TrackSmoother:
             return None
         return X
 
+    def _start_point(self, g: list[Observation]) -> np.ndarray | None:
+        """The DLT (>= 2 cameras) or size-range (1 camera) start of :meth:`_quick_point`."""
+        o = g[0]
+        if len(g) >= 2:
+            return triangulate_dlt(self.cameras, g)
+        if self.use_size and np.isfinite(o.major) and o.major > 0:
+            return mono_from_size(self.cameras[o.camera], o, self.diameter)
+        return None
+
+    def _quick_points(self, *, max_rms_px: float, count: int, chunk: int = 32
+                      ) -> tuple[list[float], list[np.ndarray]]:
+        """:meth:`_quick_point` of the groups in time order until ``count`` succeed: (times, points).
+
+        The refinement is compiled (:func:`fast_points.raw_points` with unit weights and 8
+        iterations, the computation of :func:`refine_point`), a chunk of groups at a time.
+        """
+        ts: list[float] = []
+        ps: list[np.ndarray] = []
+        ng = len(self.groups)
+        every = np.ones(len(self._obs_cam), np.bool_)
+        c = self._cam
+        for a in range(0, ng, chunk):
+            X0s = np.full((ng, 3), np.nan)
+            for k in range(a, min(a + chunk, ng)):
+                X0 = self._start_point(self.groups[k])
+                if X0 is not None:
+                    X0s[k] = X0
+            X, _, chi, ok = fast_points.raw_points(
+                X0s, self._gstart, every, self._obs_cam, self._obs_z, self._obs_dir, self._obs_size,
+                1.0, 1.0, float(self.diameter), c["R"], c["t"], c["intr"], c["dist"], c["Rown"],
+                c["centre"], 8)
+            for k in range(a, min(a + chunk, ng)):
+                m = 2 * len(self.groups[k]) + int(np.sum(self._obs_size[self._gstart[k]:self._gstart[k + 1]]))
+                if ok[k] and np.sqrt(chi[k] / m) <= max_rms_px:
+                    ts.append(self.groups[k][0].t)
+                    ps.append(X[k])
+                    if len(ts) >= count:
+                        return ts, ps
+        return ts, ps
+
     def _initial_state(self) -> tuple[np.ndarray, np.ndarray]:
         """Rough start: a quadratic fitted to the first consistent raw points (outliers removed)."""
-        ts, ps = [], []
-        for g in self.groups:
-            p = self._quick_point(g, max_rms_px=3.0)
-            if p is not None:
-                ts.append(g[0].t)
-                ps.append(p)
-            if len(ts) >= 15:
-                break
+        ts, ps = self._quick_points(max_rms_px=3.0, count=15)
         if len(ts) < 5 and len(self.cameras) > 1:
             # unsynchronised cameras: pair each observation with the nearest-in-time one of
             # another camera (within 1.5 frame intervals) for this rough start only
@@ -378,13 +419,14 @@ class TrackSmoother:
 
     def _run_flat(self, noise: NoiseModel, mode: int, flat: np.ndarray, states: bool):
         c = self._cam
+        self.passes += 1
         sigma_size = noise.sigma_size if self.use_size else np.nan
         ll, Xs, Ps, used, _ = fast_filter.forward(
             self.x0, self.P0, self._Fs, self._Qs1, self._dts, float(noise.q), float(noise.tau),
             float(noise.sigma_bias), float(noise.sigma_px), float(sigma_size), self._gstart,
             self._obs_cam, self._obs_z, self._obs_dir, self._obs_size, float(self.diameter),
             c["R"], c["t"], c["intr"], c["dist"], c["Rown"], c["centre"], self._points.Wm,
-            self._points.Wc, float(self._spread), mode, flat, self._chi2, END_AFTER, states)
+            self._points.Wc, float(self._spread), mode, flat, self._chi2, END_AFTER, states, _NO_TERMS)
         ul = used.tolist()
         return ll, Xs, Ps, [ul[a:b] for a, b in zip(self._gstart[:-1], self._gstart[1:], strict=True)]
 
@@ -417,80 +459,40 @@ class TrackSmoother:
 
     def estimate_noise(self, *, initial: NoiseModel | None = None, max_rounds: int = 2
                        ) -> tuple[NoiseModel, list[list[bool]]]:
-        """Maximum-likelihood noise (innovation likelihood) with outliers gated out.
+        """Maximum-likelihood noise (innovation likelihood) with outliers gated out, and the kept
+        flags (:func:`noise_fit.estimate_noise`)."""
+        return noise_fit.estimate_noise(self, initial=initial, max_rounds=max_rounds)
 
-        Alternates: gate with the current noise -> optimise the likelihood of the kept
-        measurements -> gate again, until the kept set no longer changes. ``tau`` is kept
-        within [1/2 frame, clip length].
-        """
-        dt_min = float(np.median(np.diff(self.t))) if len(self.t) > 1 else 0.01
-        span = max(float(self.t[-1] - self.t[0]), 2 * dt_min)
-        lo_tau, hi_tau = np.log(0.5 * dt_min), np.log(span)
-        if initial is None:
-            # stage 1: white noise only (the correlated part switched off), from a rough start
-            noise = NoiseModel(1.0, 100.0, 1e-6, dt_min, 1.0 if self.use_size else float("nan"))
-            _, _, _, used = self.run_fast(noise, gate=True)
-            white = [0, 1] + ([4] if self.use_size else [])
-            white_fit = self._optimise(noise, used, white, lo_tau, hi_tau)
-            # stage 2 starts by splitting the white noise into white and correlated halves
-            s = np.sqrt(0.5)
-            noise = NoiseModel(white_fit.sigma_px * s, white_fit.q, white_fit.sigma_px * s,
-                               3 * dt_min, white_fit.sigma_size)
-        else:
-            white_fit = noise = initial
-        _, _, _, used = self.run_fast(noise, gate=True)
-        free = list(range(len(self._pack(noise))))
-        for _ in range(max_rounds):
-            noise = self._optimise(noise, used, free, lo_tau, hi_tau)
-            # the white-only fit is nested (sigma_bias -> 0): if the joint search ended below
-            # it, it stopped in a local optimum; restart from the white fit
-            ll_joint = self.run_fast(noise, gate=False, fixed=used)[0]
-            start_b = NoiseModel(white_fit.sigma_px, white_fit.q, 0.05 * white_fit.sigma_px,
-                                 3 * dt_min, white_fit.sigma_size)
-            if self.run_fast(start_b, gate=False, fixed=used)[0] > ll_joint - 0.5:
-                alt = self._optimise(start_b, used, free, lo_tau, hi_tau)
-                if self.run_fast(alt, gate=False, fixed=used)[0] > ll_joint:
-                    noise = alt
-            _, _, _, new_used = self.run_fast(noise, gate=True)
-            if new_used == used:
-                break
-            used = new_used
-        return noise, used
-
-    def _optimise(self, noise: NoiseModel, used: list[list[bool]], free: list[int], lo_tau: float,
-                  hi_tau: float) -> NoiseModel:
-        """Nelder-Mead on the log parameters listed in ``free`` (others held)."""
-        full = self._pack(noise)
-        flat = self._flatten(used)
-
-        def nll(th):
-            theta = full.copy()
-            theta[free] = th
-            if np.any(np.abs(theta) > 25) or not lo_tau - 1e-9 <= theta[3] <= hi_tau + 1e-9:
-                return 1e30
-            ll, *_ = self._run_flat(self._unpack(theta), 2, flat, False)
-            return -ll if np.isfinite(ll) else 1e30
-
-        # initial simplex: a factor e (1 in log) along each parameter; scipy's default (5 % of
-        # each value) collapses for log-parameters near 0
-        x0 = full[free]
-        simplex = np.vstack([x0, x0 + np.eye(len(free))])
-        res = minimize(nll, x0, method="Nelder-Mead",
-                       options={"xatol": XATOL, "fatol": FATOL, "maxiter": 60 * len(free),
-                                "initial_simplex": simplex})
-        theta = full.copy()
-        theta[free] = res.x
-        return self._unpack(theta)
+    def _loglik_many(self, thetas: np.ndarray, flat: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Log-likelihoods (k,) and their per-time terms (k, groups) of the fixed-kept-set pass
+        at each row of log parameters ``thetas`` (:meth:`_pack` order; one compiled call,
+        :func:`fast_batch.forward_many`)."""
+        e = np.exp(thetas)
+        params = np.empty((len(thetas), 5))
+        # forward_many's column order: q, tau, sigma_bias, sigma_px, sigma_size
+        params[:, 0], params[:, 1], params[:, 2], params[:, 3] = e[:, 1], e[:, 3], e[:, 2], e[:, 0]
+        params[:, 4] = e[:, 4] if self.use_size else np.nan
+        c = self._cam
+        return fast_batch.forward_many(
+            params, self.x0, self.P0, self._Fs, self._Qs1, self._dts, self._gstart, self._obs_cam,
+            self._obs_z, self._obs_dir, self._obs_size, float(self.diameter), c["R"], c["t"],
+            c["intr"], c["dist"], c["Rown"], c["centre"], self._points.Wm, self._points.Wc,
+            float(self._spread), flat, self._chi2, END_AFTER)
 
     # ------------------------------------------------------------------ smoothing
     def smooth(self, noise: NoiseModel, used: list[list[bool]]) -> SmoothResult:
         """Forward filter with the given kept set, then RTS smoothing; plus raw 3D points.
 
+        The forward pass is the compiled one (:meth:`run_fast`, the same filter as :meth:`run`).
         Raw points: per-time weighted least squares on the kept measurements, each with its
         marginal noise (white and correlated parts: ``sigma_px^2 + sigma_bias^2``); their errors
-        are correlated in time as :meth:`NoiseModel.raw_correlation` states.
+        are correlated in time as :meth:`NoiseModel.raw_correlation` states. Gauss-Newton from the
+        smoothed position (close to the weighted least-squares point, so few iterations; the
+        converged point does not depend on the start), compiled (:func:`fast_points.raw_points`,
+        the same computation as :meth:`raw_point`); from the DLT / size start where the smoothed
+        one is not finite.
         """
-        ll, Xs, Ps, used = self.run(noise, gate=False, fixed=used)
+        ll, Xs, Ps, used = self.run_fast(noise, gate=False, fixed=used)
         n = len(self.groups)
         sb, _ = self._noise_vectors(noise)
         FQ = [self._FQ(k, noise, sb) for k in range(1, n)]
@@ -499,39 +501,61 @@ class TrackSmoother:
         xs, Pss, _, _ = rts_smoother(Xs, Ps, Fs, Qs)
         res = SmoothResult(t=self.t.copy(), states=xs[:, :9], covs=Pss[:, :9, :9], noise=noise,
                            used=used, loglik=ll)
+        c = self._cam
+        sig_size = noise.total_size() if self.use_size else 1.0
+        X0s = np.ascontiguousarray(xs[:, :3])
+        P_c, C_c, _, ok = fast_points.raw_points(
+            X0s, self._gstart, self._flatten(used), self._obs_cam, self._obs_z, self._obs_dir,
+            self._obs_size, noise.total_px(), sig_size, float(self.diameter), c["R"], c["t"],
+            c["intr"], c["dist"], c["Rown"], c["centre"], 5)
         rt, rp, rc, rg = [], [], [], []
         for k in range(n):
-            idx = [i for i, u in enumerate(used[k]) if u]
-            obs = [self.groups[k][i] for i in idx]
-            if not obs:
-                continue
-            z = np.concatenate([self._z[k][i][0] for i in idx])
-            if len(z) < 3:
-                continue
-            is_size = np.concatenate([self._z[k][i][1] for i in idx])
-            sig = np.where(is_size, noise.total_size() if self.use_size else 1.0, noise.total_px())
-            hs = [self._h[k][i] for i in idx]
-            # Gauss-Newton from the smoothed position (close to the weighted least-squares point,
-            # so few iterations; the converged point does not depend on the start); from the
-            # DLT / size start if the smoothed one is not finite
-            X0 = xs[k, :3]
-            if not np.all(np.isfinite(X0)):
-                X0 = self._quick_point(obs)
-                if X0 is None or not np.all(np.isfinite(X0)):
+            if ok[k]:
+                X, C = P_c[k], C_c[k]
+            elif not np.all(np.isfinite(X0s[k])):
+                got = self.raw_point(k, used[k], noise, None)
+                if got is None:
                     continue
-            try:
-                X, C, _ = refine_point(lambda X, hs=hs: np.hstack([hh(X) for hh in hs]), z, sig, X0)
-            except np.linalg.LinAlgError:
+                X, C = got
+            else:
                 continue
-            if np.all(np.isfinite(X)) and np.all(np.isfinite(C)):
-                rt.append(self.t[k])
-                rp.append(X)
-                rc.append(C)
-                rg.append(k)
+            rt.append(self.t[k])
+            rp.append(X)
+            rc.append(C)
+            rg.append(k)
         if rt:
             res.raw_t, res.raw_positions = np.asarray(rt), np.asarray(rp)
             res.raw_cov, res.raw_group = np.asarray(rc), np.asarray(rg, int)
         return res
+
+    def raw_point(self, k: int, used_k: list[bool], noise: NoiseModel, X0: np.ndarray | None
+                  ) -> tuple[np.ndarray, np.ndarray] | None:
+        """Raw 3D point (world, m) and its covariance at time ``k`` from the kept measurements.
+
+        Gauss-Newton (:func:`refine_point`) from ``X0`` (from the DLT / size start if None or not
+        finite); None if fewer than 3 measured values are kept or the result is not finite.
+        """
+        idx = [i for i, u in enumerate(used_k) if u]
+        obs = [self.groups[k][i] for i in idx]
+        if not obs:
+            return None
+        z = np.concatenate([self._z[k][i][0] for i in idx])
+        if len(z) < 3:
+            return None
+        is_size = np.concatenate([self._z[k][i][1] for i in idx])
+        sig = np.where(is_size, noise.total_size() if self.use_size else 1.0, noise.total_px())
+        hs = [self._h[k][i] for i in idx]
+        if X0 is None or not np.all(np.isfinite(X0)):
+            X0 = self._quick_point(obs)
+            if X0 is None or not np.all(np.isfinite(X0)):
+                return None
+        try:
+            X, C, _ = refine_point(lambda X, hs=hs: np.hstack([hh(X) for hh in hs]), z, sig, X0)
+        except np.linalg.LinAlgError:
+            return None
+        if np.all(np.isfinite(X)) and np.all(np.isfinite(C)):
+            return X, C
+        return None
 
 
 def reprojection_errors(cameras: list[Camera], groups: list[list[Observation]], positions: np.ndarray,
