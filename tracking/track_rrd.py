@@ -56,6 +56,11 @@ def _ellipse(u: float, v: float, major: float, minor: float, angle: float, n: in
     return np.column_stack([u + ca * x - sa * y, v + sa * x + ca * y])
 
 
+def _colors(rgb: list[int], n: int) -> np.ndarray:
+    """One RGB colour repeated for ``n`` rows, uint8 (n, 3)."""
+    return np.tile(np.asarray(rgb, dtype=np.uint8), (n, 1))
+
+
 def write_recording(path: str | os.PathLike, track, meas: list, rig: Rig | None,
                     videos: list[Path], *, extra=None) -> None:
     """Write ``track.rrd`` for a :class:`Track` and its 2D measurements.
@@ -74,28 +79,41 @@ def write_recording(path: str | os.PathLike, track, meas: list, rig: Rig | None,
                     rrlog.log_video(rec, cam, vid)
                 except Exception:  # noqa: BLE001 - a codec rerun cannot embed: overlays still logged
                     pass
-        for m in meas:
-            rec.set_time(TIME, duration=float(m.t))
-            uv = rrlog.to_rerun_pixels([[m.u, m.v]])
-            rec.log(camera_overlay_path(m.camera, "detections"),
-                    rr.Points2D(uv, radii=2.0, colors=[255, 40, 40]))
-            ell = _ellipse(m.u, m.v, m.major, m.minor, m.angle)
-            if len(ell):
-                rec.log(camera_overlay_path(m.camera, "ellipse"),
-                        rr.LineStrips2D([rrlog.to_rerun_pixels(ell)], colors=[255, 220, 0]))
+        # Everything over time is sent as columns (one call per entity, not one per row: a
+        # 2.5 s stereo clip has ~1,100 rows, and per-row logging cost more than the smoothing).
+        for cam in names:
+            rows = [m for m in meas if m.camera == cam]
+            if not rows:
+                continue
+            t = np.array([m.t for m in rows], dtype=np.float64)
+            uv = rrlog.to_rerun_pixels([[m.u, m.v] for m in rows])
+            rec.send_columns(camera_overlay_path(cam, "detections"),
+                             indexes=[rr.TimeColumn(TIME, duration=t)],
+                             columns=rr.Points2D.columns(positions=uv, radii=np.full(len(rows), 2.0),
+                                                         colors=_colors([255, 40, 40], len(rows))))
+            ells = [(m.t, _ellipse(m.u, m.v, m.major, m.minor, m.angle)) for m in rows]
+            ells = [(tk, e) for tk, e in ells if len(e)]
+            if ells:
+                rec.send_columns(camera_overlay_path(cam, "ellipse"),
+                                 indexes=[rr.TimeColumn(TIME, duration=[tk for tk, _ in ells])],
+                                 columns=rr.LineStrips2D.columns(
+                                     strips=[rrlog.to_rerun_pixels(e) for _, e in ells],
+                                     colors=_colors([255, 220, 0], len(ells))))
         if len(track):
             sig = track.sigma
-            for k in range(len(track)):
-                rec.set_time(TIME, duration=float(track.t[k]))
-                rec.log(TRACK_SMOOTHED, rr.Ellipsoids3D(centers=[track.positions[k]],
-                                                        half_sizes=[np.maximum(sig[k], 1e-4)],
-                                                        colors=[40, 200, 255], fill_mode="solid"))
+            n = len(track)
+            rec.send_columns(TRACK_SMOOTHED, indexes=[rr.TimeColumn(TIME, duration=track.t)],
+                             columns=rr.Ellipsoids3D.columns(
+                                 centers=track.positions, half_sizes=np.maximum(sig, 1e-4),
+                                 colors=_colors([40, 200, 255], n),
+                                 fill_mode=[rr.components.FillMode.Solid] * n))
             rs = track.raw_sigma
-            for j in range(len(track.raw_t)):
-                rec.set_time(TIME, duration=float(track.raw_t[j]))
-                rec.log(TRACK_RAW, rr.Points3D([track.raw_positions[j]],
-                                               radii=[float(max(np.mean(rs[j]), 1e-3))],
-                                               colors=[255, 120, 0]))
+            if len(track.raw_t):
+                rec.send_columns(TRACK_RAW, indexes=[rr.TimeColumn(TIME, duration=track.raw_t)],
+                                 columns=rr.Points3D.columns(
+                                     positions=track.raw_positions,
+                                     radii=np.maximum(np.mean(rs, axis=1), 1e-3),
+                                     colors=_colors([255, 120, 0], len(track.raw_t))))
             times = rr.TimeColumn(TIME, duration=track.t)
             for i, ax in enumerate("xyz"):
                 rec.send_columns(plot_path("track", f"sigma_{ax}_m"), indexes=[times],
