@@ -151,8 +151,10 @@ def main() -> None:
     sim_wall, sim_cpu = best_time(lambda: dy.simulate(dy.REFERENCE_THROW, TIMES, ground=GROUND),
                                   calls=100, repeats=reps)
 
-    # Batch throughput on all cores.
-    n = 1000
+    # Batch throughput on all cores: steady state of a warm process (numba's thread pool
+    # started and the kernels' pages hot: a few untimed calls first), best of the repeats of
+    # three back-to-back calls, as a fitting loop calls it.
+    n = 2000
     rng = np.random.default_rng(0)
     S = np.repeat(s0[None], n, axis=0)
     S[:, 3] += rng.uniform(-1.0, 1.0, n)
@@ -164,7 +166,9 @@ def main() -> None:
                                 ("default", (dy.DEFAULT_RTOL, dy.DEFAULT_ATOL))]:
         def run_batch(rtol=rtol, atol=atol):
             return integrate_batch(S, TIMES, C, disc, GROUND, rtol, atol, DEFAULT_MAX_STEPS)
-        wall, cpu = best_time(run_batch, calls=1, repeats=reps)
+        for _ in range(3):
+            run_batch()
+        wall, cpu = best_time(run_batch, calls=3, repeats=reps)
         # CPU-based: flights per second if the threads had the cores to themselves.
         batch[label] = (rtol, atol, n / wall, n * threads / cpu)
 

@@ -15,11 +15,20 @@ from .data import MEASUREMENT_COLUMNS, TRACK_COLUMNS, TrackData
 from .fitting import DEFAULT_LIKELIHOOD, build_posterior, fit, resolve_likelihood, starting_points
 from .initial import ANGLE_PRIORS, footage_priors, quadratic_fit
 from .likelihood import TrackLikelihood
-from .parameters import DEFAULT_FREE, INITIAL_NAMES, ParameterSpace, literature_mean, parse_free
+from .parameters import (
+    DEFAULT_FREE,
+    FOOTAGE_NUISANCE,
+    HELD_INITIAL,
+    INITIAL_NAMES,
+    ParameterSpace,
+    literature_mean,
+    parse_free,
+)
 from .posterior import LogPosterior
 from .priors import DEFAULT_BOUNDS, Prior, PriorSet, default_prior, load_priors, parse_prior
 from .report import load_chain, write_chain, write_posterior_json
 from .result import PERCENTILES, Posterior
+from .ridge import RidgeTransform, ShearedPosterior, profile_ridge
 from .run import run_fit
 from .sampler import ChainResult, Optimum, initial_ball, jacobian, optimize, run_sampler
 from .synthetic import synthetic_track, true_positions
@@ -27,10 +36,14 @@ from .synthetic import synthetic_track, true_positions
 __all__ = [
     "ANGLE_PRIORS",
     "ChainResult",
+    "RidgeTransform",
+    "ShearedPosterior",
     "DEFAULT_BOUNDS",
     "DEFAULT_FREE",
     "DEFAULT_LIKELIHOOD",
     "ErrorCorrelation",
+    "FOOTAGE_NUISANCE",
+    "HELD_INITIAL",
     "INITIAL_NAMES",
     "LogPosterior",
     "MEASUREMENT_COLUMNS",
@@ -51,6 +64,7 @@ __all__ = [
     "fit",
     "footage_priors",
     "initial_ball",
+    "profile_ridge",
     "jacobian",
     "literature_mean",
     "load_chain",

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import os
 import time
@@ -25,11 +26,12 @@ from dynamics.state import DGAMMA, THETA
 from .data import TrackData
 from .initial import START_SPIN, START_THETA, footage_priors
 from .likelihood import TrackLikelihood
-from .parameters import ParameterSpace, literature_mean, parse_free
+from .parameters import FOOTAGE_NUISANCE, HELD_INITIAL, ParameterSpace, literature_mean, parse_free
 from .posterior import LogPosterior
 from .priors import Prior, PriorSet, default_prior, load_priors
 from .result import Posterior
-from .sampler import initial_ball, optimize, run_sampler
+from .ridge import ShearedPosterior, profile_ridge
+from .sampler import default_moves, describe_moves, initial_ball, optimize, run_sampler
 
 #: Default likelihood when raw measurements are attached. Measured with
 #: ``scripts/calibration_known_throw.py`` (thesis experiment, 30 + 60 noise seeds): ``raw``
@@ -68,21 +70,22 @@ def build_posterior(data: TrackData | Any, *, initial_state: Any = None, t0: flo
     free_names = parse_free(free)
     base = resolve_coefficients(coefficients).to_array()
     state = None if initial_state is None else as_state_vector(initial_state)
-    space = ParameterSpace(free=free_names, base=base, initial_state=state)
+    user = load_priors(priors) if priors is not None else {}
+    # Footage mode: a prior for a held initial-state value (gamma0, dphi0, dtheta0) frees it.
+    nuisance = FOOTAGE_NUISANCE + tuple(n for n in HELD_INITIAL if n in user)
+    space = ParameterSpace(free=free_names, base=base, initial_state=state, nuisance=nuisance)
     data.check_size(space.ndim, which)
     t_start = float(t[0]) if t0 is None else float(t0)
     pri: dict[str, Prior] = {n: default_prior(n) for n in free_names}
     centre = None
     if space.footage:
         fp, centre = footage_priors(t, y, s, t0=t_start)
-        pri.update(fp)
-    if priors is not None:
-        user = load_priors(priors)
-        extra = sorted(set(user) - set(space.names))
-        if extra:
-            raise ValueError(f"prior given for {', '.join(extra)}, which is not a free parameter "
-                             f"(free: {', '.join(space.names)})")
-        pri.update(user)
+        pri.update({n: fp[n] for n in space.nuisance})
+    extra = sorted(set(user) - set(space.names))
+    if extra:
+        raise ValueError(f"prior given for {', '.join(extra)}, which is not a free parameter "
+                         f"(free: {', '.join(space.names)})")
+    pri.update(user)
     like = TrackLikelihood(t, y, s, c, t0=t_start, disc=disc, ground=ground,
                            correlation=data.correlation(which))
     return LogPosterior(space, PriorSet(space.names, pri), like), data, which, centre
@@ -110,7 +113,7 @@ def starting_points(logpost: LogPosterior, *, start: Coefficients | str | None,
     for th, spin in itertools.product(START_THETA, START_SPIN):
         s0 = centre.copy()
         s0[THETA], s0[DGAMMA] = th, spin
-        pts.append(np.concatenate([c0, s0]))
+        pts.append(np.concatenate([c0, space.nuisance_from_state(s0)]))
     return pts
 
 
@@ -137,7 +140,7 @@ def fit(data: TrackData | Any, *, initial_state: InitialState | dict | np.ndarra
         steps: int | None = None, max_steps: int = 50_000, check_every: int = 500,
         likelihood: str | None = None, seed: int = 0, start: Coefficients | str | None = None,
         ball: float = 0.1, disc: Disc | None = None, ground: float = 0.0, moves: Any = None,
-        threads: int | None = None, progress: bool = True) -> Posterior:
+        straighten: bool = True, threads: int | None = None, progress: bool = True) -> Posterior:
     """Sample the posterior of disc coefficients given a 3D track (no files written).
 
     Parameters
@@ -145,8 +148,10 @@ def fit(data: TrackData | Any, *, initial_state: InitialState | dict | np.ndarra
     data : TrackData or tracking Track
         The observed track (lab frame, m; times s).
     initial_state : InitialState, mapping or array of 12, optional
-        Known throw (state at ``t0``). ``None``: footage mode, the 12 initial-state values
-        are nuisance parameters ``x0 ... dgamma0`` with the priors of :mod:`inference.initial`.
+        Known throw (state at ``t0``). ``None``: footage mode, the initial state is nuisance
+        (``x0 y0 z0 vx0 vy0 vz0 phi0 theta0 dgamma0`` with the priors of
+        :mod:`inference.initial`; ``gamma0 dphi0 dtheta0`` are held at 0, which no point track
+        can tell apart, see :mod:`inference.parameters`; a prior for one of them frees it).
     t0 : float, optional
         Time of the initial state, s (default: the first data time).
     free : str or sequence of str, optional
@@ -175,7 +180,12 @@ def fit(data: TrackData | Any, *, initial_state: InitialState | dict | np.ndarra
     ground : float
         Ground height, m.
     moves : emcee moves, optional
-        Default StretchMove.
+        Default :func:`inference.sampler.default_moves`: StretchMove for a known throw,
+        80 % DEMove + 20 % StretchMove in footage mode.
+    straighten : bool
+        Footage mode: sample in coordinates where the posterior's ridge along the spin
+        ``dgamma0`` is straightened (:mod:`inference.ridge`; volume-preserving, so the
+        posterior is unchanged; several times shorter autocorrelation). Ignored otherwise.
     threads : int, optional
         numba threads for the batch integrator during the fit (default: numba's setting).
         On a busy machine 1 is faster for small ensembles (no parallel barrier waits).
@@ -196,11 +206,21 @@ def fit(data: TrackData | Any, *, initial_state: InitialState | dict | np.ndarra
         opt = optimize(logpost, starting_points(logpost, start=start, centre=centre))
         rng = np.random.default_rng(seed)
         p0 = initial_ball(logpost, opt.x, opt.cov, walkers, rng=rng, scale=ball)
+        space = logpost.space
+        ridge = None
+        if space.footage and straighten and "dgamma0" in space.names:
+            ridge = profile_ridge(logpost, opt.x, np.sqrt(np.abs(np.diag(opt.cov))),
+                                  space.names.index("dgamma0"))
+        target = logpost if ridge is None else ShearedPosterior(logpost, ridge)
+        start_y = p0 if ridge is None else ridge.to_sampler(p0)
         t_start = time.perf_counter()
-        chain = run_sampler(logpost, p0, seed=seed, steps=steps, max_steps=max_steps,
+        if moves is None:
+            moves = default_moves(footage=space.footage)
+        chain = run_sampler(target, start_y, seed=seed, steps=steps, max_steps=max_steps,
                             check_every=check_every, moves=moves, progress=progress)
         wall = time.perf_counter() - t_start
-    space = logpost.space
+        if ridge is not None:  # the chain in the model's parameters (tau: the sampler's own)
+            chain = dataclasses.replace(chain, chain=ridge.from_sampler(chain.chain))
     settings = {
         "mode": "footage" if space.footage else "known_throw",
         "free": list(space.free),
@@ -210,6 +230,8 @@ def fit(data: TrackData | Any, *, initial_state: InitialState | dict | np.ndarra
                                if n not in space.free},
         "initial_state": (None if space.footage else
                           InitialState.from_array(space.initial_state).as_dict()),
+        "held_initial": ({n: v for n, v in HELD_INITIAL.items() if n not in space.nuisance}
+                         if space.footage else None),
         "t0": logpost.likelihood.t0,
         "likelihood": which,
         "error_correlation": (None if logpost.likelihood.correlation is None else
@@ -225,6 +247,10 @@ def fit(data: TrackData | Any, *, initial_state: InitialState | dict | np.ndarra
         "threads": threads,
         "start": (start if isinstance(start, str) else "literature mean" if start is None else "custom"),
         "ball": ball,
+        "moves": describe_moves(moves),
+        "straightened_ridge": (None if ridge is None else
+                               {"parameter": space.names[ridge.index], "centre": ridge.centre,
+                                "bend": dict(zip(space.names, ridge.bend.tolist(), strict=True))}),
         "ground": ground,
         "after_landing": "data after the model's landing compared with its landing point",
     }

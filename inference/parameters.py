@@ -1,7 +1,19 @@
-"""The fitted parameter vector: free coefficients, then (footage mode) the 12 initial-state values.
+"""The fitted parameter vector: free coefficients, then (footage mode) the initial-state nuisance.
 
-A walker position ``theta`` is ``[free coefficients..., x0 y0 z0 vx0 vy0 vz0 phi0 theta0
-gamma0 dphi0 dtheta0 dgamma0]`` (the last twelve only in footage mode), in SI units / radians.
+A walker position ``theta`` is ``[free coefficients..., nuisance...]`` in SI units / radians.
+In footage mode the nuisance is, by default, :data:`FOOTAGE_NUISANCE` = ``x0 y0 z0 vx0 vy0 vz0
+phi0 theta0 dgamma0``; the other three initial-state values are held at :data:`HELD_INITIAL`:
+
+* ``gamma0`` (spin angle) has no effect at all: the disc is axisymmetric, so no force or moment
+  depends on it.
+* ``dphi0, dtheta0`` (initial wobble) start a nutation at about ``Izz r / Ixx`` (~100 rad/s)
+  whose only lasting effect on the flight is a shift of the mean disc orientation, which
+  ``phi0, theta0`` already describe: a throw with 1 rad/s of wobble is reproduced by a
+  wobble-free throw with adjusted ``phi0, theta0, dgamma0, v0`` to 6 um RMS (tested in
+  ``tests/test_inference_footage.py``), far below any camera's error. Leaving them free gives
+  the posterior near-flat curved ridges that no ensemble sampler crosses in reasonable time.
+
+Giving a prior for a held name frees it (see :func:`inference.fitting.build_posterior`).
 """
 
 from __future__ import annotations
@@ -22,6 +34,10 @@ from dynamics import (
 
 #: Nuisance-parameter names of the initial state (state names with a trailing 0).
 INITIAL_NAMES: tuple[str, ...] = tuple(f"{n}0" for n in STATE_NAMES)
+#: Initial-state values held fixed in footage mode unless given a prior (see the module doc).
+HELD_INITIAL: dict[str, float] = {"gamma0": 0.0, "dphi0": 0.0, "dtheta0": 0.0}
+#: Default footage-mode nuisance parameters (initial-state order).
+FOOTAGE_NUISANCE: tuple[str, ...] = tuple(n for n in INITIAL_NAMES if n not in HELD_INITIAL)
 #: The thesis's four.
 DEFAULT_FREE: tuple[str, ...] = ("CL0", "CLa", "CD0", "CDa")
 
@@ -68,12 +84,25 @@ class ParameterSpace:
     base : ndarray, shape (11,)
         The fixed coefficient set (``COEFFICIENT_NAMES`` order); free entries are overwritten.
     initial_state : ndarray, shape (12,) or None
-        Known initial state (known-throw mode) or ``None`` (footage mode: 12 nuisance values).
+        Known initial state (known-throw mode) or ``None`` (footage mode).
+    nuisance : tuple of str
+        Footage mode: the free initial-state names (``INITIAL_NAMES`` order; default
+        :data:`FOOTAGE_NUISANCE`); the others are held at :data:`HELD_INITIAL`. Ignored in
+        known-throw mode.
     """
 
     free: tuple[str, ...]
     base: np.ndarray
     initial_state: np.ndarray | None
+    nuisance: tuple[str, ...] = FOOTAGE_NUISANCE
+
+    def __post_init__(self) -> None:
+        unknown = [n for n in self.nuisance if n not in INITIAL_NAMES]
+        if unknown:
+            raise ValueError(f"unknown initial-state name(s) {', '.join(unknown)}; expected "
+                             f"{' '.join(INITIAL_NAMES)}")
+        ordered = tuple(n for n in INITIAL_NAMES if n in self.nuisance)
+        object.__setattr__(self, "nuisance", ordered if self.initial_state is None else ())
 
     @property
     def footage(self) -> bool:
@@ -81,11 +110,28 @@ class ParameterSpace:
 
     @property
     def names(self) -> tuple[str, ...]:
-        return self.free + (INITIAL_NAMES if self.footage else ())
+        return self.free + self.nuisance
 
     @property
     def ndim(self) -> int:
         return len(self.names)
+
+    @property
+    def state_index(self) -> np.ndarray:
+        """Positions of the nuisance parameters in the 12-vector state (footage mode)."""
+        return np.array([INITIAL_NAMES.index(n) for n in self.nuisance], dtype=np.int64)
+
+    @property
+    def held_state(self) -> np.ndarray:
+        """The 12-vector initial state with held values filled in (free entries 0)."""
+        out = np.zeros(len(STATE_NAMES))
+        for n, v in HELD_INITIAL.items():
+            out[INITIAL_NAMES.index(n)] = v
+        return out
+
+    def nuisance_from_state(self, state: np.ndarray) -> np.ndarray:
+        """The nuisance sub-vector of a 12-vector state (footage mode)."""
+        return np.asarray(state, dtype=np.float64)[self.state_index]
 
     @property
     def coef_index(self) -> np.ndarray:
@@ -98,7 +144,8 @@ class ParameterSpace:
         coefs = np.repeat(self.base[None, :], n, axis=0)
         coefs[:, self.coef_index] = theta[:, :k]
         if self.footage:
-            states = np.ascontiguousarray(theta[:, k:k + len(STATE_NAMES)])
+            states = np.repeat(self.held_state[None, :], n, axis=0)
+            states[:, self.state_index] = theta[:, k:k + len(self.nuisance)]
         else:
             states = np.repeat(self.initial_state[None, :], n, axis=0)
         return states, coefs

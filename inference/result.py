@@ -24,7 +24,7 @@ class Posterior:
     Attributes
     ----------
     names : tuple of str
-        Parameter names (free coefficients, then ``x0 ... dgamma0`` in footage mode).
+        Parameter names (free coefficients, then the initial-state nuisance in footage mode).
     samples : ndarray, shape (k, ndim)
         Post-burn-in, thinned, flattened samples.
     chain : ChainResult

@@ -32,6 +32,26 @@ from .posterior import LogPosterior
 DEFAULT_MOVES: Any = None
 
 
+def default_moves(*, footage: bool) -> Any:
+    """emcee moves for a fit: the stretch move (known throw, 4-10 parameters), or in footage
+    mode 80 % differential evolution + 20 % stretch, which on the (straightened) 13-parameter
+    footage posterior mixes about 2x faster than the stretch move alone (tau ~175 vs ~390 steps
+    after 10,000 steps on the thesis track, 32 walkers)."""
+    if not footage:
+        return DEFAULT_MOVES
+    return [(emcee.moves.DEMove(), 0.8), (emcee.moves.StretchMove(), 0.2)]
+
+
+def describe_moves(moves: Any) -> str:
+    """A short text for the settings record, e.g. ``"DEMove 0.8, StretchMove 0.2"``."""
+    if moves is None:
+        return "StretchMove"
+    if not isinstance(moves, list | tuple):
+        return type(moves).__name__
+    return ", ".join(f"{type(m).__name__} {w:g}" if isinstance(m, emcee.moves.Move) else
+                     type(m).__name__ for m, w in (x if isinstance(x, tuple) else (x, 1.0) for x in moves))
+
+
 def fd_steps(x: np.ndarray, rel: float = 1e-5, floor: float = 1e-3) -> np.ndarray:
     """Finite-difference steps ``rel * max(|x|, floor)`` per parameter."""
     return rel * np.maximum(np.abs(x), floor)

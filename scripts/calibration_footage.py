@@ -7,8 +7,13 @@ For each seed the reference throw (``seed`` coefficients) is filmed with the sta
 CL0 CLa CD0 CDa contain the truth (calibrated: about 0.68 / 0.95).
 
 Slow (a render and a track per seed). Usage:
-``python scripts/calibration_footage.py [--seeds 30] [--steps 4000] [--fps 120]
-[--resolution 1280x720] [--likelihood raw smoothed] [--keep DIR] [--out summary.json]``
+``python scripts/calibration_footage.py [--seeds 30] [--first-seed 0] [--steps N | --max-steps N]
+[--fps 120] [--resolution 1280x720] [--likelihood raw smoothed] [--keep DIR] [--out summary.json]``
+
+By default every fit runs to emcee convergence (the package default: > 50 tau, tau stable to
+1 %), as ``fit-throw`` and ``track --fit`` do; ``--steps N`` fixes the chain length instead.
+Split a long run over processes with ``--first-seed`` and merge the JSON summaries with
+``--merge a.json b.json ...``.
 """
 
 from __future__ import annotations
@@ -36,16 +41,25 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--seeds", type=int, default=30)
     ap.add_argument("--first-seed", type=int, default=0)
-    ap.add_argument("--steps", type=int, default=4000)
+    ap.add_argument("--steps", type=int, default=None, help="fixed chain length (default: converge)")
+    ap.add_argument("--max-steps", type=int, default=50_000)
     ap.add_argument("--walkers", type=int, default=32)
     ap.add_argument("--duration", type=float, default=2.5)
     ap.add_argument("--fps", type=float, default=120.0)
     ap.add_argument("--resolution", default="1280x720")
-    ap.add_argument("--likelihood", nargs="+", default=["raw", "smoothed"], choices=["raw", "smoothed"])
+    ap.add_argument("--likelihood", nargs="+", default=["raw"], choices=["raw", "smoothed"])
     ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--scene", choices=["plain", "example"], default="plain",
+                    help="plain: render_throw's defaults (2 DN noise, 2 ms exposure with motion "
+                         "blur, no distractors, libx264 preset ultrafast); example: as the built-in "
+                         "example (plus two walking people, preset slow)")
     ap.add_argument("--keep", default=None, help="keep renders and tracks under this folder")
     ap.add_argument("--out", default=None, help="write the summary JSON here")
+    ap.add_argument("--merge", nargs="+", default=None, help="merge per-seed records of earlier runs")
     args = ap.parse_args(argv)
+    if args.merge:
+        records = [r for f in args.merge for r in json.loads(Path(f).read_text())["records"]]
+        return report(records, args.likelihood, {"merged": args.merge}, args.out)
     try:
         from synthetic_video import render_throw, stereo_rig
         from tracking import track
@@ -54,41 +68,64 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     w, h = (int(v) for v in args.resolution.lower().split("x"))
     root = Path(args.keep) if args.keep else Path(tempfile.mkdtemp(prefix="calib_footage_"))
-    hits: dict[str, list[np.ndarray]] = {k: [] for k in args.likelihood}
-    zs: dict[str, list[np.ndarray]] = {k: [] for k in args.likelihood}
+    records: list[dict] = []
     t0 = time.perf_counter()
     try:
         for k in range(args.seeds):
             seed = args.first_seed + k
+            look = {} if args.scene == "plain" else {"distractors": 2, "preset": "slow"}
             rig = stereo_rig(fps=args.fps, resolution=(w, h))
             res = render_throw(REFERENCE_THROW, rig, root / f"render_{seed}", duration=args.duration,
-                               seed=seed, overwrite=True, write_rrd=False)
+                               seed=seed, overwrite=True, write_rrd=False, **look)
             tr = track(rig=res.rig, out=root / f"track_{seed}", overwrite=True, recording=False)
             data = TrackData.from_track(tr)
             for which in args.likelihood:
+                t1 = time.perf_counter()
                 with warnings.catch_warnings():
                     warnings.simplefilter("ignore", RuntimeWarning)
-                    post = fit(data, likelihood=which, steps=args.steps, walkers=args.walkers,
-                               seed=seed, threads=args.threads, progress=False)
-                hits[which].append(covers(post.samples[:, :4], TRUTH))
-                zs[which].append((post.mean[:4] - TRUTH) / post.std[:4])
-                print(f"seed {seed} {which}: z = {np.array2string(zs[which][-1], precision=2)}",
-                      file=sys.stderr)
+                    post = fit(data, likelihood=which, steps=args.steps, max_steps=args.max_steps,
+                               walkers=args.walkers, seed=seed, threads=args.threads, progress=False)
+                rec = {"seed": seed, "likelihood": which,
+                       "hits": {lvl: v.tolist() for lvl, v in
+                                zip(("68", "95"), covers(post.samples[:, :4], TRUTH), strict=True)},
+                       "z": ((post.mean[:4] - TRUTH) / post.std[:4]).tolist(),
+                       "std": post.std[:4].tolist(), "converged": post.converged,
+                       "steps": post.chain.steps, "tau_max": float(np.max(post.tau)),
+                       "fit_seconds": time.perf_counter() - t1}
+                records.append(rec)
+                print(f"seed {seed} {which}: z = {np.array2string(np.array(rec['z']), precision=2)} "
+                      f"steps {rec['steps']} converged {rec['converged']} "
+                      f"({rec['fit_seconds']:.0f} s)", file=sys.stderr, flush=True)
     finally:
         if not args.keep:
             shutil.rmtree(root, ignore_errors=True)
-    summary: dict[str, object] = {"settings": vars(args), "seconds": time.perf_counter() - t0}
-    for which in args.likelihood:
-        cov = coverage_summary(np.array(hits[which]), NAMES)
-        z = np.array(zs[which])
-        summary[which] = {"coverage": cov,
+    return report(records, args.likelihood,
+                  {"settings": vars(args), "seconds": time.perf_counter() - t0}, args.out)
+
+
+def report(records: list[dict], likelihoods: list[str], head: dict, out: str | None) -> int:
+    """Print and (optionally) write the coverage of the per-seed records."""
+    summary: dict[str, object] = dict(head)
+    summary["records"] = records
+    for which in likelihoods:
+        rows = [r for r in records if r["likelihood"] == which]
+        if not rows:
+            continue
+        hits = np.array([[r["hits"]["68"], r["hits"]["95"]] for r in rows], dtype=bool)
+        cov = coverage_summary(hits, NAMES)
+        z = np.array([r["z"] for r in rows])
+        summary[which] = {"coverage": cov, "n": len(rows),
+                          "converged": int(sum(r["converged"] for r in rows)),
+                          "z_mean": dict(zip(NAMES, z.mean(0).tolist(), strict=True)),
                           "z_rms": dict(zip(NAMES, np.sqrt(np.mean(z**2, 0)).tolist(), strict=True))}
-        print(f"[{which}] footage mode, {len(z)} rendered seeds")
+        print(f"[{which}] footage mode, {len(rows)} rendered seeds, "
+              f"{summary[which]['converged']} converged")
         for lvl, row in cov.items():
             print(f"  {lvl} interval coverage: all {row['all']:.3f}  "
                   + "  ".join(f"{n} {row[n]:.2f}" for n in NAMES))
-    if args.out:
-        Path(args.out).write_text(json.dumps(summary, indent=2))
+        print("  z rms: " + "  ".join(f"{n} {v:.2f}" for n, v in summary[which]["z_rms"].items()))
+    if out:
+        Path(out).write_text(json.dumps(summary, indent=2))
     return 0
 
 

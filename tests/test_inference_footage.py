@@ -1,19 +1,21 @@
-"""Footage mode: the initial state is unknown (12 nuisance parameters with weak priors).
+"""Footage mode: the initial state is unknown (nuisance parameters with weak priors).
 
-The footage posterior is a thin curved ridge in 16 dimensions: the stretch move's
-autocorrelation time is ~2000 steps (measured: 32 walkers x 30,000 steps on this track, not yet
-converged), so a suite-sized chain cannot converge. This test therefore checks recovery with
-the least-squares optimum and its Laplace width (which matched the 30,000-step posterior width,
-e.g. CL0 0.038 vs 0.038), and that a short chain is honestly reported as not converged.
+Nine initial-state values are free (``FOOTAGE_NUISANCE``); ``gamma0 dphi0 dtheta0`` are held,
+and the physics behind that is tested here: the spin angle has no effect at all, and initial
+wobble is absorbed by the orientation to micrometres. The footage posterior is still a thin,
+slightly curved ridge in 13 dimensions (autocorrelation time of several hundred steps), so a
+suite-sized chain cannot converge: the recovery test checks the optimum, the Laplace width and a
+short chain, and that the short chain is honestly reported as not converged.
 """
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
+from scipy.optimize import least_squares
 
-from dynamics import LITERATURE, REFERENCE_THROW
-from inference import INITIAL_NAMES, build_posterior, fit, jacobian
+from dynamics import LITERATURE, REFERENCE_THROW, simulate
+from inference import FOOTAGE_NUISANCE, INITIAL_NAMES, Prior, build_posterior, fit, jacobian
 from inference.synthetic import synthetic_track
 
 NAMES = ("CL0", "CLa", "CD0", "CDa")
@@ -24,7 +26,7 @@ def test_footage_mode_recovers_coefficients_within_three_sigma():
     data = synthetic_track(seed=31)
     with pytest.warns(RuntimeWarning, match="not converged"):
         post = fit(data, seed=31, steps=1000, threads=1, progress=False)
-    assert post.names == NAMES + INITIAL_NAMES
+    assert post.names == NAMES + FOOTAGE_NUISANCE
     assert post.settings["mode"] == "footage" and not post.converged
     assert np.all(np.isfinite(post.samples)) and np.all(np.isfinite(post.chain.log_prob[-1]))
     laplace = np.sqrt(np.diag(post.optimum.cov))
@@ -36,9 +38,76 @@ def test_footage_mode_recovers_coefficients_within_three_sigma():
     s = REFERENCE_THROW.to_array()
     zs = (post.optimum.x[4:10] - s[:6]) / laplace[4:10]
     assert np.all(np.abs(zs) < 3.0), zs
-    assert post.optimum.x[4 + 11] > 0
+    assert post.optimum.x[post.names.index("dgamma0")] > 0
     # not knowing the throw costs information: wider than the known-throw Cramer-Rao widths
     known, *_ = build_posterior(data, initial_state=REFERENCE_THROW)
     J = jacobian(known, TRUTH)
     s_known = np.sqrt(np.diag(np.linalg.inv(J.T @ J)))
     assert np.all(laplace[:4] > 2 * s_known), (laplace[:4], s_known)
+
+
+def test_spin_angle_has_no_effect_on_the_flight():
+    """gamma0 is held in footage mode because no force or moment depends on it."""
+    t = np.arange(0.0, 2.0, 0.01)
+    s = REFERENCE_THROW.to_array()
+    tight = {"rtol": 1e-11, "atol": 1e-12}
+    a = simulate(s, t, **tight).states
+    s2 = s.copy()
+    s2[8] = 1.3
+    b = simulate(s2, t, **tight).states
+    # identical up to the integrator's error control (gamma enters only its error norm)
+    np.testing.assert_allclose(b[:, :8], a[:, :8], rtol=0, atol=1e-10)
+    np.testing.assert_allclose(b[:, 8] - a[:, 8], 1.3, atol=1e-9)
+
+
+@pytest.mark.parametrize("wobble", [(1.0, 0.0), (0.0, -1.0)])
+def test_initial_wobble_is_absorbed_by_the_orientation(wobble):
+    """dphi0, dtheta0 are held in footage mode: a throw with 1 rad/s of wobble moves the disc
+    by centimetres, but a wobble-free throw with adjusted phi0, theta0, dgamma0 and v0
+    reproduces it to micrometres (the nutation only shifts the mean orientation)."""
+    t = np.arange(0.0, 2.0, 0.01)
+    s = REFERENCE_THROW.to_array()
+    w = s.copy()
+    w[9], w[10] = wobble
+    target = simulate(w, t).positions
+
+    def resid(p):
+        q = s.copy()
+        q[[6, 7, 11, 3, 4, 5]] += p
+        return (simulate(q, t).positions - target).ravel()
+
+    sol = least_squares(resid, np.zeros(6), x_scale=[0.01, 0.01, 1.0, 0.01, 0.01, 0.01])
+    before = np.sqrt(np.mean(resid(np.zeros(6)) ** 2))
+    after = np.sqrt(np.mean(sol.fun ** 2))
+    assert before > 0.02, before
+    assert after < 2e-5 and np.abs(sol.fun).max() < 2e-4, (after, np.abs(sol.fun).max())
+
+
+def test_prior_on_a_held_value_frees_it():
+    data = synthetic_track(seed=0)
+    lp, *_ = build_posterior(data)
+    assert lp.names[4:] == FOOTAGE_NUISANCE and "dphi0" not in lp.names
+    lp2, *_ = build_posterior(data, priors={"dphi0": Prior.gaussian(0.0, 2.0)})
+    assert lp2.names[4:] == tuple(n for n in INITIAL_NAMES if n in FOOTAGE_NUISANCE + ("dphi0",))
+    # the held value is what the model sees
+    x = np.r_[TRUTH, lp.space.nuisance_from_state(REFERENCE_THROW.to_array())]
+    states, _ = lp.space.unpack(x[None])
+    np.testing.assert_array_equal(states[0], REFERENCE_THROW.to_array())
+
+
+def test_footage_mode_runs_to_convergence():
+    """With the spin ridge straightened and DE moves, the 13-parameter footage posterior of the
+    track converges (> 50 tau, tau stable to 1 %) in a suite-sized run. The track has 1 cm
+    errors (a camera rig's scale; at the thesis's 5 cm the wider posterior bends more and tau is
+    ~1,000 steps, so a converged run there takes ~60,000 steps)."""
+    data = synthetic_track(seed=3, sigma=0.01)
+    post = fit(data, seed=3, max_steps=30_000, progress=False)
+    assert post.converged, post.tau
+    assert post.chain.steps > 50 * np.max(post.tau)
+    assert post.settings["moves"].startswith("DEMove")
+    assert post.settings["straightened_ridge"]["parameter"] == "dgamma0"
+    laplace = np.sqrt(np.diag(post.optimum.cov))
+    ratio = post.std / laplace
+    assert np.all((ratio > 0.7) & (ratio < 1.4)), ratio
+    z = (post.mean[:4] - TRUTH) / post.std[:4]
+    assert np.all(np.abs(z) < 3.0), z

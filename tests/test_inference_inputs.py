@@ -10,7 +10,7 @@ import pytest
 
 from dynamics import LITERATURE, REFERENCE_THROW, simulate
 from inference import (
-    INITIAL_NAMES,
+    FOOTAGE_NUISANCE,
     Prior,
     TrackData,
     build_posterior,
@@ -181,11 +181,12 @@ def test_failing_walkers_get_minus_inf():
     # footage mode: no spin (the disc tumbles into the Euler singularity mid-flight), an
     # initial state under the ground, one at the singularity
     lpf, *_ = build_posterior(d)
-    s = REFERENCE_THROW.to_array()
+    s = lpf.space.nuisance_from_state(REFERENCE_THROW.to_array())
     x = np.tile(np.r_[TRUTH4, s], (4, 1))
-    x[1, 4 + 11] = 0.0                                 # dgamma0 = 0: integration fails
-    x[2, 4 + 2] = -0.5                                 # z0 under the ground
-    x[3, 4 + 7] = 1.56                                 # theta0 beyond 89 degrees
+    col = {n: i for i, n in enumerate(lpf.names)}
+    x[1, col["dgamma0"]] = 0.0                         # no spin: integration fails
+    x[2, col["z0"]] = -0.5                             # z0 under the ground
+    x[3, col["theta0"]] = 1.56                         # theta0 beyond 89 degrees
     out = lpf(x)
     assert np.isfinite(out[0]) and np.all(out[1:] == -np.inf)
     assert lpf.predict(x[1:2])[1][0] == False  # noqa: E712  (the model itself reports failure)
@@ -200,7 +201,7 @@ def test_footage_prior_centre_from_quadratic_fit():
     # the quadratic's bias from the unmodelled jerk is far inside the 1 m/s prior floor
     np.testing.assert_allclose(v0, REFERENCE_THROW.to_array()[3:6], atol=0.25)
     lp, _, _, centre = build_posterior(synthetic_track(seed=0))
-    assert lp.names[4:] == INITIAL_NAMES and centre.shape == (12,)
+    assert lp.names[4:] == FOOTAGE_NUISANCE and centre.shape == (12,)
     assert abs(centre[3] - 10.0) < 5 * lp.priors.sigma[4 + 3]
 
 
