@@ -61,6 +61,17 @@ def _inv3(A, out):
 
 
 @nb.njit(cache=True, inline="always", error_model="numpy")
+def _normal_matrix(J, w, m, A):
+    """``A = J^T W J`` (3, 3) over the first ``m`` rows, ``W = diag(w)``."""
+    for i in range(3):
+        for j in range(3):
+            acc = 0.0
+            for q in range(m):
+                acc += J[q, i] * w[q] * J[q, j]
+            A[i, j] = acc
+
+
+@nb.njit(cache=True, inline="always", error_model="numpy")
 def _jac_res(X, a, b, z, used, obs_cam, obs_dir, obs_size, diameter, R, t, intr, dist, Rown, centre,
              hp, hm, J, r):
     """Central-difference Jacobian J (m, 3) and residual r = z - h(X); False if not finite."""
@@ -130,12 +141,7 @@ def raw_points(X0s, gstart, used, obs_cam, obs_z, obs_dir, obs_size, sig_px, sig
             if not fin:
                 break
             # normal equations A dx = J^T W r
-            for i in range(3):
-                for j in range(3):
-                    acc = 0.0
-                    for q in range(m):
-                        acc += J[q, i] * w[q] * J[q, j]
-                    A[i, j] = acc
+            _normal_matrix(J, w, m, A)
             if not _inv3(A, Ai):
                 singular = True
                 break
@@ -155,12 +161,7 @@ def raw_points(X0s, gstart, used, obs_cam, obs_z, obs_dir, obs_size, sig_px, sig
                 break
         if singular:
             continue
-        for i in range(3):
-            for j in range(3):
-                acc = 0.0
-                for q in range(m):
-                    acc += J[q, i] * w[q] * J[q, j]
-                A[i, j] = acc
+        _normal_matrix(J, w, m, A)
         if not _inv3(A, Ai):
             continue
         acc = 0.0
