@@ -93,6 +93,8 @@ def main(argv: list[str] | None = None) -> int:
                        "steps": post.chain.steps, "tau_max": float(np.max(post.tau)),
                        "fit_seconds": time.perf_counter() - t1}
                 records.append(rec)
+                if args.out:     # keep what is done if a later seed fails
+                    Path(args.out).write_text(json.dumps({"records": records}, indent=2))
                 print(f"seed {seed} {which}: z = {np.array2string(np.array(rec['z']), precision=2)} "
                       f"steps {rec['steps']} converged {rec['converged']} "
                       f"({rec['fit_seconds']:.0f} s)", file=sys.stderr, flush=True)

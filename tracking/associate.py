@@ -90,7 +90,14 @@ class _Hypothesis:
         return math.hypot(b.blob.u - a.blob.u, b.blob.v - a.blob.v) / frames
 
     def size_ok(self, blob: Blob) -> bool:
-        return abs(math.log(max(blob.major, 1e-3) / self.major)) < 0.45
+        """The blob's major axis is within a factor e^0.45 of the track's recent median.
+
+        A degenerate (zero or non-finite) size on either side never matches, and never raises.
+        """
+        ref, major = self.major, blob.major
+        if not (math.isfinite(ref) and math.isfinite(major) and ref > 0 and major > 0):
+            return False
+        return abs(math.log(major / ref)) < 0.45
 
 
 @dataclass
