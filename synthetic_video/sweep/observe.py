@@ -134,8 +134,11 @@ def video_observation(cfg: SweepConfig, *, fps: float, setup: CameraSetup, seed:
     if setup.resolution is not None:
         rig_opts["resolution"] = tuple(setup.resolution)
     rig = standard_rig(setup.rig, **rig_opts)
+    # libx264 preset "slow", as the built-in example: with "ultrafast" the detections carry a
+    # slowly varying encoder error (~0.05-0.1 px) that biases footage-mode fits by 3-6 sigma.
     render_opts: dict[str, Any] = {"duration": cfg.duration, "coefficients": cfg.coefficients,
-                                   "seed": seed, "overwrite": True, "write_rrd": False}
+                                   "seed": seed, "overwrite": True, "write_rrd": False,
+                                   "preset": "slow"}
     if setup.sensor_noise is not None:
         render_opts["noise"] = setup.sensor_noise
     with tempfile.TemporaryDirectory(prefix="disctrack-sweep-") as tmp:
