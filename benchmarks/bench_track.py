@@ -130,7 +130,8 @@ def main() -> None:
     n_all, t_all = whole(short / "rig.json", base / "track_out")
     # the first call in a process also pays numba's one-off initialisation (typing registries,
     # loading the compiled filter from its on-disk cache, ~0.2 s); the second one does not
-    n_all2, t_all2 = whole(short / "rig.json", base / "track_out")
+    n_all2, t_all2 = min((whole(short / "rig.json", base / "track_out") for _ in range(3)),
+                         key=lambda r: r[1])
     fps_dec, fps_fe, fps_all = n_dec / t_dec, n_fe / t_fe, n_all / t_all
     print(f"clip: {video} (1920x1080 H.264, {n_dec} frames)")
     print(f"OpenCV decode-only        : {fps_dec:8.1f} frames/s")
@@ -138,9 +139,9 @@ def main() -> None:
           f"  ({n_det}/{n_fe} frames with the disc)")
     print(f"track, whole call         : {fps_all:8.1f} frames/s  ratio {fps_all / fps_dec:.2f}"
           "  (incl. noise estimation + RTS smoothing + outputs)")
-    print(f"track, whole call, 2nd    : {n_all2 / t_all2:8.1f} frames/s  ratio "
-          f"{n_all2 / t_all2 / fps_dec:.2f}  (same call again in this process: without numba's "
-          "one-off start-up)")
+    print(f"track, whole call, warm   : {n_all2 / t_all2:8.1f} frames/s  ratio "
+          f"{n_all2 / t_all2 / fps_dec:.2f}  (best of 3 more calls in this process: without "
+          "numba's one-off start-up)")
     be = back_end(short / "rig.json")
     print(f"back end stages (best of 3): set-up {1e3 * be['setup']:.1f} ms, noise estimation "
           f"{1e3 * be['noise']:.1f} ms ({be['passes']} filter passes), smoothing + raw points "
