@@ -20,6 +20,7 @@ from __future__ import annotations
 
 from collections.abc import Iterable
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -116,12 +117,12 @@ class ParameterSpace:
     def ndim(self) -> int:
         return len(self.names)
 
-    @property
+    @cached_property
     def state_index(self) -> np.ndarray:
         """Positions of the nuisance parameters in the 12-vector state (footage mode)."""
         return np.array([INITIAL_NAMES.index(n) for n in self.nuisance], dtype=np.int64)
 
-    @property
+    @cached_property
     def held_state(self) -> np.ndarray:
         """The 12-vector initial state with held values filled in (free entries 0)."""
         out = np.zeros(len(STATE_NAMES))
@@ -133,7 +134,7 @@ class ParameterSpace:
         """The nuisance sub-vector of a 12-vector state (footage mode)."""
         return np.asarray(state, dtype=np.float64)[self.state_index]
 
-    @property
+    @cached_property
     def coef_index(self) -> np.ndarray:
         return np.array([COEFFICIENT_NAMES.index(n) for n in self.free], dtype=np.int64)
 

@@ -48,8 +48,11 @@ def describe_moves(moves: Any) -> str:
         return "StretchMove"
     if not isinstance(moves, list | tuple):
         return type(moves).__name__
-    return ", ".join(f"{type(m).__name__} {w:g}" if isinstance(m, emcee.moves.Move) else
-                     type(m).__name__ for m, w in (x if isinstance(x, tuple) else (x, 1.0) for x in moves))
+    parts = []
+    for item in moves:
+        move, weight = item if isinstance(item, tuple) else (item, 1.0)
+        parts.append(f"{type(move).__name__} {weight:g}")
+    return ", ".join(parts)
 
 
 def fd_steps(x: np.ndarray, rel: float = 1e-5, floor: float = 1e-3) -> np.ndarray:

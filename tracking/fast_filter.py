@@ -145,6 +145,19 @@ def _chol_solve(L, m, b, out):
         out[i] = s / L[i, i]
 
 
+@nb.njit(cache=True, inline="always", error_model="numpy")
+def _gate_passes(S, m, y, Ls, yt, chi2_table):
+    """Chi-square gate ``d^2 = y^T S^-1 y < chi2_table[m]`` of an m-vector innovation (False if
+    ``S`` is not positive definite); ``Ls``, ``yt`` are work arrays."""
+    if not _chol(S, m, Ls):
+        return False
+    _chol_solve(Ls, m, y, yt)
+    d2 = 0.0
+    for i in range(m):
+        d2 += y[i] * yt[i]
+    return d2 < chi2_table[m]
+
+
 @nb.njit(cache=True, error_model="numpy")
 def _innovation(x, P, idx, nidx, obs_cam, obs_z, obs_dir, obs_size, diameter, R, t, intr, dist,
                 Rown, centre, Wm, Wc, spread, white_px, white_size, P33, L33, sig, Z, zm, y, bcol,
@@ -328,13 +341,7 @@ def forward(x0, P0, Fs, Qs1, dts, q, tau, sigma_bias, sigma_px, sigma_size, gsta
             m, ok = _innovation(x, P, idx, b - a, obs_cam, obs_z, obs_dir, obs_size, diameter, R, t,
                                 intr, dist, Rown, centre, Wm, Wc, spread, sigma_px, sigma_size, P33,
                                 L33, sig, Z, zm, y, bcol, isz, Szz, Cpz, A, PHt, S, colv, solv)
-            passed = ok and _chol(S, m, Ls)
-            if passed:
-                _chol_solve(Ls, m, y, yt)
-                d2 = 0.0
-                for i in range(m):
-                    d2 += y[i] * yt[i]
-                passed = d2 < chi2_table[m]
+            passed = ok and _gate_passes(S, m, y, Ls, yt, chi2_table)
             if passed:
                 for o in range(a, b):
                     used[o] = True
@@ -346,14 +353,7 @@ def forward(x0, P0, Fs, Qs1, dts, q, tau, sigma_bias, sigma_px, sigma_size, gsta
                                          R, t, intr, dist, Rown, centre, Wm, Wc, spread, sigma_px,
                                          sigma_size, P33, L33, sig, Z, zm, y, bcol, isz, Szz, Cpz, A,
                                          PHt, S, colv, solv)
-                    passed = ok and _chol(S, m1, Ls)
-                    if passed:
-                        _chol_solve(Ls, m1, y, yt)
-                        d2 = 0.0
-                        for i in range(m1):
-                            d2 += y[i] * yt[i]
-                        passed = d2 < chi2_table[m1]
-                    used[o] = passed
+                    used[o] = ok and _gate_passes(S, m1, y, Ls, yt, chi2_table)
             any_kept = False
             for o in range(a, b):
                 any_kept = any_kept or used[o]
