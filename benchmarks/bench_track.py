@@ -5,8 +5,10 @@ Prints (no assertions):
 * frames/s of ``cv2.VideoCapture`` decode-only (the physical limit), of the tracking front end
   (PyAV threaded decode + background model + ROI detection + association, i.e. everything that
   touches frames), and of the whole ``tracking.track`` call (plus noise estimation, RTS
-  smoothing and the outputs), first and second time in the process (the first includes numba's
-  one-off start-up); the ratios against decode-only (target >= 0.6);
+  smoothing and the outputs): as the first call of a fresh process (after the imports; it
+  includes numba's one-off start-up, ~0.3 s, partly overlapped with the video reading by
+  :mod:`tracking.warmup`) for the clip and one twice as long, and warm (best of 3 later calls
+  in one process); the ratios against decode-only (target >= 0.6);
 * the back end's stages on the clip's detections (smoother set-up, noise estimation with its
   count of compiled filter passes, smoothing with the raw points), wall time in this process
   (best of 3, after the calls above: without numba's start-up);
@@ -41,6 +43,16 @@ peak = tracemalloc.get_traced_memory()[1]
 print(json.dumps({"frames": ct.frames_read, "detections": len(ct.detections),
                   "rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
                   "tracemalloc_mb": peak / 2**20}))
+"""
+
+
+FIRST = r"""
+import json, sys, time
+from tracking import track
+t0 = time.perf_counter()
+tr = track([], rig=sys.argv[1], out=sys.argv[2], overwrite=True, recording=False)
+print(json.dumps({"frames": sum(tr.summary["frames_read"].values()),
+                  "seconds": time.perf_counter() - t0}))
 """
 
 
@@ -108,10 +120,17 @@ def back_end(rig_path: Path) -> dict[str, float]:
     return best
 
 
-def memory(rig_path: Path) -> dict:
-    res = subprocess.run([sys.executable, "-c", CHILD, str(rig_path)], capture_output=True,
+def child(code: str, *args: Path) -> dict:
+    """Run ``code`` in a fresh Python process; its last stdout line is a JSON object."""
+    res = subprocess.run([sys.executable, "-c", code, *map(str, args)], capture_output=True,
                          text=True, check=True)
     return json.loads(res.stdout.strip().splitlines()[-1])
+
+
+def first_call(rig_path: Path, out: Path) -> tuple[int, float]:
+    """Whole ``track`` call as the first one of a fresh process (imports not timed)."""
+    got = child(FIRST, rig_path, out)
+    return got["frames"], got["seconds"]
 
 
 def main() -> None:
@@ -127,26 +146,34 @@ def main() -> None:
     decode_only(video)  # warm the page cache
     n_dec, t_dec = min((decode_only(video) for _ in range(3)), key=lambda r: r[1])
     n_fe, t_fe, n_det = min((front_end(short / "rig.json") for _ in range(3)), key=lambda r: r[1])
-    n_all, t_all = whole(short / "rig.json", base / "track_out")
     # the first call in a process also pays numba's one-off initialisation (typing registries,
-    # loading the compiled filter from its on-disk cache, ~0.2 s); the second one does not
+    # loading the compiled filter from its on-disk cache, ~0.3 s); later ones do not
+    n_all, t_all = first_call(short / "rig.json", base / "track_out")
+    n_long, t_long = first_call(long / "rig.json", base / "track_out")
+    n_dec_long, t_dec_long = min((decode_only(long / "cam0.mp4") for _ in range(3)),
+                                 key=lambda r: r[1])
     n_all2, t_all2 = min((whole(short / "rig.json", base / "track_out") for _ in range(3)),
                          key=lambda r: r[1])
     fps_dec, fps_fe, fps_all = n_dec / t_dec, n_fe / t_fe, n_all / t_all
+    fps_long, fps_dec_long = n_long / t_long, n_dec_long / t_dec_long
     print(f"clip: {video} (1920x1080 H.264, {n_dec} frames)")
     print(f"OpenCV decode-only        : {fps_dec:8.1f} frames/s")
     print(f"track front end (detect)  : {fps_fe:8.1f} frames/s  ratio {fps_fe / fps_dec:.2f}"
           f"  ({n_det}/{n_fe} frames with the disc)")
-    print(f"track, whole call         : {fps_all:8.1f} frames/s  ratio {fps_all / fps_dec:.2f}"
-          "  (incl. noise estimation + RTS smoothing + outputs)")
+    print(f"track, whole call, first  : {fps_all:8.1f} frames/s  ratio {fps_all / fps_dec:.2f}"
+          "  (incl. noise estimation + RTS smoothing + outputs; fresh process, imports not timed)")
+    print(f"  same, clip twice as long: {fps_long:8.1f} frames/s  ratio "
+          f"{fps_long / fps_dec_long:.2f}  (its decode-only: {fps_dec_long:.1f} frames/s)")
     print(f"track, whole call, warm   : {n_all2 / t_all2:8.1f} frames/s  ratio "
           f"{n_all2 / t_all2 / fps_dec:.2f}  (best of 3 more calls in this process: without "
           "numba's one-off start-up)")
+    print(f"one-off start-up of a fresh process (first - warm call, same clip): "
+          f"{t_all - t_all2:.2f} s")
     be = back_end(short / "rig.json")
     print(f"back end stages (best of 3): set-up {1e3 * be['setup']:.1f} ms, noise estimation "
           f"{1e3 * be['noise']:.1f} ms ({be['passes']} filter passes), smoothing + raw points "
           f"{1e3 * be['smooth']:.1f} ms")
-    m1, m2 = memory(short / "rig.json"), memory(long / "rig.json")
+    m1, m2 = child(CHILD, short / "rig.json"), child(CHILD, long / "rig.json")
     print(f"peak memory, {m1['frames']:4d} frames : RSS {m1['rss_mb']:7.1f} MB, "
           f"tracemalloc {m1['tracemalloc_mb']:6.1f} MB")
     print(f"peak memory, {m2['frames']:4d} frames : RSS {m2['rss_mb']:7.1f} MB, "

@@ -192,3 +192,23 @@ def test_existing_output_needs_overwrite(tmp_path, capsys):
     out.mkdir()
     rc, _, err = run_cli([str(path), "--out", str(out)], capsys)
     assert_one_line_error(rc, err, "--overwrite")
+
+
+@pytest.mark.parametrize("width", [160, 256])  # padded rows (a copy) / unpadded (a view)
+def test_held_frames_stay_intact_while_later_frames_decode(tmp_path, width):
+    # the luma array may view the decoded frame's own buffer: frames kept while the decoder
+    # goes on (the background model holds up to 25) must keep their content
+    drawn = [cv2.resize(f, (width, H)) for f in moving_disc_frames(40)]
+    path = tmp_path / f"w{width}.mp4"
+    write_h264(path, drawn)
+    held = list(iter_frames(path))
+    one_by_one = []
+    for k in range(0, 40, 13):
+        for f in iter_frames(path, threads=False):
+            if f.index == k:
+                one_by_one.append(f.image.copy())
+                break
+    for k, img in zip(range(0, 40, 13), one_by_one, strict=True):
+        np.testing.assert_array_equal(held[k].image, img)
+    assert held[0].image.shape == (H, width)
+    assert not np.array_equal(held[0].image, held[39].image)  # really different frames

@@ -12,6 +12,7 @@ gate (chi-square, 2 dof) and its size agrees with the track's. A lock is dropped
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 
@@ -23,6 +24,19 @@ from .detect import BackgroundModel, Blob, coarse_candidates, measure_blobs
 
 GATE_CHI2 = 16.0  # 2-dof chi-square at p = 3.4e-4
 MIN_SPEED_PX = 0.75  # px / frame a candidate must move to be confirmed as the disc
+
+
+@functools.lru_cache(maxsize=64)
+def _transition(dt: float, q_px: float) -> tuple[np.ndarray, np.ndarray]:
+    """Constant-acceleration ``F`` and white-jerk ``Q`` over ``dt`` (s) for state u v du dv ddu ddv
+    (cached: at a fixed frame rate every step has the same ``dt``; read-only arrays)."""
+    f1 = np.array([[1.0, dt, dt * dt / 2], [0, 1.0, dt], [0, 0, 1.0]])
+    F = np.kron(f1, np.eye(2))
+    Q = Q_continuous_white_noise(dim=3, dt=dt, spectral_density=q_px, block_size=2,
+                                 order_by_dim=False)
+    F.setflags(write=False)
+    Q.setflags(write=False)
+    return F, Q
 
 
 @dataclass
@@ -57,16 +71,18 @@ class _Hypothesis:
         dt = t - self.t
         if dt <= 0:
             return
-        f1 = np.array([[1.0, dt, dt * dt / 2], [0, 1.0, dt], [0, 0, 1.0]])
-        self.kf.F = np.kron(f1, np.eye(2))
-        self.kf.Q = Q_continuous_white_noise(dim=3, dt=dt, spectral_density=self.q_px, block_size=2,
-                                             order_by_dim=False)
+        self.kf.F, self.kf.Q = _transition(dt, self.q_px)
         self.kf.predict()
         self.t = t
 
     @property
     def major(self) -> float:
-        return float(np.median(self.majors[-9:]))
+        """Median of the last 9 accepted major axes, px (nan if any is nan)."""
+        recent = self.majors[-9:]
+        if any(m != m for m in recent):
+            return float("nan")
+        s, n = sorted(recent), len(recent)
+        return float(s[n // 2] if n % 2 else 0.5 * (s[n // 2 - 1] + s[n // 2]))
 
     def innovation(self, blob: Blob) -> float:
         r = np.array([blob.u, blob.v]) - self.kf.x[:2]

@@ -72,14 +72,8 @@ class BackgroundModel:
     def __init__(self, samples: list[np.ndarray], *, low_scale: int = 4) -> None:
         if not samples:
             raise ValueError("BackgroundModel needs at least one sample frame")
-        # per-pixel median in uint8 (np.partition, the lower middle value for an even count),
-        # in strips of rows so no copy of the whole sample stack is made
-        k = (len(samples) - 1) // 2
-        h = samples[0].shape[0]
-        self.image = np.empty_like(samples[0])
-        for y0 in range(0, h, 64):
-            strip = np.stack([s[y0:y0 + 64] for s in samples])
-            self.image[y0:y0 + 64] = np.partition(strip, k, axis=0)[k]
+        # per-pixel median in uint8 (the lower middle value for an even count)
+        self.image = median_image(samples)
         self.low_scale = int(low_scale)
         self.low = _downsample(self.image, self.low_scale)
         # robust noise level of a frame minus the background (MAD), grey levels
@@ -90,6 +84,28 @@ class BackgroundModel:
     @property
     def shape(self) -> tuple[int, int]:
         return self.image.shape[:2]
+
+
+def median_image(samples: list[np.ndarray]) -> np.ndarray:
+    """Per-pixel median of equally sized uint8 images (the lower middle value for an even count).
+
+    An odd-even transposition sorting network of ``cv2.min``/``cv2.max`` compare-exchanges
+    (``n`` rounds sort ``n`` values exactly), so it equals ``np.partition(stack, (n-1)//2,
+    axis=0)[(n-1)//2]`` without stacking the frames, at memory speed. It works in place on
+    copies of the samples plus one spare image (no fresh memory per exchange).
+    """
+    vals = [np.array(s, dtype=np.uint8, order="C", copy=True) for s in samples]
+    if any(v.shape != vals[0].shape or np.asarray(s).dtype != np.uint8
+           for v, s in zip(vals, samples, strict=True)):
+        raise ValueError("median_image needs uint8 images of one size")
+    n = len(vals)
+    spare = np.empty_like(vals[0])
+    for r in range(n):
+        for i in range(r % 2, n - 1, 2):  # compare-exchange (i, i+1): ascending order
+            cv2.min(vals[i], vals[i + 1], dst=spare)
+            cv2.max(vals[i], vals[i + 1], dst=vals[i + 1])
+            vals[i], spare = spare, vals[i]
+    return vals[(n - 1) // 2]
 
 
 def _downsample(img: np.ndarray, s: int) -> np.ndarray:
@@ -196,7 +212,9 @@ def _moments(diff: np.ndarray, contour: np.ndarray, x0: int, y0: int) -> dict | 
     inside = diff[filled > 0]
     if inside.size == 0:
         return None
-    polarity = 1.0 if np.median(inside) >= 0 else -1.0
+    # brighter or darker than the background: the sign of the median difference (at least
+    # half the blob's pixels brighter)
+    polarity = 1.0 if 2 * int(np.count_nonzero(inside >= 0)) >= inside.size else -1.0
     sd = polarity * diff
     core = cv2.erode(filled, np.ones((3, 3), np.uint8), iterations=2)
     if int(core.sum()) < 3:

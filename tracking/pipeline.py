@@ -21,6 +21,7 @@ from .smoother import TrackSmoother, group_observations, reprojection_errors
 from .track_result import Track
 from .triangulate import Observation
 from .video import probe_video
+from .warmup import start_warmup
 
 
 class DiscNotFoundError(ValueError):
@@ -89,15 +90,16 @@ def detect_all(paths: list[Path], rig: Rig | None, *, progress: bool = False
     for i, p in enumerate(paths):
         cam = rig[i] if rig is not None else None
         name = cam.name if cam is not None else f"cam{i}"
-        n_hint = probe_video(p).n_frames or None
-        bar = tqdm(total=n_hint, desc=f"track {name}", unit="frame", disable=not progress,
-                   leave=False)
+        n_hint = (probe_video(p).n_frames or None) if progress else None  # bar length only
+        bar = tqdm(total=n_hint, desc=f"track {name}", unit="frame", leave=False) if progress \
+            else None
         try:
             ct, times = detect_video(p, name=name, camera=cam, diameter=diameter,
                                      time_offset=cam.time_offset if cam is not None else 0.0,
-                                     on_frame=lambda _k, bar=bar: bar.update(1))
+                                     on_frame=None if bar is None else lambda _k, bar=bar: bar.update(1))
         finally:
-            bar.close()
+            if bar is not None:
+                bar.close()
         axes = deblurred_axes(ct, cam.exposure if cam is not None else 0.0)
         for d, (major, minor, major_dir) in zip(ct.detections, axes, strict=True):
             meas.append(Measurement(t=d.t, camera=name, frame=d.frame, u=d.blob.u, v=d.blob.v,
@@ -207,7 +209,10 @@ def track(videos: Sequence[str | os.PathLike] = (), *, rig: Rig | str | os.PathL
         source = {"detections": str(detections)}
     else:
         paths, rig = resolve_inputs(videos, rig)
+        warm = start_warmup(rig) if rig is not None else None  # overlaps the video reading
         meas, info = detect_all(paths, rig, progress=progress)
+        if warm is not None:
+            warm.join()
         source = {}
     summary = {**source, **_summary_base(rig, info)}
     summary["detections_total"] = len(meas)

@@ -105,11 +105,13 @@ _PLANAR_YUV = {"yuv420p", "yuvj420p", "yuv422p", "yuvj422p", "yuv444p", "yuvj444
 
 def _luma(frame: av.VideoFrame) -> np.ndarray:
     """The luma plane as (h, w) uint8: the Y plane itself for planar YUV (no colour
-    conversion), else a grey conversion."""
+    conversion, and no copy when its rows are unpadded: the array then views the decoded
+    frame's own buffer, which it keeps alive), else a grey conversion."""
     if frame.format.name in _PLANAR_YUV:
         plane = frame.planes[0]
         buf = np.frombuffer(plane, dtype=np.uint8).reshape(-1, plane.line_size)
-        return buf[: frame.height, : frame.width].copy()
+        y = buf[: frame.height, : frame.width]
+        return y if plane.line_size == frame.width else y.copy()
     return frame.to_ndarray(format="gray")
 
 
