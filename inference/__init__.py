@@ -12,7 +12,15 @@ documented in :mod:`inference.initial`.
 from .calibration import coverage_summary, covers
 from .correlated import ErrorCorrelation, TemporalWhitener
 from .data import MEASUREMENT_COLUMNS, TRACK_COLUMNS, TrackData
-from .fitting import DEFAULT_LIKELIHOOD, build_posterior, fit, resolve_likelihood, starting_points
+from .error_model import ErrorModel, estimate_error_model, refit_errors
+from .fitting import (
+    DEFAULT_LIKELIHOOD,
+    ERROR_MODES,
+    build_posterior,
+    fit,
+    resolve_likelihood,
+    starting_points,
+)
 from .initial import ANGLE_PRIORS, footage_priors, quadratic_fit
 from .likelihood import TrackLikelihood
 from .parameters import (
@@ -41,6 +49,8 @@ __all__ = [
     "DEFAULT_BOUNDS",
     "DEFAULT_FREE",
     "DEFAULT_LIKELIHOOD",
+    "ERROR_MODES",
+    "ErrorModel",
     "ErrorCorrelation",
     "FOOTAGE_NUISANCE",
     "HELD_INITIAL",
@@ -61,6 +71,7 @@ __all__ = [
     "coverage_summary",
     "covers",
     "default_prior",
+    "estimate_error_model",
     "fit",
     "footage_priors",
     "initial_ball",
@@ -73,6 +84,7 @@ __all__ = [
     "parse_free",
     "parse_prior",
     "quadratic_fit",
+    "refit_errors",
     "resolve_likelihood",
     "run_fit",
     "run_sampler",

@@ -13,6 +13,7 @@ from dynamics.cliutil import Parser, run_main
 from dynamics.statefile import load_initial_state
 
 from .data import TrackData
+from .fitting import ERROR_MODES
 from .parameters import DEFAULT_FREE
 from .priors import load_priors, normalize_name, parse_prior
 from .run import run_fit
@@ -56,6 +57,9 @@ def build_parser() -> Parser:
                    help="cap of the convergence run (default %(default)s)")
     p.add_argument("--likelihood", choices=("raw", "smoothed"), default=None,
                    help="fit the raw measurements (default when given) or the smoothed track")
+    p.add_argument("--errors", choices=ERROR_MODES, default=ERROR_MODES[0],
+                   help="refit: re-estimate the measurement errors' covariance and correlation "
+                        "from the fit's residuals (default); track: use the track's as given")
     p.add_argument("--seed", type=int, default=0, help="random seed (default %(default)s)")
     p.add_argument("--out", default="fit", metavar="DIR", help="output folder (default %(default)s)")
     p.add_argument("--overwrite", action="store_true", help="replace an existing output folder")
@@ -100,6 +104,7 @@ def _main(argv: list[str] | None) -> int:
                        coefficients=args.coefficients, walkers=args.walkers, steps=args.steps,
                        max_steps=args.max_steps, likelihood=args.likelihood, seed=args.seed,
                        priors=_priors(args), start=args.start, threads=args.threads,
+                       errors=args.errors,
                        progress=not args.quiet, overwrite=args.overwrite)
     for w in caught:
         print(f"warning: {w.message}", file=sys.stderr)
@@ -107,6 +112,12 @@ def _main(argv: list[str] | None) -> int:
     for i, n in enumerate(post.names):
         print(f"{n:>{width}} = {post.mean[i]: .5g} +/- {post.std[i]:.3g}  "
               f"(tau {post.tau[i]:.1f}, n_eff {post.n_eff[i]:.0f})")
+    em = post.settings.get("error_model")
+    if post.settings.get("errors") == "refit" and em:
+        tau = f", tau {1e3 * em['tau_s']:.1f} ms" if em["tau_s"] else ""
+        print("error model refitted from the residuals: sigma x "
+              + "/".join(f"{v:.2f}" for v in em["scales"])
+              + f" of the track's, correlated fraction {em['fraction']:.2f}{tau}")
     print(f"acceptance {post.acceptance:.2f}, {post.chain.steps} steps, "
           f"converged: {str(post.converged).lower()}; wrote {args.out}")
     return 0

@@ -24,6 +24,7 @@ from dynamics import (
 from dynamics.state import DGAMMA, THETA
 
 from .data import TrackData
+from .error_model import error_model_summary, refit_errors
 from .initial import START_SPIN, START_THETA, footage_priors
 from .likelihood import TrackLikelihood
 from .parameters import FOOTAGE_NUISANCE, HELD_INITIAL, ParameterSpace, literature_mean, parse_free
@@ -38,6 +39,11 @@ from .sampler import default_moves, describe_moves, initial_ball, optimize, run_
 #: covers the truth in 68.6 % / 93.6 % of 68 % / 95 % intervals; ``smoothed`` (diagonal
 #: likelihood on an RTS-smoothed track with the smoother's sigma) only 15 % / 34 %.
 DEFAULT_LIKELIHOOD = "raw"
+
+#: ``errors`` modes of :func:`fit`, the default first.
+ERROR_MODES: tuple[str, ...] = ("refit", "track")
+#: Rounds of error-model re-estimation and re-optimisation (the second changes little).
+REFIT_ROUNDS = 2
 
 
 def resolve_likelihood(likelihood: str | None, data: TrackData) -> str:
@@ -140,7 +146,8 @@ def fit(data: TrackData | Any, *, initial_state: InitialState | dict | np.ndarra
         steps: int | None = None, max_steps: int = 50_000, check_every: int = 500,
         likelihood: str | None = None, seed: int = 0, start: Coefficients | str | None = None,
         ball: float = 0.1, disc: Disc | None = None, ground: float = 0.0, moves: Any = None,
-        straighten: bool = True, threads: int | None = None, progress: bool = True) -> Posterior:
+        straighten: bool = True, errors: str = "refit", threads: int | None = None,
+        progress: bool = True) -> Posterior:
     """Sample the posterior of disc coefficients given a 3D track (no files written).
 
     Parameters
@@ -186,6 +193,11 @@ def fit(data: TrackData | Any, *, initial_state: InitialState | dict | np.ndarra
         Footage mode: sample in coordinates where the posterior's ridge along the spin
         ``dgamma0`` is straightened (:mod:`inference.ridge`; volume-preserving, so the
         posterior is unchanged; several times shorter autocorrelation). Ignored otherwise.
+    errors : {"refit", "track"}
+        ``refit`` (default): re-estimate the measurement errors' covariance (scale and shape, in
+        the frame whitened by the track's covariances) and temporal correlation from the
+        residuals at the least-squares optimum, refind the optimum and repeat once, then
+        sample (:mod:`inference.error_model`); ``track``: use the track's error model as given.
     threads : int, optional
         numba threads for the batch integrator during the fit (default: numba's setting).
         On a busy machine 1 is faster for small ensembles (no parallel barrier waits).
@@ -197,6 +209,8 @@ def fit(data: TrackData | Any, *, initial_state: InitialState | dict | np.ndarra
     Posterior
     """
     walkers = int(walkers)
+    if errors not in ERROR_MODES:
+        raise ValueError(f"unknown errors mode {errors!r}; use one of {', '.join(ERROR_MODES)}")
     logpost, data, which, centre = build_posterior(
         data, initial_state=initial_state, t0=t0, free=free, coefficients=coefficients,
         priors=priors, likelihood=likelihood, disc=disc, ground=ground)
@@ -204,6 +218,11 @@ def fit(data: TrackData | Any, *, initial_state: InitialState | dict | np.ndarra
         raise ValueError(f"walkers must be at least 2 * ndim = {2 * logpost.ndim}, got {walkers}")
     with numba_threads(threads):
         opt = optimize(logpost, starting_points(logpost, start=start, centre=centre))
+        stated = logpost.likelihood
+        if errors == "refit":
+            for _ in range(REFIT_ROUNDS):
+                logpost, _ = refit_errors(logpost, opt.x)
+                opt = optimize(logpost, [opt.x])
         rng = np.random.default_rng(seed)
         p0 = initial_ball(logpost, opt.x, opt.cov, walkers, rng=rng, scale=ball)
         space = logpost.space
@@ -237,6 +256,8 @@ def fit(data: TrackData | Any, *, initial_state: InitialState | dict | np.ndarra
         "error_correlation": (None if logpost.likelihood.correlation is None else
                               {"fraction": logpost.likelihood.correlation.fraction,
                                "tau_s": logpost.likelihood.correlation.tau}),
+        "errors": errors,
+        "error_model": error_model_summary(stated, logpost.likelihood),
         "n_samples_fitted": int(logpost.likelihood.t.shape[0]),
         "priors": logpost.priors.to_dict(),
         "walkers": walkers,

@@ -100,6 +100,21 @@ class TrackLikelihood:
         self._temporal = (None if correlation is None or correlation.independent
                           else TemporalWhitener(self.t, correlation))
 
+    def with_errors(self, sigma_u: np.ndarray, correlation: ErrorCorrelation) -> TrackLikelihood:
+        """The same data and model with covariances ``L_i sigma_u L_i^T`` and ``correlation``.
+
+        ``sigma_u`` (3, 3) is the covariance of the residuals whitened by the current
+        covariances ``S_i = L_i L_i^T`` (see :mod:`inference.error_model`).
+        """
+        sigma_u = np.asarray(sigma_u, dtype=np.float64)
+        L = (np.linalg.cholesky(self.cov) if self.cov is not None
+             else self.sigma[:, :, None] * np.eye(3)[None])
+        cov = L @ sigma_u[None] @ np.transpose(L, (0, 2, 1))
+        cov = 0.5 * (cov + np.transpose(cov, (0, 2, 1)))
+        sigma = np.sqrt(np.diagonal(cov, axis1=1, axis2=2))
+        return TrackLikelihood(self.t, self.y, sigma, cov, t0=self.t0, disc=self.disc,
+                               ground=self.ground, simulator=self.simulator, correlation=correlation)
+
     @property
     def n_data(self) -> int:
         """Number of scalar observations (3 per sample)."""
@@ -135,16 +150,19 @@ class TrackLikelihood:
         ok[idx] = good
         return out, ok
 
+    def sample_whitened(self, model_positions: np.ndarray) -> np.ndarray:
+        """Residuals whitened per sample, (n, m, 3): ``L_i^-1 (y_i - m_i)`` (no temporal step)."""
+        r = self.y[None, :, :] - model_positions
+        if self._winv is None:
+            return r / self.sigma[None, :, :]
+        return np.einsum("mij,nmj->nmi", self._winv, r)
+
     def whitened(self, model_positions: np.ndarray) -> np.ndarray:
         """Whitened residuals flattened to (n, 3 m): ``L_i^-1 (y_i - m_i)``, then ``C^-1/2`` in time.
 
         Their sum of squares is ``-2 ln L``; with independent samples only the first step applies.
         """
-        r = self.y[None, :, :] - model_positions
-        if self._winv is None:
-            w = r / self.sigma[None, :, :]
-        else:
-            w = np.einsum("mij,nmj->nmi", self._winv, r)
+        w = self.sample_whitened(model_positions)
         if self._temporal is not None:
             w = self._temporal.whiten(w)
         return w.reshape(w.shape[0], -1)

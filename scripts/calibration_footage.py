@@ -54,6 +54,10 @@ def main(argv: list[str] | None = None) -> int:
                          "blur, no distractors, libx264 preset ultrafast); example: as the built-in "
                          "example (plus two walking people, preset slow)")
     ap.add_argument("--keep", default=None, help="keep renders and tracks under this folder")
+    ap.add_argument("--reuse", action="store_true",
+                    help="with --keep: reuse renders already there (same settings assumed)")
+    ap.add_argument("--errors", choices=("refit", "track"), default="refit",
+                    help="fit's error model (default refit; see inference.error_model)")
     ap.add_argument("--out", default=None, help="write the summary JSON here")
     ap.add_argument("--merge", nargs="+", default=None, help="merge per-seed records of earlier runs")
     args = ap.parse_args(argv)
@@ -75,21 +79,27 @@ def main(argv: list[str] | None = None) -> int:
             seed = args.first_seed + k
             look = {} if args.scene == "plain" else {"distractors": 2, "preset": "slow"}
             rig = stereo_rig(fps=args.fps, resolution=(w, h))
-            res = render_throw(REFERENCE_THROW, rig, root / f"render_{seed}", duration=args.duration,
-                               seed=seed, overwrite=True, write_rrd=False, **look)
-            tr = track(rig=res.rig, out=root / f"track_{seed}", overwrite=True, recording=False)
+            folder = root / f"render_{seed}"
+            if args.reuse and (folder / "truth.csv").is_file():
+                rig_path = folder / "rig.json"
+            else:
+                rig_path = render_throw(REFERENCE_THROW, rig, folder, duration=args.duration,
+                                        seed=seed, overwrite=True, write_rrd=False, **look).rig
+            tr = track(rig=rig_path, out=root / f"track_{seed}", overwrite=True, recording=False)
             data = TrackData.from_track(tr)
             for which in args.likelihood:
                 t1 = time.perf_counter()
                 with warnings.catch_warnings():
                     warnings.simplefilter("ignore", RuntimeWarning)
                     post = fit(data, likelihood=which, steps=args.steps, max_steps=args.max_steps,
-                               walkers=args.walkers, seed=seed, threads=args.threads, progress=False)
+                               walkers=args.walkers, seed=seed, threads=args.threads,
+                               errors=args.errors, progress=False)
                 rec = {"seed": seed, "likelihood": which,
                        "hits": {lvl: v.tolist() for lvl, v in
                                 zip(("68", "95"), covers(post.samples[:, :4], TRUTH), strict=True)},
                        "z": ((post.mean[:4] - TRUTH) / post.std[:4]).tolist(),
                        "std": post.std[:4].tolist(), "converged": post.converged,
+                       "error_model": post.settings.get("error_model"),
                        "steps": post.chain.steps, "tau_max": float(np.max(post.tau)),
                        "fit_seconds": time.perf_counter() - t1}
                 records.append(rec)

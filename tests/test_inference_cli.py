@@ -48,6 +48,10 @@ def test_cli_writes_all_outputs(cli_run):
     np.testing.assert_allclose(np.diag(corr), 1.0)
     assert post["diagnostics"]["converged"] is False          # 200 steps are < 50 tau
     assert post["settings"]["seed"] == 3 and post["settings"]["mode"] == "known_throw"
+    # the default refits the error model; the track's 5 cm iid errors are right, so it keeps them
+    assert post["settings"]["errors"] == "refit"
+    np.testing.assert_allclose(post["settings"]["error_model"]["scales"], 1.0, atol=0.1)
+    assert post["settings"]["error_model"]["fraction"] < 0.2
     chain = load_chain(out / "chain.npz")
     assert chain["chain"].shape == (200, 16, 4)
     for png in ("corner.png", "predictive.png"):
@@ -85,6 +89,7 @@ def test_existing_output_needs_overwrite(cli_run, capsys):
     (["--start", "potts_crowther"], "prior excludes the starting point"),
     (["--start", "hummel2003", "--prior", "CL0=flat:0.5:1"], "prior excludes the starting point: CL0=0.3331"),
     (["--walkers", "4"], "at least 2 * ndim"),
+    (["--errors", "guess"], "invalid choice: 'guess'"),
 ])
 def test_cli_bad_arguments(tmp_path, capsys, extra, message):
     d = synthetic_track(seed=0)

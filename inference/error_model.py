@@ -1,0 +1,158 @@
+"""Re-estimate the measurement error model from the residuals of the fitted flight.
+
+The tracker states each raw 3D point's covariance ``S_i`` and a temporal correlation of its
+errors, but it can only judge them against its own smooth motion model: it cannot tell slow
+measurement errors from motion, and its pixel noise is one isotropic value per camera, while
+motion blur makes centroid errors along the image motion larger than across it. The flight
+model can. At the least-squares optimum ``theta_hat`` the residuals whitened by the stated
+covariance, ``u_i = L_i^-1 (y_i - m_i(theta_hat))`` (``S_i = L_i L_i^T``), would be unit white
+noise if the stated model were right. Here they are modelled as
+
+    u = (u_1 ... u_m) ~ N(0, C (x) Sigma_u),    C_kl = (1 - f) delta_kl + f exp(-|t_k - t_l| / tau)
+
+(a constant 3 x 3 covariance ``Sigma_u`` in the whitened frame: scale and shape corrections that
+change slowly along the track, and one white + exponential temporal correlation shared by the
+components, :mod:`inference.correlated`), and ``Sigma_u, f, tau`` are set to their maximum
+likelihood values. For fixed ``(f, tau)`` the temporal whitening ``nu = C^-1/2 u`` (per
+component, O(m)) gives ``Sigma_u = nu^T nu / m_eff`` in closed form, and the profile
+
+    ln L(f, tau) = -m/2 ln det Sigma_u(f, tau) - 3/2 ln det C(f, tau)   (+ const)
+
+is maximised over ``f`` in [0, 0.98] and ``tau`` between half the median sampling interval
+(shorter correlation times make the correlated part indistinguishable from the white one) and
+the track's span. The correlated part is kept only if it raises the log-likelihood by more than
+``LR_THRESHOLD`` = 3 (a likelihood-ratio test for its 2 parameters at p ~ 0.05); otherwise the
+errors are independent. ``m_eff = m - p / 3`` corrects for the ``p`` fitted parameters.
+The refitted likelihood uses ``S_i' = L_i Sigma_u L_i^T`` with the new correlation; the optimum
+is then refound and the estimate repeated once. This is the empirical-Bayes (feasible
+generalised least squares) step: the hyperparameters' own uncertainty (a few per cent with
+hundreds of samples) is not propagated.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.optimize import minimize
+
+from .correlated import ErrorCorrelation, TemporalWhitener
+from .likelihood import TrackLikelihood
+from .posterior import LogPosterior
+
+MAX_FRACTION = 0.98
+LR_THRESHOLD = 3.0
+
+
+@dataclass(frozen=True)
+class ErrorModel:
+    """A refitted error model: covariance correction and temporal correlation.
+
+    Attributes
+    ----------
+    sigma_u : ndarray, shape (3, 3)
+        Covariance of the stated-covariance-whitened residuals (identity: the stated model).
+    correlation : ErrorCorrelation
+        Temporal correlation of the errors.
+    """
+
+    sigma_u: np.ndarray
+    correlation: ErrorCorrelation
+
+    @property
+    def scales(self) -> np.ndarray:
+        """Standard deviations of the whitened residual components (1: as stated)."""
+        return np.sqrt(np.diag(self.sigma_u))
+
+
+def _profile(t: np.ndarray, u: np.ndarray, corr: ErrorCorrelation, m_eff: float
+             ) -> tuple[float, np.ndarray]:
+    """Profile log-likelihood (Sigma_u at its optimum) and that Sigma_u."""
+    tw = TemporalWhitener(t, corr)
+    nu = tw.whiten(u)
+    sig = nu.T @ nu / m_eff
+    sign, logdet = np.linalg.slogdet(sig)
+    if sign <= 0:
+        return -np.inf, sig
+    m = u.shape[0]
+    return -0.5 * m * logdet - 0.5 * u.shape[1] * tw.log_det(), sig
+
+
+def estimate_error_model(t: np.ndarray, u: np.ndarray, *, n_parameters: int = 0,
+                         start: ErrorCorrelation | None = None) -> ErrorModel:
+    """Maximum-likelihood ``Sigma_u, f, tau`` of whitened residuals ``u`` (m, 3) at times ``t``.
+
+    Parameters
+    ----------
+    t : ndarray, shape (m,)
+        Sample times, s, strictly increasing.
+    u : ndarray, shape (m, 3)
+        Residuals whitened by the stated per-sample covariance (dimensionless).
+    n_parameters : int
+        Parameters fitted to produce the residuals (degrees-of-freedom correction).
+    start : ErrorCorrelation, optional
+        Starting correlation of the search, e.g. the track's (default: f = 0.3, tau = 3
+        sampling intervals).
+    """
+    t = np.asarray(t, dtype=np.float64).reshape(-1)
+    u = np.asarray(u, dtype=np.float64)
+    m = t.shape[0]
+    if u.shape != (m, 3) or m < 10 or not np.all(np.isfinite(u)):
+        raise ValueError(f"need finite residuals of shape ({m}, 3) with m >= 10, got {u.shape}")
+    m_eff = max(m - n_parameters / 3.0, 1.0)
+    dt = np.diff(t)
+    lo_tau = np.log(0.5 * float(np.median(dt)))
+    hi_tau = max(np.log(max(t[-1] - t[0], float(dt.min()))), lo_tau)
+
+    def unpack(z: np.ndarray) -> ErrorCorrelation:
+        f = MAX_FRACTION / (1.0 + np.exp(-z[0]))                       # logistic to [0, 0.98]
+        tau = np.exp(np.clip(z[1], lo_tau, hi_tau))
+        return ErrorCorrelation(f, tau)
+
+    def nll(z: np.ndarray) -> float:
+        ll, _ = _profile(t, u, unpack(z), m_eff)
+        return -ll if np.isfinite(ll) else 1e300
+
+    if start is None or start.independent:
+        f0, tau0 = 0.3, 3.0 * float(np.median(dt))
+    else:
+        f0, tau0 = min(start.fraction, 0.9), start.tau
+    z0 = np.array([np.log(f0 / (MAX_FRACTION - f0)), np.clip(np.log(tau0), lo_tau, hi_tau)])
+    best = minimize(nll, z0, method="Nelder-Mead",
+                    options={"xatol": 1e-3, "fatol": 1e-3, "maxiter": 400})
+    corr = unpack(best.x)
+    ll_white, _ = _profile(t, u, ErrorCorrelation(0.0, 1.0), m_eff)
+    if -best.fun - ll_white <= LR_THRESHOLD:   # the independent model is as good: keep it
+        corr = ErrorCorrelation(0.0, 1.0)
+    _, sig = _profile(t, u, corr, m_eff)
+    return ErrorModel(sigma_u=0.5 * (sig + sig.T), correlation=corr)
+
+
+def refit_errors(logpost: LogPosterior, x: np.ndarray) -> tuple[LogPosterior, ErrorModel]:
+    """The posterior with its error model re-estimated from the residuals at ``x``.
+
+    Returns ``(new LogPosterior, ErrorModel)``; the model's ``sigma_u`` is relative to the
+    covariances ``logpost`` used.
+    """
+    like = logpost.likelihood
+    pos, ok = logpost.predict(np.asarray(x, dtype=np.float64)[None, :])
+    if not ok[0]:
+        raise ValueError("the flight at the optimum failed; cannot re-estimate the error model")
+    u = like.sample_whitened(pos)[0]
+    em = estimate_error_model(like.t, u, n_parameters=logpost.ndim, start=like.correlation)
+    new = LogPosterior(logpost.space, logpost.priors, like.with_errors(em.sigma_u, em.correlation))
+    return new, em
+
+
+def error_model_summary(stated: TrackLikelihood, used: TrackLikelihood) -> dict:
+    """What the fit used relative to the track's stated errors: the covariance ``Sigma_u`` of the
+    residuals whitened by the stated covariances (Cholesky order: x, then y given x, then z given
+    x and y; identity if unchanged), its per-component scales, and the temporal correlation."""
+    L0 = (np.linalg.cholesky(stated.cov[0]) if stated.cov is not None else np.diag(stated.sigma[0]))
+    S1 = used.cov[0] if used.cov is not None else np.diag(used.sigma[0] ** 2)
+    Li = np.linalg.inv(L0)
+    sig = Li @ S1 @ Li.T
+    corr = used.correlation
+    return {"sigma_u": (0.5 * (sig + sig.T)).tolist(), "scales": np.sqrt(np.diag(sig)).tolist(),
+            "fraction": 0.0 if corr is None else corr.fraction,
+            "tau_s": None if corr is None or corr.independent else corr.tau}

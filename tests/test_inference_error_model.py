@@ -1,0 +1,155 @@
+"""Re-estimating the measurement error model from the fit's residuals (``errors="refit"``).
+
+The estimator against draws of known covariance and correlation; the refitted likelihood
+against a dense Gaussian; and whole fits whose stated errors are wrong (too small, or
+independent when they are correlated): refitted, the posterior widths match the Cramer-Rao
+bound of the *true* noise, computed independently from the model's Jacobian.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from dynamics import LITERATURE, REFERENCE_THROW, simulate_batch
+from inference import (
+    ErrorCorrelation,
+    TrackData,
+    TrackLikelihood,
+    estimate_error_model,
+    fit,
+)
+from inference.synthetic import true_positions
+
+NAMES = ("CL0", "CLa", "CD0", "CDa")
+TRUTH = np.array([LITERATURE["seed"].as_dict()[n] for n in NAMES])
+
+
+def _correlated(rng, t, corr: ErrorCorrelation, sigma_u: np.ndarray) -> np.ndarray:
+    """Draws (m, 3) with covariance C(t) (x) sigma_u."""
+    Lt = np.linalg.cholesky(corr.matrix(t))
+    Ls = np.linalg.cholesky(sigma_u)
+    return Lt @ rng.standard_normal((t.size, 3)) @ Ls.T
+
+
+def test_estimator_recovers_covariance_and_correlation():
+    rng = np.random.default_rng(3)
+    t = np.arange(600) / 120.0
+    sigma_u = np.array([[2.0, -0.8, 0.3], [-0.8, 1.5, 0.0], [0.3, 0.0, 0.4]])
+    corr = ErrorCorrelation(0.6, 0.04)
+    em = estimate_error_model(t, _correlated(rng, t, corr, sigma_u))
+    scale = np.sqrt(np.outer(np.diag(sigma_u), np.diag(sigma_u)))
+    assert np.all(np.abs(em.sigma_u - sigma_u) / scale < 0.25), em.sigma_u
+    assert abs(em.correlation.fraction - 0.6) < 0.1
+    assert 0.025 < em.correlation.tau < 0.065
+
+
+def test_estimator_leaves_white_unit_noise_alone():
+    rng = np.random.default_rng(4)
+    t = np.arange(500) / 100.0
+    em = estimate_error_model(t, rng.standard_normal((500, 3)))
+    np.testing.assert_allclose(em.scales, 1.0, atol=0.08)
+    assert em.correlation.fraction < 0.1
+
+
+def test_estimator_rejects_bad_residuals():
+    t = np.arange(20) / 100.0
+    with pytest.raises(ValueError, match="shape"):
+        estimate_error_model(t, np.zeros((20, 2)))
+    bad = np.ones((20, 3))
+    bad[3, 1] = np.nan
+    with pytest.raises(ValueError, match="finite"):
+        estimate_error_model(t, bad)
+
+
+def test_refitted_likelihood_is_the_dense_gaussian():
+    # with_errors(sigma_u, corr): ln L = -1/2 r^T (C (x) S')^-1 r with S'_i = L_i sigma_u L_i^T
+    rng = np.random.default_rng(5)
+    m = 30
+    t = np.sort(rng.uniform(0, 0.5, m))
+    A = rng.standard_normal((m, 3, 3)) * 0.003
+    cov = np.einsum("kij,klj->kil", A, A) + np.eye(3) * 1e-5
+    y = rng.standard_normal((m, 3)) * 0.01
+    like = TrackLikelihood(t, y, np.sqrt(np.diagonal(cov, axis1=1, axis2=2)), cov, t0=0.0)
+    sigma_u = np.array([[1.7, 0.4, 0.0], [0.4, 0.9, -0.2], [0.0, -0.2, 0.5]])
+    corr = ErrorCorrelation(0.7, 0.05)
+    new = like.with_errors(sigma_u, corr)
+    model = rng.standard_normal((2, m, 3)) * 0.01
+    chi2 = np.sum(new.whitened(model) ** 2, axis=1)
+    L = np.linalg.cholesky(cov)
+    S = L @ sigma_u @ np.transpose(L, (0, 2, 1))
+    big = np.zeros((3 * m, 3 * m))
+    C = corr.matrix(t)
+    # dense covariance of the residual vector ordered (sample, component)
+    Lr = np.zeros((3 * m, 3 * m))
+    for i in range(m):
+        Lr[3 * i:3 * i + 3, 3 * i:3 * i + 3] = np.linalg.cholesky(S[i])
+    big = Lr @ np.kron(C, np.eye(3)) @ Lr.T
+    for n in range(2):
+        r = (y - model[n]).ravel()
+        np.testing.assert_allclose(chi2[n], r @ np.linalg.solve(big, r), rtol=1e-8)
+
+
+def _fisher_sigma(t: np.ndarray, sigma: float, corr: ErrorCorrelation | None) -> np.ndarray:
+    """Cramer-Rao sigma of CL0..CDa for the reference throw (known), noise sigma (m) per axis,
+    temporal correlation ``corr`` per axis; central differences of ``simulate_batch``."""
+    base = LITERATURE["seed"].to_array()
+    h = 1e-5 * np.abs(TRUTH)
+    coefs = np.repeat(base[None, :], 8, axis=0)
+    for j in range(4):
+        coefs[2 * j, j] += h[j]
+        coefs[2 * j + 1, j] -= h[j]
+    res = simulate_batch(REFERENCE_THROW.to_array(), t, coefficients=coefs)
+    pos = res.states[:, :, :3]
+    after = np.arange(t.size)[None, :] >= res.n_valid[:, None]
+    pos = np.where(after[:, :, None], res.landing_state[:, None, :3], pos)
+    J = np.stack([(pos[2 * j] - pos[2 * j + 1]) / (2 * h[j]) for j in range(4)], axis=-1)  # (m,3,4)
+    Cinv = np.linalg.inv(np.eye(t.size) if corr is None else corr.matrix(t))
+    F = sum(J[:, a, :].T @ Cinv @ J[:, a, :] for a in range(3)) / sigma**2
+    return np.sqrt(np.diag(np.linalg.inv(F)))
+
+
+@pytest.mark.parametrize("case", ["sigma_too_small", "correlation_unstated"])
+def test_refit_makes_wrong_stated_errors_honest(case):
+    # the track states 1 cm independent errors; the truth is 2 cm independent, or 1 cm with a
+    # strongly correlated part. As stated, the posterior is too narrow; refitted, its widths
+    # match the Cramer-Rao bound of the true noise
+    t = np.arange(0, 2.0, 1 / 120)
+    rng = np.random.default_rng(11)
+    pos = true_positions(REFERENCE_THROW, t)
+    stated = 0.01
+    if case == "sigma_too_small":
+        true_sigma, corr = 0.02, None
+        noise = rng.normal(0.0, true_sigma, pos.shape)
+    else:
+        true_sigma, corr = 0.01, ErrorCorrelation(0.8, 0.06)
+        noise = true_sigma * _correlated(rng, t, corr, np.eye(3))
+    obs = pos + noise
+    sig = np.full(obs.shape, stated)
+    data = TrackData(t=t, positions=obs, sigma=sig, raw_t=t, raw_positions=obs, raw_sigma=sig)
+    common = dict(initial_state=REFERENCE_THROW, walkers=16, steps=2500, seed=2, threads=1,
+                  progress=False)
+    as_stated = fit(data, errors="track", **common)
+    refit = fit(data, **common)
+    crb = _fisher_sigma(t, true_sigma, corr)
+    ratio_stated = as_stated.std[:4] / crb
+    ratio_refit = refit.std[:4] / crb
+    assert np.all(ratio_stated < 0.75), ratio_stated
+    assert np.all((ratio_refit > 0.8) & (ratio_refit < 1.25)), ratio_refit
+    em = refit.settings["error_model"]
+    assert refit.settings["errors"] == "refit"
+    if case == "sigma_too_small":
+        np.testing.assert_allclose(em["scales"], 2.0, rtol=0.1)
+        assert em["fraction"] < 0.15
+    else:
+        assert abs(em["fraction"] - 0.8) < 0.1 and 0.03 < em["tau_s"] < 0.1
+    assert np.all(np.abs((refit.mean[:4] - TRUTH) / refit.std[:4]) < 3.5)
+
+
+def test_unknown_errors_mode_is_refused():
+    t = np.arange(0, 1.0, 0.01)
+    pos = true_positions(REFERENCE_THROW, t)
+    sig = np.full(pos.shape, 0.01)
+    data = TrackData(t=t, positions=pos, sigma=sig)
+    with pytest.raises(ValueError, match="errors mode"):
+        fit(data, initial_state=REFERENCE_THROW, errors="guess", progress=False)
