@@ -8,7 +8,9 @@ CL0 CLa CD0 CDa contain the truth (calibrated: about 0.68 / 0.95).
 
 Slow (a render and a track per seed). Usage:
 ``python scripts/calibration_footage.py [--seeds 30] [--first-seed 0] [--steps N | --max-steps N]
-[--fps 120] [--resolution 1280x720] [--likelihood raw smoothed] [--keep DIR] [--out summary.json]``
+[--fps 120] [--resolution 1280x720] [--likelihood raw smoothed] [--keep DIR] [--out summary.json]
+[--check]``. CI (``.ci/run``) runs the 30 seeds of ``--scene example`` in two processes and
+checks the merged result with ``--check``.
 
 By default every fit runs to emcee convergence (the package default: > 50 tau, tau stable to
 1 %), as ``fit-throw`` and ``track --fit`` do; ``--steps N`` fixes the chain length instead.
@@ -60,10 +62,13 @@ def main(argv: list[str] | None = None) -> int:
                     help="fit's error model (default refit; see inference.error_model)")
     ap.add_argument("--out", default=None, help="write the summary JSON here")
     ap.add_argument("--merge", nargs="+", default=None, help="merge per-seed records of earlier runs")
+    ap.add_argument("--check", action="store_true",
+                    help="exit 1 unless every chain converged and the pooled 68 %% / 95 %% coverage "
+                         "is inside 55-80 %% / 88-99 %% (what CI runs)")
     args = ap.parse_args(argv)
     if args.merge:
         records = [r for f in args.merge for r in json.loads(Path(f).read_text())["records"]]
-        return report(records, args.likelihood, {"merged": args.merge}, args.out)
+        return report(records, args.likelihood, {"merged": args.merge}, args.out, check=args.check)
     try:
         from synthetic_video import render_throw, stereo_rig
         from tracking import track
@@ -112,11 +117,19 @@ def main(argv: list[str] | None = None) -> int:
         if not args.keep:
             shutil.rmtree(root, ignore_errors=True)
     return report(records, args.likelihood,
-                  {"settings": vars(args), "seconds": time.perf_counter() - t0}, args.out)
+                  {"settings": vars(args), "seconds": time.perf_counter() - t0}, args.out,
+                  check=args.check)
 
 
-def report(records: list[dict], likelihoods: list[str], head: dict, out: str | None) -> int:
-    """Print and (optionally) write the coverage of the per-seed records."""
+#: Coverage bands of the calibration requirement: 68 % and 95 % intervals, pooled.
+BANDS = {"68%": (0.55, 0.80), "95%": (0.88, 0.99)}
+
+
+def report(records: list[dict], likelihoods: list[str], head: dict, out: str | None, *,
+           check: bool = False) -> int:
+    """Print and (optionally) write the coverage of the per-seed records; with ``check``,
+    return 1 when a chain did not converge or a pooled coverage is outside :data:`BANDS`."""
+    failures: list[str] = []
     summary: dict[str, object] = dict(head)
     summary["records"] = records
     for which in likelihoods:
@@ -136,8 +149,20 @@ def report(records: list[dict], likelihoods: list[str], head: dict, out: str | N
             print(f"  {lvl} interval coverage: all {row['all']:.3f}  "
                   + "  ".join(f"{n} {row[n]:.2f}" for n in NAMES))
         print("  z rms: " + "  ".join(f"{n} {v:.2f}" for n, v in summary[which]["z_rms"].items()))
+        if summary[which]["converged"] < len(rows):
+            failures.append(f"[{which}] {len(rows) - summary[which]['converged']} chain(s) did "
+                            "not converge")
+        for lvl, (lo, hi) in BANDS.items():
+            got = cov[lvl]["all"]
+            if not lo <= got <= hi:
+                failures.append(f"[{which}] pooled {lvl} coverage {got:.3f} outside {lo:.2f}-{hi:.2f}")
     if out:
         Path(out).write_text(json.dumps(summary, indent=2))
+    if check and failures:
+        print("calibration check failed: " + "; ".join(failures), file=sys.stderr)
+        return 1
+    if check:
+        print("calibration check passed")
     return 0
 
 
