@@ -31,6 +31,7 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from .posterior import LogPosterior
+from .sampler import FAILED_RESIDUAL, residual_vector
 
 
 @dataclass(frozen=True)
@@ -113,9 +114,7 @@ def profile_ridge(logpost: LogPosterior, x: np.ndarray, sigma: np.ndarray, index
     points = []
     for value in (x[index] - h, x[index] + h):
         def fun(p: np.ndarray, value: float = value) -> np.ndarray:
-            full = np.insert(p, index, value)
-            r, ok = logpost.residuals(full[None, :])
-            return r[0] if ok[0] else np.full(r.shape[1], 1e4)
+            return residual_vector(logpost, np.insert(p, index, value))
 
         start = np.clip(x[keep], lo, hi)
         try:
@@ -123,7 +122,7 @@ def profile_ridge(logpost: LogPosterior, x: np.ndarray, sigma: np.ndarray, index
                                 max_nfev=max_nfev)
         except ValueError:
             return None
-        if not np.all(np.isfinite(sol.x)) or sol.cost >= 1e7:
+        if not np.all(np.isfinite(sol.x)) or sol.cost >= 0.1 * FAILED_RESIDUAL**2:  # a failed flight
             return None
         boxed = (lo > low[keep]) & np.isclose(sol.x, lo) | (hi < high[keep]) & np.isclose(sol.x, hi)
         if np.any(boxed):           # stopped at the 50-sigma search box: not a profile point

@@ -86,6 +86,17 @@ class Optimum:
     message: str
 
 
+#: Residual of every component when a flight fails (the least-squares searches back away).
+FAILED_RESIDUAL = 1e4
+
+
+def residual_vector(logpost: LogPosterior, x: np.ndarray) -> np.ndarray:
+    """Least-squares residuals (:meth:`LogPosterior.residuals`) of one point ``x``, or
+    :data:`FAILED_RESIDUAL` in every component if its flight fails."""
+    r, ok = logpost.residuals(np.asarray(x, dtype=np.float64)[None, :])
+    return r[0] if ok[0] else np.full(r.shape[1], FAILED_RESIDUAL)
+
+
 def optimize(logpost: LogPosterior, starts: Sequence[np.ndarray], *, max_nfev: int = 200,
              screen_nfev: int = 15) -> Optimum:
     """Least-squares optimum of the posterior from the best of several starting points.
@@ -94,13 +105,9 @@ def optimize(logpost: LogPosterior, starts: Sequence[np.ndarray], *, max_nfev: i
     each gets ``screen_nfev`` evaluations and the lowest-cost one is refined (``max_nfev``).
     """
     low, high = logpost.priors.low, logpost.priors.high
-    big = 1e4
 
     def fun(x: np.ndarray) -> np.ndarray:
-        r, ok = logpost.residuals(x[None, :])
-        if not ok[0]:
-            return np.full(r.shape[1], big)
-        return r[0]
+        return residual_vector(logpost, x)
 
     def jac(x: np.ndarray) -> np.ndarray:
         try:

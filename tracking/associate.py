@@ -17,10 +17,10 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from filterpy.common import Q_continuous_white_noise
 from filterpy.kalman import KalmanFilter
 
 from .detect import BackgroundModel, Blob, coarse_candidates, measure_blobs
+from .motion import transition_ca
 
 GATE_CHI2 = 16.0  # 2-dof chi-square at p = 3.4e-4
 MIN_SPEED_PX = 0.75  # px / frame a candidate must move to be confirmed as the disc
@@ -29,11 +29,10 @@ MIN_SPEED_PX = 0.75  # px / frame a candidate must move to be confirmed as the d
 @functools.lru_cache(maxsize=64)
 def _transition(dt: float, q_px: float) -> tuple[np.ndarray, np.ndarray]:
     """Constant-acceleration ``F`` and white-jerk ``Q`` over ``dt`` (s) for state u v du dv ddu ddv
-    (cached: at a fixed frame rate every step has the same ``dt``; read-only arrays)."""
-    f1 = np.array([[1.0, dt, dt * dt / 2], [0, 1.0, dt], [0, 0, 1.0]])
-    F = np.kron(f1, np.eye(2))
-    Q = Q_continuous_white_noise(dim=3, dt=dt, spectral_density=q_px, block_size=2,
-                                 order_by_dim=False)
+    (:func:`tracking.motion.transition_ca` with 2 axes; cached: at a fixed frame rate every step
+    has the same ``dt``; read-only arrays)."""
+    F, Q1 = transition_ca(np.array([dt]), axes=2)
+    F, Q = F[0], Q1[0] * q_px
     F.setflags(write=False)
     Q.setflags(write=False)
     return F, Q

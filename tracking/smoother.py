@@ -39,6 +39,7 @@ from scipy.stats import chi2
 
 from . import fast_batch, fast_filter, fast_points, noise_fit
 from .camera import Camera
+from .motion import transition_ca
 from .triangulate import (
     Observation,
     measurement_function,
@@ -102,29 +103,6 @@ class SmoothResult:
     raw_positions: np.ndarray = field(default_factory=lambda: np.empty((0, 3)))
     raw_cov: np.ndarray = field(default_factory=lambda: np.empty((0, 3, 3)))
     raw_group: np.ndarray = field(default_factory=lambda: np.empty(0, int))
-
-
-def transition_ca(dts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """``F(dt)`` and ``Q(dt)`` for ``q = 1`` (module docstring) for each step ``dt`` (s): (k, 9, 9) each.
-
-    ``F = f1 (x) I3``, ``f1 = [[1, dt, dt^2/2], [0, 1, dt], [0, 0, 1]]``;
-    ``Q = Qb (x) I3``, ``Qb = [[dt^5/20, dt^4/8, dt^3/6], [dt^4/8, dt^3/3, dt^2/2], [dt^3/6, dt^2/2, dt]]``
-    (filterpy's ``Q_continuous_white_noise(dim=3, block_size=3, order_by_dim=False)``, the same
-    expressions).
-    """
-    dt = np.asarray(dts, dtype=np.float64)
-    one, zero = np.ones_like(dt), np.zeros_like(dt)
-    f1 = np.array([[one, dt, dt * dt / 2], [zero, one, dt], [zero, zero, one]])
-    qb = np.array([[dt**5 / 20.0, dt**4 / 8.0, dt**3 / 6.0],
-                   [dt**4 / 8.0, dt**3 / 3.0, dt**2 / 2.0],
-                   [dt**3 / 6.0, dt**2 / 2.0, dt]])
-    eye = np.eye(3)
-
-    def kron_i3(b: np.ndarray) -> np.ndarray:  # (3, 3, k) -> (k, 9, 9): b[i, j] * delta_ab
-        return np.ascontiguousarray((b.transpose(2, 0, 1)[:, :, None, :, None]
-                                     * eye[None, None, :, None, :]).reshape(-1, 9, 9))
-
-    return kron_i3(f1), kron_i3(qb)
 
 
 def group_observations(obs: list[Observation], *, tol: float = 1e-6) -> list[list[Observation]]:
