@@ -68,10 +68,12 @@ def stereo1080(tmp_path_factory):
     return clip, out, tr
 
 
-@pytest.fixture(scope="module")
-def stereo_clean(tmp_path_factory):
+@pytest.fixture(scope="module", params=[(640, 360), (1920, 1080)], ids=["640x360", "1080p"])
+def stereo_clean(request, tmp_path_factory):
+    """No sensor noise, no blur: the detection errors are the renderer's sampling and the codec's,
+    ~3x larger in cam0 (nearer, seeing the disc more open) than in cam1 at 1080p."""
     tmp = tmp_path_factory.mktemp("stclean")
-    clip = render(tmp, "clip", stereo_rig(resolution=(640, 360)), duration=0.6, noise=0.0,
+    clip = render(tmp, "clip", stereo_rig(resolution=request.param), duration=0.6, noise=0.0,
                   blur=False, seed=12)
     return clip, track([], rig=clip / "rig.json", recording=False)
 
@@ -167,9 +169,12 @@ def test_stereo_recording_verifies(stereo1080):
 def test_stereo_clean_accuracy_and_honesty(stereo_clean):
     clip, tr = stereo_clean
     m = errors(tr, read_truth(clip))
-    print("stereo 640x360 clean:", m)
+    print("stereo clean:", m, tr.summary["noise"])
     assert m["rmse"] <= 0.01 and m["raw_rmse"] <= 0.03
     assert 0.7 <= m["z_std"] <= 1.4, m["z_std"]
+    assert 0.7 <= m["raw_z_std"] <= 1.4, m["raw_z_std"]
+    # no good detection is dropped as an outlier (every detection here is the disc)
+    assert tr.summary["dropped_outliers"] == 0
 
 
 # ---------------------------------------------------------------- single camera

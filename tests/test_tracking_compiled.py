@@ -55,10 +55,12 @@ def _assert_same(ref, fast):
     assert used_r == used_f
 
 
-NOISES = [NoiseModel(0.3, 20.0, 0.2, 0.02, 1.0), NoiseModel(0.05, 5.0, 0.5, 0.1, 0.5)]
+# the third: camera 1's errors 2.5x camera 0's (a single camera has no second scale)
+NOISES = [NoiseModel(0.3, 20.0, 0.2, 0.02, 1.0), NoiseModel(0.05, 5.0, 0.5, 0.1, 0.5),
+          NoiseModel(0.2, 10.0, 0.15, 0.03, 0.8, (2.5,))]
 
 
-@pytest.mark.parametrize("noise", NOISES, ids=["noise-a", "noise-b"])
+@pytest.mark.parametrize("noise", NOISES, ids=["noise-a", "noise-b", "noise-c-camera-scale"])
 @pytest.mark.parametrize("which", ["mono_sm", "stereo_sm"])
 def test_compiled_pass_equals_reference(which, noise, request):
     sm = request.getfixturevalue(which)
@@ -136,7 +138,7 @@ def test_batched_passes_equal_single_passes(which, request):
 def test_compiled_raw_points_equal_reference(which, request):
     """smooth()'s compiled raw points are refine_point's (numpy, Camera.project) to 1e-9."""
     sm = request.getfixturevalue(which)
-    noise = NOISES[1]
+    noise = NOISES[2]
     used = sm.run_fast(noise, gate=True)[3]
     res = sm.smooth(noise, used)
     ref = {k: sm.raw_point(k, res.used[k], noise, res.states[k, :3]) for k in range(len(sm.groups))}

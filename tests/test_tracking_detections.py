@@ -87,6 +87,33 @@ def test_detections_with_outliers_and_a_jump(scene, capsys):
     assert 0.7 * SIGMA < total < 1.3 * SIGMA
 
 
+def test_cameras_of_different_accuracy(scene, tmp_path):
+    """cam1's pixel noise is 3x cam0's: the likelihood finds the ratio, the track is as honest, and
+    the gate drops no good measurement (with one shared pixel std it would trust cam1 too much,
+    or reject its good measurements, as on clean 1080p footage)."""
+    _, rig, traj, _, _ = scene
+    t = np.arange(N) / FPS
+    rng = np.random.default_rng(5)
+    rows = []
+    for cam, sigma in zip(rig, (0.1, 0.3), strict=True):
+        uv = cam.project(traj.positions) + rng.normal(0, sigma, (N, 2))
+        rows += [[t[k], cam.name, uv[k, 0], uv[k, 1]] for k in range(N)]
+    path = tmp_path / "dets.csv"
+    _write(path, ["t", "camera", "u", "v"], rows)
+    out = tmp_path / "out"
+    assert main(["--detections", str(path), "--rig", str(scene[0] / "rig.json"), "--out", str(out),
+                 "--no-rrd"]) == 0
+    summary = json.loads((out / "track.json").read_text())
+    assert summary["dropped_outliers"] == 0
+    scale = summary["noise"]["camera_scale"]
+    assert scale["cam0"] == 1.0 and 2.25 < scale["cam1"] < 4.0, scale  # 2.8-3.65 over 12 seeds
+    total = np.hypot(summary["noise"]["sigma_px"], summary["noise"]["sigma_bias_px"])
+    assert 0.075 < total < 0.125
+    tr = Track.from_csv(out / "track.csv")
+    e = traj.positions[np.round(tr.t * FPS).astype(int)] - tr.positions
+    assert 0.7 <= np.std(e / tr.sigma) <= 1.4
+
+
 def test_detections_by_frame_need_fps(scene, capsys):
     tmp, _, traj, rows, injected = scene
     path = tmp / "dets_f.csv"

@@ -160,9 +160,10 @@ def _gate_passes(S, m, y, Ls, yt, chi2_table):
 
 @nb.njit(cache=True, error_model="numpy")
 def _innovation(x, P, idx, nidx, obs_cam, obs_z, obs_dir, obs_size, diameter, R, t, intr, dist,
-                Rown, centre, Wm, Wc, spread, white_px, white_size, P33, L33, sig, Z, zm, y, bcol,
-                isz, Szz, Cpz, A, PHt, S, colv, solv):
-    """Innovation y, covariance S and P H^T for observations idx[:nidx] (into the work arrays).
+                Rown, centre, Wm, Wc, spread, white_px, white_size, cam_scale, P33, L33, sig, Z, zm,
+                y, bcol, isz, Szz, Cpz, A, PHt, S, colv, solv):
+    """Innovation y, covariance S and P H^T for observations idx[:nidx] (into the work arrays);
+    the white noise of camera c's centre coordinate a (0: u, 1: v) is ``white_px * cam_scale[2 c + a]``.
 
     Returns (m, ok): the measurement count and False if P33 is not positive definite or a
     prediction is not finite.
@@ -244,7 +245,7 @@ def _innovation(x, P, idx, nidx, obs_cam, obs_z, obs_dir, obs_size, diameter, R,
             if bcol[i] >= 0:
                 hph += PHt[bcol[i], j]
             S[i, j] = hph - (b0 * A[j, 0] + b1 * A[j, 1] + b2 * A[j, 2]) + Szz[i, j]
-        w = white_size if isz[i] else white_px
+        w = white_size if isz[i] else white_px * cam_scale[bcol[i] - 9]
         S[i, i] += w * w
         for j in range(m):
             if not math.isfinite(S[i, j]):
@@ -253,10 +254,12 @@ def _innovation(x, P, idx, nidx, obs_cam, obs_z, obs_dir, obs_size, diameter, R,
 
 
 @nb.njit(cache=True, error_model="numpy")
-def forward(x0, P0, Fs, Qs1, dts, q, tau, sigma_bias, sigma_px, sigma_size, gstart, obs_cam, obs_z,
-            obs_dir, obs_size, diameter, R, t, intr, dist, Rown, centre, Wm, Wc, spread, mode, fixed,
-            chi2_table, end_after, store, terms):
-    """One forward pass. ``mode`` 0: gate, 1: all kept, 2: ``fixed`` kept flags (per observation);
+def forward(x0, P0, Fs, Qs1, dts, q, tau, sigma_bias, sigma_px, sigma_size, cam_scale, gstart,
+            obs_cam, obs_z, obs_dir, obs_size, diameter, R, t, intr, dist, Rown, centre, Wm, Wc,
+            spread, mode, fixed, chi2_table, end_after, store, terms):
+    """One forward pass. Camera c's errors (white and correlated) of centre coordinate a (0: u,
+    1: v) are ``cam_scale[2 c + a]`` times ``sigma_px`` and ``sigma_bias``.
+    ``mode`` 0: gate, 1: all kept, 2: ``fixed`` kept flags (per observation);
     ``store`` False skips writing the per-step states (Xs, Ps then hold one dummy row); ``terms``,
     if not empty (length: the number of groups), receives each time's log-likelihood term (0
     where nothing is kept; they sum to the log-likelihood).
@@ -286,8 +289,11 @@ def forward(x0, P0, Fs, Qs1, dts, q, tau, sigma_bias, sigma_px, sigma_size, gsta
     PHt, K = np.empty((n, MM)), np.empty((n, MM))
     colv, solv = np.empty(MM), np.empty(MM)
     idx = np.empty(MM, np.int64)
+    # stationary variance of each correlated-error state (coordinate i % 2 of camera i // 2)
+    sb2 = np.empty(nbias)
     for i in range(nbias):
-        P[9 + i, 9 + i] = sigma_bias * sigma_bias
+        sb2[i] = (sigma_bias * cam_scale[i]) ** 2
+        P[9 + i, 9 + i] = sb2[i]
     ll = 0.0
     keep_terms = terms.shape[0] > 0
     if keep_terms:
@@ -325,7 +331,7 @@ def forward(x0, P0, Fs, Qs1, dts, q, tau, sigma_bias, sigma_px, sigma_size, gsta
                 for j in range(9):
                     P[i, j] += q * Qk[i, j]
             for i in range(9, n):
-                P[i, i] += sigma_bias * sigma_bias * (1.0 - phi * phi)
+                P[i, i] += sb2[i - 9] * (1.0 - phi * phi)
         a, b = gstart[k], gstart[k + 1]
         have = False  # innovation of the kept set already in the work arrays
         m = 0
@@ -339,8 +345,9 @@ def forward(x0, P0, Fs, Qs1, dts, q, tau, sigma_bias, sigma_px, sigma_size, gsta
             for j in range(b - a):
                 idx[j] = a + j
             m, ok = _innovation(x, P, idx, b - a, obs_cam, obs_z, obs_dir, obs_size, diameter, R, t,
-                                intr, dist, Rown, centre, Wm, Wc, spread, sigma_px, sigma_size, P33,
-                                L33, sig, Z, zm, y, bcol, isz, Szz, Cpz, A, PHt, S, colv, solv)
+                                intr, dist, Rown, centre, Wm, Wc, spread, sigma_px, sigma_size,
+                                cam_scale, P33, L33, sig, Z, zm, y, bcol, isz, Szz, Cpz, A, PHt, S,
+                                colv, solv)
             passed = ok and _gate_passes(S, m, y, Ls, yt, chi2_table)
             if passed:
                 for o in range(a, b):
@@ -351,8 +358,8 @@ def forward(x0, P0, Fs, Qs1, dts, q, tau, sigma_bias, sigma_px, sigma_size, gsta
                     idx[0] = o
                     m1, ok = _innovation(x, P, idx, 1, obs_cam, obs_z, obs_dir, obs_size, diameter,
                                          R, t, intr, dist, Rown, centre, Wm, Wc, spread, sigma_px,
-                                         sigma_size, P33, L33, sig, Z, zm, y, bcol, isz, Szz, Cpz, A,
-                                         PHt, S, colv, solv)
+                                         sigma_size, cam_scale, P33, L33, sig, Z, zm, y, bcol,
+                                         isz, Szz, Cpz, A, PHt, S, colv, solv)
                     used[o] = ok and _gate_passes(S, m1, y, Ls, yt, chi2_table)
             any_kept = False
             for o in range(a, b):
@@ -372,7 +379,7 @@ def forward(x0, P0, Fs, Qs1, dts, q, tau, sigma_bias, sigma_px, sigma_size, gsta
             if not have:
                 m, ok = _innovation(x, P, idx, nk, obs_cam, obs_z, obs_dir, obs_size, diameter, R, t,
                                     intr, dist, Rown, centre, Wm, Wc, spread, sigma_px, sigma_size,
-                                    P33, L33, sig, Z, zm, y, bcol, isz, Szz, Cpz, A, PHt, S, colv,
+                                    cam_scale, P33, L33, sig, Z, zm, y, bcol, isz, Szz, Cpz, A, PHt, S, colv,
                                     solv)
             if not ok:
                 for o in range(a, b):

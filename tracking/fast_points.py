@@ -98,7 +98,8 @@ def _jac_res(X, a, b, z, used, obs_cam, obs_dir, obs_size, diameter, R, t, intr,
 def raw_points(X0s, gstart, used, obs_cam, obs_z, obs_dir, obs_size, sig_px, sig_size, diameter, R,
                t, intr, dist, Rown, centre, iterations):
     """Raw point (n, 3), covariance (n, 3, 3), chi-square ``sum w r^2`` (n,) and a flag per
-    measurement time (n,).
+    measurement time (n,). ``sig_px`` the centre's std per camera and coordinate (``2 c + a``, a 0: u,
+    1: v; px), ``sig_size`` the size's.
 
     The flag is False where the time has fewer than 3 kept measured values, the start ``X0s[k]``
     is not finite, the normal matrix is singular, or the result is not finite.
@@ -120,7 +121,8 @@ def raw_points(X0s, gstart, used, obs_cam, obs_z, obs_dir, obs_size, sig_px, sig
         for o in range(a, b):
             if used[o]:
                 z[m], z[m + 1] = obs_z[o, 0], obs_z[o, 1]
-                w[m] = w[m + 1] = 1.0 / (sig_px * sig_px)
+                su, sv = sig_px[2 * obs_cam[o]], sig_px[2 * obs_cam[o] + 1]
+                w[m], w[m + 1] = 1.0 / (su * su), 1.0 / (sv * sv)
                 m += 2
                 if obs_size[o]:
                     z[m] = obs_z[o, 2]

@@ -2,7 +2,7 @@
 
 The innovation log-likelihood of the compiled filter pass with the kept measurements held
 fixed is maximised over the log noise parameters (:meth:`TrackSmoother._pack` order:
-``sigma_px, q, sigma_bias, tau[, sigma_size]``) by :func:`tracking.noise_search.minimise`
+``sigma_px, q, sigma_bias, tau[, sigma_size]``, the camera scales) by :func:`tracking.noise_search.minimise`
 (BFGS with forward-difference gradients, its gradient passes batched by
 :func:`tracking.fast_batch.forward_many`), with Nelder-Mead from where it stops if it does not
 converge; outliers are gated between rounds.
@@ -49,16 +49,16 @@ def estimate_noise(sm: TrackSmoother, *, initial: NoiseModel | None = None, max_
         # the outer-product curvature (free) starts it (a differenced Hessian, at this start,
         # leads the later stages into worse local optima more often on the test clips)
         noise = NoiseModel(1.0, 100.0, 1e-6, dt_min, 1.0 if sm.use_size else float("nan"))
-        _, _, _, used = sm.run_fast(noise, gate=True)
-        white = [0, 1] + ([4] if sm.use_size else [])
+        used = sm.gate(noise)
+        white = [0, 1] + ([4] if sm.use_size else []) + sm.scale_indices()
         white_fit, _, _ = optimise(sm, noise, used, white, lo_tau, hi_tau, curvature="outer")
         # stage 2 starts by splitting the white noise into white and correlated halves
         s = np.sqrt(0.5)
         noise = NoiseModel(white_fit.sigma_px * s, white_fit.q, white_fit.sigma_px * s,
-                           3 * dt_min, white_fit.sigma_size)
+                           3 * dt_min, white_fit.sigma_size, white_fit.camera_scale)
     else:
         white_fit = noise = initial
-    _, _, _, used = sm.run_fast(noise, gate=True)
+    used = sm.gate(noise)
     free = list(range(len(sm._pack(noise))))
     hinv = None
     for _ in range(max_rounds):
@@ -68,12 +68,12 @@ def estimate_noise(sm: TrackSmoother, *, initial: NoiseModel | None = None, max_
         # the white-only fit is nested (sigma_bias -> 0): if the joint search ended below
         # it, it stopped in a local optimum; restart from the white fit
         start_b = NoiseModel(white_fit.sigma_px, white_fit.q, 0.05 * white_fit.sigma_px,
-                             3 * dt_min, white_fit.sigma_size)
+                             3 * dt_min, white_fit.sigma_size, white_fit.camera_scale)
         if sm.run_fast(start_b, gate=False, fixed=used)[0] > ll_joint - 0.5:
             alt, ll_alt, alt_hinv = optimise(sm, start_b, used, free, lo_tau, hi_tau)
             if ll_alt > ll_joint:
                 noise, hinv = alt, alt_hinv
-        _, _, _, new_used = sm.run_fast(noise, gate=True)
+        new_used = sm.gate(noise)
         if new_used == used:
             break
         used = new_used

@@ -251,6 +251,9 @@ def track(videos: Sequence[str | os.PathLike] = (), *, rig: Rig | str | os.PathL
         "noise": {"sigma_px": res.noise.sigma_px, "q_jerk_m2_s5": res.noise.q,
                   "sigma_size_px": res.noise.sigma_size, "sigma_bias_px": res.noise.sigma_bias,
                   "tau_s": res.noise.tau,
+                  # each camera's centre error std relative to the first's (sigma_px, sigma_bias_px)
+                  "camera_scale": dict(zip(rig.names, map(float, res.noise.camera_scales(len(rig))),
+                                           strict=True)),
                   "method": "max innovation log-likelihood (quasi-Newton), outliers gated at p=1e-4"},
         # with one camera the depth comes from the (white) size, so the pixel error's correlation
         # does not carry over to every component: not stated (independent) there

@@ -50,6 +50,7 @@ from .triangulate import (
 )
 
 GATE_P = 1e-4
+GATE_FLOOR_PX = 0.15  # least white pixel std of the gating pass (see TrackSmoother.gate)
 _NO_TERMS = np.empty(0)  # fast_filter.forward's per-time terms not wanted
 END_AFTER = 8  # consecutive fully rejected measurement times that end the track
 
@@ -60,7 +61,11 @@ class NoiseModel:
 
     ``sigma_px`` white pixel noise of the centre (px); ``q`` jerk spectral density (m^2/s^5);
     ``sigma_bias``, ``tau`` stationary std (px) and correlation time (s) of the correlated
-    centre error; ``sigma_size`` white major-axis noise (px, single camera only).
+    centre error; ``sigma_size`` white major-axis noise (px, single camera only);
+    ``camera_scale`` the error scale of each camera after the first (camera ``c``'s white and
+    correlated centre errors are ``camera_scale[c - 1]`` times ``sigma_px`` and ``sigma_bias``:
+    cameras at other ranges, resolutions and viewing angles measure the centre to different
+    accuracies); empty: all 1.
     """
 
     sigma_px: float
@@ -68,10 +73,25 @@ class NoiseModel:
     sigma_bias: float = 0.0
     tau: float = 0.05
     sigma_size: float = float("nan")
+    camera_scale: tuple[float, ...] = ()
 
-    def total_px(self) -> float:
-        """Marginal std of one centre coordinate, px."""
-        return float(np.hypot(self.sigma_px, self.sigma_bias))
+    def camera_scales(self, n_cameras: int) -> np.ndarray:
+        """Error scale of each of ``n_cameras`` cameras (the first 1; missing entries 1)."""
+        out = np.ones(n_cameras)
+        k = min(len(self.camera_scale), n_cameras - 1)
+        out[1:1 + k] = self.camera_scale[:k]
+        return out
+
+    def scales(self, n_cameras: int) -> np.ndarray:
+        """Error scale per camera and centre coordinate, ``(u_0, v_0, u_1, v_1, ...)``
+        (``2 n_cameras``,), as the compiled filter takes it: camera c's white and correlated
+        errors of coordinate a are ``scales[2 c + a]`` times ``sigma_px`` and ``sigma_bias``
+        (the same for u and v: the model is isotropic per camera)."""
+        return np.repeat(self.camera_scales(n_cameras), 2)
+
+    def total_px(self, n_cameras: int = 1) -> np.ndarray:
+        """Marginal std of each centre coordinate of each camera (:meth:`scales` order), px."""
+        return float(np.hypot(self.sigma_px, self.sigma_bias)) * self.scales(n_cameras)
 
     def total_size(self) -> float:
         return float(self.sigma_size)
@@ -80,8 +100,9 @@ class NoiseModel:
         """Temporal correlation of the raw 3D points' errors: ``{"fraction": f, "tau_s": tau}``.
 
         Every centre coordinate's error is white (``sigma_px``) plus the Gauss-Markov part
-        (``sigma_bias``, ``tau``), and a raw point is their weighted least squares, so each
-        component of its error (whitened by the raw covariance) has the correlation
+        (``sigma_bias``, ``tau``), both scaled alike per camera, and a raw point is their
+        weighted least squares, so each component of its error (whitened by the raw covariance)
+        has the correlation
         ``(1 - f) delta + f exp(-|dt| / tau)`` with ``f = sigma_bias^2 / (sigma_bias^2 + sigma_px^2)``
         (exact while the viewing geometry changes little over ``tau``; for two or more cameras:
         with one, the depth from the white size error does not share it). ``f`` is kept below
@@ -226,8 +247,8 @@ class TrackSmoother:
                     X0s[k] = X0
             X, _, chi, ok = fast_points.raw_points(
                 X0s, self._gstart, every, self._obs_cam, self._obs_z, self._obs_dir, self._obs_size,
-                1.0, 1.0, float(self.diameter), c["R"], c["t"], c["intr"], c["dist"], c["Rown"],
-                c["centre"], 8)
+                np.ones(2 * len(self.cameras)), 1.0, float(self.diameter), c["R"], c["t"], c["intr"],
+                c["dist"], c["Rown"], c["centre"], 8)
             for k in range(a, min(a + chunk, ng)):
                 m = 2 * len(self.groups[k]) + int(np.sum(self._obs_size[self._gstart[k]:self._gstart[k + 1]]))
                 if ok[k] and np.sqrt(chi[k] / m) <= max_rms_px:
@@ -289,9 +310,11 @@ class TrackSmoother:
 
     # ------------------------------------------------------------------ filter
     def _noise_vectors(self, noise: NoiseModel) -> tuple[np.ndarray, np.ndarray]:
-        """Per bias state: stationary std; and the white std for (u, v, size) entries."""
-        sb = np.full(self.nb, noise.sigma_bias)
-        return sb, np.array([noise.sigma_px, noise.sigma_px, noise.sigma_size])
+        """Per bias state (coordinate i % 2 of camera i // 2): stationary std; and the white std
+        of each centre coordinate (same order), then of the size (last entry)."""
+        scale = noise.scales(len(self.cameras))
+        sb = noise.sigma_bias * scale
+        return sb, np.append(noise.sigma_px * scale, noise.sigma_size)
 
     def _FQ(self, k: int, noise: NoiseModel, sb: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Transition and process noise from sample k-1 to k."""
@@ -304,6 +327,16 @@ class TrackSmoother:
         F[9:, 9:] = np.eye(self.nb) * phi
         Q[9:, 9:] = np.diag(sb**2 * (1 - phi * phi))
         return F, Q
+
+    def _rows(self, k: int, idx: list[int]) -> np.ndarray:
+        """Index of each measured value of observations ``idx`` of time ``k`` into the per
+        coordinate vectors of :meth:`NoiseModel.scales` (``2 c``: u, ``2 c + 1``: v), extended by
+        the size (``-1``)."""
+        out = []
+        for i in idx:
+            c = self.groups[k][i].camera
+            out += [2 * c, 2 * c + 1] + [-1] * (len(self._z[k][i][0]) - 2)
+        return np.asarray(out, dtype=np.int64)
 
     def _innovation(self, x: np.ndarray, P: np.ndarray, k: int, idx: list[int], white: np.ndarray):
         """Innovation y, its covariance S and the state cross-covariance for observations idx."""
@@ -329,7 +362,7 @@ class TrackSmoother:
         H[np.arange(m)[has_b], bidx] += 1.0
         PHt = P @ H.T
         S = H @ PHt - A @ P33 @ A.T + Szz
-        w = np.where(is_size, white[2], white[0])
+        w = white[self._rows(k, idx)]
         S[np.diag_indices(m)] += w * w
         return z - zhat, S, PHt
 
@@ -389,6 +422,23 @@ class TrackSmoother:
         mode = 2 if fixed is not None else 0 if gate else 1
         return self._run_flat(noise, mode, self._flatten(fixed), states)
 
+    def gate(self, noise: NoiseModel) -> list[list[bool]]:
+        """Kept flags per observation of the gated forward pass (:meth:`run_fast`), run with every
+        white pixel std at least ``GATE_FLOOR_PX``.
+
+        The floor keeps the gate to gross outliers (another object, a failed detection: beyond
+        ~4 floors plus the prediction's uncertainty). Under it the Gaussian model's tails would
+        decide, and detection errors are heavier-tailed than Gaussian: a forward filter that drops
+        a camera's good measurements there drifts away from them and keeps dropping them.
+        """
+        floor = GATE_FLOOR_PX
+        # per camera: white std max(sigma_px s_c, floor), the correlated part scaled alike
+        white = np.maximum(noise.sigma_px * noise.camera_scales(len(self.cameras)), floor)
+        g = NoiseModel(float(white[0]), noise.q, noise.sigma_bias * float(white[0]) / noise.sigma_px,
+                       noise.tau, max(noise.sigma_size, floor) if self.use_size else noise.sigma_size,
+                       tuple(float(w) for w in white[1:] / white[0]))
+        return self.run_fast(g, gate=True)[3]
+
     def _flatten(self, fixed: list[list[bool]] | None) -> np.ndarray:
         """Kept flags per observation (group order) as one bool array (all False if None)."""
         if fixed is None:
@@ -401,7 +451,8 @@ class TrackSmoother:
         sigma_size = noise.sigma_size if self.use_size else np.nan
         ll, Xs, Ps, used, _ = fast_filter.forward(
             self.x0, self.P0, self._Fs, self._Qs1, self._dts, float(noise.q), float(noise.tau),
-            float(noise.sigma_bias), float(noise.sigma_px), float(sigma_size), self._gstart,
+            float(noise.sigma_bias), float(noise.sigma_px), float(sigma_size),
+            noise.scales(len(self.cameras)), self._gstart,
             self._obs_cam, self._obs_z, self._obs_dir, self._obs_size, float(self.diameter),
             c["R"], c["t"], c["intr"], c["dist"], c["Rown"], c["centre"], self._points.Wm,
             self._points.Wc, float(self._spread), mode, flat, self._chi2, END_AFTER, states, _NO_TERMS)
@@ -424,16 +475,23 @@ class TrackSmoother:
 
     # ------------------------------------------------------------------ noise estimation
     def _pack(self, noise: NoiseModel) -> np.ndarray:
+        """Log noise parameters: ``sigma_px, q, sigma_bias, tau[, sigma_size]``, then the scale of
+        each camera after the first."""
         th = [noise.sigma_px, noise.q, noise.sigma_bias, noise.tau]
         if self.use_size:
             th += [noise.sigma_size]
-        return np.log(th)
+        return np.log(th + list(noise.camera_scales(len(self.cameras))[1:]))
+
+    def scale_indices(self) -> list[int]:
+        """Positions of the camera scales in :meth:`_pack`'s vector."""
+        a = 5 if self.use_size else 4
+        return list(range(a, a + len(self.cameras) - 1))
 
     def _unpack(self, theta: np.ndarray) -> NoiseModel:
         e = np.exp(theta)
-        if self.use_size:
-            return NoiseModel(e[0], e[1], e[2], e[3], e[4])
-        return NoiseModel(e[0], e[1], e[2], e[3])
+        a = 5 if self.use_size else 4
+        return NoiseModel(e[0], e[1], e[2], e[3], e[4] if self.use_size else float("nan"),
+                          tuple(float(v) for v in e[a:]))
 
     def estimate_noise(self, *, initial: NoiseModel | None = None, max_rounds: int = 2
                        ) -> tuple[NoiseModel, list[list[bool]]]:
@@ -446,10 +504,11 @@ class TrackSmoother:
         at each row of log parameters ``thetas`` (:meth:`_pack` order; one compiled call,
         :func:`fast_batch.forward_many`)."""
         e = np.exp(thetas)
-        params = np.empty((len(thetas), 5))
-        # forward_many's column order: q, tau, sigma_bias, sigma_px, sigma_size
+        params = np.ones((len(thetas), 5 + 2 * len(self.cameras)))
+        # forward_many's column order: q, tau, sigma_bias, sigma_px, sigma_size, camera scales
         params[:, 0], params[:, 1], params[:, 2], params[:, 3] = e[:, 1], e[:, 3], e[:, 2], e[:, 0]
         params[:, 4] = e[:, 4] if self.use_size else np.nan
+        params[:, 7::2] = params[:, 8::2] = e[:, self.scale_indices()]
         c = self._cam
         return fast_batch.forward_many(
             params, self.x0, self.P0, self._Fs, self._Qs1, self._dts, self._gstart, self._obs_cam,
@@ -484,7 +543,7 @@ class TrackSmoother:
         X0s = np.ascontiguousarray(xs[:, :3])
         P_c, C_c, _, ok = fast_points.raw_points(
             X0s, self._gstart, self._flatten(used), self._obs_cam, self._obs_z, self._obs_dir,
-            self._obs_size, noise.total_px(), sig_size, float(self.diameter), c["R"], c["t"],
+            self._obs_size, noise.total_px(len(self.cameras)), sig_size, float(self.diameter), c["R"], c["t"],
             c["intr"], c["dist"], c["Rown"], c["centre"], 5)
         rt, rp, rc, rg = [], [], [], []
         for k in range(n):
@@ -520,8 +579,8 @@ class TrackSmoother:
         z = np.concatenate([self._z[k][i][0] for i in idx])
         if len(z) < 3:
             return None
-        is_size = np.concatenate([self._z[k][i][1] for i in idx])
-        sig = np.where(is_size, noise.total_size() if self.use_size else 1.0, noise.total_px())
+        sig = np.append(noise.total_px(len(self.cameras)),
+                        noise.total_size() if self.use_size else 1.0)[self._rows(k, idx)]
         hs = [self._h[k][i] for i in idx]
         if X0 is None or not np.all(np.isfinite(X0)):
             X0 = self._quick_point(obs)
