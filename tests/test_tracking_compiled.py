@@ -55,12 +55,13 @@ def _assert_same(ref, fast):
     assert used_r == used_f
 
 
-# the third: camera 1's errors 2.5x camera 0's (a single camera has no second scale)
+# the third scales the errors per camera and axis: v_0 0.4x u_0, camera 1's u 2.5x, v 1.2x (a
+# single camera uses only v_0)
 NOISES = [NoiseModel(0.3, 20.0, 0.2, 0.02, 1.0), NoiseModel(0.05, 5.0, 0.5, 0.1, 0.5),
-          NoiseModel(0.2, 10.0, 0.15, 0.03, 0.8, (2.5,))]
+          NoiseModel(0.2, 10.0, 0.15, 0.03, 0.8, (0.4, 2.5, 1.2))]
 
 
-@pytest.mark.parametrize("noise", NOISES, ids=["noise-a", "noise-b", "noise-c-camera-scale"])
+@pytest.mark.parametrize("noise", NOISES, ids=["noise-a", "noise-b", "noise-c-axis-scale"])
 @pytest.mark.parametrize("which", ["mono_sm", "stereo_sm"])
 def test_compiled_pass_equals_reference(which, noise, request):
     sm = request.getfixturevalue(which)
@@ -184,19 +185,28 @@ def test_transition_matrices_equal_filterpy():
 
 @pytest.mark.parametrize("which", ["mono_sm", "stereo_sm"])
 def test_noise_estimate_is_a_likelihood_maximum(which, request):
-    """A tight Nelder-Mead polish from the estimate (the kept set held) gains < 0.05 in log-likelihood."""
+    """A tight Nelder-Mead polish from the estimate (the kept set held, tau within its bounds)
+    gains < 0.05 in log-likelihood."""
     from scipy.optimize import minimize
+
+    from tracking.noise_fit import tau_bounds
 
     sm = request.getfixturevalue(which)
     noise, used = sm.estimate_noise()
     flat = sm._flatten(used)
     th0 = sm._pack(noise)
     ll0 = sm.run_fast(noise, gate=False, fixed=used)[0]
+    lo, hi = tau_bounds(sm)
 
     def nll(th):
+        if not lo - 1e-9 <= th[3] <= hi + 1e-9:
+            return 1e30
         return -sm._loglik_many(th[None], flat)[0][0]
 
-    simplex = np.vstack([th0, th0 + 0.3 * np.eye(len(th0))])
+    steps = 0.3 * np.eye(len(th0))
+    if th0[3] > 0.5 * (lo + hi):
+        steps[3, 3] = -0.3  # tau at (or near) its upper bound: step inwards
+    simplex = np.vstack([th0, th0 + steps])
     res = minimize(nll, th0, method="Nelder-Mead",
                    options={"xatol": 1e-4, "fatol": 1e-5, "maxiter": 4000, "initial_simplex": simplex})
     assert np.isfinite(ll0)

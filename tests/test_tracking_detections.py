@@ -88,7 +88,7 @@ def test_detections_with_outliers_and_a_jump(scene, capsys):
 
 
 def test_cameras_of_different_accuracy(scene, tmp_path):
-    """cam1's pixel noise is 3x cam0's: the likelihood finds the ratio, the track is as honest, and
+    """cam1's pixel noise is 3x cam0's: the likelihood finds the ratios, the track is as honest, and
     the gate drops no good measurement (with one shared pixel std it would trust cam1 too much,
     or reject its good measurements, as on clean 1080p footage)."""
     _, rig, traj, _, _ = scene
@@ -105,8 +105,11 @@ def test_cameras_of_different_accuracy(scene, tmp_path):
                  "--no-rrd"]) == 0
     summary = json.loads((out / "track.json").read_text())
     assert summary["dropped_outliers"] == 0
-    scale = summary["noise"]["camera_scale"]
-    assert scale["cam0"] == 1.0 and 2.25 < scale["cam1"] < 4.0, scale  # 2.8-3.65 over 12 seeds
+    # per camera and image axis, relative to cam0's u; within 40 % of the truth (over 12 noise
+    # seeds: 0.89-1.34 for cam0's v, 2.6-4.0 for cam1's u and v)
+    scale = summary["noise"]["axis_scale"]
+    assert scale["cam0"]["u"] == 1.0 and 0.6 < scale["cam0"]["v"] < 1.4, scale
+    assert 1.8 < scale["cam1"]["u"] < 4.2 and 1.8 < scale["cam1"]["v"] < 4.2, scale
     total = np.hypot(summary["noise"]["sigma_px"], summary["noise"]["sigma_bias_px"])
     assert 0.075 < total < 0.125
     tr = Track.from_csv(out / "track.csv")

@@ -2,7 +2,7 @@
 
 The innovation log-likelihood of the compiled filter pass with the kept measurements held
 fixed is maximised over the log noise parameters (:meth:`TrackSmoother._pack` order:
-``sigma_px, q, sigma_bias, tau[, sigma_size]``, the camera scales) by :func:`tracking.noise_search.minimise`
+``sigma_px, q, sigma_bias, tau[, sigma_size]``, the axis scales) by :func:`tracking.noise_search.minimise`
 (BFGS with forward-difference gradients, its gradient passes batched by
 :func:`tracking.fast_batch.forward_many`), with Nelder-Mead from where it stops if it does not
 converge; outliers are gated between rounds.
@@ -27,6 +27,25 @@ LOG_BOUND = 25.0
 LL_TOL, GTOL = 1e-2, 0.3
 # Nelder-Mead fallback stopping tolerances (log-parameter, log-likelihood)
 XATOL, FATOL = 1e-2, 2e-2
+# longest correlation time of the correlated centre error, in frame intervals. The errors it
+# models (codec blocks, the background under the disc, the disc's sampling on the pixel grid)
+# last a few frames. A longer one is not separable from the motion in one clip: the likelihood
+# then raises tau and sigma_bias to absorb the motion model's own misfit, and the smoothed
+# sigma comes out up to 2x too large (rendered 1080p stereo: normalised-error std 0.46-0.92
+# over 8 seeds, 0.72-1.38 with this bound over 10)
+TAU_MAX_FRAMES = 3.0
+
+
+def frame_interval(sm: TrackSmoother) -> float:
+    """Median interval between measurement times, s (0.01 for a single time)."""
+    return float(np.median(np.diff(sm.t))) if len(sm.t) > 1 else 0.01
+
+
+def tau_bounds(sm: TrackSmoother) -> tuple[float, float]:
+    """Bounds of ``log tau``: 1/2 to ``TAU_MAX_FRAMES`` frame intervals (and within the clip)."""
+    dt = frame_interval(sm)
+    span = max(float(sm.t[-1] - sm.t[0]), 2 * dt)
+    return float(np.log(0.5 * dt)), float(np.log(min(span, TAU_MAX_FRAMES * dt)))
 
 
 def estimate_noise(sm: TrackSmoother, *, initial: NoiseModel | None = None, max_rounds: int = 2
@@ -37,13 +56,12 @@ def estimate_noise(sm: TrackSmoother, *, initial: NoiseModel | None = None, max_
     Stage 1 fits white noise only (the correlated part switched off) from a rough start; stage 2
     frees every parameter. Alternates: gate with the current noise -> optimise the likelihood of the kept
     measurements -> gate again, until the kept set no longer changes. ``tau`` is kept
-    within [1/2 frame, clip length].
+    within [1/2, ``TAU_MAX_FRAMES``] frame intervals (and the clip length).
     """
     from .smoother import NoiseModel  # noqa: F811 (the class, at run time)
 
-    dt_min = float(np.median(np.diff(sm.t))) if len(sm.t) > 1 else 0.01
-    span = max(float(sm.t[-1] - sm.t[0]), 2 * dt_min)
-    lo_tau, hi_tau = np.log(0.5 * dt_min), np.log(span)
+    dt_min = frame_interval(sm)
+    lo_tau, hi_tau = tau_bounds(sm)
     if initial is None:
         # stage 1: white noise only (the correlated part switched off), from a rough start;
         # the outer-product curvature (free) starts it (a differenced Hessian, at this start,
@@ -55,7 +73,7 @@ def estimate_noise(sm: TrackSmoother, *, initial: NoiseModel | None = None, max_
         # stage 2 starts by splitting the white noise into white and correlated halves
         s = np.sqrt(0.5)
         noise = NoiseModel(white_fit.sigma_px * s, white_fit.q, white_fit.sigma_px * s,
-                           3 * dt_min, white_fit.sigma_size, white_fit.camera_scale)
+                           3 * dt_min, white_fit.sigma_size, white_fit.axis_scale)
     else:
         white_fit = noise = initial
     used = sm.gate(noise)
@@ -68,7 +86,7 @@ def estimate_noise(sm: TrackSmoother, *, initial: NoiseModel | None = None, max_
         # the white-only fit is nested (sigma_bias -> 0): if the joint search ended below
         # it, it stopped in a local optimum; restart from the white fit
         start_b = NoiseModel(white_fit.sigma_px, white_fit.q, 0.05 * white_fit.sigma_px,
-                             3 * dt_min, white_fit.sigma_size, white_fit.camera_scale)
+                             3 * dt_min, white_fit.sigma_size, white_fit.axis_scale)
         if sm.run_fast(start_b, gate=False, fixed=used)[0] > ll_joint - 0.5:
             alt, ll_alt, alt_hinv = optimise(sm, start_b, used, free, lo_tau, hi_tau)
             if ll_alt > ll_joint:

@@ -251,9 +251,10 @@ def track(videos: Sequence[str | os.PathLike] = (), *, rig: Rig | str | os.PathL
         "noise": {"sigma_px": res.noise.sigma_px, "q_jerk_m2_s5": res.noise.q,
                   "sigma_size_px": res.noise.sigma_size, "sigma_bias_px": res.noise.sigma_bias,
                   "tau_s": res.noise.tau,
-                  # each camera's centre error std relative to the first's (sigma_px, sigma_bias_px)
-                  "camera_scale": dict(zip(rig.names, map(float, res.noise.camera_scales(len(rig))),
-                                           strict=True)),
+                  # each camera's centre error std per image axis, relative to sigma_px and
+                  # sigma_bias_px (camera 0's u)
+                  "axis_scale": {name: {"u": float(s[0]), "v": float(s[1])} for name, s in
+                                 zip(rig.names, res.noise.scales(len(rig)).reshape(-1, 2), strict=True)},
                   "method": "max innovation log-likelihood (quasi-Newton), outliers gated at p=1e-4"},
         # with one camera the depth comes from the (white) size, so the pixel error's correlation
         # does not carry over to every component: not stated (independent) there

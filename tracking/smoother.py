@@ -62,10 +62,10 @@ class NoiseModel:
     ``sigma_px`` white pixel noise of the centre (px); ``q`` jerk spectral density (m^2/s^5);
     ``sigma_bias``, ``tau`` stationary std (px) and correlation time (s) of the correlated
     centre error; ``sigma_size`` white major-axis noise (px, single camera only);
-    ``camera_scale`` the error scale of each camera after the first (camera ``c``'s white and
-    correlated centre errors are ``camera_scale[c - 1]`` times ``sigma_px`` and ``sigma_bias``:
-    cameras at other ranges, resolutions and viewing angles measure the centre to different
-    accuracies); empty: all 1.
+    ``axis_scale`` the error scale of each image coordinate of each camera after camera 0's u
+    (:meth:`scales`): cameras at other ranges, resolutions and viewing angles measure the centre
+    to different accuracies, and along the ellipse's long axis (mostly u for a disc seen from
+    the side) worse than across it (2-4x on rendered footage); empty: all 1.
     """
 
     sigma_px: float
@@ -73,21 +73,16 @@ class NoiseModel:
     sigma_bias: float = 0.0
     tau: float = 0.05
     sigma_size: float = float("nan")
-    camera_scale: tuple[float, ...] = ()
-
-    def camera_scales(self, n_cameras: int) -> np.ndarray:
-        """Error scale of each of ``n_cameras`` cameras (the first 1; missing entries 1)."""
-        out = np.ones(n_cameras)
-        k = min(len(self.camera_scale), n_cameras - 1)
-        out[1:1 + k] = self.camera_scale[:k]
-        return out
+    axis_scale: tuple[float, ...] = ()
 
     def scales(self, n_cameras: int) -> np.ndarray:
         """Error scale per camera and centre coordinate, ``(u_0, v_0, u_1, v_1, ...)``
-        (``2 n_cameras``,), as the compiled filter takes it: camera c's white and correlated
-        errors of coordinate a are ``scales[2 c + a]`` times ``sigma_px`` and ``sigma_bias``
-        (the same for u and v: the model is isotropic per camera)."""
-        return np.repeat(self.camera_scales(n_cameras), 2)
+        (``2 n_cameras``,): camera c's white and correlated errors of coordinate a are
+        ``scales[2 c + a]`` times ``sigma_px`` and ``sigma_bias``. ``u_0 = 1``; missing entries 1."""
+        out = np.ones(2 * n_cameras)
+        k = min(len(self.axis_scale), 2 * n_cameras - 1)
+        out[1:1 + k] = self.axis_scale[:k]
+        return out
 
     def total_px(self, n_cameras: int = 1) -> np.ndarray:
         """Marginal std of each centre coordinate of each camera (:meth:`scales` order), px."""
@@ -433,7 +428,7 @@ class TrackSmoother:
         """
         floor = GATE_FLOOR_PX
         # per camera: white std max(sigma_px s_c, floor), the correlated part scaled alike
-        white = np.maximum(noise.sigma_px * noise.camera_scales(len(self.cameras)), floor)
+        white = np.maximum(noise.sigma_px * noise.scales(len(self.cameras)), floor)
         g = NoiseModel(float(white[0]), noise.q, noise.sigma_bias * float(white[0]) / noise.sigma_px,
                        noise.tau, max(noise.sigma_size, floor) if self.use_size else noise.sigma_size,
                        tuple(float(w) for w in white[1:] / white[0]))
@@ -476,16 +471,16 @@ class TrackSmoother:
     # ------------------------------------------------------------------ noise estimation
     def _pack(self, noise: NoiseModel) -> np.ndarray:
         """Log noise parameters: ``sigma_px, q, sigma_bias, tau[, sigma_size]``, then the scale of
-        each camera after the first."""
+        each image coordinate of each camera after camera 0's u (:meth:`NoiseModel.scales`)."""
         th = [noise.sigma_px, noise.q, noise.sigma_bias, noise.tau]
         if self.use_size:
             th += [noise.sigma_size]
-        return np.log(th + list(noise.camera_scales(len(self.cameras))[1:]))
+        return np.log(th + list(noise.scales(len(self.cameras))[1:]))
 
     def scale_indices(self) -> list[int]:
-        """Positions of the camera scales in :meth:`_pack`'s vector."""
+        """Positions of the axis scales in :meth:`_pack`'s vector."""
         a = 5 if self.use_size else 4
-        return list(range(a, a + len(self.cameras) - 1))
+        return list(range(a, a + 2 * len(self.cameras) - 1))
 
     def _unpack(self, theta: np.ndarray) -> NoiseModel:
         e = np.exp(theta)
@@ -508,7 +503,7 @@ class TrackSmoother:
         # forward_many's column order: q, tau, sigma_bias, sigma_px, sigma_size, camera scales
         params[:, 0], params[:, 1], params[:, 2], params[:, 3] = e[:, 1], e[:, 3], e[:, 2], e[:, 0]
         params[:, 4] = e[:, 4] if self.use_size else np.nan
-        params[:, 7::2] = params[:, 8::2] = e[:, self.scale_indices()]
+        params[:, 6:] = e[:, self.scale_indices()]
         c = self._cam
         return fast_batch.forward_many(
             params, self.x0, self.P0, self._Fs, self._Qs1, self._dts, self._gstart, self._obs_cam,
