@@ -11,7 +11,8 @@ allocations per step:
   and layout: ``x``, ``x + L_j``, ``x - L_j`` with ``L = sqrt(n + lambda) chol(P33)``) through
   the camera projection, statistical linearisation ``A = (Cpz^T P33^-1)`` and the innovation
   covariance ``S = H P H^T - A P33 A^T + Szz + R``;
-* the chi-square gate (all cameras of a time, then each alone) and the track end after
+* the chi-square gate (all cameras of a time, then each alone; ``S`` widened by a floor) and the
+  track end after
   ``END_AFTER`` fully rejected times;
 * the innovation log-likelihood ``-1/2 (y^T S^-1 y + log det S + m log 2 pi)``, with ``S^-1`` and
   ``log det S`` from the Cholesky factor of ``S`` (the pass returns ``-inf`` if ``S`` is not
@@ -146,10 +147,14 @@ def _chol_solve(L, m, b, out):
 
 
 @nb.njit(cache=True, inline="always", error_model="numpy")
-def _gate_passes(S, m, y, Ls, yt, chi2_table):
-    """Chi-square gate ``d^2 = y^T S^-1 y < chi2_table[m]`` of an m-vector innovation (False if
-    ``S`` is not positive definite); ``Ls``, ``yt`` are work arrays."""
-    if not _chol(S, m, Ls):
+def _gate_passes(S, m, y, Ls, yt, chi2_table, floor2, W):
+    """Chi-square gate ``d^2 = y^T (S + floor2 I)^-1 y < chi2_table[m]`` of an m-vector innovation
+    (False if that matrix is not positive definite); ``Ls``, ``yt``, ``W`` are work arrays."""
+    for i in range(m):
+        for j in range(m):
+            W[i, j] = S[i, j]
+        W[i, i] += floor2
+    if not _chol(W, m, Ls):
         return False
     _chol_solve(Ls, m, y, yt)
     d2 = 0.0
@@ -256,10 +261,11 @@ def _innovation(x, P, idx, nidx, obs_cam, obs_z, obs_dir, obs_size, diameter, R,
 @nb.njit(cache=True, error_model="numpy")
 def forward(x0, P0, Fs, Qs1, dts, q, tau, sigma_bias, sigma_px, sigma_size, cam_scale, gstart,
             obs_cam, obs_z, obs_dir, obs_size, diameter, R, t, intr, dist, Rown, centre, Wm, Wc,
-            spread, mode, fixed, chi2_table, end_after, store, terms):
+            spread, mode, fixed, chi2_table, gate_floor, end_after, store, terms):
     """One forward pass. Camera c's errors (white and correlated) of centre coordinate a (0: u,
     1: v) are ``cam_scale[2 c + a]`` times ``sigma_px`` and ``sigma_bias``.
-    ``mode`` 0: gate, 1: all kept, 2: ``fixed`` kept flags (per observation);
+    ``mode`` 0: gate, 1: all kept, 2: ``fixed`` kept flags (per observation); the gate tests
+    ``d^2`` with ``S + gate_floor^2 I`` (``gate_floor``: least tolerance per measured value, px);
     ``store`` False skips writing the per-step states (Xs, Ps then hold one dummy row); ``terms``,
     if not empty (length: the number of groups), receives each time's log-likelihood term (0
     where nothing is kept; they sum to the log-likelihood).
@@ -294,6 +300,7 @@ def forward(x0, P0, Fs, Qs1, dts, q, tau, sigma_bias, sigma_px, sigma_size, cam_
     for i in range(nbias):
         sb2[i] = (sigma_bias * cam_scale[i]) ** 2
         P[9 + i, 9 + i] = sb2[i]
+    floor2 = gate_floor * gate_floor
     ll = 0.0
     keep_terms = terms.shape[0] > 0
     if keep_terms:
@@ -348,7 +355,7 @@ def forward(x0, P0, Fs, Qs1, dts, q, tau, sigma_bias, sigma_px, sigma_size, cam_
                                 intr, dist, Rown, centre, Wm, Wc, spread, sigma_px, sigma_size,
                                 cam_scale, P33, L33, sig, Z, zm, y, bcol, isz, Szz, Cpz, A, PHt, S,
                                 colv, solv)
-            passed = ok and _gate_passes(S, m, y, Ls, yt, chi2_table)
+            passed = ok and _gate_passes(S, m, y, Ls, yt, chi2_table, floor2, Sinv)
             if passed:
                 for o in range(a, b):
                     used[o] = True
@@ -360,7 +367,7 @@ def forward(x0, P0, Fs, Qs1, dts, q, tau, sigma_bias, sigma_px, sigma_size, cam_
                                          R, t, intr, dist, Rown, centre, Wm, Wc, spread, sigma_px,
                                          sigma_size, cam_scale, P33, L33, sig, Z, zm, y, bcol,
                                          isz, Szz, Cpz, A, PHt, S, colv, solv)
-                    used[o] = ok and _gate_passes(S, m1, y, Ls, yt, chi2_table)
+                    used[o] = ok and _gate_passes(S, m1, y, Ls, yt, chi2_table, floor2, Sinv)
             any_kept = False
             for o in range(a, b):
                 any_kept = any_kept or used[o]
@@ -385,7 +392,7 @@ def forward(x0, P0, Fs, Qs1, dts, q, tau, sigma_bias, sigma_px, sigma_size, cam_
                 for o in range(a, b):
                     used[o] = False
             else:
-                if not (have or _chol(S, m, Ls)):
+                if not _chol(S, m, Ls):
                     return -np.inf, Xs, Ps, used, False
                 # log-likelihood term; S^-1 from the Cholesky factor
                 logdet = 0.0

@@ -9,19 +9,22 @@ acceleration driven by white jerk of spectral density ``q`` (m^2/s^5) per axis,
 so missing frames (a longer ``dt``) widen the covariance. Measurement update: the unscented
 transform of the position marginal through :meth:`Camera.project` (every camera seeing the disc
 at that time stacked; for a single camera also the apparent major axis), noise
-``R = diag(sigma_px^2 ..., sigma_size^2)``; since ``h`` depends on position only, the state
+``R = diag((s_{c,a} sigma_px)^2 ..., sigma_size^2)`` with ``s_{c,a}`` the error scale of camera
+``c``'s coordinate ``a`` (:meth:`NoiseModel.scales`); since ``h`` depends on position only, the state
 cross-covariance is ``P[:, :3] P33^-1 P_pos,z``. Mono, stereo and unsynchronised cameras use this
 one path. Outliers: an innovation with ``d^2 = y^T S^-1 y`` above the chi-square gate
-(p = 1e-4) is dropped (per camera if the stacked group fails).
+(p = 1e-4) is dropped (per camera if the stacked group fails); the gate's ``S`` is widened by
+``GATE_FLOOR_PX^2 I`` (:meth:`TrackSmoother.gate`).
 
 Detection errors are correlated from frame to frame (the background texture and codec blocks
 under the disc change slowly), so each measured quantity carries, besides white noise, a
 first-order Gauss-Markov error ``b`` (one per camera axis): state-augmented,
-``b_{k+1} = phi b_k + w``, ``phi = exp(-dt/tau)``, ``var w = sigma_b^2 (1 - phi^2)`` (stationary
-std ``sigma_b``); the measurement is ``z = h(x) + b + white``. Ignoring this correlation would
-make the smoother average errors that do not average out, i.e. overconfident.
+``b_{k+1} = phi b_k + w``, ``phi = exp(-dt/tau)``, ``var w = (s_{c,a} sigma_b)^2 (1 - phi^2)``
+(stationary std ``s_{c,a} sigma_b``); the measurement is ``z = h(x) + b + white``. Ignoring this
+correlation would make the smoother average errors that do not average out, i.e. overconfident.
 
-Noise estimation: ``sigma_px``, ``q``, ``sigma_b``, ``tau`` (and the size's) maximise the innovation
+Noise estimation: ``sigma_px``, ``q``, ``sigma_b``, ``tau`` (at most 3 frame intervals), the size's
+and the scales ``s_{c,a}`` (``s_{0,u} = 1``) maximise the innovation
 log-likelihood ``sum_k -1/2 (y_k^T S_k^-1 y_k + log det 2 pi S_k)`` over log parameters
 (:mod:`tracking.noise_fit`: quasi-Newton with forward-difference gradients, each evaluation a
 compiled filter pass; Nelder-Mead from where it stops if it does not converge). Smoothing:
@@ -50,7 +53,7 @@ from .triangulate import (
 )
 
 GATE_P = 1e-4
-GATE_FLOOR_PX = 0.15  # least white pixel std of the gating pass (see TrackSmoother.gate)
+GATE_FLOOR_PX = 0.1  # least tolerance of the gate per measured value, px (see TrackSmoother.gate)
 _NO_TERMS = np.empty(0)  # fast_filter.forward's per-time terms not wanted
 END_AFTER = 8  # consecutive fully rejected measurement times that end the track
 
@@ -95,7 +98,7 @@ class NoiseModel:
         """Temporal correlation of the raw 3D points' errors: ``{"fraction": f, "tau_s": tau}``.
 
         Every centre coordinate's error is white (``sigma_px``) plus the Gauss-Markov part
-        (``sigma_bias``, ``tau``), both scaled alike per camera, and a raw point is their
+        (``sigma_bias``, ``tau``), both scaled alike per camera axis, and a raw point is their
         weighted least squares, so each component of its error (whitened by the raw covariance)
         has the correlation
         ``(1 - f) delta + f exp(-|dt| / tau)`` with ``f = sigma_bias^2 / (sigma_bias^2 + sigma_px^2)``
@@ -418,21 +421,19 @@ class TrackSmoother:
         return self._run_flat(noise, mode, self._flatten(fixed), states)
 
     def gate(self, noise: NoiseModel) -> list[list[bool]]:
-        """Kept flags per observation of the gated forward pass (:meth:`run_fast`), run with every
-        white pixel std at least ``GATE_FLOOR_PX``.
+        """Kept flags per observation of the gated forward pass (:meth:`run_fast`).
 
-        The floor keeps the gate to gross outliers (another object, a failed detection: beyond
-        ~4 floors plus the prediction's uncertainty). Under it the Gaussian model's tails would
-        decide, and detection errors are heavier-tailed than Gaussian: a forward filter that drops
-        a camera's good measurements there drifts away from them and keeps dropping them.
+        The gate tests ``d^2 = y^T (S + f^2 I)^-1 y`` with ``f = GATE_FLOOR_PX``: a measurement
+        within ~4 ``f`` of the prediction is never an outlier. Without it the Gaussian model's
+        tails decide at that scale, and detection errors are heavier-tailed than Gaussian (clean
+        1080p renders: good measurements 5-6 sigma off): a forward filter that drops a camera's
+        good measurements there drifts away from them and keeps dropping them (one clean 1080p
+        seed: 62 of 144 dropped). A larger floor lets a partly occluded disc in (6-8 px off, after
+        a gap, while the other camera's view is blocked: one of the 30 calibration clips needs
+        ``f`` < 0.15 px; 0.05-0.1 px work on both). The filter itself runs with the model's
+        noise: widening that instead did the same at ``f`` = 0.1.
         """
-        floor = GATE_FLOOR_PX
-        # per camera: white std max(sigma_px s_c, floor), the correlated part scaled alike
-        white = np.maximum(noise.sigma_px * noise.scales(len(self.cameras)), floor)
-        g = NoiseModel(float(white[0]), noise.q, noise.sigma_bias * float(white[0]) / noise.sigma_px,
-                       noise.tau, max(noise.sigma_size, floor) if self.use_size else noise.sigma_size,
-                       tuple(float(w) for w in white[1:] / white[0]))
-        return self.run_fast(g, gate=True)[3]
+        return self.run_fast(noise, gate=True)[3]
 
     def _flatten(self, fixed: list[list[bool]] | None) -> np.ndarray:
         """Kept flags per observation (group order) as one bool array (all False if None)."""
@@ -450,7 +451,8 @@ class TrackSmoother:
             noise.scales(len(self.cameras)), self._gstart,
             self._obs_cam, self._obs_z, self._obs_dir, self._obs_size, float(self.diameter),
             c["R"], c["t"], c["intr"], c["dist"], c["Rown"], c["centre"], self._points.Wm,
-            self._points.Wc, float(self._spread), mode, flat, self._chi2, END_AFTER, states, _NO_TERMS)
+            self._points.Wc, float(self._spread), mode, flat, self._chi2, GATE_FLOOR_PX, END_AFTER,
+            states, _NO_TERMS)
         ul = used.tolist()
         return ll, Xs, Ps, [ul[a:b] for a, b in zip(self._gstart[:-1], self._gstart[1:], strict=True)]
 
@@ -461,7 +463,8 @@ class TrackSmoother:
             y, S, _ = self._innovation(x, P, k, idx, white)
             if not np.all(np.isfinite(y)):
                 return False
-            return float(y @ np.linalg.solve(S, y)) < chi2.ppf(1 - GATE_P, len(y))
+            Sg = S + GATE_FLOOR_PX**2 * np.eye(len(y))
+            return float(y @ np.linalg.solve(Sg, y)) < chi2.ppf(1 - GATE_P, len(y))
 
         all_idx = list(range(len(g)))
         if test(all_idx):
@@ -500,7 +503,8 @@ class TrackSmoother:
         :func:`fast_batch.forward_many`)."""
         e = np.exp(thetas)
         params = np.ones((len(thetas), 5 + 2 * len(self.cameras)))
-        # forward_many's column order: q, tau, sigma_bias, sigma_px, sigma_size, camera scales
+        # forward_many's column order: q, tau, sigma_bias, sigma_px, sigma_size, then
+        # NoiseModel.scales (column 5, camera 0's u, is 1)
         params[:, 0], params[:, 1], params[:, 2], params[:, 3] = e[:, 1], e[:, 3], e[:, 2], e[:, 0]
         params[:, 4] = e[:, 4] if self.use_size else np.nan
         params[:, 6:] = e[:, self.scale_indices()]
