@@ -68,13 +68,17 @@ def stereo1080(tmp_path_factory):
     return clip, out, tr
 
 
-@pytest.fixture(scope="module", params=[(640, 360), (1920, 1080)], ids=["640x360", "1080p"])
+@pytest.fixture(scope="module", params=[((640, 360), 12), ((1920, 1080), 12), ((1920, 1080), 24)],
+                ids=["640x360", "1080p", "1080p-seed24"])
 def stereo_clean(request, tmp_path_factory):
     """No sensor noise, no blur: the detection errors are the renderer's sampling and the codec's,
-    ~3x larger in cam0 (nearer, seeing the disc more open) than in cam1 at 1080p."""
+    ~3x larger in cam0 (nearer, seeing the disc more open) than in cam1 at 1080p. At 1080p one
+    shared pixel sigma made the gate drop cam0's good detections (seed 12: 55 of 144, 49 mm);
+    without the gate's floor seed 24 still did (62, 60 mm)."""
+    resolution, seed = request.param
     tmp = tmp_path_factory.mktemp("stclean")
-    clip = render(tmp, "clip", stereo_rig(resolution=request.param), duration=0.6, noise=0.0,
-                  blur=False, seed=12)
+    clip = render(tmp, "clip", stereo_rig(resolution=resolution), duration=0.6, noise=0.0,
+                  blur=False, seed=seed)
     return clip, track([], rig=clip / "rig.json", recording=False)
 
 
