@@ -31,8 +31,8 @@ def forward_many(params, x0, P0, Fs, Qs1, dts, gstart, obs_cam, obs_z, obs_dir, 
     for i in nb.prange(n):
         ll, _, _, _, _ = forward(x0, P0, Fs, Qs1, dts, params[i, 0], params[i, 1], params[i, 2],
                                  params[i, 3], params[i, 4], params[i, 5:], gstart, obs_cam,
-                                 obs_z, obs_dir,
-                                 obs_size, diameter, R, t, intr, dist, Rown, centre, Wm, Wc, spread,
-                                 2, fixed, chi2_table, 0.0, end_after, False, terms[i])
+                                 obs_z, obs_dir, obs_size, diameter, R, t, intr, dist, Rown,
+                                 centre, Wm, Wc, spread, 2, fixed, chi2_table, 0.0, end_after,
+                                 False, terms[i])
         out[i] = ll
     return out, terms

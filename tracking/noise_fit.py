@@ -36,14 +36,9 @@ XATOL, FATOL = 1e-2, 2e-2
 TAU_MAX_FRAMES = 3.0
 
 
-def frame_interval(sm: TrackSmoother) -> float:
-    """Median interval between measurement times, s (0.01 for a single time)."""
-    return float(np.median(np.diff(sm.t))) if len(sm.t) > 1 else 0.01
-
-
 def tau_bounds(sm: TrackSmoother) -> tuple[float, float]:
     """Bounds of ``log tau``: 1/2 to ``TAU_MAX_FRAMES`` frame intervals (and within the clip)."""
-    dt = frame_interval(sm)
+    dt = sm.frame_interval()
     span = max(float(sm.t[-1] - sm.t[0]), 2 * dt)
     return float(np.log(0.5 * dt)), float(np.log(min(span, TAU_MAX_FRAMES * dt)))
 
@@ -60,7 +55,7 @@ def estimate_noise(sm: TrackSmoother, *, initial: NoiseModel | None = None, max_
     """
     from .smoother import NoiseModel  # noqa: F811 (the class, at run time)
 
-    dt_min = frame_interval(sm)
+    dt_min = sm.frame_interval()
     lo_tau, hi_tau = tau_bounds(sm)
     if initial is None:
         # stage 1: white noise only (the correlated part switched off), from a rough start;

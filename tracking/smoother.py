@@ -288,9 +288,13 @@ class TrackSmoother:
         P0[:9, :9] = np.diag([(3 * spread) ** 2] * 3 + [5.0**2] * 3 + [20.0**2] * 3)
         return x0, P0
 
+    def frame_interval(self) -> float:
+        """Median interval between measurement times, s (0.01 for a single time)."""
+        return float(np.median(np.diff(self.t))) if len(self.t) > 1 else 0.01
+
     def _paired_start(self) -> tuple[list[float], list[np.ndarray]]:
         obs = [o for g in self.groups for o in g]
-        dt = float(np.median(np.diff(self.t))) if len(self.t) > 1 else 0.01
+        dt = self.frame_interval()
         tol = 1.5 * max(dt, 1e-6) * len(self.cameras)
         ts, ps = [], []
         for i, o in enumerate(obs):
@@ -487,9 +491,8 @@ class TrackSmoother:
 
     def _unpack(self, theta: np.ndarray) -> NoiseModel:
         e = np.exp(theta)
-        a = 5 if self.use_size else 4
         return NoiseModel(e[0], e[1], e[2], e[3], e[4] if self.use_size else float("nan"),
-                          tuple(float(v) for v in e[a:]))
+                          tuple(float(v) for v in e[self.scale_indices()]))
 
     def estimate_noise(self, *, initial: NoiseModel | None = None, max_rounds: int = 2
                        ) -> tuple[NoiseModel, list[list[bool]]]:
