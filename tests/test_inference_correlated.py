@@ -9,7 +9,7 @@ import pytest
 from scipy.linalg import cho_factor, cho_solve
 from scipy.stats import multivariate_normal
 
-from dynamics import LITERATURE, REFERENCE_THROW, Disc
+from dynamics import LITERATURE, REFERENCE_THROW
 from dynamics.state import as_state_vector
 from inference import ErrorCorrelation, TemporalWhitener, TrackData, TrackLikelihood
 
@@ -133,35 +133,3 @@ def test_trackdata_reads_correlation(tmp_path) -> None:
     (tmp_path / "track.json").write_text(json.dumps({"raw_correlation": {"fraction": 0.3, "tau_s": 0.05}}))
     d = TrackData.from_csv(tmp_path / "track.csv", tmp_path / "measurements.csv")
     assert d.raw_correlation == ErrorCorrelation(0.3, 0.05)
-
-
-def test_centroid_offset_matches_rendered_rim() -> None:
-    """The raw points' pixel bias model: the analytic image-ellipse centre of a circle equals the
-    area centroid of its projected rim polygon (the renderer's truth), and the normal fitted
-    from two views' ellipse shapes reproduces that offset."""
-    from synthetic_video import stereo_rig
-    from synthetic_video.disc_image import disc_axes, polygon_ellipse, rim_points
-    from tracking.disc_centroid import centroid_offset, fit_normal, hemisphere_grid, shape_matrix
-
-    rig = stereo_rig(resolution=(960, 540))
-    cams = list(rig.cameras)
-    radius = 0.5 * Disc().diameter
-    state = np.zeros(12)
-    state[0:3] = [6.0, 0.3, 1.2]
-    state[6:8] = [0.15, -0.3]            # phi, theta: a tilted disc
-    e1, e2, _ = disc_axes(state[None])
-    n = np.cross(e1[0], e2[0])
-    grid = hemisphere_grid(30, 90)
-    shapes, poly = [], []
-    for ci, cam in enumerate(cams):
-        ruv = cam.project(rim_points(state[None], 2 * radius).reshape(-1, 3)).reshape(1, -1, 2)
-        major, minor, angle, centroid = polygon_ellipse(ruv)
-        shapes.append((ci, shape_matrix(major[0], minor[0], angle[0])))
-        poly.append(centroid[0] - cam.project(state[None, 0:3])[0])
-    nf = fit_normal(cams, state[0:3], shapes, radius, grid)
-    for ci, cam in enumerate(cams):
-        exact = centroid_offset(cam, state[0:3], n, radius)[0]
-        assert np.linalg.norm(poly[ci]) > 0.01                     # a real, measurable bias
-        np.testing.assert_allclose(exact, poly[ci], atol=2e-3 * np.linalg.norm(poly[ci]) + 1e-4)
-        fitted = centroid_offset(cam, state[0:3], nf, radius)[0]
-        assert np.linalg.norm(fitted - poly[ci]) < 0.15 * np.linalg.norm(poly[ci])

@@ -1,27 +1,45 @@
-"""Perspective bias of the disc's image centroid: the image of a circle's centre is not its centre.
+"""Perspective bias of the disc's image centroid, and its correction.
 
-A circle (centre ``C``, unit normal ``n``, radius ``r``; world, m) images under a pinhole to the
-ellipse of the conic ``Q_px = K^-T H^-T diag(1, 1, -1) H^-1 K^-1`` with ``H = [r a, r b, C_c]``
-(``a, b`` orthonormal in-plane axes and ``C_c`` the centre, camera frame). The detector measures
-the centre of that ellipse (its area centroid), ``x_e = -A^-1 q`` for ``Q_px = [[A, q], [q^T, c]]``,
-whereas the measurement model projects ``C``; near the limb the near half of the disc images
-larger than the far half, which moves the centroid by ~``f (r / Z)^2`` px (hundredths of a pixel
-here, the same size as the averaged noise of a whole flight). :func:`centroid_offset` is
-``x_e - pi(C)`` on the undistorted pinhole (the lens distortion changes a 0.02 px shift by far
-less than the noise).
+The image of a circle's centre is not the centre of its image: under perspective the near
+half of the disc images larger than the far half, which moves the image centroid by
+~``f (r / Z)^2`` px (hundredths of a pixel here; ~2 sigma of the pixel noise of a clean 720p
+render, and the same in every clip of a given throw and rig, so no noise model absorbs it).
+The detector measures the centroid; the measurement model projects the centre. The tracker
+subtracts the shift below from every detection that has an ellipse before 3D recovery
+(:func:`perspective_offsets`, called by :func:`tracking.pipeline.make_smoother`).
 
-The normal is not tracked; :func:`fit_normals` estimates it per time from the measured ellipse
-shapes of all cameras (normalised second-moment matrices, least squares over a grid of normals
-on the upper hemisphere; ``n`` and ``-n`` are the same disc), which also resolves the two-fold
-ambiguity of a single view when two cameras see the disc.
+Exact model (the reference). A circle (centre ``C``, unit normal ``n``, radius ``r``) images
+under a pinhole to the conic ``Q_px = K^-T H^-T diag(1, 1, -1) H^-1 K^-1``,
+``H = [r a, r b, C_c]`` (``a, b`` orthonormal in-plane axes, ``C_c`` the centre in camera
+axes). Its centre is ``x_e = -A^-1 q`` for ``Q_px = [[A, q], [q^T, c]]``:
+:func:`centroid_offset` is ``x_e - pi(C)``.
 
-Status: a measured and tested model of the bias (``tests/test_inference_correlated.py`` checks
-it against the renderer's rim-polygon centroid), not yet applied by :func:`tracking.track`:
-removing it from the detections lowers the 3D error, but then the noise-model fit of
-:mod:`tracking.smoother` picks a shorter correlation time on short clips and the smoothed
-sigma becomes overconfident (on the 0.6 s 1080p stereo clip of ``tests/test_tracking_accuracy.py``:
-smoothed RMSE 1.19 -> 0.98 mm, raw 1.75 -> 1.63 mm, but the smoothed normalised-error std 1.18 -> 1.59,
-outside its 0.7-1.4 bound). Applying it needs a sturdier noise-model fit first.
+Leading order (what is applied). In camera axes let ``s`` be a point of the disc relative to
+``C``, ``Z = C_z``, ``p0 = C_xy / Z``. Its image is
+
+    p = p0 + d1 - (s_z / Z) d1 + O(s^3),    d1 = (s_xy - p0 s_z) / Z,
+
+and the image's area element varies as ``P_z^-3 ~ 1 - 3 s_z / Z``. Averaging over the disc
+(``E[d1] = 0``) the centroid moves by ``-4 E[s_z d1] / Z``. On the plane ``s_z = g . d1`` with
+``g = grad_p Z = -Z^2 n_xy / (n . C)``, so with the image's second-moment matrix
+``M = E[d1 d1^T]`` (normalised image units, ``M = F^-1 M_px F^-1``, ``F = diag(fx, fy)``)
+
+    delta = F 4 M n_xy / (n . (p0, 1))        (pixels).
+
+A radially symmetric weighting of the disc scales the shift and ``M`` alike (both are
+``E_w[s^2]``), so the detector's measured moments carry its own weighting: a rim that the
+coverage normalisation under-weights (``tracking.detect``) shrinks the measured axes and the
+shift by the same factor. The formula is checked against the exact conic and the renderer's
+rim polygon in ``tests/test_disc_centroid.py``.
+
+The normal is not tracked. A measured ellipse (centre, moments ``M``: semi-axes ``2 sqrt(lambda)``)
+is the base of a cone ``X^T Q X = 0`` through the camera centre; with ``Q``'s eigenvalues
+``l1 >= l2 > 0 > l3`` (eigenvectors ``e1, e2, e3``) the planes cutting it in a circle have
+normals ``sqrt((l1 - l2) / (l1 - l3)) e1 +- sqrt((l2 - l3) / (l1 - l3)) e3``
+(:func:`circle_normals`). Of the two, the one that agrees best with the other cameras' at the
+same time is used; with a single camera at that time, the one nearer the lab vertical (a disc
+in flight is within a few tens of degrees of level; a single camera's depth error dwarfs the
+shift anyway).
 """
 
 from __future__ import annotations
@@ -49,50 +67,142 @@ def image_conics(camera: Camera, X: np.ndarray, n: np.ndarray, radius: float) ->
     return np.einsum("kji,jl,klm->kim", Pinv, np.diag([1.0, 1.0, -1.0]), Pinv)
 
 
-def _centre_and_shape(Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Ellipse centres (k, 2) and unit-trace second-moment matrices (k, 2, 2) of conics."""
-    A, q = Q[:, :2, :2], Q[:, :2, 2]
-    centre = -np.linalg.solve(A, q[..., None])[..., 0]
-    M = np.linalg.inv(A)
-    M /= np.trace(M, axis1=1, axis2=2)[:, None, None]
-    return centre, M
-
-
 def centroid_offset(camera: Camera, X: np.ndarray, n: np.ndarray, radius: float) -> np.ndarray:
-    """Image-ellipse centre minus the projected centre (k, 2), px (undistorted pinhole)."""
+    """Exact image-ellipse centre minus the projected centre (k, 2), px (undistorted pinhole).
+
+    ``X`` circle centres (k, 3) and ``n`` unit normals (k, 3), world frame, m.
+    """
     X = np.atleast_2d(X)
-    centre, _ = _centre_and_shape(image_conics(camera, X, n, radius))
+    Q = image_conics(camera, X, n, radius)
+    centre = -np.linalg.solve(Q[:, :2, :2], Q[:, :2, 2][..., None])[..., 0]
     xc = X @ camera.R.T + camera.t
     pin = (xc @ camera.K.T)[:, :2] / xc[:, 2:3]
     return centre - pin
 
 
-def shape_matrix(major: float, minor: float, angle_deg: float) -> np.ndarray:
-    """Unit-trace second-moment matrix (2, 2) of an ellipse; ``angle`` = minor-axis direction."""
-    c, s = np.cos(np.radians(angle_deg)), np.sin(np.radians(angle_deg))
-    e_min, e_maj = np.array([c, s]), np.array([-s, c])
-    M = major**2 * np.outer(e_maj, e_maj) + minor**2 * np.outer(e_min, e_min)
-    return M / np.trace(M)
+def ellipse_moments(major: np.ndarray, minor: np.ndarray, angle_deg: np.ndarray) -> np.ndarray:
+    """Second central moments (k, 2, 2), px^2, of filled ellipses.
 
-
-def hemisphere_grid(n_polar: int = 40, n_azimuth: int = 120) -> np.ndarray:
-    """Unit normals (k, 3) covering the upper hemisphere (``n`` and ``-n`` are the same disc)."""
-    th = np.arccos(1.0 - (np.arange(n_polar) + 0.5) / n_polar)      # uniform in cos(polar)
-    ph = 2 * np.pi * np.arange(n_azimuth) / n_azimuth
-    T, F = np.meshgrid(th, ph, indexing="ij")
-    return np.column_stack([np.sin(T).ravel() * np.cos(F).ravel(), np.sin(T).ravel() * np.sin(F).ravel(),
-                            np.cos(T).ravel()])
-
-
-def fit_normal(cameras: list[Camera], X: np.ndarray, shapes: list[tuple[int, np.ndarray]], radius: float,
-               grid: np.ndarray) -> np.ndarray:
-    """The grid normal whose predicted ellipse shapes best match the measured ones (3,).
-
-    ``shapes``: ``(camera index, unit-trace moment matrix)`` per camera seeing the disc at ``X``.
+    ``major, minor`` full axes (px); ``angle_deg`` the minor axis' direction, degrees from +u
+    towards +v (:class:`tracking.pipeline.Measurement`'s convention). A semi-axis ``a`` has
+    moment ``a^2 / 4``.
     """
-    cost = np.zeros(len(grid))
-    Xk = np.broadcast_to(X, grid.shape)
-    for ci, M in shapes:
-        _, Mp = _centre_and_shape(image_conics(cameras[ci], Xk, grid, radius))
-        cost += np.sum((Mp - M) ** 2, axis=(1, 2))
-    return grid[int(np.argmin(cost))]
+    th = np.radians(np.asarray(angle_deg, dtype=np.float64))
+    e_min = np.stack([np.cos(th), np.sin(th)], axis=-1)
+    e_maj = np.stack([-e_min[..., 1], e_min[..., 0]], axis=-1)
+    lam_maj = (np.asarray(major, dtype=np.float64) / 4.0) ** 2
+    lam_min = (np.asarray(minor, dtype=np.float64) / 4.0) ** 2
+    return (lam_maj[..., None, None] * e_maj[..., :, None] * e_maj[..., None, :]
+            + lam_min[..., None, None] * e_min[..., :, None] * e_min[..., None, :])
+
+
+def _normalised(camera: Camera, uv: np.ndarray, M_px: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Undistorted normalised centres (k, 2) and moments (k, 2, 2) of pixel ellipses."""
+    ideal = camera.undistort_pixels(uv)
+    Kinv = np.linalg.inv(camera.K)
+    p = ideal @ Kinv[:2, :2].T + Kinv[:2, 2]
+    return p, np.einsum("ij,kjl,ml->kim", Kinv[:2, :2], M_px, Kinv[:2, :2])
+
+
+def circle_normals(camera: Camera, p: np.ndarray, M: np.ndarray) -> np.ndarray:
+    """The two unit normals (k, 2, 3), camera axes, of circles imaging to the given ellipses.
+
+    ``p`` ellipse centres (k, 2) and ``M`` second moments (k, 2, 2), both normalised image
+    units (undistorted; ``x / z``). Each normal has ``n_z >= 0`` (``n`` and ``-n`` are the same
+    disc). Degenerate ellipses (a zero axis) give NaN.
+    """
+    k = len(p)
+    det = M[:, 0, 0] * M[:, 1, 1] - M[:, 0, 1] * M[:, 1, 0]
+    good = np.isfinite(det) & (det > 0) & np.isfinite(p).all(axis=1)
+    W = np.linalg.inv(4.0 * np.where(good[:, None, None], M, np.eye(2)))  # (x - p)^T W (x - p) = 1
+    Wp = np.einsum("kij,kj->ki", W, p)
+    Q = np.zeros((k, 3, 3))
+    Q[:, :2, :2] = W
+    Q[:, :2, 2] = Q[:, 2, :2] = -Wp
+    Q[:, 2, 2] = np.einsum("ki,ki->k", p, Wp) - 1.0
+    ok = good & np.all(np.isfinite(Q), axis=(1, 2))
+    lam, V = np.linalg.eigh(np.where(ok[:, None, None], Q, np.eye(3)))      # ascending
+    # an ellipse's cone has two eigenvalues of one sign: make them the positive pair
+    flip = np.sum(lam > 0, axis=1) == 1
+    lam = np.where(flip[:, None], -lam[:, ::-1], lam)
+    V = np.where(flip[:, None, None], V[:, :, ::-1], V)
+    l1, l2, l3 = lam[:, 2], lam[:, 1], lam[:, 0]
+    e1, e3 = V[:, :, 2], V[:, :, 0]
+    a = np.sqrt(np.clip((l1 - l2) / (l1 - l3), 0.0, 1.0))[:, None]
+    b = np.sqrt(np.clip((l2 - l3) / (l1 - l3), 0.0, 1.0))[:, None]
+    n = np.stack([a * e1 + b * e3, a * e1 - b * e3], axis=1)
+    n /= np.linalg.norm(n, axis=2, keepdims=True)
+    n *= np.where(n[:, :, 2:3] < 0, -1.0, 1.0)
+    n[~ok] = np.nan
+    return n
+
+
+def leading_offset(camera: Camera, p: np.ndarray, M: np.ndarray, n: np.ndarray) -> np.ndarray:
+    """Leading-order centroid shift (k, 2), px: ``F 4 M n_xy / (n . (p, 1))``.
+
+    ``p`` (k, 2) and ``M`` (k, 2, 2) normalised image units (see :func:`circle_normals`);
+    ``n`` (k, 3) unit plane normals, camera axes (either sign).
+    """
+    f = np.array([camera.K[0, 0], camera.K[1, 1]])
+    denom = n[:, 0] * p[:, 0] + n[:, 1] * p[:, 1] + n[:, 2]
+    return f * 4.0 * np.einsum("kij,kj->ki", M, n[:, :2]) / denom[:, None]
+
+
+def perspective_offsets(cameras: list[Camera], camera: np.ndarray, t: np.ndarray, uv: np.ndarray,
+                        major: np.ndarray, minor: np.ndarray, angle: np.ndarray) -> np.ndarray:
+    """Perspective shift (k, 2), px, of each detection's centroid from the disc centre's image.
+
+    Parameters
+    ----------
+    cameras : list of Camera
+        The rig's cameras.
+    camera : (k,) int
+        Index into ``cameras`` of each detection.
+    t : (k,) float
+        Detection times, s (detections at one time share the disc's normal).
+    uv : (k, 2) float
+        Measured (distorted) centres, px.
+    major, minor, angle : (k,) float
+        Measured full axes (px) and minor-axis direction (degrees), as in
+        :class:`tracking.pipeline.Measurement`; NaN where unknown (no shift is applied).
+
+    Returns
+    -------
+    ndarray (k, 2)
+        ``delta`` to subtract from ``uv``; 0 where the ellipse is unknown or degenerate.
+    """
+    camera = np.asarray(camera, dtype=int)
+    uv = np.asarray(uv, dtype=np.float64).reshape(-1, 2)
+    k = len(uv)
+    M_px = ellipse_moments(major, minor, angle)
+    ok = np.isfinite(M_px).all(axis=(1, 2)) & (np.asarray(minor, dtype=np.float64) > 0)
+    p = np.zeros((k, 2))
+    M = np.zeros((k, 2, 2))
+    lab = np.full((k, 2, 3), np.nan)            # candidate normals, world frame
+    for c, cam in enumerate(cameras):
+        sel = np.flatnonzero(ok & (camera == c))
+        if sel.size:
+            p[sel], M[sel] = _normalised(cam, uv[sel], M_px[sel])
+            lab[sel] = circle_normals(cam, p[sel], M[sel]) @ cam.R      # R^T n, row-wise
+    ok &= np.isfinite(lab).all(axis=(1, 2))
+    # the candidate agreeing best with the other cameras' candidates at the same time
+    # (|cos| of the angle between normals; n and -n are the same disc); alone: nearest vertical
+    choice = np.argmax(np.abs(lab[:, :, 2]), axis=1)
+    _, group = np.unique(np.asarray(t, dtype=np.float64), return_inverse=True)
+    order = np.argsort(group, kind="stable")
+    bounds = np.flatnonzero(np.diff(group[order])) + 1
+    for idx in np.split(order, bounds):
+        idx = idx[ok[idx]]
+        if len(idx) < 2:
+            continue
+        cos = np.abs(np.einsum("iad,jbd->iajb", lab[idx], lab[idx]))     # (m, 2, m, 2)
+        best = cos.max(axis=3)                                          # (m, 2, m)
+        best[np.arange(len(idx)), :, np.arange(len(idx))] = 0.0
+        choice[idx] = np.argmax(best.sum(axis=2), axis=1)
+    out = np.zeros((k, 2))
+    for c, cam in enumerate(cameras):
+        sel = np.flatnonzero(ok & (camera == c))
+        if sel.size:
+            n_cam = lab[sel, choice[sel]] @ cam.R.T
+            out[sel] = leading_offset(cam, p[sel], M[sel], n_cam)
+    return np.where(np.isfinite(out), out, 0.0)

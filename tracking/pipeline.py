@@ -1,6 +1,7 @@
 """``track``: videos (or external 2D detections) -> smoothed 3D track with honest sigma.
 
 Steps: per-camera streaming detection and gated association (:mod:`tracking.detect_video`),
+removal of the perspective shift of each detection's centroid (:mod:`tracking.disc_centroid`),
 pixel-measurement fusion with estimated noise and RTS smoothing (:mod:`tracking.smoother`),
 outputs written atomically (:mod:`tracking.outputs`).
 """
@@ -16,6 +17,7 @@ from typing import Any
 import numpy as np
 
 from .detect_video import deblurred_axes, detect_video, direction_of
+from .disc_centroid import perspective_offsets
 from .rig import Rig, load_rig
 from .smoother import TrackSmoother, group_observations, reprojection_errors
 from .track_result import Track
@@ -113,18 +115,43 @@ def detect_all(paths: list[Path], rig: Rig | None, *, progress: bool = False
     return meas, info
 
 
-def make_smoother(meas: list[Measurement], rig: Rig) -> tuple[TrackSmoother, list[list[Observation]]]:
-    """The :class:`TrackSmoother` of 2D measurements and their observations grouped by time."""
+def centroid_shifts(meas: list[Measurement], rig: Rig) -> np.ndarray:
+    """Perspective shift (k, 2), px, of each measurement's centroid from the disc centre's image.
+
+    See :mod:`tracking.disc_centroid`; 0 for measurements without an ellipse (external
+    detections with ``u, v`` only) and for cameras not in the rig.
+    """
+    index = {c.name: i for i, c in enumerate(rig)}
+    if not meas:
+        return np.zeros((0, 2))
+    cam = np.array([index.get(m.camera, -1) for m in meas])
+    shifts = perspective_offsets(
+        list(rig.cameras), cam, np.array([m.t for m in meas]), np.array([[m.u, m.v] for m in meas]),
+        np.array([m.major for m in meas]), np.array([m.minor for m in meas]),
+        np.array([m.angle for m in meas]))
+    return np.where((cam >= 0)[:, None], shifts, 0.0)
+
+
+def make_smoother(meas: list[Measurement], rig: Rig, *, shifts: np.ndarray | None = None
+                  ) -> tuple[TrackSmoother, list[list[Observation]]]:
+    """The :class:`TrackSmoother` of 2D measurements and their observations grouped by time.
+
+    The observations' centres are the measured ones minus ``shifts`` (default
+    :func:`centroid_shifts`): the image of the disc's centre, which the filter's projection
+    models.
+    """
     diameter = _disc_diameter()
     index = {c.name: i for i, c in enumerate(rig)}
     use_size = len(rig) == 1
+    if shifts is None:
+        shifts = centroid_shifts(meas, rig)
     obs = []
-    for m in meas:
+    for m, (du, dv) in zip(meas, shifts, strict=True):
         if m.camera not in index:
             raise ValueError(f"detections name camera {m.camera!r}, not in the rig ({', '.join(rig.names)})")
         major = m.major if use_size else float("nan")
         direction = direction_of(m.angle - 90.0) if np.isfinite(m.angle) else (float("nan"),) * 2
-        obs.append(Observation(t=m.t, camera=index[m.camera], u=m.u, v=m.v, major=major,
+        obs.append(Observation(t=m.t, camera=index[m.camera], u=m.u - du, v=m.v - dv, major=major,
                                direction=direction, frame=m.frame))
     if use_size and not any(np.isfinite(o.major) for o in obs):
         raise ValueError("a single camera needs the disc's apparent size (a 'major' column) for depth")
@@ -134,11 +161,12 @@ def make_smoother(meas: list[Measurement], rig: Rig) -> tuple[TrackSmoother, lis
 
 def smooth_measurements(meas: list[Measurement], rig: Rig) -> dict[str, Any]:
     """3D recovery + noise estimation + RTS smoothing of 2D measurements (any cameras of the rig)."""
-    sm, groups = make_smoother(meas, rig)
+    shifts = centroid_shifts(meas, rig)
+    sm, groups = make_smoother(meas, rig, shifts=shifts)
     noise, used = sm.estimate_noise()
     res = sm.smooth(noise, used)
     reproj = reprojection_errors(list(rig.cameras), groups, res.states[:, :3], res.used)
-    return {"groups": groups, "result": res, "reprojection": reproj}
+    return {"groups": groups, "result": res, "reprojection": reproj, "centroid_shifts": shifts}
 
 
 def _summary_base(rig: Rig | None, info: dict[str, Any]) -> dict[str, Any]:
@@ -241,6 +269,7 @@ def track(videos: Sequence[str | os.PathLike] = (), *, rig: Rig | str | os.PathL
     sm = smooth_measurements(meas, rig)
     res, groups, reproj = sm["result"], sm["groups"], sm["reprojection"]
     raw_corr = res.noise.raw_correlation() if len(rig) >= 2 else None
+    sh, cam = sm["centroid_shifts"], np.array([m.camera for m in meas])
     dropped = [{"t": float(o.t), "camera": rig[o.camera].name, "frame": int(o.frame),
                 "u": float(o.u), "v": float(o.v)}
                for g, u in zip(groups, res.used, strict=True) for o, k in zip(g, u, strict=True) if not k]
@@ -261,6 +290,12 @@ def track(videos: Sequence[str | os.PathLike] = (), *, rig: Rig | str | os.PathL
         "raw_correlation": None if raw_corr is None else {
             **raw_corr, "model": "per component of the covariance-whitened raw point error: "
                                  "(1 - fraction) delta + fraction exp(-|dt| / tau_s)"},
+        # subtracted from each detection's centre before 3D (tracking.disc_centroid)
+        "centroid_shift_px": {
+            "rms": {name: float(np.sqrt(np.mean(np.sum(sh[cam == name] ** 2, axis=1))))
+                    for name in rig.names if np.any(cam == name)},
+            "model": "perspective shift of the disc image's centroid from the centre's image, "
+                     "leading order, from each detection's ellipse"},
         "rms_reprojection_px": float(np.sqrt(np.nanmean(reproj ** 2))) if np.any(np.isfinite(reproj))
         else None,
         "dropped_outliers": len(dropped),
