@@ -68,13 +68,16 @@ def stereo1080(tmp_path_factory):
     return clip, out, tr
 
 
-@pytest.fixture(scope="module", params=[((640, 360), 12), ((1920, 1080), 12), ((1920, 1080), 24)],
-                ids=["640x360", "1080p", "1080p-seed24"])
+@pytest.fixture(scope="module", params=[((640, 360), 12), ((1280, 720), 12), ((1920, 1080), 12),
+                                        ((1920, 1080), 24)],
+                ids=["640x360", "720p", "1080p", "1080p-seed24"])
 def stereo_clean(request, tmp_path_factory):
     """No sensor noise, no blur: the detection errors are the renderer's sampling and the codec's,
     ~3x larger in cam0 (nearer, seeing the disc more open) than in cam1 at 1080p. At 1080p one
     shared pixel sigma made the gate drop cam0's good detections (seed 12: 55 of 144, 49 mm);
-    without the gate's floor seed 24 still did (62, 60 mm)."""
+    without the gate's floor seed 24 still did (62, 60 mm). At 720p the perspective shift of the
+    centroid (0.04-0.06 px, ~2 sigma of the pixel noise, the same in every frame's direction)
+    made the track overconfident until it was removed (std 1.61, now ~0.9)."""
     resolution, seed = request.param
     tmp = tmp_path_factory.mktemp("stclean")
     clip = render(tmp, "clip", stereo_rig(resolution=resolution), duration=0.6, noise=0.0,
@@ -116,10 +119,26 @@ def test_stereo_3d_accuracy_and_honesty(stereo1080):
     clip, _, tr = stereo1080
     m = errors(tr, read_truth(clip))
     print("stereo 1080p:", m)
+    # the perspective shift removed from the centres: hundredths of a pixel on this rig
+    shift = tr.summary["centroid_shift_px"]["rms"]
+    assert set(shift) == {"cam0", "cam1"} and all(0.02 < s < 0.2 for s in shift.values()), shift
     assert m["rmse"] <= 0.01  # smoothed, m
     assert m["raw_rmse"] <= 0.03  # raw triangulated, m
     assert 0.7 <= m["z_std"] <= 1.4, m["z_std"]
     assert 0.7 <= m["raw_z_std"] <= 1.4, m["raw_z_std"]
+
+
+def test_measurements_csv_gives_the_same_track_through_detections(stereo1080):
+    """measurements.csv keeps the detector's centres and ellipses, so ``track --detections`` on it
+    applies the same centroid shift and reproduces the video's track."""
+    clip, out, tr = stereo1080
+    again = track(detections=out / "measurements.csv", rig=clip / "rig.json", recording=False)
+    shift = [s.summary["centroid_shift_px"]["rms"] for s in (tr, again)]
+    assert shift[0].keys() == shift[1].keys()
+    np.testing.assert_allclose(list(shift[1].values()), list(shift[0].values()), rtol=1e-5)
+    # equal to the CSV's rounding and the noise search's tolerance (microns; sigma is ~0.5 mm)
+    np.testing.assert_allclose(again.positions, tr.positions, atol=2e-5)
+    np.testing.assert_allclose(again.sigma, tr.sigma, rtol=1e-2)
 
 
 def test_stereo_outputs(stereo1080):

@@ -58,7 +58,7 @@ def test_circle_normals_contain_the_true_normal() -> None:
             centre, M, _ = _polygon(cam, state)
             p, Mn = _normalised(cam, centre, M)
             n_true = cam.R @ _normal(state)
-            cands = circle_normals(cam, p, Mn)[0]
+            cands = circle_normals(p, Mn)[0]
             np.testing.assert_allclose(np.linalg.norm(cands, axis=1), 1.0, atol=1e-12)
             assert np.max(np.abs(cands @ n_true)) > 1 - 1e-5
 

@@ -30,7 +30,7 @@ A radially symmetric weighting of the disc scales the shift and ``M`` alike (bot
 ``E_w[s^2]``), so the detector's measured moments carry its own weighting: a rim that the
 coverage normalisation under-weights (``tracking.detect``) shrinks the measured axes and the
 shift by the same factor. The formula is checked against the exact conic and the renderer's
-rim polygon in ``tests/test_disc_centroid.py``.
+rim polygon in ``tests/test_tracking_centroid.py``.
 
 The normal is not tracked. A measured ellipse (centre, moments ``M``: semi-axes ``2 sqrt(lambda)``)
 is the base of a cone ``X^T Q X = 0`` through the camera centre; with ``Q``'s eigenvalues
@@ -104,7 +104,7 @@ def _normalised(camera: Camera, uv: np.ndarray, M_px: np.ndarray) -> tuple[np.nd
     return p, np.einsum("ij,kjl,ml->kim", Kinv[:2, :2], M_px, Kinv[:2, :2])
 
 
-def circle_normals(camera: Camera, p: np.ndarray, M: np.ndarray) -> np.ndarray:
+def circle_normals(p: np.ndarray, M: np.ndarray) -> np.ndarray:
     """The two unit normals (k, 2, 3), camera axes, of circles imaging to the given ellipses.
 
     ``p`` ellipse centres (k, 2) and ``M`` second moments (k, 2, 2), both normalised image
@@ -183,7 +183,7 @@ def perspective_offsets(cameras: list[Camera], camera: np.ndarray, t: np.ndarray
         sel = np.flatnonzero(ok & (camera == c))
         if sel.size:
             p[sel], M[sel] = _normalised(cam, uv[sel], M_px[sel])
-            lab[sel] = circle_normals(cam, p[sel], M[sel]) @ cam.R      # R^T n, row-wise
+            lab[sel] = circle_normals(p[sel], M[sel]) @ cam.R      # R^T n, row-wise
     ok &= np.isfinite(lab).all(axis=(1, 2))
     # the candidate agreeing best with the other cameras' candidates at the same time
     # (|cos| of the angle between normals; n and -n are the same disc); alone: nearest vertical
