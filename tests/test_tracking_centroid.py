@@ -47,8 +47,9 @@ def _polygon(cam, state: np.ndarray, fraction: float = 1.0):
 
 
 def _normalised(cam, uv: np.ndarray, M: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    f, c = np.diag(cam.K)[:2], cam.K[:2, 2]
-    return ((uv - c) / f)[None], (M / np.outer(f, f))[None]
+    """Normalised image centre (1, 2) and moments (1, 2, 2) of a pixel ellipse."""
+    Fi = np.linalg.inv(cam.K)[:2, :2]
+    return cam.normalised(uv[None]), (Fi @ M @ Fi.T)[None]
 
 
 def test_circle_normals_contain_the_true_normal() -> None:

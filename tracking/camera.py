@@ -151,10 +151,16 @@ class Camera:
             return np.empty((0, 2))
         return cv2.undistortPoints(pts, self.K, self.dist, P=self.K).reshape(-1, 2)
 
+    def normalised(self, uv: Any) -> np.ndarray:
+        """Distorted pixels (n, 2) -> undistorted normalised image coordinates ``(x/z, y/z)`` (n, 2)."""
+        pts = np.asarray(uv, dtype=np.float64).reshape(-1, 1, 2)
+        if pts.shape[0] == 0:
+            return np.empty((0, 2))
+        return cv2.undistortPoints(pts, self.K, self.dist).reshape(-1, 2)
+
     def rays(self, uv: Any) -> np.ndarray:
         """Unit viewing rays (n, 3) in world coordinates through distorted pixels ``uv``."""
-        pts = np.asarray(uv, dtype=np.float64).reshape(-1, 1, 2)
-        norm = cv2.undistortPoints(pts, self.K, self.dist).reshape(-1, 2)
+        norm = self.normalised(uv)
         d_cam = np.column_stack([norm, np.ones(len(norm))])
         d = d_cam @ self.R  # R^T d_cam, row-wise
         return d / np.linalg.norm(d, axis=1, keepdims=True)

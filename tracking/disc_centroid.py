@@ -96,14 +96,6 @@ def ellipse_moments(major: np.ndarray, minor: np.ndarray, angle_deg: np.ndarray)
             + lam_min[..., None, None] * e_min[..., :, None] * e_min[..., None, :])
 
 
-def _normalised(camera: Camera, uv: np.ndarray, M_px: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Undistorted normalised centres (k, 2) and moments (k, 2, 2) of pixel ellipses."""
-    ideal = camera.undistort_pixels(uv)
-    Kinv = np.linalg.inv(camera.K)
-    p = ideal @ Kinv[:2, :2].T + Kinv[:2, 2]
-    return p, np.einsum("ij,kjl,ml->kim", Kinv[:2, :2], M_px, Kinv[:2, :2])
-
-
 def circle_normals(p: np.ndarray, M: np.ndarray) -> np.ndarray:
     """The two unit normals (k, 2, 3), camera axes, of circles imaging to the given ellipses.
 
@@ -182,23 +174,28 @@ def perspective_offsets(cameras: list[Camera], camera: np.ndarray, t: np.ndarray
     for c, cam in enumerate(cameras):
         sel = np.flatnonzero(ok & (camera == c))
         if sel.size:
-            p[sel], M[sel] = _normalised(cam, uv[sel], M_px[sel])
+            # normalised image units: p = K^-1 (u, v, 1) undistorted, M = F^-1 M_px F^-1
+            p[sel] = cam.normalised(uv[sel])
+            Fi = np.linalg.inv(cam.K)[:2, :2]
+            M[sel] = Fi @ M_px[sel] @ Fi.T
             lab[sel] = circle_normals(p[sel], M[sel]) @ cam.R      # R^T n, row-wise
     ok &= np.isfinite(lab).all(axis=(1, 2))
     # the candidate agreeing best with the other cameras' candidates at the same time
     # (|cos| of the angle between normals; n and -n are the same disc); alone: nearest vertical
     choice = np.argmax(np.abs(lab[:, :, 2]), axis=1)
-    _, group = np.unique(np.asarray(t, dtype=np.float64), return_inverse=True)
+    sel = np.flatnonzero(ok)
+    _, group, count = np.unique(np.asarray(t, dtype=np.float64)[sel], return_inverse=True,
+                                return_counts=True)
     order = np.argsort(group, kind="stable")
-    bounds = np.flatnonzero(np.diff(group[order])) + 1
-    for idx in np.split(order, bounds):
-        idx = idx[ok[idx]]
-        if len(idx) < 2:
-            continue
-        cos = np.abs(np.einsum("iad,jbd->iajb", lab[idx], lab[idx]))     # (m, 2, m, 2)
-        best = cos.max(axis=3)                                          # (m, 2, m)
-        best[np.arange(len(idx)), :, np.arange(len(idx))] = 0.0
-        choice[idx] = np.argmax(best.sum(axis=2), axis=1)
+    slot = np.empty(len(sel), dtype=int)              # position within its time's group
+    slot[order] = np.arange(len(sel)) - np.repeat(np.cumsum(count) - count, count)
+    L = np.zeros((len(count), max(count, default=0), 2, 3))
+    L[group, slot] = lab[sel]
+    best = np.abs(np.einsum("giad,gjbd->giajb", L, L)).max(axis=4)      # (G, m, 2, m)
+    mm = L.shape[1]
+    best[:, np.arange(mm), :, np.arange(mm)] = 0.0                       # not with itself
+    multi = count[group] >= 2
+    choice[sel[multi]] = np.argmax(best.sum(axis=3)[group, slot], axis=1)[multi]
     out = np.zeros((k, 2))
     for c, cam in enumerate(cameras):
         sel = np.flatnonzero(ok & (camera == c))
