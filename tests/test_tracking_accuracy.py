@@ -29,8 +29,9 @@ from dynamics.recording import (
     plot_path,
 )
 from synthetic_video import render_throw, single_rig, stereo_rig
-from tracking import Track, track
+from tracking import Track, load_rig, track
 from tracking.track_result import MEASUREMENT_HEADER, TRACK_HEADER
+from tracking.triangulate import SIZE_SYSTEMATIC, size_scale_covariance
 
 
 def read_truth(folder: Path) -> list[dict]:
@@ -85,13 +86,19 @@ def stereo_clean(request, tmp_path_factory):
     return clip, track([], rig=clip / "rig.json", recording=False)
 
 
-@pytest.fixture(scope="module", params=[True, False], ids=["noise+blur", "clean"])
+@pytest.fixture(scope="module", params=[((960, 540), True), ((960, 540), False),
+                                        ((1920, 1080), False)],
+                ids=["540-noise+blur", "540-clean", "1080p-clean"])
 def mono(request, tmp_path_factory):
-    noisy = request.param
+    """The single-camera rig, 0.6 s. At 1080p the disc is seen almost edge-on (1-3 px by 35-40
+    px) and its outline's size is ~5 % short (the rim's colour is close to the background's in
+    grey): the depth is ~5 % too far, an error common to the clip that ``size_systematic``
+    (3 %) is there to cover."""
+    resolution, noisy = request.param
     tmp = tmp_path_factory.mktemp("mono")
-    clip = render(tmp, "clip", single_rig(resolution=(960, 540)), duration=0.6,
+    clip = render(tmp, "clip", single_rig(resolution=resolution), duration=0.6,
                   noise=2.0 if noisy else 0.0, blur=noisy, seed=13)
-    return clip, track([], rig=clip / "rig.json", recording=False)
+    return clip, track([], rig=clip / "rig.json", recording=False, out=tmp / "track")
 
 
 # ---------------------------------------------------------------- stereo 1080p
@@ -208,15 +215,95 @@ MONO_BOUND = np.array([0.3, 0.6, 0.15])  # m, per axis (y is mostly depth for th
 def test_mono_rmse_per_axis(mono):
     clip, tr = mono
     m = errors(tr, read_truth(clip))
-    print("mono 960x540:", m)
+    print("mono:", m)
     assert np.all(m["rmse_axis"] < MONO_BOUND), m["rmse_axis"]
     assert tr.summary["mode"] == "mono" and tr.summary["noise"]["sigma_size_px"] > 0
 
 
 def test_mono_honesty(mono):
+    """A single camera's error is mostly one draw per clip of the depth scale (the apparent
+    size's appearance error), so its sigma includes that clip-common term: per clip the
+    normalised errors vary little about their mean (the scale is the same for every sample) and
+    their RMS about zero is one draw's size. Asserted: not overconfident, neither in the
+    sample-to-sample spread nor in the clip-common part (a draw beyond 2 sigma has p = 0.05)."""
     clip, tr = mono
     m = errors(tr, read_truth(clip))
-    assert 0.7 <= m["z_std"] <= 1.4, m["z_std"]
+    z = (truth_positions(read_truth(clip), tr.t) - tr.positions) / tr.sigma
+    assert m["z_std"] <= 1.4, m["z_std"]
+    assert np.sqrt(np.mean(z**2)) <= 2.0, np.sqrt(np.mean(z**2))
+    assert tr.summary["size_systematic"]["fraction"] == SIZE_SYSTEMATIC
+
+
+def test_mono_is_honest_per_clip_given_an_unbiased_size(mono, tmp_path):
+    """With the renderer's true major axis plus white 2 % noise as the size (and no clip-common
+    term), the single-camera track is honest clip by clip: what is left of mono's per-clip
+    spread is the detector's size, not the filter or its noise estimates."""
+    clip, tr = mono
+    truth = {int(r["frame"]): float(r["major"]) for r in read_truth(clip)}
+    with (clip.parent / "track" / "measurements.csv").open() as fh:
+        rows = list(csv.DictReader(fh))
+    rng = np.random.default_rng(0)
+    for r in rows:
+        r["size"] = f"{truth[int(r['frame'])] * (1.0 + 0.02 * rng.normal()):.6f}"
+    det = tmp_path / "detections.csv"
+    with det.open("w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+    fair = track(detections=det, rig=clip / "rig.json", recording=False, size_systematic=0.0)
+    m = errors(fair, read_truth(clip))
+    z = (truth_positions(read_truth(clip), fair.t) - fair.positions) / fair.sigma
+    assert m["rmse"] < 0.06, m["rmse"]  # against 0.05-0.57 m with the detector's size
+    # RMS about zero (0.82-0.96 on these clips); the spread about the clip's mean is 0.66-0.79
+    assert 0.7 <= np.sqrt(np.mean(z**2)) <= 1.4, np.sqrt(np.mean(z**2))
+    assert m["z_std"] <= 1.4, m["z_std"]
+    assert 0.7 <= m["raw_z_std"] <= 1.4, m["raw_z_std"]
+
+
+def test_mono_sigma_holds_the_size_systematic(mono):
+    """The clip-common term is ``fraction^2 (X - C)(X - C)^T`` on top of the smoother's own
+    covariance, in the smoothed and the raw points, and ``--size-systematic 0`` removes it."""
+    clip, tr = mono
+    rig = load_rig(clip / "rig.json")
+    bare = track(detections=clip.parent / "track" / "measurements.csv", rig=rig, recording=False,
+                 size_systematic=0.0)
+    np.testing.assert_allclose(bare.positions, tr.positions, atol=1e-4)
+    extra = size_scale_covariance(tr.positions, rig[0].center, SIZE_SYSTEMATIC)
+    np.testing.assert_allclose(tr.cov, bare.cov + extra, rtol=2e-2, atol=1e-8)
+    d = tr.raw_positions - rig[0].center
+    ray = d / np.linalg.norm(d, axis=1, keepdims=True)
+    var_ray = np.einsum("ni,nij,nj->n", ray, tr.raw_cov - bare.raw_cov, ray)
+    np.testing.assert_allclose(np.sqrt(var_ray), SIZE_SYSTEMATIC * np.linalg.norm(d, axis=1),
+                               rtol=2e-2)
+    assert bare.summary["size_systematic"]["fraction"] == 0.0
+
+
+def test_mono_detections_csv_reproduces_the_track_with_its_size_column(mono):
+    """measurements.csv carries the outline's size (the depth's source) beside the moments'
+    ellipse; ``--detections`` on it reproduces the video's mono track."""
+    clip, tr = mono
+    meas = clip.parent / "track" / "measurements.csv"
+    with meas.open() as fh:
+        rows = list(csv.DictReader(fh))
+    assert all(float(r["size"]) > 0 for r in rows)
+    again = track(detections=meas, rig=clip / "rig.json", recording=False)
+    np.testing.assert_allclose(again.positions, tr.positions, atol=1e-4)  # sigma is ~0.1 m
+
+
+def test_detector_size_is_the_outline_where_the_moments_are_short(stereo1080):
+    """The open disc of cam0 (1080p, ~51 x 11 px) has a rim band whose grey level is close to the
+    background's: the coverage moments weight it by its contrast against the body's, so their
+    ``major`` is ~11 % short; the outline's ``size`` is the disc's true major axis to 3 %
+    (the renderer's ``truth.csv``)."""
+    clip, out, _ = stereo1080
+    truth = {(r["camera"], int(r["frame"])): float(r["major"]) for r in read_truth(clip)}
+    with (out / "measurements.csv").open() as fh:
+        rows = [r for r in csv.DictReader(fh) if r["camera"] == "cam0"]
+    true = np.array([truth[("cam0", int(r["frame"]))] for r in rows])
+    size = np.array([float(r["size"]) for r in rows]) / true
+    major = np.array([float(r["major"]) for r in rows]) / true
+    assert abs(np.mean(size) - 1.0) < 0.03, np.mean(size)
+    assert np.mean(major) < 0.95, np.mean(major)
 
 
 # ---------------------------------------------------------------- a second object crossing
@@ -267,6 +354,15 @@ def test_a_second_object_crossing_does_not_capture_the_track(tmp_path):
     assert max(d) < 1.5  # no kept measurement is of the other object
     cam0 = [r for r in used if r["camera"] == "cam0"]
     assert len(cam0) >= 0.8 * sum(1 for r in rows if r["camera"] == "cam0")  # the disc kept
+    # what track.json lists as dropped are the detector's centres, as in measurements.csv
+    # (the filter saw them less the centroid's perspective shift)
+    with (tmp_path / "o" / "measurements.csv").open() as fh:
+        unused = {(r["camera"], int(r["frame"])): r for r in csv.DictReader(fh) if r["used"] == "0"}
+    dropped = json.loads((tmp_path / "o" / "track.json").read_text())["dropped"]
+    assert dropped and len(dropped) == len(unused)
+    for d in dropped:
+        r = unused[(d["camera"], d["frame"])]
+        assert abs(d["u"] - float(r["u"])) < 1e-6 and abs(d["v"] - float(r["v"])) < 1e-6
 
 
 def test_disc_leaving_one_view_mid_clip(tmp_path):

@@ -36,6 +36,9 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--fit", action="store_true", help="fit the aerodynamic model to the track "
                    "(needs the inference package)")
     p.add_argument("--no-rrd", action="store_true", help="skip track.rrd")
+    p.add_argument("--size-systematic", type=float, default=None, metavar="FRACTION",
+                   help="single camera: relative error of the disc's apparent size common to the "
+                   "clip, in every sigma (default 0.03)")
     return p
 
 
@@ -71,7 +74,8 @@ def _run(args: argparse.Namespace) -> int:
                     progress=True)
     out = out or "track_out"
     tr = track(videos, rig=rig, out=out, progress=True, detections=args.detections, fps=args.fps,
-               overwrite=args.overwrite, recording=not args.no_rrd, extra=extra)
+               overwrite=args.overwrite, recording=not args.no_rrd, extra=extra,
+               **({} if args.size_systematic is None else {"size_systematic": args.size_systematic}))
     s = tr.summary
     if s.get("mode") == "pixels":
         print(f"note: {s['message']}", file=sys.stderr)

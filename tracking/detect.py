@@ -9,7 +9,11 @@ resolution inside its bounding box:
 * the sub-pixel centre and axes come from intensity-weighted moments of the coverage
   ``alpha = s (I - B) / c`` (``s`` the blob's polarity, ``c`` its full-coverage contrast), which
   handles anti-aliased edges exactly: a filled ellipse with semi-axes ``a, b`` has second central
-  moments ``a^2/4, b^2/4`` along its axes, so ``a = 2 sqrt(lambda_max)``.
+  moments ``a^2/4, b^2/4`` along its axes, so ``a = 2 sqrt(lambda_max)``;
+* the apparent size (``size``, single-camera depth) comes from the second moments of the filled
+  outline (the thresholded blob): a band of the disc whose colour is close to the background's
+  (a coloured rim in grey) counts fully there, where the coverage weights it by its contrast
+  against the body's and shortens the axes (~11 % for the synthetic disc's rim seen open).
 
 Pixel convention: OpenCV, pixel ``(u, v)`` is the centre of column ``u``, row ``v``.
 """
@@ -37,6 +41,11 @@ class Blob:
         Direction of the major axis, degrees from +u towards +v, in [0, 180).
     m_uu, m_uv, m_vv : float
         Coverage-weighted second central moments, px^2 (kept for motion-blur correction).
+    size : float
+        Full major axis of the ellipse with the filled outline's second moments, px: the
+        apparent diameter (see the module docstring).
+    s_uu, s_uv, s_vv : float
+        The filled outline's second central moments, px^2 (motion-blur correction of ``size``).
     area : float
         Coverage sum, px^2 (equals the ellipse area ``pi a b`` for a clean disc).
     solidity : float
@@ -56,6 +65,10 @@ class Blob:
     area: float
     solidity: float
     touches_border: bool
+    size: float = float("nan")
+    s_uu: float = float("nan")
+    s_uv: float = float("nan")
+    s_vv: float = float("nan")
 
 
 class BackgroundModel:
@@ -243,17 +256,20 @@ def _moments(diff: np.ndarray, contour: np.ndarray, x0: int, y0: int) -> dict | 
         return None
     cu, cv = m["m10"] / m["m00"], m["m01"] / m["m00"]
     muu, muv, mvv = m["mu20"] / m["m00"], m["mu11"] / m["m00"], m["mu02"] / m["m00"]
+    # the filled outline's moments: the thresholded region, whose boundary sits where the
+    # coverage exceeds threshold / contrast
+    mb = cv2.moments(filled, binaryImage=True)
+    suu, suv, svv = (mb["mu20"] / mb["m00"], mb["mu11"] / mb["m00"], mb["mu02"] / mb["m00"]) \
+        if mb["m00"] >= 3 else (muu, muv, mvv)
     if int(core.sum()) < 3:
         # Thin blob: no pixel is fully covered, so the coverage cannot be normalised by the
         # disc's local colour (body and rim differ) and the faint tapered tips are
-        # under-weighted. Its extent is taken from the thresholded region instead, whose
-        # boundary sits where the coverage exceeds threshold / contrast.
-        mb = cv2.moments(filled, binaryImage=True)
-        if mb["m00"] >= 3:
-            muu, muv, mvv = mb["mu20"] / mb["m00"], mb["mu11"] / mb["m00"], mb["mu02"] / mb["m00"]
+        # under-weighted. Its extent is taken from the outline instead.
+        muu, muv, mvv = suu, suv, svv
     major, minor, angle = axes_from_moments(muu, muv, mvv)
     return {"u": cu + x0, "v": cv + y0, "major": major, "minor": minor, "angle": angle,
-            "m_uu": muu, "m_uv": muv, "m_vv": mvv, "area": float(m["m00"])}
+            "m_uu": muu, "m_uv": muv, "m_vv": mvv, "area": float(m["m00"]),
+            "size": axes_from_moments(suu, suv, svv)[0], "s_uu": suu, "s_uv": suv, "s_vv": svv}
 
 
 def axes_from_moments(m_uu: float, m_uv: float, m_vv: float) -> tuple[float, float, float]:

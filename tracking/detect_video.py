@@ -109,36 +109,46 @@ def _make_assoc(name: str, camera: Camera | None, diameter: float, shape) -> Dis
     return DiscAssociator(name, size_range=size_range_px(camera, diameter, (w, h)))
 
 
-def deblurred_axes(track: CameraTrack, exposure: float) -> list[tuple[float, float, float]]:
-    """Major/minor axes (px) and major-axis direction (deg) with motion blur removed.
+def deblurred_axes(track: CameraTrack, exposure: float) -> list[tuple[float, float, float, float]]:
+    """Major/minor axes (px), major-axis direction (deg) and apparent size (px, the outline's
+    major axis, :attr:`Blob.size`) with motion blur removed.
 
     A blur of image displacement ``l`` (px, = image velocity x exposure) convolves the disc with
-    a segment, adding ``l l^T / 12`` to its second moments: ``M_disc = M - l l^T / 12``. The image
-    velocity comes from central differences of neighbouring detections.
+    a segment, adding ``l l^T / 12`` to its second moments: ``M_disc = M - l l^T / 12`` (applied
+    to the coverage moments and to the outline's). The image velocity comes from central
+    differences of neighbouring detections.
     """
     dets = track.detections
     out = []
     n = len(dets)
     for i, d in enumerate(dets):
         b = d.blob
+        plain = (b.major, b.minor, b.angle, b.size if math.isfinite(b.size) else b.major)
         if exposure <= 0 or n < 2:
-            out.append((b.major, b.minor, b.angle))
+            out.append(plain)
             continue
         j0, j1 = max(0, i - 1), min(n - 1, i + 1)
         if j0 == j1 or dets[j1].t == dets[j0].t or dets[j1].frame - dets[j0].frame > 3:
-            out.append((b.major, b.minor, b.angle))
+            out.append(plain)
             continue
         vel = np.array([dets[j1].blob.u - dets[j0].blob.u, dets[j1].blob.v - dets[j0].blob.v]) \
             / (dets[j1].t - dets[j0].t)
         ell = vel * exposure
-        muu = b.m_uu - ell[0] ** 2 / 12
-        muv = b.m_uv - ell[0] * ell[1] / 12
-        mvv = b.m_vv - ell[1] ** 2 / 12
-        if muu <= 0 or mvv <= 0 or muu * mvv - muv * muv <= 0:
-            out.append((b.major, b.minor, b.angle))
+        axes = _deblurred(b.m_uu, b.m_uv, b.m_vv, ell)
+        if axes is None:
+            out.append(plain)
             continue
-        out.append(axes_from_moments(muu, muv, mvv))
+        outline = _deblurred(b.s_uu, b.s_uv, b.s_vv, ell)
+        out.append((*axes, outline[0] if outline is not None else plain[3]))
     return out
+
+
+def _deblurred(muu: float, muv: float, mvv: float, ell: np.ndarray) -> tuple[float, float, float] | None:
+    """:func:`axes_from_moments` of ``M - l l^T / 12``; None if that is not positive definite."""
+    muu, muv, mvv = muu - ell[0] ** 2 / 12, muv - ell[0] * ell[1] / 12, mvv - ell[1] ** 2 / 12
+    if not (muu > 0 and mvv > 0 and muu * mvv - muv * muv > 0):
+        return None
+    return axes_from_moments(muu, muv, mvv)
 
 
 def direction_of(angle_deg: float) -> tuple[float, float]:

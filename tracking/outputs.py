@@ -69,7 +69,8 @@ def write_measurements(path: Path, meas: list, sm: dict | None, rig: Rig | None)
             X, s = raw.get(k, (np.full(3, np.nan), np.full(3, np.nan))) if used else \
                 (np.full(3, np.nan), np.full(3, np.nan))
             w.writerow([_fmt(m.t), m.camera, m.frame, _fmt(m.u), _fmt(m.v), _fmt(m.major),
-                        _fmt(m.minor), _fmt(m.angle), *map(_fmt, X), *map(_fmt, s), int(bool(used))])
+                        _fmt(m.minor), _fmt(m.angle), _fmt(m.size), *map(_fmt, X), *map(_fmt, s),
+                        int(bool(used))])
 
 
 def write_outputs(out: str | os.PathLike, track, meas: list, sm: dict | None, rig: Rig | None,
@@ -103,7 +104,8 @@ def read_detections(path: str | os.PathLike, *, rig: Rig, fps: float | None) -> 
     """Read external 2D detections (``measurements.csv`` layout).
 
     Required columns: ``camera, u, v`` and ``t`` (s of flight) or ``frame`` (with ``fps``;
-    ``t = time_offset + frame / fps``). Optional: ``major, minor, angle``. ``camera`` is a rig
+    ``t = time_offset + frame / fps``). Optional: ``major, minor, angle`` and ``size`` (the
+    apparent diameter for a single camera's depth; ``major`` where empty). ``camera`` is a rig
     camera name or a 0-based index. Rows with empty ``u``/``v`` are skipped.
     """
     from .pipeline import Measurement
@@ -150,13 +152,14 @@ def read_detections(path: str | os.PathLike, *, rig: Rig, fps: float | None) -> 
                 def opt(k: str, row=row) -> float:
                     return float(row[k]) if row.get(k) not in (None, "") else float("nan")
 
-                vals = [t, float(row["u"]), float(row["v"]), opt("major"), opt("minor"), opt("angle")]
+                vals = [t, float(row["u"]), float(row["v"]), opt("major"), opt("minor"), opt("angle"),
+                        opt("size")]
                 if not all(math.isfinite(x) for x in vals[:3]):
                     raise ValueError("t, u, v must be finite numbers")
             except (ValueError, KeyError) as exc:
                 raise ValueError(f"{path} line {n}: {exc}") from None
             out.append(Measurement(t=vals[0], camera=cam, frame=frame, u=vals[1], v=vals[2],
-                                   major=vals[3], minor=vals[4], angle=vals[5]))
+                                   major=vals[3], minor=vals[4], angle=vals[5], size=vals[6]))
     if not out:
         raise ValueError(f"{path} contains no detections")
     return out

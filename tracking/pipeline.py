@@ -8,6 +8,7 @@ outputs written atomically (:mod:`tracking.outputs`).
 
 from __future__ import annotations
 
+import math
 import os
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -21,7 +22,7 @@ from .disc_centroid import perspective_offsets
 from .rig import Rig, load_rig
 from .smoother import TrackSmoother, group_observations, reprojection_errors
 from .track_result import Track
-from .triangulate import Observation
+from .triangulate import SIZE_SYSTEMATIC, Observation, size_scale_covariance
 from .video import probe_video
 from .warmup import start_warmup
 
@@ -36,6 +37,9 @@ class Measurement:
 
     ``angle`` follows :func:`cv2.fitEllipse` with ``size = (minor, major)``: the direction of
     the minor axis, degrees from +u towards +v in [0, 180) (the major axis is at angle - 90).
+    ``major, minor, angle`` are the ellipse of the moments the centre was measured with (the
+    centroid's perspective shift follows them); ``size`` is the apparent diameter (px) that a
+    single camera's depth comes from (the outline's major axis; ``major`` where not given).
     """
 
     t: float
@@ -46,6 +50,12 @@ class Measurement:
     major: float = float("nan")
     minor: float = float("nan")
     angle: float = float("nan")
+    size: float = float("nan")
+
+    @property
+    def apparent_size(self) -> float:
+        """The apparent diameter for depth from size, px: ``size``, else ``major``."""
+        return self.size if math.isfinite(self.size) else self.major
 
 
 def _disc_diameter() -> float:
@@ -103,9 +113,10 @@ def detect_all(paths: list[Path], rig: Rig | None, *, progress: bool = False
             if bar is not None:
                 bar.close()
         axes = deblurred_axes(ct, cam.exposure if cam is not None else 0.0)
-        for d, (major, minor, major_dir) in zip(ct.detections, axes, strict=True):
+        for d, (major, minor, major_dir, size) in zip(ct.detections, axes, strict=True):
             meas.append(Measurement(t=d.t, camera=name, frame=d.frame, u=d.blob.u, v=d.blob.v,
-                                    major=major, minor=minor, angle=(major_dir + 90.0) % 180.0))
+                                    major=major, minor=minor, angle=(major_dir + 90.0) % 180.0,
+                                    size=size))
         info["frames_read"][name] = ct.frames_read
         info["detections"][name] = len(ct.detections)
         info["rejected_blobs"][name] = ct.rejected_blobs
@@ -149,7 +160,7 @@ def make_smoother(meas: list[Measurement], rig: Rig, *, shifts: np.ndarray | Non
     for m, (du, dv) in zip(meas, shifts, strict=True):
         if m.camera not in index:
             raise ValueError(f"detections name camera {m.camera!r}, not in the rig ({', '.join(rig.names)})")
-        major = m.major if use_size else float("nan")
+        major = m.apparent_size if use_size else float("nan")
         direction = direction_of(m.angle - 90.0) if np.isfinite(m.angle) else (float("nan"),) * 2
         obs.append(Observation(t=m.t, camera=index[m.camera], u=m.u - du, v=m.v - dv, major=major,
                                direction=direction, frame=m.frame))
@@ -159,12 +170,21 @@ def make_smoother(meas: list[Measurement], rig: Rig, *, shifts: np.ndarray | Non
     return TrackSmoother(list(rig.cameras), groups, diameter=diameter, use_size=use_size), groups
 
 
-def smooth_measurements(meas: list[Measurement], rig: Rig) -> dict[str, Any]:
-    """3D recovery + noise estimation + RTS smoothing of 2D measurements (any cameras of the rig)."""
+def smooth_measurements(meas: list[Measurement], rig: Rig, *,
+                        size_systematic: float = SIZE_SYSTEMATIC) -> dict[str, Any]:
+    """3D recovery + noise estimation + RTS smoothing of 2D measurements (any cameras of the rig).
+
+    With one camera the positions' covariances (smoothed and raw) include
+    :func:`size_scale_covariance` of a clip-common relative size error ``size_systematic``.
+    """
     shifts = centroid_shifts(meas, rig)
     sm, groups = make_smoother(meas, rig, shifts=shifts)
     noise, used = sm.estimate_noise()
     res = sm.smooth(noise, used)
+    if len(rig) == 1 and size_systematic > 0:
+        centre = rig[0].center
+        res.covs[:, :3, :3] += size_scale_covariance(res.states[:, :3], centre, size_systematic)
+        res.raw_cov += size_scale_covariance(res.raw_positions, centre, size_systematic)
     reproj = reprojection_errors(list(rig.cameras), groups, res.states[:, :3], res.used)
     return {"groups": groups, "result": res, "reprojection": reproj, "centroid_shifts": shifts}
 
@@ -183,7 +203,8 @@ def _summary_base(rig: Rig | None, info: dict[str, Any]) -> dict[str, Any]:
 def track(videos: Sequence[str | os.PathLike] = (), *, rig: Rig | str | os.PathLike | None = None,
           out: str | os.PathLike | None = None, progress: bool = False,
           detections: str | os.PathLike | None = None, fps: float | None = None,
-          overwrite: bool = False, recording: bool = True, extra=None) -> Track:
+          overwrite: bool = False, recording: bool = True, extra=None,
+          size_systematic: float = SIZE_SYSTEMATIC) -> Track:
     """Track the disc: videos (or a detections CSV) -> :class:`Track`.
 
     Parameters
@@ -209,6 +230,10 @@ def track(videos: Sequence[str | os.PathLike] = (), *, rig: Rig | str | os.PathL
     extra : callable, optional
         ``extra(track, folder, rec)`` runs inside the temporary output folder with the open
         ``track.rrd`` stream before it is renamed into place (``track --fit`` uses it).
+    size_systematic : float
+        Single camera only: standard deviation of the apparent size's relative error common to
+        the clip (the disc's visible outline against its true diameter; default 0.03), included
+        in every position's covariance as :func:`tracking.triangulate.size_scale_covariance`.
 
     Returns
     -------
@@ -222,6 +247,8 @@ def track(videos: Sequence[str | os.PathLike] = (), *, rig: Rig | str | os.PathL
     """
     from . import outputs
 
+    if not (math.isfinite(size_systematic) and 0.0 <= size_systematic < 0.5):
+        raise ValueError(f"size_systematic must be a fraction in [0, 0.5), got {size_systematic}")
     if out is not None:
         outputs.check_target(out, overwrite=overwrite)
     if detections is not None:
@@ -266,13 +293,20 @@ def track(videos: Sequence[str | os.PathLike] = (), *, rig: Rig | str | os.PathL
                                   recording=recording)
         return tr
 
-    sm = smooth_measurements(meas, rig)
+    sm = smooth_measurements(meas, rig, size_systematic=size_systematic)
     res, groups, reproj = sm["result"], sm["groups"], sm["reprojection"]
     raw_corr = res.noise.raw_correlation() if len(rig) >= 2 else None
     sh, cam = sm["centroid_shifts"], np.array([m.camera for m in meas])
-    dropped = [{"t": float(o.t), "camera": rig[o.camera].name, "frame": int(o.frame),
-                "u": float(o.u), "v": float(o.v)}
-               for g, u in zip(groups, res.used, strict=True) for o, k in zip(g, u, strict=True) if not k]
+    # the detector's own centres (as in measurements.csv), not the shift-corrected ones
+    measured = {(m.camera, m.frame, round(m.t, 9)): (m.u, m.v) for m in meas}
+
+    def _dropped(o: Observation) -> dict[str, Any]:
+        name = rig[o.camera].name
+        u, v = measured.get((name, o.frame, round(o.t, 9)), (o.u, o.v))
+        return {"t": float(o.t), "camera": name, "frame": int(o.frame), "u": float(u), "v": float(v)}
+
+    dropped = [_dropped(o) for g, u in zip(groups, res.used, strict=True)
+               for o, k in zip(g, u, strict=True) if not k]
     summary.update({
         "mode": "mono" if len(rig) == 1 else "stereo" if len(rig) == 2 else f"{len(rig)}-view",
         "samples": len(res.t),
@@ -296,6 +330,12 @@ def track(videos: Sequence[str | os.PathLike] = (), *, rig: Rig | str | os.PathL
                     for name in rig.names if np.any(cam == name)},
             "model": "perspective shift of the disc image's centroid from the centre's image, "
                      "leading order, from each detection's ellipse"},
+        # one camera: the depth scale's clip-common error from the apparent size, in every sigma
+        "size_systematic": {"fraction": size_systematic,
+                            "model": "relative error k of the apparent size common to the clip; "
+                                     "each position moves by -k (X - C) along its ray (C: the "
+                                     "camera centre), covariance fraction^2 (X - C)(X - C)^T"}
+        if len(rig) == 1 else None,
         "rms_reprojection_px": float(np.sqrt(np.nanmean(reproj ** 2))) if np.any(np.isfinite(reproj))
         else None,
         "dropped_outliers": len(dropped),

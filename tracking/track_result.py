@@ -11,7 +11,7 @@ from typing import Any
 import numpy as np
 
 TRACK_HEADER = ("t", "x", "y", "z", "sigma_x", "sigma_y", "sigma_z")
-MEASUREMENT_HEADER = ("t", "camera", "frame", "u", "v", "major", "minor", "angle",
+MEASUREMENT_HEADER = ("t", "camera", "frame", "u", "v", "major", "minor", "angle", "size",
                       "X", "Y", "Z", "sigma_X", "sigma_Y", "sigma_Z", "used")
 
 

@@ -125,6 +125,33 @@ def mono_from_size(camera: Camera, o: Observation, diameter: float) -> np.ndarra
     return camera.center + r * camera.rays([[o.u, o.v]])[0]
 
 
+SIZE_SYSTEMATIC = 0.03  # default relative error of the apparent size common to a clip (1 sigma)
+
+
+def size_scale_covariance(points: np.ndarray, centre: np.ndarray, fraction: float) -> np.ndarray:
+    """Covariance (n, 3, 3), m^2, of single-camera points from an error of the apparent size
+    common to the whole clip.
+
+    The size measures the disc's visible outline, which differs from its true diameter by an
+    amount set by its appearance (a rim whose colour is close to the background's, an edge-on
+    view's faint tips, blur) that no frame of the clip reveals. A relative size error ``k`` moves
+    each depth-from-size point ``X`` along its ray, ``X' = C + (X - C) / (1 + k)``, i.e. by
+    ``-k (X - C)`` to first order; with ``k ~ N(0, fraction^2)`` the same for every sample the
+    covariance is ``fraction^2 (X - C)(X - C)^T``, fully correlated between samples.
+
+    Parameters
+    ----------
+    points : (n, 3) array
+        Estimated positions, world frame, m.
+    centre : (3,) array
+        The camera centre, world frame, m.
+    fraction : float
+        Standard deviation of ``k`` (dimensionless).
+    """
+    d = np.asarray(points, dtype=np.float64).reshape(-1, 3) - np.asarray(centre, dtype=np.float64)
+    return fraction**2 * np.einsum("ni,nj->nij", d, d)
+
+
 def _jacobian_residual(h, z: np.ndarray, X: np.ndarray, step: float = 1e-4
                        ) -> tuple[np.ndarray, np.ndarray]:
     """Central-difference Jacobian of ``h`` at ``X`` and the residual ``z - h(X)`` (one ``h`` call)."""
