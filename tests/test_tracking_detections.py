@@ -150,6 +150,16 @@ def test_bad_detection_files(scene, capsys, header, rows, words):
     assert not (tmp / "b").exists()
 
 
+@pytest.mark.parametrize("value", ["-0.01", "0.5", "nan"])
+def test_bad_size_systematic(scene, capsys, value):
+    tmp = scene[0]
+    rc = main(["--detections", str(tmp / "dets_t.csv"), "--rig", str(tmp / "rig.json"),
+               "--out", str(tmp / "s"), "--size-systematic", value])
+    err = capsys.readouterr().err.strip()
+    assert rc == 2 and err.startswith("error: ") and "size_systematic" in err and "\n" not in err
+    assert not (tmp / "s").exists()
+
+
 def test_detections_need_a_rig(scene, capsys):
     tmp = scene[0]
     rc = main(["--detections", str(tmp / "dets_t.csv"), "--out", str(tmp / "c")])
