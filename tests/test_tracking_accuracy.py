@@ -148,6 +148,22 @@ def test_measurements_csv_gives_the_same_track_through_detections(stereo1080):
     np.testing.assert_allclose(again.sigma, tr.sigma, rtol=1e-2)
 
 
+def test_track_read_back_from_its_files_keeps_the_raw_correlation(stereo1080):
+    """``Track.from_csv`` on an output folder: the raw points and their temporal correlation (from
+    ``track.json``) as the fit needs them, so a fit to the files equals a fit to the object."""
+    from inference import TrackData
+
+    clip, out, tr = stereo1080
+    back = Track.from_csv(out / "track.csv", out / "measurements.csv")
+    assert tr.raw_correlation is not None and back.raw_correlation is not None
+    assert back.raw_correlation["fraction"] == pytest.approx(tr.raw_correlation["fraction"])
+    assert back.raw_correlation["tau_s"] == pytest.approx(tr.raw_correlation["tau_s"])
+    assert back.summary["mode"] == "stereo"
+    a, b = TrackData.from_track(back), TrackData.from_track(tr)
+    assert a.correlation("raw") == b.correlation("raw")
+    np.testing.assert_allclose(a.raw_positions, b.raw_positions, atol=1e-8)
+
+
 def test_stereo_outputs(stereo1080):
     clip, out, tr = stereo1080
     assert (out / "track.csv").read_text().splitlines()[0] == ",".join(TRACK_HEADER)

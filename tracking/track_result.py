@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import json
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -87,6 +88,8 @@ class Track:
 
         The CSV keeps only the diagonal of the covariance, so ``cov`` is diagonal; velocities
         are central differences of the positions (the full values live in the Python object).
+        ``summary`` and ``raw_correlation`` come from ``track.json`` beside ``track_csv`` when it
+        is there (``raw_correlation`` only with the raw points).
         """
         path = Path(track_csv)
         if not path.is_file():
@@ -119,4 +122,14 @@ class Track:
                 tr.raw_t = np.asarray(rt)[order]
                 tr.raw_positions = np.asarray(rp)[order]
                 tr.raw_cov = np.einsum("ki,ij->kij", np.asarray(rs)[order] ** 2, np.eye(3))
+        summary_path = path.with_name("track.json")
+        if summary_path.is_file():
+            try:
+                summary = json.loads(summary_path.read_text())
+            except ValueError:
+                raise ValueError(f"{summary_path} is not a readable JSON track summary") from None
+            if isinstance(summary, dict):
+                tr.summary = summary
+                if len(tr.raw_t):
+                    tr.raw_correlation = summary.get("raw_correlation")
         return tr
