@@ -307,7 +307,7 @@ def test_mono_detections_csv_reproduces_the_track_with_its_size_column(mono):
 
 
 def test_detector_size_is_the_outline_where_the_moments_are_short(stereo1080):
-    """The open disc of cam0 (1080p, ~51 x 11 px) has a rim band whose grey level is close to the
+    """The open disc of cam0 (1080p, ~41 px across) has a rim band whose grey level is close to the
     background's: the coverage moments weight it by its contrast against the body's, so their
     ``major`` is ~11 % short; the outline's ``size`` is the disc's true major axis to 3 %
     (the renderer's ``truth.csv``)."""
