@@ -10,6 +10,7 @@ documented in :mod:`inference.initial`.
 """
 
 from .calibration import coverage_summary, covers
+from .common_scale import CommonScale, ScaleMarginal
 from .correlated import ErrorCorrelation, TemporalWhitener
 from .data import MEASUREMENT_COLUMNS, TRACK_COLUMNS, TrackData
 from .error_model import ErrorModel, estimate_error_model, refit_errors
@@ -44,7 +45,9 @@ from .synthetic import synthetic_track, true_positions
 __all__ = [
     "ANGLE_PRIORS",
     "ChainResult",
+    "CommonScale",
     "RidgeTransform",
+    "ScaleMarginal",
     "ShearedPosterior",
     "DEFAULT_BOUNDS",
     "DEFAULT_FREE",

@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from .common_scale import CommonScale
 from .correlated import ErrorCorrelation
 
 TRACK_COLUMNS: tuple[str, ...] = ("t", "x", "y", "z", "sigma_x", "sigma_y", "sigma_z")
@@ -80,6 +81,11 @@ class TrackData:
     raw_correlation : ErrorCorrelation or mapping, optional
         Temporal correlation of the raw measurements' errors (``{"fraction": f, "tau_s": tau}``
         as in ``track.json``'s ``raw_correlation``); None: independent samples.
+    common_scale : CommonScale, optional
+        A relative scale error about a point common to every sample (one camera's depth from
+        the apparent size: ``track.json``'s ``size_systematic``), included in ``sigma``/``cov``
+        and ``raw_sigma``/``raw_cov`` as each sample's share; the fit marginalises it as one
+        error for the whole track (:mod:`inference.common_scale`). None: no such error.
     """
 
     t: np.ndarray
@@ -91,6 +97,7 @@ class TrackData:
     raw_sigma: np.ndarray | None = None
     raw_cov: np.ndarray | None = None
     raw_correlation: ErrorCorrelation | None = None
+    common_scale: CommonScale | None = None
 
     def __post_init__(self) -> None:
         t, p, s, c = _as_series(self.t, self.positions, self.sigma, self.cov, "track")
@@ -109,6 +116,8 @@ class TrackData:
             for k, v in (("raw_t", rt), ("raw_positions", rp), ("raw_sigma", rs), ("raw_cov", rc)):
                 object.__setattr__(self, k, v)
         object.__setattr__(self, "raw_correlation", as_correlation(self.raw_correlation))
+        if self.common_scale is not None and not isinstance(self.common_scale, CommonScale):
+            raise ValueError("common_scale must be a CommonScale or None")
 
     def __len__(self) -> int:
         return int(self.t.shape[0])
@@ -153,6 +162,7 @@ class TrackData:
                              f"{type(track).__name__}") from None
         raw = {k: getattr(track, k, None) for k in ("raw_t", "raw_positions", "raw_sigma", "raw_cov")}
         corr = getattr(track, "raw_correlation", None)
+        scale = CommonScale.from_summary(getattr(track, "summary", None))
         if raw["raw_t"] is not None and np.asarray(raw["raw_t"]).size:
             # Sort by time and keep one raw point per time.
             rt = np.asarray(raw["raw_t"], dtype=np.float64).reshape(-1)
@@ -160,7 +170,7 @@ class TrackData:
             raw = {k: (None if v is None else np.asarray(v, dtype=np.float64)[first])
                    for k, v in raw.items()}
         return cls(t=t, positions=p, sigma=s, cov=getattr(track, "cov", None), raw_correlation=corr,
-                   **raw)
+                   common_scale=scale, **raw)
 
     @classmethod
     def from_csv(cls, track_csv: str | os.PathLike, measurements_csv: str | os.PathLike | None = None
@@ -172,7 +182,9 @@ class TrackData:
         point is repeated on each camera's row of a triangulated time and empty otherwise, so
         rows are de-duplicated by ``t`` and rows without a 3D point are dropped. The raw points'
         temporal error correlation is read from the ``raw_correlation`` entry of the
-        ``track.json`` beside ``measurements.csv`` when there is one (independent otherwise).
+        ``track.json`` beside ``measurements.csv`` when there is one (independent otherwise), and
+        the common scale error from its ``size_systematic`` (beside ``track.csv`` without
+        measurements).
         """
         cols = _read_csv(track_csv, TRACK_COLUMNS)
         pos = np.column_stack([cols["x"], cols["y"], cols["z"]])
@@ -188,9 +200,14 @@ class TrackData:
             raw = dict(raw_t=tt[first], raw_positions=xyz[first], raw_sigma=sxyz[first])
             if raw["raw_t"].size == 0:
                 raise ValueError(f"{measurements_csv}: no triangulated 3D points (X,Y,Z all empty)")
-            raw["raw_correlation"] = _summary_correlation(Path(measurements_csv).with_name("track.json"))
+        beside = measurements_csv if measurements_csv is not None else track_csv
+        summary = _read_summary(Path(beside).with_name("track.json"))
+        if measurements_csv is not None:
+            corr = summary.get("raw_correlation")
+            raw["raw_correlation"] = as_correlation(corr) if corr else None
         order = np.argsort(cols["t"], kind="stable")
-        return cls(t=cols["t"][order], positions=pos[order], sigma=sig[order], **raw)
+        return cls(t=cols["t"][order], positions=pos[order], sigma=sig[order],
+                   common_scale=CommonScale.from_summary(summary), **raw)
 
 
 def as_correlation(value: Any) -> ErrorCorrelation | None:
@@ -204,16 +221,15 @@ def as_correlation(value: Any) -> ErrorCorrelation | None:
                          f"and 'tau_s', got {value!r}") from None
 
 
-def _summary_correlation(path: Path) -> ErrorCorrelation | None:
-    """The ``raw_correlation`` of a ``track.json`` summary, if the file exists and has one."""
+def _read_summary(path: Path) -> dict:
+    """A ``track.json`` summary as a dict ({} if the file does not exist)."""
     if not path.is_file():
-        return None
+        return {}
     try:
         summary = json.loads(path.read_text())
     except (OSError, ValueError):
         raise ValueError(f"{path} is not a readable JSON track summary") from None
-    corr = summary.get("raw_correlation") if isinstance(summary, dict) else None
-    return as_correlation(corr) if corr else None
+    return summary if isinstance(summary, dict) else {}
 
 
 def _read_csv(path: str | os.PathLike, required: tuple[str, ...]) -> dict[str, np.ndarray]:

@@ -132,7 +132,8 @@ def refit_errors(logpost: LogPosterior, x: np.ndarray) -> tuple[LogPosterior, Er
     """The posterior with its error model re-estimated from the residuals at ``x``.
 
     Returns ``(new LogPosterior, ErrorModel)``; the model's ``sigma_u`` is relative to the
-    covariances ``logpost`` used.
+    covariances ``logpost`` used. A marginalised common scale (:mod:`inference.common_scale`) is
+    not re-estimated: its conditional mean is out of the residuals it looks at, and it is kept.
     """
     like = logpost.likelihood
     pos, ok = logpost.predict(np.asarray(x, dtype=np.float64)[None, :])

@@ -92,8 +92,11 @@ def build_posterior(data: TrackData | Any, *, initial_state: Any = None, t0: flo
         raise ValueError(f"prior given for {', '.join(extra)}, which is not a free parameter "
                          f"(free: {', '.join(space.names)})")
     pri.update(user)
+    scale = data.common_scale
+    if scale is not None:   # marginalised as one error of the whole track; the rest per sample
+        s, c = scale.remove_from(y, s, c)
     like = TrackLikelihood(t, y, s, c, t0=t_start, disc=disc, ground=ground,
-                           correlation=data.correlation(which))
+                           correlation=data.correlation(which), scale=scale)
     return LogPosterior(space, PriorSet(space.names, pri), like), data, which, centre
 
 
@@ -258,6 +261,10 @@ def fit(data: TrackData | Any, *, initial_state: InitialState | dict | np.ndarra
                                "tau_s": logpost.likelihood.correlation.tau}),
         "errors": errors,
         "error_model": error_model_summary(stated, logpost.likelihood),
+        # one camera: the depth scale's clip-common error, marginalised (inference.common_scale)
+        "common_scale": (None if logpost.likelihood.scale is None else
+                         {"fraction": logpost.likelihood.scale.fraction,
+                          "centre_m": logpost.likelihood.scale.centre.tolist()}),
         "n_samples_fitted": int(logpost.likelihood.t.shape[0]),
         "priors": logpost.priors.to_dict(),
         "walkers": walkers,

@@ -12,7 +12,9 @@ With an :class:`~inference.correlated.ErrorCorrelation` the samples are not inde
 component of the per-sample whitened residuals ``u_i = L_i^-1 r_i`` is a series with correlation
 ``(1 - f) delta + f exp(-|dt| / tau)`` and ``ln L = -1/2 sum_components u^T C^-1 u``, evaluated in
 O(m) by :class:`~inference.correlated.TemporalWhitener` (``u -> C^-1/2 u``). Without it (or
-``f = 0``) the independent likelihood above is used unchanged.
+``f = 0``) the independent likelihood above is used unchanged. With a
+:class:`~inference.common_scale.CommonScale` (a single camera's clip-common depth scale) that
+scale is marginalised exactly by one more whitening step (:class:`~inference.common_scale.ScaleMarginal`).
 
 After the model disc lands (first downward crossing of ``z = ground``) it stays at its landing
 point, so data samples later than the model's landing time are compared with the model's
@@ -30,6 +32,7 @@ import numpy as np
 from dynamics import BatchResult, Disc, simulate_batch
 from dynamics.state import THETA, THETA_LIMIT, Z
 
+from .common_scale import CommonScale, ScaleMarginal
 from .correlated import ErrorCorrelation, TemporalWhitener
 
 #: Integrator tolerances of the forward model. Against a tight-tolerance reference they give
@@ -71,12 +74,16 @@ class TrackLikelihood:
         it at ``MODEL_RTOL`` / ``MODEL_ATOL``); benchmarks swap in the scipy reference.
     correlation : ErrorCorrelation, optional
         Temporal correlation of the (per-sample whitened) errors; None: independent samples.
+    scale : CommonScale, optional
+        A relative scale error about a point shared by every sample, marginalised; ``sigma`` /
+        ``cov`` are then the other errors only (:meth:`CommonScale.remove_from`).
     """
 
     def __init__(self, t: np.ndarray, positions: np.ndarray, sigma: np.ndarray,
                  cov: np.ndarray | None = None, *, t0: float, disc: Disc | None = None,
                  ground: float = 0.0, simulator: Callable[..., BatchResult] | None = None,
-                 correlation: ErrorCorrelation | None = None) -> None:
+                 correlation: ErrorCorrelation | None = None,
+                 scale: CommonScale | None = None) -> None:
         self.simulator = (partial(simulate_batch, rtol=MODEL_RTOL, atol=MODEL_ATOL)
                           if simulator is None else simulator)
         self.t = np.asarray(t, dtype=np.float64)
@@ -99,6 +106,11 @@ class TrackLikelihood:
         self.correlation = correlation
         self._temporal = (None if correlation is None or correlation.independent
                           else TemporalWhitener(self.t, correlation))
+        self.scale = scale
+        self._marginal = None
+        if scale is not None and scale.fraction > 0:
+            self._scale_dir = self._per_sample((self.y - scale.centre)[None])   # L_i^-1 (y_i - C)
+            self._marginal = ScaleMarginal(self._in_time(self._scale_dir)[0], scale.fraction)
 
     def with_errors(self, sigma_u: np.ndarray, correlation: ErrorCorrelation) -> TrackLikelihood:
         """The same data and model with covariances ``L_i sigma_u L_i^T`` and ``correlation``.
@@ -113,7 +125,8 @@ class TrackLikelihood:
         cov = 0.5 * (cov + np.transpose(cov, (0, 2, 1)))
         sigma = np.sqrt(np.diagonal(cov, axis1=1, axis2=2))
         return TrackLikelihood(self.t, self.y, sigma, cov, t0=self.t0, disc=self.disc,
-                               ground=self.ground, simulator=self.simulator, correlation=correlation)
+                               ground=self.ground, simulator=self.simulator, correlation=correlation,
+                               scale=self.scale)
 
     @property
     def n_data(self) -> int:
@@ -150,22 +163,38 @@ class TrackLikelihood:
         ok[idx] = good
         return out, ok
 
-    def sample_whitened(self, model_positions: np.ndarray) -> np.ndarray:
-        """Residuals whitened per sample, (n, m, 3): ``L_i^-1 (y_i - m_i)`` (no temporal step)."""
-        r = self.y[None, :, :] - model_positions
+    def _per_sample(self, r: np.ndarray) -> np.ndarray:
+        """``L_i^-1 r_i`` for residual-like arrays (n, m, 3)."""
         if self._winv is None:
             return r / self.sigma[None, :, :]
         return np.einsum("mij,nmj->nmi", self._winv, r)
 
+    def _in_time(self, u: np.ndarray) -> np.ndarray:
+        """``C^-1/2`` in time of per-sample whitened ``u`` (n, m, 3), flattened to (n, 3 m)."""
+        if self._temporal is not None:
+            u = self._temporal.whiten(u)
+        return u.reshape(u.shape[0], -1)
+
+    def sample_whitened(self, model_positions: np.ndarray) -> np.ndarray:
+        """Residuals whitened per sample, (n, m, 3): ``L_i^-1 (y_i - m_i)`` (no temporal step).
+
+        With a marginalised common scale its conditional mean ``k_hat (y_i - C)`` is taken out
+        of the residuals first, so what is left are the other errors.
+        """
+        u = self._per_sample(self.y[None, :, :] - model_positions)
+        if self._marginal is not None:
+            k = self._marginal.conditional_scale(self._in_time(u))
+            u = u - k[:, None, None] * self._scale_dir
+        return u
+
     def whitened(self, model_positions: np.ndarray) -> np.ndarray:
-        """Whitened residuals flattened to (n, 3 m): ``L_i^-1 (y_i - m_i)``, then ``C^-1/2`` in time.
+        """Whitened residuals flattened to (n, 3 m): ``L_i^-1 (y_i - m_i)``, then ``C^-1/2`` in time,
+        then the common scale's step (:class:`~inference.common_scale.ScaleMarginal`).
 
         Their sum of squares is ``-2 ln L``; with independent samples only the first step applies.
         """
-        w = self.sample_whitened(model_positions)
-        if self._temporal is not None:
-            w = self._temporal.whiten(w)
-        return w.reshape(w.shape[0], -1)
+        w = self._in_time(self._per_sample(self.y[None, :, :] - model_positions))
+        return w if self._marginal is None else self._marginal.whiten(w)
 
     def log_like(self, states: np.ndarray, coefs: np.ndarray) -> np.ndarray:
         """ln L for each flight (n,); ``-inf`` (never nan) for failed flights."""

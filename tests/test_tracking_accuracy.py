@@ -28,6 +28,7 @@ from dynamics.recording import (
     camera_video_path,
     plot_path,
 )
+from inference import TrackData, build_posterior
 from synthetic_video import render_throw, single_rig, stereo_rig
 from tracking import Track, load_rig, track
 from tracking.track_result import MEASUREMENT_HEADER, TRACK_HEADER
@@ -292,6 +293,26 @@ def test_mono_sigma_holds_the_size_systematic(mono):
     np.testing.assert_allclose(np.sqrt(var_ray), SIZE_SYSTEMATIC * np.linalg.norm(d, axis=1),
                                rtol=2e-2)
     assert bare.summary["size_systematic"]["fraction"] == 0.0
+
+
+def test_mono_fit_marginalises_the_size_scale_once_for_the_clip(mono):
+    """The fit reads the clip-common term (fraction and camera centre) from the Track and from
+    its files, takes each sample's share back out of the stated covariances (leaving the
+    smoother's own, as ``--size-systematic 0`` gives them) and marginalises one scale instead."""
+    clip, tr = mono
+    rig = load_rig(clip / "rig.json")
+    out = clip.parent / "track"
+    for data in (TrackData.from_track(tr),
+                 TrackData.from_csv(out / "track.csv", out / "measurements.csv")):
+        assert data.common_scale.fraction == SIZE_SYSTEMATIC
+        np.testing.assert_allclose(data.common_scale.centre, rig[0].center, atol=1e-9)
+    data = TrackData.from_track(tr)
+    bare = track(detections=out / "measurements.csv", rig=rig, recording=False, size_systematic=0.0)
+    _, rest = data.common_scale.remove_from(data.raw_positions, data.raw_sigma, data.raw_cov)
+    np.testing.assert_allclose(rest, bare.raw_cov, rtol=2e-2, atol=1e-8)
+    lp = build_posterior(data, initial_state=None)[0]
+    assert lp.likelihood.scale is data.common_scale
+    np.testing.assert_allclose(lp.likelihood.cov, rest)
 
 
 def test_mono_detections_csv_reproduces_the_track_with_its_size_column(mono):

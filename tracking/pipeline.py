@@ -332,9 +332,11 @@ def track(videos: Sequence[str | os.PathLike] = (), *, rig: Rig | str | os.PathL
                      "leading order, from each detection's ellipse"},
         # one camera: the depth scale's clip-common error from the apparent size, in every sigma
         "size_systematic": {"fraction": size_systematic,
+                            "centre_m": [float(c) for c in rig[0].center],
                             "model": "relative error k of the apparent size common to the clip; "
                                      "each position moves by -k (X - C) along its ray (C: the "
-                                     "camera centre), covariance fraction^2 (X - C)(X - C)^T"}
+                                     "camera centre, centre_m), covariance fraction^2 "
+                                     "(X - C)(X - C)^T in every sigma, one k for all samples"}
         if len(rig) == 1 else None,
         "rms_reprojection_px": float(np.sqrt(np.nanmean(reproj ** 2))) if np.any(np.isfinite(reproj))
         else None,
