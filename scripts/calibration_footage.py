@@ -9,7 +9,7 @@ CL0 CLa CD0 CDa contain the truth (calibrated: about 0.68 / 0.95).
 Slow (a render and a track per seed). Usage:
 ``python scripts/calibration_footage.py [--seeds 30] [--first-seed 0] [--steps N | --max-steps N]
 [--fps 120] [--resolution 1280x720] [--likelihood raw smoothed] [--keep DIR] [--out summary.json]
-[--check]``. CI (``.ci/run``) runs the 30 seeds of ``--scene example`` in two processes and
+[--check]``. CI (``.ci/run``) runs 20 seeds (0-9, 15-24) of ``--scene example`` in two processes and
 checks the merged result with ``--check``.
 
 By default every fit runs to emcee convergence (the package default: > 50 tau, tau stable to
