@@ -102,6 +102,14 @@ def mono(request, tmp_path_factory):
     return clip, track([], rig=clip / "rig.json", recording=False, out=tmp / "track")
 
 
+@pytest.fixture(scope="module")
+def mono_bare(mono):
+    """The ``mono`` clip's detections tracked again with ``--size-systematic 0``."""
+    clip, _ = mono
+    return track(detections=clip.parent / "track" / "measurements.csv", rig=clip / "rig.json",
+                 recording=False, size_systematic=0.0)
+
+
 # ---------------------------------------------------------------- stereo 1080p
 
 
@@ -277,13 +285,12 @@ def test_mono_is_honest_per_clip_given_an_unbiased_size(mono, tmp_path):
     assert 0.7 <= m["raw_z_std"] <= 1.4, m["raw_z_std"]
 
 
-def test_mono_sigma_holds_the_size_systematic(mono):
+def test_mono_sigma_holds_the_size_systematic(mono, mono_bare):
     """The clip-common term is ``fraction^2 (X - C)(X - C)^T`` on top of the smoother's own
     covariance, in the smoothed and the raw points, and ``--size-systematic 0`` removes it."""
     clip, tr = mono
     rig = load_rig(clip / "rig.json")
-    bare = track(detections=clip.parent / "track" / "measurements.csv", rig=rig, recording=False,
-                 size_systematic=0.0)
+    bare = mono_bare
     np.testing.assert_allclose(bare.positions, tr.positions, atol=1e-4)
     extra = size_scale_covariance(tr.positions, rig[0].center, SIZE_SYSTEMATIC)
     np.testing.assert_allclose(tr.cov, bare.cov + extra, rtol=2e-2, atol=1e-8)
@@ -295,7 +302,7 @@ def test_mono_sigma_holds_the_size_systematic(mono):
     assert bare.summary["size_systematic"]["fraction"] == 0.0
 
 
-def test_mono_fit_marginalises_the_size_scale_once_for_the_clip(mono):
+def test_mono_fit_marginalises_the_size_scale_once_for_the_clip(mono, mono_bare):
     """The fit reads the clip-common term (fraction and camera centre) from the Track and from
     its files, takes each sample's share back out of the stated covariances (leaving the
     smoother's own, as ``--size-systematic 0`` gives them) and marginalises one scale instead."""
@@ -307,9 +314,8 @@ def test_mono_fit_marginalises_the_size_scale_once_for_the_clip(mono):
         assert data.common_scale.fraction == SIZE_SYSTEMATIC
         np.testing.assert_allclose(data.common_scale.centre, rig[0].center, atol=1e-9)
     data = TrackData.from_track(tr)
-    bare = track(detections=out / "measurements.csv", rig=rig, recording=False, size_systematic=0.0)
     _, rest = data.common_scale.remove_from(data.raw_positions, data.raw_sigma, data.raw_cov)
-    np.testing.assert_allclose(rest, bare.raw_cov, rtol=2e-2, atol=1e-8)
+    np.testing.assert_allclose(rest, mono_bare.raw_cov, rtol=2e-2, atol=1e-8)
     lp = build_posterior(data, initial_state=None)[0]
     assert lp.likelihood.scale is data.common_scale
     np.testing.assert_allclose(lp.likelihood.cov, rest)
