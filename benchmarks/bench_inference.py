@@ -6,6 +6,11 @@ Baseline, measured in the same run: the same posterior with every flight integra
 scipy reference (DOP853, rtol = atol = 1e-12), a short run extrapolated to 20,000 steps.
 Prints wall times, likelihood evaluations per second and the ratio; no assertions.
 
+Also the temporal whitening of the correlated raw likelihood (footage fits: one call per batch of
+walkers, ~300 samples x 3 coordinates): the compiled O(m) Kalman recursion of
+:class:`inference.TemporalWhitener` against a dense Cholesky triangular solve of the same
+correlation matrix (the baseline; both give the same innovations).
+
 Usage: ``python benchmarks/bench_inference.py [--steps 20000] [--ref-steps 5] [--threads N]``
 """
 
@@ -17,11 +22,20 @@ import time
 import warnings
 
 import numpy as np
+from scipy.linalg import solve_triangular
 
 from dynamics import REFERENCE_THROW, BatchResult, resolve_disc, validate_times
 from dynamics.reference import integrate_reference
 from dynamics.state import N_STATE
-from inference import build_posterior, initial_ball, optimize, run_sampler, starting_points
+from inference import (
+    ErrorCorrelation,
+    TemporalWhitener,
+    build_posterior,
+    initial_ball,
+    optimize,
+    run_sampler,
+    starting_points,
+)
 from inference.fitting import numba_threads
 from inference.synthetic import synthetic_track
 
@@ -59,6 +73,31 @@ def timed_run(logpost, p0, steps: int, seed: int) -> tuple[float, int]:
     return time.perf_counter() - t0, logpost.n_evaluations - n0
 
 
+def whitening_speed(*, samples: int = 300, batch: int = 16, repeats: int = 200) -> None:
+    """Print the compiled whitening's time per call against a dense triangular solve."""
+    rng = np.random.default_rng(0)
+    t = np.cumsum(rng.uniform(0.7, 1.3, samples)) / 120.0
+    corr = ErrorCorrelation(0.6, 0.022)
+    w = TemporalWhitener(t, corr)
+    chol = np.linalg.cholesky(corr.matrix(t))
+    e = rng.standard_normal((batch, samples, 3))
+    cols = np.ascontiguousarray(e.transpose(1, 0, 2).reshape(samples, -1))
+    fast, dense = w.whiten(e), solve_triangular(chol, cols, lower=True)  # warm-up (JIT)
+    err = np.max(np.abs(fast.transpose(1, 0, 2).reshape(samples, -1) - dense))
+    t0 = time.perf_counter()
+    for _ in range(repeats):
+        w.whiten(e)
+    t1 = time.perf_counter()
+    for _ in range(repeats):
+        solve_triangular(chol, cols, lower=True)
+    t2 = time.perf_counter()
+    fast_ms, dense_ms = (t1 - t0) / repeats * 1e3, (t2 - t1) / repeats * 1e3
+    print(f"temporal whitening, {batch} walkers x {samples} samples x 3 (max difference {err:.1e}):")
+    print(f"  compiled recursion  : {fast_ms:8.3f} ms per call")
+    print(f"  dense Cholesky solve: {dense_ms:8.3f} ms per call (baseline)")
+    print(f"  speed-up recursion / dense: {dense_ms / fast_ms:.1f}x")
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--steps", type=int, default=20_000)
@@ -88,6 +127,7 @@ def main(argv: list[str] | None = None) -> int:
           f"({ref_eval} evaluations, {ref_rate:.0f} evaluations/s) -> {ref_full:.0f} s "
           f"extrapolated to {args.steps} steps")
     print(f"  speed-up compiled / reference: {rate / ref_rate:.0f}x")
+    whitening_speed()
     return 0
 
 

@@ -27,6 +27,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numba as nb
 import numpy as np
 
 
@@ -101,15 +102,28 @@ class TemporalWhitener:
         e = np.asarray(e, dtype=np.float64)
         if self.correlation.independent:
             return e.copy()
-        out = np.empty_like(e)
-        bhat = np.zeros(e.shape[:-2] + e.shape[-1:])
-        for k in range(self.t.shape[0]):
-            pred = self.phi[k] * bhat
-            nu = e[..., k, :] - pred
-            bhat = pred + self.gain[k] * nu
-            out[..., k, :] = nu * self._inv_sqrt_s[k]
-        return out
+        m = self.t.shape[0]
+        if e.ndim < 2 or e.shape[-2] != m:
+            raise ValueError(f"series to whiten must have shape (..., {m}, k), got {e.shape}")
+        flat = np.ascontiguousarray(e).reshape(-1, m, e.shape[-1])
+        out = np.empty_like(flat)
+        _innovations(flat, self.phi, self.gain, self._inv_sqrt_s, out)
+        return out.reshape(e.shape)
 
     def log_det(self) -> float:
         """``ln det C`` of the correlation matrix, ``sum_k ln S_k``."""
         return float(np.sum(np.log(self.s)))
+
+
+@nb.njit(cache=True, nogil=True)
+def _innovations(e, phi, gain, inv_sqrt_s, out):
+    """The scalar filter of the module docstring along axis 1 of ``e`` (n, m, k), into ``out``."""
+    n, m, k = e.shape
+    for a in range(n):
+        for j in range(k):
+            bhat = 0.0
+            for i in range(m):
+                pred = phi[i] * bhat             # phi_k bhat_{k-1}
+                nu = e[a, i, j] - pred           # nu_k = e_k - phi_k bhat_{k-1}
+                bhat = pred + gain[i] * nu       # bhat_k = phi_k bhat_{k-1} + K_k nu_k
+                out[a, i, j] = nu * inv_sqrt_s[i]  # nu_k / sqrt(S_k)

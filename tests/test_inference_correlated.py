@@ -35,6 +35,22 @@ def test_whitener_matches_dense_gaussian() -> None:
     np.testing.assert_allclose(w.log_det(), np.linalg.slogdet(C)[1], rtol=1e-9)
 
 
+def test_innovations_are_the_dense_cholesky_solve() -> None:
+    """The compiled recursion gives ``L^-1 e`` (``C = L L^T``) for every series, in any layout."""
+    rng = np.random.default_rng(3)
+    t = _times(rng, 61)
+    corr = ErrorCorrelation(0.7, 0.04)
+    L = np.linalg.cholesky(corr.matrix(t))
+    w = TemporalWhitener(t, corr)
+    e = rng.standard_normal((2, 3, t.size, 2))
+    dense = np.einsum("ij,abjk->abik", np.linalg.inv(L), e)
+    np.testing.assert_allclose(w.whiten(e), dense, atol=1e-12)
+    np.testing.assert_allclose(w.whiten(e[0, 1]), dense[0, 1], atol=1e-12)
+    np.testing.assert_allclose(w.whiten(np.asfortranarray(e[1])), dense[1], atol=1e-12)
+    with pytest.raises(ValueError, match=r"shape \(\.\.\., 61, k\)"):
+        w.whiten(e[..., :-1, :])
+
+
 def test_whitened_series_are_white() -> None:
     """Correlated draws (dense Cholesky) come out with unit variance and no lag correlation."""
     rng = np.random.default_rng(2)
