@@ -105,6 +105,8 @@ class TemporalWhitener:
         m = self.t.shape[0]
         if e.ndim < 2 or e.shape[-2] != m:
             raise ValueError(f"series to whiten must have shape (..., {m}, k), got {e.shape}")
+        if e.size == 0:
+            return e.copy()
         flat = np.ascontiguousarray(e).reshape(-1, m, e.shape[-1])
         out = np.empty_like(flat)
         _innovations(flat, self.phi, self.gain, self._inv_sqrt_s, out)
