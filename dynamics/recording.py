@@ -20,6 +20,7 @@ Entity tree
                                     VideoFrameReference; ``.../video/detections`` 2D overlays
 ``plots/<name>``                    scalar time series (``plots/<quantity>/<trajectory>``)
 ``posterior/...``                   parameter traces and predictive paths
+``posterior/warnings``              the fit's warnings (a markdown text document)
 """
 
 from __future__ import annotations
@@ -45,6 +46,7 @@ PLOTS = "plots"
 POSTERIOR = "posterior"
 POSTERIOR_TRACES = "posterior/traces"
 POSTERIOR_PREDICTIVE = "world/posterior/predictive"
+POSTERIOR_WARNINGS = "posterior/warnings"
 
 
 def camera_path(name: str) -> str:

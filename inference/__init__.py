@@ -6,10 +6,19 @@
 Likelihood: the raw (independent) measurements with their noise sigma are the default and are
 calibrated; a diagonal likelihood on the smoothed track is not (its samples are correlated), see
 :data:`inference.fitting.DEFAULT_LIKELIHOOD`. Footage mode (initial state unknown) priors are
-documented in :mod:`inference.initial`.
+documented in :mod:`inference.initial`; the coefficients' default bounds in
+:mod:`inference.priors`; a fit's warnings (prior edges, misfit) in :mod:`inference.checks`.
 """
 
 from .calibration import coverage_summary, covers
+from .checks import (
+    FitWarning,
+    assess_errors,
+    print_warnings,
+    prior_edge_warnings,
+    residual_tests,
+    track_warnings,
+)
 from .common_scale import CommonScale, ScaleMarginal
 from .correlated import ErrorCorrelation, TemporalWhitener
 from .data import MEASUREMENT_COLUMNS, TRACK_COLUMNS, TrackData
@@ -17,8 +26,10 @@ from .error_model import ErrorModel, estimate_error_model, refit_errors
 from .fitting import (
     DEFAULT_LIKELIHOOD,
     ERROR_MODES,
+    LeastSquaresFit,
     build_posterior,
     fit,
+    least_squares_fit,
     resolve_likelihood,
     starting_points,
 )
@@ -34,7 +45,16 @@ from .parameters import (
     parse_free,
 )
 from .posterior import LogPosterior
-from .priors import DEFAULT_BOUNDS, Prior, PriorSet, default_prior, load_priors, parse_prior
+from .priors import (
+    DEFAULT_BOUNDS,
+    PRIOR_SETS,
+    THESIS_BOUNDS,
+    Prior,
+    PriorSet,
+    default_prior,
+    load_priors,
+    parse_prior,
+)
 from .report import load_chain, write_chain, write_posterior_json
 from .result import PERCENTILES, Posterior
 from .ridge import RidgeTransform, ShearedPosterior, profile_ridge
@@ -56,20 +76,25 @@ __all__ = [
     "ErrorModel",
     "ErrorCorrelation",
     "FOOTAGE_NUISANCE",
+    "FitWarning",
     "HELD_INITIAL",
     "INITIAL_NAMES",
+    "LeastSquaresFit",
     "LogPosterior",
     "MEASUREMENT_COLUMNS",
     "Optimum",
     "PERCENTILES",
+    "PRIOR_SETS",
     "ParameterSpace",
     "Posterior",
     "Prior",
     "PriorSet",
+    "THESIS_BOUNDS",
     "TRACK_COLUMNS",
     "TemporalWhitener",
     "TrackData",
     "TrackLikelihood",
+    "assess_errors",
     "build_posterior",
     "coverage_summary",
     "covers",
@@ -80,19 +105,24 @@ __all__ = [
     "initial_ball",
     "profile_ridge",
     "jacobian",
+    "least_squares_fit",
     "literature_mean",
     "load_chain",
     "load_priors",
     "optimize",
     "parse_free",
     "parse_prior",
+    "print_warnings",
+    "prior_edge_warnings",
     "quadratic_fit",
     "refit_errors",
+    "residual_tests",
     "resolve_likelihood",
     "run_fit",
     "run_sampler",
     "starting_points",
     "synthetic_track",
+    "track_warnings",
     "true_positions",
     "write_chain",
     "write_posterior_json",

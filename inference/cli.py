@@ -12,10 +12,11 @@ from dynamics import LITERATURE, InitialState, Trajectory
 from dynamics.cliutil import Parser, run_main
 from dynamics.statefile import load_initial_state
 
+from .checks import print_warnings
 from .data import TrackData
 from .fitting import ERROR_MODES
 from .parameters import DEFAULT_FREE
-from .priors import load_priors, normalize_name, parse_prior
+from .priors import PRIOR_SETS, load_priors, normalize_name, parse_prior
 from .run import run_fit
 
 
@@ -48,8 +49,11 @@ def build_parser() -> Parser:
     p.add_argument("--start", default=None, choices=sorted(LITERATURE),
                    help="least-squares start (default: mean of the literature sets)")
     p.add_argument("--priors", metavar="FILE", help="JSON {name: prior} (flat / gaussian)")
-    p.add_argument("--prior", action="append", default=[], metavar="NAME=SPEC",
-                   help="one prior, e.g. CL0=flat:-1:1 or CLa=gaussian:1.9:0.5 (repeatable)")
+    p.add_argument("--prior", action="append", default=[], metavar="SET|NAME=SPEC",
+                   help="a prior set for the coefficients without their own prior: default "
+                        "(covers every shipped set, drag positive; docs/priors.md) or thesis "
+                        "(the seed thesis's box, |CDa| < 1); or one prior, e.g. CL0=flat:-1:1 or "
+                        "CLa=gaussian:1.9:0.5 (repeatable)"),
     p.add_argument("--walkers", type=int, default=32, help="emcee walkers (default %(default)s)")
     p.add_argument("--steps", type=int, default=None,
                    help="fixed chain length (default: run to convergence, > 50 tau)")
@@ -69,16 +73,24 @@ def build_parser() -> Parser:
     return p
 
 
-def _priors(args: argparse.Namespace) -> dict[str, Any] | None:
+def prior_options(args: argparse.Namespace) -> tuple[dict[str, Any] | None, str]:
+    """``(per-parameter priors or None, prior set name)`` from ``--priors`` and ``--prior``."""
     out: dict[str, Any] = {}
+    sets = []
     if args.priors:
         out.update(load_priors(args.priors))
     for item in args.prior:
         if "=" not in item:
-            raise ValueError(f"--prior {item!r}: use NAME=flat:LOW:HIGH or NAME=gaussian:MEAN:SIGMA")
+            if item not in PRIOR_SETS:
+                raise ValueError(f"--prior {item!r}: use a prior set ({', '.join(PRIOR_SETS)}), "
+                                 "NAME=flat:LOW:HIGH or NAME=gaussian:MEAN:SIGMA")
+            sets.append(item)
+            continue
         name, spec = item.split("=", 1)
         out[normalize_name(name)] = parse_prior(spec, name=name)
-    return out or None
+    if len(set(sets)) > 1:
+        raise ValueError(f"--prior: give one prior set, got {', '.join(sets)}")
+    return out or None, sets[0] if sets else "default"
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -98,16 +110,15 @@ def _main(argv: list[str] | None) -> int:
     state, t0 = (None, None)
     if args.initial_state:
         state, t0 = read_initial_state(args.initial_state)
+    priors, prior_set = prior_options(args)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", RuntimeWarning)
         post = run_fit(data, out_dir=args.out, initial_state=state, t0=t0, free=args.free,
                        coefficients=args.coefficients, walkers=args.walkers, steps=args.steps,
                        max_steps=args.max_steps, likelihood=args.likelihood, seed=args.seed,
-                       priors=_priors(args), start=args.start, threads=args.threads,
+                       priors=priors, prior_set=prior_set, start=args.start, threads=args.threads,
                        errors=args.errors,
                        progress=not args.quiet, overwrite=args.overwrite)
-    for w in caught:
-        print(f"warning: {w.message}", file=sys.stderr)
     width = max(len(n) for n in post.names)
     for i, n in enumerate(post.names):
         print(f"{n:>{width}} = {post.mean[i]: .5g} +/- {post.std[i]:.3g}  "
@@ -120,6 +131,7 @@ def _main(argv: list[str] | None) -> int:
               + f" of the track's, correlated fraction {em['fraction']:.2f}{tau}")
     print(f"acceptance {post.acceptance:.2f}, {post.chain.steps} steps, "
           f"converged: {str(post.converged).lower()}; wrote {args.out}")
+    print_warnings(post.warnings, caught)
     return 0
 
 
@@ -127,4 +139,4 @@ if __name__ == "__main__":  # pragma: no cover
     sys.exit(main())
 
 
-__all__ = ["build_parser", "main", "read_initial_state"]
+__all__ = ["build_parser", "main", "prior_options", "read_initial_state"]

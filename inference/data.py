@@ -86,6 +86,9 @@ class TrackData:
         the apparent size: ``track.json``'s ``size_systematic``), included in ``sigma``/``cov``
         and ``raw_sigma``/``raw_cov`` as each sample's share; the fit marginalises it as one
         error for the whole track (:mod:`inference.common_scale`). None: no such error.
+    warnings : sequence of dict, optional
+        The track's warnings (``track.json``'s ``warnings``: ``{"code", "message", ...}``),
+        carried into the fit's outputs (:func:`inference.checks.track_warnings`).
     """
 
     t: np.ndarray
@@ -98,6 +101,7 @@ class TrackData:
     raw_cov: np.ndarray | None = None
     raw_correlation: ErrorCorrelation | None = None
     common_scale: CommonScale | None = None
+    warnings: tuple[dict[str, Any], ...] = ()
 
     def __post_init__(self) -> None:
         t, p, s, c = _as_series(self.t, self.positions, self.sigma, self.cov, "track")
@@ -118,6 +122,7 @@ class TrackData:
         object.__setattr__(self, "raw_correlation", as_correlation(self.raw_correlation))
         if self.common_scale is not None and not isinstance(self.common_scale, CommonScale):
             raise ValueError("common_scale must be a CommonScale or None")
+        object.__setattr__(self, "warnings", as_warnings(self.warnings))
 
     def __len__(self) -> int:
         return int(self.t.shape[0])
@@ -169,8 +174,10 @@ class TrackData:
             _, first = np.unique(rt, return_index=True)
             raw = {k: (None if v is None else np.asarray(v, dtype=np.float64)[first])
                    for k, v in raw.items()}
+        summary = getattr(track, "summary", None)
+        found = summary.get("warnings", ()) if isinstance(summary, dict) else ()
         return cls(t=t, positions=p, sigma=s, cov=getattr(track, "cov", None), raw_correlation=corr,
-                   common_scale=scale, **raw)
+                   common_scale=scale, warnings=found, **raw)
 
     @classmethod
     def from_csv(cls, track_csv: str | os.PathLike, measurements_csv: str | os.PathLike | None = None
@@ -183,8 +190,8 @@ class TrackData:
         rows are de-duplicated by ``t`` and rows without a 3D point are dropped. The raw points'
         temporal error correlation is read from the ``raw_correlation`` entry of the
         ``track.json`` beside ``measurements.csv`` when there is one (independent otherwise), and
-        the common scale error from its ``size_systematic`` (beside ``track.csv`` without
-        measurements).
+        the common scale error from its ``size_systematic`` and the track's warnings from its
+        ``warnings`` (beside ``track.csv`` without measurements).
         """
         cols = _read_csv(track_csv, TRACK_COLUMNS)
         pos = np.column_stack([cols["x"], cols["y"], cols["z"]])
@@ -207,7 +214,8 @@ class TrackData:
             raw["raw_correlation"] = as_correlation(corr) if corr else None
         order = np.argsort(cols["t"], kind="stable")
         return cls(t=cols["t"][order], positions=pos[order], sigma=sig[order],
-                   common_scale=CommonScale.from_summary(summary), **raw)
+                   common_scale=CommonScale.from_summary(summary),
+                   warnings=summary.get("warnings", ()), **raw)
 
 
 def as_correlation(value: Any) -> ErrorCorrelation | None:
@@ -219,6 +227,17 @@ def as_correlation(value: Any) -> ErrorCorrelation | None:
     except (KeyError, TypeError):
         raise ValueError(f"raw_correlation must be an ErrorCorrelation or a mapping with 'fraction' "
                          f"and 'tau_s', got {value!r}") from None
+
+
+def as_warnings(value: Any) -> tuple[dict[str, Any], ...]:
+    """A track's warnings as a tuple of dicts, each with a string ``code`` and ``message``."""
+    items = tuple(value or ())
+    for w in items:
+        if not (isinstance(w, dict) and isinstance(w.get("code"), str)
+                and isinstance(w.get("message"), str)):
+            raise ValueError(f"track warnings must be objects with a 'code' and a 'message' "
+                             f"string, got {w!r}")
+    return tuple(dict(w) for w in items)
 
 
 def _read_summary(path: Path) -> dict:

@@ -23,6 +23,7 @@ from dynamics import (
 )
 from dynamics.state import DGAMMA, THETA
 
+from .checks import FitWarning, assess_errors, prior_edge_warnings, track_warnings, warning
 from .data import TrackData
 from .error_model import error_model_summary, refit_errors
 from .initial import START_SPIN, START_THETA, footage_priors
@@ -32,7 +33,15 @@ from .posterior import LogPosterior
 from .priors import Prior, PriorSet, default_prior, load_priors
 from .result import Posterior
 from .ridge import ShearedPosterior, profile_ridge
-from .sampler import default_moves, describe_moves, initial_ball, optimize, run_sampler
+from .sampler import (
+    Optimum,
+    default_moves,
+    describe_moves,
+    initial_ball,
+    not_converged_message,
+    optimize,
+    run_sampler,
+)
 
 #: Default likelihood when raw measurements are attached. Measured with
 #: ``scripts/calibration_known_throw.py`` (thesis experiment, 30 + 60 noise seeds): ``raw``
@@ -44,6 +53,10 @@ DEFAULT_LIKELIHOOD = "raw"
 ERROR_MODES: tuple[str, ...] = ("refit", "track")
 #: Rounds of error-model re-estimation and re-optimisation (the second changes little).
 REFIT_ROUNDS = 2
+#: Warning of a fit of the smoothed series chosen by default (no raw measurements).
+SMOOTHED_MESSAGE = ("no raw measurements given: fitting the track samples with a diagonal "
+                    "likelihood, which overstates the information if they are smoothed "
+                    "(correlated); pass the measurements CSV for the calibrated raw likelihood")
 
 
 def resolve_likelihood(likelihood: str | None, data: TrackData) -> str:
@@ -59,7 +72,8 @@ def build_posterior(data: TrackData | Any, *, initial_state: Any = None, t0: flo
                     free: str | Iterable[str] | None = None,
                     coefficients: Coefficients | str = "seed",
                     priors: dict[str, Prior] | str | os.PathLike | None = None,
-                    likelihood: str | None = None, disc: Disc | None = None, ground: float = 0.0,
+                    prior_set: str = "default", likelihood: str | None = None,
+                    disc: Disc | None = None, ground: float = 0.0,
                     ) -> tuple[LogPosterior, TrackData, str, np.ndarray | None]:
     """Assemble the :class:`LogPosterior` of a fit (see :func:`fit` for the parameters).
 
@@ -68,10 +82,7 @@ def build_posterior(data: TrackData | Any, *, initial_state: Any = None, t0: flo
     data = TrackData.from_track(data)
     which = resolve_likelihood(likelihood, data)
     if likelihood is None and which == "smoothed":
-        warnings.warn("no raw measurements given: fitting the track samples with a diagonal "
-                      "likelihood, which overstates the information if they are smoothed "
-                      "(correlated); pass the measurements CSV for the calibrated raw likelihood",
-                      RuntimeWarning, stacklevel=3)
+        warnings.warn(SMOOTHED_MESSAGE, RuntimeWarning, stacklevel=3)
     t, y, s, c = data.series(which)
     free_names = parse_free(free)
     base = resolve_coefficients(coefficients).to_array()
@@ -82,7 +93,7 @@ def build_posterior(data: TrackData | Any, *, initial_state: Any = None, t0: flo
     space = ParameterSpace(free=free_names, base=base, initial_state=state, nuisance=nuisance)
     data.check_size(space.ndim, which)
     t_start = float(t[0]) if t0 is None else float(t0)
-    pri: dict[str, Prior] = {n: default_prior(n) for n in free_names}
+    pri: dict[str, Prior] = {n: default_prior(n, prior_set=prior_set) for n in free_names}
     centre = None
     if space.footage:
         fp, centre = footage_priors(t, y, s, t0=t_start)
@@ -126,6 +137,38 @@ def starting_points(logpost: LogPosterior, *, start: Coefficients | str | None,
     return pts
 
 
+@dataclasses.dataclass(frozen=True)
+class LeastSquaresFit:
+    """The least-squares stage of a fit (before sampling).
+
+    Attributes
+    ----------
+    stated, stated_optimum : LogPosterior, Optimum
+        The posterior with the track's errors as stated, and its optimum (with its Laplace
+        covariance).
+    logpost, optimum : LogPosterior, Optimum
+        The posterior to sample (errors refitted, or ``stated`` itself) and its optimum.
+    """
+
+    stated: LogPosterior
+    stated_optimum: Optimum
+    logpost: LogPosterior
+    optimum: Optimum
+
+
+def least_squares_fit(logpost: LogPosterior, *, start: Coefficients | str | None = None,
+                      centre: np.ndarray | None = None, errors: str = "refit") -> LeastSquaresFit:
+    """Optimum from :func:`starting_points`; with ``errors="refit"`` the error model is then
+    re-estimated from the residuals and the optimum refound, :data:`REFIT_ROUNDS` times."""
+    opt = optimize(logpost, starting_points(logpost, start=start, centre=centre))
+    stated, stated_opt = logpost, opt
+    if errors == "refit":
+        for _ in range(REFIT_ROUNDS):
+            logpost, _ = refit_errors(logpost, opt.x)
+            opt = optimize(logpost, [opt.x])
+    return LeastSquaresFit(stated, stated_opt, logpost, opt)
+
+
 @contextmanager
 def numba_threads(threads: int | None) -> Iterator[None]:
     """Temporarily set numba's thread count for the batch integrator (``None``: unchanged)."""
@@ -145,7 +188,8 @@ def numba_threads(threads: int | None) -> Iterator[None]:
 def fit(data: TrackData | Any, *, initial_state: InitialState | dict | np.ndarray | None = None,
         t0: float | None = None, free: str | Iterable[str] | None = None,
         coefficients: Coefficients | str = "seed",
-        priors: dict[str, Any] | str | os.PathLike | None = None, walkers: int = 32,
+        priors: dict[str, Any] | str | os.PathLike | None = None, prior_set: str = "default",
+        walkers: int = 32,
         steps: int | None = None, max_steps: int = 50_000, check_every: int = 500,
         likelihood: str | None = None, seed: int = 0, start: Coefficients | str | None = None,
         ball: float = 0.1, disc: Disc | None = None, ground: float = 0.0, moves: Any = None,
@@ -170,6 +214,10 @@ def fit(data: TrackData | Any, *, initial_state: InitialState | dict | np.ndarra
         The fixed coefficient set (default ``seed``).
     priors : mapping or JSON path, optional
         Per-parameter priors overriding the defaults (see :func:`inference.priors.parse_prior`).
+    prior_set : {"default", "thesis"}
+        The flat coefficient priors not given in ``priors`` (:data:`inference.priors.PRIOR_SETS`):
+        ``default`` covers every shipped coefficient set and keeps drag positive; ``thesis``
+        is the seed thesis's box.
     walkers : int
         emcee walkers (>= 2 ndim).
     steps : int, optional
@@ -210,22 +258,21 @@ def fit(data: TrackData | Any, *, initial_state: InitialState | dict | np.ndarra
     Returns
     -------
     Posterior
+        With ``warnings`` (:mod:`inference.checks`: the track's, prior edges, misfit, residual
+        tests, convergence), each of the fit's own also issued as a Python warning.
     """
     walkers = int(walkers)
     if errors not in ERROR_MODES:
         raise ValueError(f"unknown errors mode {errors!r}; use one of {', '.join(ERROR_MODES)}")
     logpost, data, which, centre = build_posterior(
         data, initial_state=initial_state, t0=t0, free=free, coefficients=coefficients,
-        priors=priors, likelihood=likelihood, disc=disc, ground=ground)
+        priors=priors, prior_set=prior_set, likelihood=likelihood, disc=disc, ground=ground)
     if walkers < 2 * logpost.ndim:
         raise ValueError(f"walkers must be at least 2 * ndim = {2 * logpost.ndim}, got {walkers}")
     with numba_threads(threads):
-        opt = optimize(logpost, starting_points(logpost, start=start, centre=centre))
-        stated = logpost.likelihood
-        if errors == "refit":
-            for _ in range(REFIT_ROUNDS):
-                logpost, _ = refit_errors(logpost, opt.x)
-                opt = optimize(logpost, [opt.x])
+        lsq = least_squares_fit(logpost, start=start, centre=centre, errors=errors)
+        logpost, opt, stated = lsq.logpost, lsq.optimum, lsq.stated.likelihood
+        checks, found = assess_errors(lsq.stated, lsq.stated_optimum, logpost, opt, errors=errors)
         rng = np.random.default_rng(seed)
         p0 = initial_ball(logpost, opt.x, opt.cov, walkers, rng=rng, scale=ball)
         space = logpost.space
@@ -243,6 +290,16 @@ def fit(data: TrackData | Any, *, initial_state: InitialState | dict | np.ndarra
         wall = time.perf_counter() - t_start
         if ridge is not None:  # the chain in the model's parameters (tau: the sampler's own)
             chain = dataclasses.replace(chain, chain=ridge.from_sampler(chain.chain))
+    found += prior_edge_warnings(logpost.priors, chain.samples, opt.x)
+    for entry in found:
+        warnings.warn(entry["message"], FitWarning, stacklevel=2)
+    listed = track_warnings(data)
+    if which == "smoothed" and likelihood is None:
+        listed.append(warning("smoothed_likelihood", SMOOTHED_MESSAGE, source="fit"))
+    listed += found
+    if not chain.converged:
+        listed.append(warning("not_converged", not_converged_message(chain.steps, chain.tau),
+                              source="fit", steps=chain.steps))
     settings = {
         "mode": "footage" if space.footage else "known_throw",
         "free": list(space.free),
@@ -266,6 +323,7 @@ def fit(data: TrackData | Any, *, initial_state: InitialState | dict | np.ndarra
                          {"fraction": logpost.likelihood.scale.fraction,
                           "centre_m": logpost.likelihood.scale.centre.tolist()}),
         "n_samples_fitted": int(logpost.likelihood.t.shape[0]),
+        "prior_set": prior_set,
         "priors": logpost.priors.to_dict(),
         "walkers": walkers,
         "steps": steps,
@@ -283,4 +341,5 @@ def fit(data: TrackData | Any, *, initial_state: InitialState | dict | np.ndarra
         "after_landing": "data after the model's landing compared with its landing point",
     }
     return Posterior(names=space.names, samples=chain.samples, chain=chain, optimum=opt,
-                     logpost=logpost, settings=settings, wall_time=wall)
+                     logpost=logpost, settings=settings, wall_time=wall, warnings=listed,
+                     checks=checks)

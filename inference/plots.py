@@ -14,14 +14,48 @@ import numpy as np  # noqa: E402
 
 from .result import Posterior  # noqa: E402
 
+#: Colour and style of the prior-bound lines in the corner plot.
+BOUND_STYLE = {"color": "C3", "ls": "--", "lw": 1.5}
 
-def corner_plot(post: Posterior, path: str | os.PathLike, *, truths: np.ndarray | None = None,
-                max_params: int = 10) -> None:
-    """Corner plot of the free parameters (at most ``max_params``: coefficients first)."""
+
+def corner_figure(post: Posterior, *, truths: np.ndarray | None = None, max_params: int = 10
+                  ) -> tuple[plt.Figure, list[tuple[str, float]]]:
+    """Corner plot of the free parameters (at most ``max_params``: coefficients first), with
+    every prior bound inside a parameter's plotted range, or within 10 % of its width from it
+    (the range then widened to show it), drawn as a dashed red line.
+
+    Returns ``(figure, [(parameter, bound), ...] of the bounds drawn)``.
+    """
     k = min(len(post.names), max_params)
     fig = corner.corner(post.samples[:, :k], labels=list(post.names[:k]),
                         truths=None if truths is None else np.asarray(truths)[:k],
                         quantiles=[0.16, 0.5, 0.84], show_titles=True, title_fmt=".4f")
+    axes = np.asarray(fig.axes).reshape(k, k)
+    priors = post.logpost.priors
+    drawn = []
+    for i in range(k):
+        lo, hi = axes[i, i].get_xlim()
+        pad = 0.1 * (hi - lo)
+        for bound in (priors.low[i], priors.high[i]):
+            if not (np.isfinite(bound) and lo - pad <= bound <= hi + pad):
+                continue
+            drawn.append((post.names[i], float(bound)))
+            lo, hi = min(lo, bound - 0.5 * pad), max(hi, bound + 0.5 * pad)   # the line in view
+            for r in range(i, k):            # column i: the histogram and the panels below it
+                axes[r, i].axvline(bound, **BOUND_STYLE)
+                axes[r, i].set_xlim(lo, hi)
+            for c in range(i):               # row i: the panels left of the histogram
+                axes[i, c].axhline(bound, **BOUND_STYLE)
+                axes[i, c].set_ylim(lo, hi)
+    if drawn:
+        fig.text(0.98, 0.98, "dashed red: prior bound", ha="right", va="top", color="C3")
+    return fig, drawn
+
+
+def corner_plot(post: Posterior, path: str | os.PathLike, *, truths: np.ndarray | None = None,
+                max_params: int = 10) -> None:
+    """Write :func:`corner_figure` to ``path`` (PNG)."""
+    fig, _ = corner_figure(post, truths=truths, max_params=max_params)
     fig.savefig(path, dpi=90)
     plt.close(fig)
 

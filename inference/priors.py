@@ -1,7 +1,10 @@
 """Priors on the fitted parameters: flat (bounded) or Gaussian, one per parameter.
 
-The seed thesis's default (section 3.2): flat with |CL0|, |CD0|, |CDa| < 1 and |CLa| < 10.
-Other coefficients default to a flat prior wide enough to never bind (see :data:`DEFAULT_BOUNDS`).
+The default flat bounds (:data:`DEFAULT_BOUNDS`, prior set ``"default"``) cover every shipped
+coefficient set (:data:`dynamics.LITERATURE`) with margin and keep the model physical: drag
+positive at every angle of attack, lift growing with it, damping moments that damp. Each bound
+and its reason is in ``docs/priors.md``. The seed thesis's box (section 3.2: flat with |CL0|,
+|CD0|, |CDa| < 1 and |CLa| < 10) is the prior set ``"thesis"`` (:data:`PRIOR_SETS`).
 """
 
 from __future__ import annotations
@@ -17,11 +20,26 @@ import numpy as np
 
 from dynamics import canonical_name
 
-#: Flat default bounds (low, high) per coefficient; CL0 CLa CD0 CDa are the seed's.
+#: Flat default bounds (low, high) per coefficient (the reasons: ``docs/priors.md``). The
+#: drag ``CD = CD0 + CDa (alpha - alpha0)^2`` is positive at every angle of attack exactly when
+#: ``CD0 > 0`` and ``CDa >= 0``; lift grows with alpha (``CLa > 0``); pitch and roll damping
+#: and the spin-down moment oppose their rates (``CMq, CRp, CNr < 0``).
 DEFAULT_BOUNDS: dict[str, tuple[float, float]] = {
+    "CL0": (-1.0, 1.0), "CLa": (0.0, 10.0), "CD0": (0.0, 1.0), "CDa": (0.0, 5.0),
+    "CM0": (-1.0, 1.0), "CMa": (-10.0, 10.0), "CMq": (-1.0, 0.0),
+    "CRr": (-1.0, 1.0), "CRp": (-1.0, 0.0), "CNr": (-1.0, 0.0),
+}
+#: The seed thesis's box (section 3.2) for the lift/drag four, and (-1, 1) or (-10, 10) of
+#: either sign for the moments. It excludes ``potts_crowther``, ``yasuda`` and
+#: ``stilley_carstens`` (CDa > 1) and allows negative drag.
+THESIS_BOUNDS: dict[str, tuple[float, float]] = {
     "CL0": (-1.0, 1.0), "CLa": (-10.0, 10.0), "CD0": (-1.0, 1.0), "CDa": (-1.0, 1.0),
     "CM0": (-1.0, 1.0), "CMa": (-10.0, 10.0), "CMq": (-1.0, 1.0),
     "CRr": (-1.0, 1.0), "CRp": (-1.0, 1.0), "CNr": (-1.0, 1.0),
+}
+#: Named flat prior sets for the coefficients (``fit(prior_set=...)``, ``--prior NAME``).
+PRIOR_SETS: dict[str, dict[str, tuple[float, float]]] = {
+    "default": DEFAULT_BOUNDS, "thesis": THESIS_BOUNDS,
 }
 
 
@@ -119,10 +137,17 @@ class PriorSet:
         return {n: p.to_dict() for n, p in self.priors.items()}
 
 
-def default_prior(name: str) -> Prior:
-    """The default flat prior of a coefficient (the seed's bounds for the lift/drag four)."""
-    low, high = DEFAULT_BOUNDS[canonical_name(name)]
+def default_prior(name: str, *, prior_set: str = "default") -> Prior:
+    """The flat prior of a coefficient in a named prior set (:data:`PRIOR_SETS`)."""
+    low, high = PRIOR_SETS[check_prior_set(prior_set)][canonical_name(name)]
     return Prior.flat(low, high)
+
+
+def check_prior_set(prior_set: str) -> str:
+    """``prior_set`` if it names a set of :data:`PRIOR_SETS`, else ValueError listing them."""
+    if prior_set not in PRIOR_SETS:
+        raise ValueError(f"unknown prior set {prior_set!r}; known sets: {', '.join(PRIOR_SETS)}")
+    return prior_set
 
 
 def parse_prior(spec: Any, *, name: str = "prior") -> Prior:

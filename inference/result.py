@@ -37,6 +37,12 @@ class Posterior:
         Everything needed to reproduce the run (JSON-able).
     wall_time : float
         Seconds spent sampling.
+    warnings : list of dict
+        ``{"code", "message", "source", ...}`` entries (:mod:`inference.checks`); empty when
+        nothing needs checking.
+    checks : dict
+        The residual tests with the stated and the fitted error model and the refit's widening
+        (:func:`inference.checks.assess_errors`).
     """
 
     names: tuple[str, ...]
@@ -46,6 +52,8 @@ class Posterior:
     logpost: LogPosterior
     settings: dict[str, Any] = field(default_factory=dict)
     wall_time: float = float("nan")
+    warnings: list[dict[str, Any]] = field(default_factory=list)
+    checks: dict[str, Any] = field(default_factory=dict)
 
     # ------------------------------------------------------------------ summaries
     @property
@@ -122,7 +130,8 @@ class Posterior:
 
     # ------------------------------------------------------------------ serialisation
     def to_dict(self) -> dict[str, Any]:
-        """JSON-able summary: per-parameter statistics, correlations, diagnostics, settings."""
+        """JSON-able summary: warnings, per-parameter statistics, correlations, diagnostics
+        (with the residual tests), settings."""
         mean, std, med, pct = self.mean, self.std, self.median, self.percentiles
         tau, neff = self.tau, self.n_eff
         params = {}
@@ -134,6 +143,7 @@ class Posterior:
             }
         acc = self.chain.acceptance
         return {
+            "warnings": [_jsonable(w) for w in self.warnings],
             "parameters": params,
             "names": list(self.names),
             "correlation": [[float(v) for v in row] for row in self.corr],
@@ -153,6 +163,7 @@ class Posterior:
                 "optimum": {n: float(v) for n, v in zip(self.names, self.optimum.x, strict=True)},
                 "optimum_chi2": float(2.0 * self.optimum.cost),
                 "n_data": int(self.logpost.likelihood.n_data),
+                "residual_tests": _jsonable(self.checks),
             },
             "settings": self.settings,
         }
@@ -161,3 +172,18 @@ class Posterior:
 def _num(v: float) -> float | None:
     v = float(v)
     return v if np.isfinite(v) else None
+
+
+def _jsonable(value: Any) -> Any:
+    """Plain JSON types: numpy scalars to Python ones, non-finite floats to None."""
+    if isinstance(value, dict):
+        return {str(k): _jsonable(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_jsonable(v) for v in value]
+    if isinstance(value, bool | np.bool_):
+        return bool(value)
+    if isinstance(value, int | np.integer):
+        return int(value)
+    if isinstance(value, float | np.floating):
+        return _num(value)
+    return value

@@ -9,6 +9,8 @@ Entity paths and timelines come from :mod:`dynamics.recording` only:
   ``world/posterior/predictive/mean``: the path of the posterior mean.
 * ``world/track/raw`` / ``world/track/smoothed``: the fitted data points (only when this module
   creates the recording; a caller that passes its own stream has logged its track already).
+* ``posterior/warnings``: the fit's warnings, the track's among them, as a markdown list
+  (static; "No warnings." when there are none).
 """
 
 from __future__ import annotations
@@ -31,7 +33,11 @@ def fit_blueprint(post: Posterior, *, max_traces: int = 6) -> rrb.Blueprint:
               for n in post.names[:max_traces]]
     return rrb.Blueprint(
         rrb.Horizontal(
-            rrb.Spatial3DView(origin=names.WORLD, name="track and posterior predictive"),
+            rrb.Vertical(
+                rrb.Spatial3DView(origin=names.WORLD, name="track and posterior predictive"),
+                rrb.TextDocumentView(origin=names.POSTERIOR_WARNINGS, name="warnings"),
+                row_shares=[4, 1],
+            ),
             rrb.Vertical(*traces, name="parameter traces"),
             column_shares=[3, 2],
         ),
@@ -79,10 +85,19 @@ def log_data(rec: rr.RecordingStream, post: Posterior) -> None:
     rec.log(path, rr.Points3D(like.y, radii=0.02, colors=[30, 120, 255]), static=True)
 
 
+def log_warnings(rec: rr.RecordingStream, post: Posterior) -> None:
+    """The fit's warnings (the track's among them) as one static markdown document."""
+    lines = [f"- **{w['code']}** ({w.get('source', 'fit')}): {w['message']}" for w in post.warnings]
+    text = "\n".join(lines) if lines else "No warnings."
+    rec.log(names.POSTERIOR_WARNINGS,
+            rr.TextDocument(text, media_type=rr.MediaType.MARKDOWN), static=True)
+
+
 def log_fit(rec: rr.RecordingStream, post: Posterior, *, data: bool = True, seed: int = 0) -> None:
-    """Log traces, predictive paths and (optionally) the data of a fit into ``rec``."""
+    """Log traces, predictive paths, warnings and (optionally) the data of a fit into ``rec``."""
     log_traces(rec, post)
     log_predictive(rec, post, seed=seed)
+    log_warnings(rec, post)
     if data:
         log_data(rec, post)
 

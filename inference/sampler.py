@@ -218,6 +218,13 @@ def _tau(sampler: emcee.EnsembleSampler) -> np.ndarray:
         return np.full(sampler.ndim, np.nan)
 
 
+def not_converged_message(steps: int, tau: np.ndarray) -> str:
+    """The warning of a chain that did not converge after ``steps`` steps (tau per parameter)."""
+    return (f"emcee chain not converged after {steps} steps (tau = "
+            f"{np.array2string(np.asarray(tau), precision=1)}; need > 50 tau and a stable tau); "
+            "run longer (steps / max_steps)")
+
+
 def run_sampler(logpost: LogPosterior, p0: np.ndarray, *, seed: int = 0, steps: int | None = None,
                 max_steps: int = 50_000, check_every: int = 500, min_steps: int = 1000,
                 moves: Any = DEFAULT_MOVES, progress: bool = True) -> ChainResult:
@@ -268,9 +275,7 @@ def run_sampler(logpost: LogPosterior, p0: np.ndarray, *, seed: int = 0, steps: 
     burn = int(min(np.ceil(3 * tau.max()), chain.shape[0] // 2)) if finite else chain.shape[0] // 2
     thin = int(max(1, np.floor(0.5 * tau.min()))) if finite else 1
     if not converged:
-        warnings.warn(f"emcee chain not converged after {chain.shape[0]} steps "
-                      f"(tau = {np.array2string(tau, precision=1)}; need > 50 tau and a stable "
-                      "tau); run longer (steps / max_steps)", RuntimeWarning, stacklevel=2)
+        warnings.warn(not_converged_message(chain.shape[0], tau), RuntimeWarning, stacklevel=2)
     return ChainResult(chain=chain, log_prob=sampler.get_log_prob(),
                        acceptance=np.asarray(sampler.acceptance_fraction), tau=tau,
                        converged=converged, burn=burn, thin=thin, n_checks=n_checks)

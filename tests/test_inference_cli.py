@@ -86,7 +86,8 @@ def test_existing_output_needs_overwrite(cli_run, capsys):
 
 @pytest.mark.parametrize("extra, message", [
     (["--free", "CL0,Cfoo"], "unknown parameter 'Cfoo'"),
-    (["--start", "potts_crowther"], "prior excludes the starting point"),
+    (["--prior", "thesis", "--start", "potts_crowther"], "prior excludes the starting point: CDa=2.72"),
+    (["--prior", "wide"], "--prior 'wide': use a prior set (default, thesis)"),
     (["--start", "hummel2003", "--prior", "CL0=flat:0.5:1"], "prior excludes the starting point: CL0=0.3331"),
     (["--walkers", "4"], "at least 2 * ndim"),
     (["--errors", "guess"], "invalid choice: 'guess'"),

@@ -10,8 +10,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from cramer_rao import cramer_rao
 
-from dynamics import LITERATURE, REFERENCE_THROW, simulate_batch
+from dynamics import LITERATURE, REFERENCE_THROW
 from inference import (
     ErrorCorrelation,
     TrackData,
@@ -90,25 +91,6 @@ def test_refitted_likelihood_is_the_dense_gaussian():
         np.testing.assert_allclose(chi2[n], r @ np.linalg.solve(big, r), rtol=1e-8)
 
 
-def _fisher_sigma(t: np.ndarray, sigma: float, corr: ErrorCorrelation | None) -> np.ndarray:
-    """Cramer-Rao sigma of CL0..CDa for the reference throw (known), noise sigma (m) per axis,
-    temporal correlation ``corr`` per axis; central differences of ``simulate_batch``."""
-    base = LITERATURE["seed"].to_array()
-    h = 1e-5 * np.abs(TRUTH)
-    coefs = np.repeat(base[None, :], 8, axis=0)
-    for j in range(4):
-        coefs[2 * j, j] += h[j]
-        coefs[2 * j + 1, j] -= h[j]
-    res = simulate_batch(REFERENCE_THROW.to_array(), t, coefficients=coefs)
-    pos = res.states[:, :, :3]
-    after = np.arange(t.size)[None, :] >= res.n_valid[:, None]
-    pos = np.where(after[:, :, None], res.landing_state[:, None, :3], pos)
-    J = np.stack([(pos[2 * j] - pos[2 * j + 1]) / (2 * h[j]) for j in range(4)], axis=-1)  # (m,3,4)
-    Cinv = np.linalg.inv(np.eye(t.size) if corr is None else corr.matrix(t))
-    F = sum(J[:, a, :].T @ Cinv @ J[:, a, :] for a in range(3)) / sigma**2
-    return np.sqrt(np.diag(np.linalg.inv(F)))
-
-
 @pytest.mark.parametrize("case", ["sigma_too_small", "correlation_unstated"])
 def test_refit_makes_wrong_stated_errors_honest(case):
     # the track states 1 cm independent errors; the truth is 2 cm independent, or 1 cm with a
@@ -131,7 +113,7 @@ def test_refit_makes_wrong_stated_errors_honest(case):
                   progress=False)
     as_stated = fit(data, errors="track", **common)
     refit = fit(data, **common)
-    crb = _fisher_sigma(t, true_sigma, corr)
+    crb, _ = cramer_rao(t, true_sigma, correlation=corr)
     ratio_stated = as_stated.std[:4] / crb
     ratio_refit = refit.std[:4] / crb
     assert np.all(ratio_stated < 0.75), ratio_stated

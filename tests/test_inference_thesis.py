@@ -12,8 +12,9 @@ import warnings
 
 import numpy as np
 import pytest
+from cramer_rao import cramer_rao
 
-from dynamics import LITERATURE, REFERENCE_THROW, simulate_batch
+from dynamics import LITERATURE, REFERENCE_THROW
 from inference import fit
 from inference.synthetic import synthetic_track
 
@@ -28,29 +29,6 @@ def thesis():
     post = fit(data, initial_state=REFERENCE_THROW, seed=NOISE_SEED, walkers=16, threads=1,
                progress=False)
     return data, post
-
-
-def fisher_sigma(t: np.ndarray, sigma: float, *, rel: float = 1e-5) -> tuple[np.ndarray, np.ndarray]:
-    """Cramer-Rao sigma and correlation from the model Jacobian at the truth.
-
-    Independent of the inference code: central differences of positions from
-    ``simulate_batch`` (after landing: the landing point), F = J^T J / sigma^2.
-    """
-    base = LITERATURE["seed"].to_array()
-    h = rel * np.abs(TRUTH)
-    coefs = np.repeat(base[None, :], 8, axis=0)
-    for j in range(4):
-        coefs[2 * j, j] += h[j]
-        coefs[2 * j + 1, j] -= h[j]
-    res = simulate_batch(REFERENCE_THROW.to_array(), t, coefficients=coefs)
-    assert res.ok.all()
-    pos = res.states[:, :, :3]
-    after = np.arange(t.size)[None, :] >= res.n_valid[:, None]
-    pos = np.where(after[:, :, None], res.landing_state[:, None, :3], pos)
-    J = np.stack([(pos[2 * j] - pos[2 * j + 1]).ravel() / (2 * h[j]) for j in range(4)], axis=1)
-    cov = np.linalg.inv(J.T @ J / sigma**2)
-    s = np.sqrt(np.diag(cov))
-    return s, cov / np.outer(s, s)
 
 
 def test_recovers_truth_within_two_sigma(thesis):
@@ -71,14 +49,14 @@ def test_thesis_correlations(thesis):
     data, post = thesis
     c = post.corr
     assert c[2, 3] < -0.5 and c[0, 1] < -0.5
-    _, fisher_corr = fisher_sigma(data.t, 0.05)
+    _, fisher_corr = cramer_rao(data.t, 0.05)
     np.testing.assert_allclose(c, fisher_corr, atol=0.1)
 
 
 def test_cramer_rao(thesis):
     """Posterior sigma of each parameter within 25 % of the Fisher-information value."""
     data, post = thesis
-    s_fisher, _ = fisher_sigma(data.t, 0.05)
+    s_fisher, _ = cramer_rao(data.t, 0.05)
     ratio = post.std / s_fisher
     assert np.all(np.abs(ratio - 1.0) < 0.25), ratio
 

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import warnings
 from pathlib import Path
 
 from dynamics.cliutil import Parser, run_main
@@ -63,15 +64,19 @@ def _run(args: argparse.Namespace) -> int:
     extra = None
     if args.fit:
         try:
-            from inference import run_fit
+            from inference import print_warnings, run_fit
         except ImportError:
             raise ValueError("--fit needs the inference package (inference.run_fit)") from None
 
         def extra(track_result, folder: Path, rec) -> None:
             # Footage mode: the fit goes into the same output folder (fit/) and the same
             # recording (track.rrd) as the track, before the folder is renamed into place.
-            run_fit(track_result, out_dir=folder / "fit", recording=rec, seed=args.seed,
-                    progress=True)
+            # Its warnings are printed here, except the track's own (the track prints those).
+            with warnings.catch_warnings(record=True) as caught:
+                warnings.simplefilter("always", RuntimeWarning)
+                post = run_fit(track_result, out_dir=folder / "fit", recording=rec,
+                               seed=args.seed, progress=True)
+            print_warnings(post.warnings, caught, skip_source="track")
     out = out or "track_out"
     tr = track(videos, rig=rig, out=out, progress=True, detections=args.detections, fps=args.fps,
                overwrite=args.overwrite, recording=not args.no_rrd, extra=extra,
