@@ -59,6 +59,13 @@ SMOOTHED_MESSAGE = ("no raw measurements given: fitting the track samples with a
                     "(correlated); pass the measurements CSV for the calibrated raw likelihood")
 
 
+def check_errors_mode(errors: str) -> str:
+    """``errors`` if it is one of :data:`ERROR_MODES`, else ValueError listing them."""
+    if errors not in ERROR_MODES:
+        raise ValueError(f"unknown errors mode {errors!r}; use one of {', '.join(ERROR_MODES)}")
+    return errors
+
+
 def resolve_likelihood(likelihood: str | None, data: TrackData) -> str:
     """``raw`` when raw measurements exist (the calibrated choice), else ``smoothed``."""
     if likelihood is None:
@@ -160,6 +167,7 @@ def least_squares_fit(logpost: LogPosterior, *, start: Coefficients | str | None
                       centre: np.ndarray | None = None, errors: str = "refit") -> LeastSquaresFit:
     """Optimum from :func:`starting_points`; with ``errors="refit"`` the error model is then
     re-estimated from the residuals and the optimum refound, :data:`REFIT_ROUNDS` times."""
+    check_errors_mode(errors)
     opt = optimize(logpost, starting_points(logpost, start=start, centre=centre))
     stated, stated_opt = logpost, opt
     if errors == "refit":
@@ -262,8 +270,7 @@ def fit(data: TrackData | Any, *, initial_state: InitialState | dict | np.ndarra
         tests, convergence), each of the fit's own also issued as a Python warning.
     """
     walkers = int(walkers)
-    if errors not in ERROR_MODES:
-        raise ValueError(f"unknown errors mode {errors!r}; use one of {', '.join(ERROR_MODES)}")
+    check_errors_mode(errors)
     logpost, data, which, centre = build_posterior(
         data, initial_state=initial_state, t0=t0, free=free, coefficients=coefficients,
         priors=priors, prior_set=prior_set, likelihood=likelihood, disc=disc, ground=ground)

@@ -106,6 +106,7 @@ def main(argv: list[str] | None = None) -> int:
                        "std": post.std[:4].tolist(), "converged": post.converged,
                        "error_model": post.settings.get("error_model"),
                        "warnings": [w["code"] for w in post.warnings],
+                       "residual_tests": post.checks,
                        "steps": post.chain.steps, "tau_max": float(np.max(post.tau)),
                        "fit_seconds": time.perf_counter() - t1}
                 records.append(rec)

@@ -120,7 +120,8 @@ def test_prior_forms_and_values(tmp_path):
 def test_prior_excluding_the_start():
     d = synthetic_track(seed=0)
     with pytest.raises(ValueError, match="prior excludes the starting point: CDa=2.72"):
-        fit(d, initial_state=REFERENCE_THROW, start="potts_crowther", steps=10, progress=False)
+        fit(d, initial_state=REFERENCE_THROW, start="potts_crowther", prior_set="thesis",
+            steps=10, progress=False)
     with pytest.raises(ValueError, match="not a free parameter"):
         fit(d, initial_state=REFERENCE_THROW, priors={"CM0": [-1, 1]}, steps=10, progress=False)
 
