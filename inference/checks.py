@@ -14,7 +14,7 @@ are iid N(0, 1) if that model is right:
   sample autocorrelations rho_k over lags k = 1..h (h = min(10, m / 5)), summed over the three
   components, against chi^2(3 h).
 
-Codes (:func:`error_warnings`, :func:`prior_edge_warnings`):
+Codes (:func:`assess_errors`, :func:`prior_edge_warnings`):
 
 * ``misfit`` (``errors="refit"``): the refitted error model had to inflate the errors by more
   than :data:`INFLATION_LIMIT` (a whitened-residual scale, or the Laplace width of a free
@@ -24,11 +24,15 @@ Codes (:func:`error_warnings`, :func:`prior_edge_warnings`):
   a wrong prior, or a wrong track), not honest noise.
 * ``errors_overstated`` (``errors="refit"``): a whitened-residual scale below
   ``1 / INFLATION_LIMIT``: the track's sigma is larger than its scatter about the flight.
-* ``residuals_inconsistent``: the residual tests reject the error model the posterior was
-  sampled with (p < :data:`P_LIMIT`): the track's as stated (``errors="track"``: chi^2 or
-  whiteness), or the refitted one (whiteness only: the refit sets chi^2 / nu to 1).
+* ``residuals_inconsistent`` (``errors="track"``): the residual tests reject the track's
+  errors as stated (p < :data:`P_LIMIT`), which the posterior is then sampled with.
 * ``prior_edge``: a prior bound within :data:`EDGE_SIGMA` posterior sigma of the posterior
   mean, or the optimum on the bound: the prior, not the data, sets that side of the posterior.
+
+The tests after the refit are recorded too (the refit sets chi^2 / nu to 1 by construction;
+its whiteness p-value is not warned on: on rendered footage, whose fits are calibrated, it
+falls below 1e-3 on 1 clip in 6, the single white + exponential correlation leaving a little
+structure).
 """
 
 from __future__ import annotations
@@ -93,8 +97,8 @@ def residual_tests(logpost: LogPosterior, x: np.ndarray) -> dict[str, Any]:
             "lag1_correlation": float(np.mean(rho[0]))}
 
 
-def _rejected(tests: dict[str, Any], *, chi2: bool = True) -> bool:
-    return (chi2 and tests["p_chi2"] < P_LIMIT) or tests["p_white"] < P_LIMIT
+def _rejected(tests: dict[str, Any]) -> bool:
+    return tests["p_chi2"] < P_LIMIT or tests["p_white"] < P_LIMIT
 
 
 def _p(p: float) -> str:
@@ -169,20 +173,14 @@ def assess_errors(stated: LogPosterior, stated_opt: Optimum, used: LogPosterior,
             fraction=float(em["fraction"]), tau_s=em["tau_s"], track_span_s=span,
             **_numbers(before)))
     if scales.min() < 1.0 / INFLATION_LIMIT:
-        axes = [str(i) for i in np.flatnonzero(scales < 1.0 / INFLATION_LIMIT)]
+        axes = ["xyz"[i] for i in np.flatnonzero(scales < 1.0 / INFLATION_LIMIT)]
         out.append(warning(
             "errors_overstated",
             f"the track's errors are larger than its scatter about the fitted flight (scaled "
-            f"down to {scales.min():.2f}x in whitened component(s) {', '.join(axes)}): the "
-            "tracker overstates its sigma; the fit used the smaller errors, check the track",
+            f"down to {scales.min():.2f}x along {', '.join(axes)}, in the frame of the track's "
+            "covariance): the tracker overstates its sigma; the fit used the smaller errors, "
+            "check the track",
             source="fit", min_scale=float(scales.min())))
-    if _rejected(after, chi2=False):     # the refit sets chi2 / dof to 1 by construction
-        out.append(warning(
-            "residuals_inconsistent",
-            "the residuals contradict even the refitted error model (" + _test_text(after)
-            + "): the posterior widths are not to be trusted; check the model, the prior and the "
-            "track",
-            source="fit", errors="refit", **_numbers(after)))
     return record, out
 
 
