@@ -165,10 +165,10 @@ def assess_errors(stated: LogPosterior, stated_opt: Optimum, used: LogPosterior,
     if reasons:
         out.append(warning(
             "misfit",
-            "the flight model does not fit the track within its errors: the error refit had to "
-            "widen them (" + "; ".join(reasons) + "); a wrong model, a wrong prior or a wrong "
-            "track, not noise: check the residuals in predictive.png, the prior bounds and the "
-            "track's warnings",
+            "the flight model does not fit the track within its stated errors: the error refit "
+            "had to widen them (" + "; ".join(reasons) + "): a wrong model, a wrong prior, or a "
+            "wrong track (its errors, rig or timing); check the residuals in predictive.png, the "
+            "prior bounds and the track's warnings",
             source="fit", max_scale=float(scales.max()), max_widening=widening[worst],
             fraction=float(em["fraction"]), tau_s=em["tau_s"], track_span_s=span,
             **_numbers(before)))

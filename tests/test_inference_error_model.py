@@ -15,6 +15,7 @@ from cramer_rao import cramer_rao
 from dynamics import LITERATURE, REFERENCE_THROW
 from inference import (
     ErrorCorrelation,
+    FitWarning,
     TrackData,
     TrackLikelihood,
     estimate_error_model,
@@ -111,8 +112,13 @@ def test_refit_makes_wrong_stated_errors_honest(case):
     data = TrackData(t=t, positions=obs, sigma=sig, raw_t=t, raw_positions=obs, raw_sigma=sig)
     common = dict(initial_state=REFERENCE_THROW, walkers=16, steps=2500, seed=2, threads=1,
                   progress=False)
-    as_stated = fit(data, errors="track", **common)
-    refit = fit(data, **common)
+    # both fits say the stated errors are wrong (inference.checks)
+    with pytest.warns(FitWarning, match="contradict the track's stated errors"):
+        as_stated = fit(data, errors="track", **common)
+    with pytest.warns(FitWarning, match="does not fit the track within its stated errors"):
+        refit = fit(data, **common)
+    assert [w["code"] for w in as_stated.warnings] == ["residuals_inconsistent"]
+    assert [w["code"] for w in refit.warnings] == ["misfit"]
     crb, _ = cramer_rao(t, true_sigma, correlation=corr)
     ratio_stated = as_stated.std[:4] / crb
     ratio_refit = refit.std[:4] / crb

@@ -78,7 +78,7 @@ def _assess(data: TrackData, errors: str) -> tuple[dict, list[dict]]:
 @pytest.mark.filterwarnings("ignore:emcee chain not converged")
 def test_wrong_error_scale_warns():
     # the track says 2 cm, the errors are 5 cm: the refit must inflate them 2.5x
-    with pytest.warns(FitWarning, match="does not fit the track within its errors"):
+    with pytest.warns(FitWarning, match="does not fit the track within its stated errors"):
         post = fit(_track(0.02, 0.05), seed=2, **QUICK)
     misfit = [w for w in post.warnings if w["code"] == "misfit"]
     assert len(misfit) == 1 and misfit[0]["max_scale"] == pytest.approx(2.5, rel=0.1)
