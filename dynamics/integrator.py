@@ -496,3 +496,8 @@ def integrate_fixed(state0, t_end, n_steps, coef, disc):
             y[i] = yn[i]
             k1[i] = k7[i]
     return y, emax
+
+
+#: The compiled kernel behind :func:`integrate_batch` (what a fit runs; :mod:`dynamics.jitcache`
+#: asks whether it is cached yet).
+BATCH_KERNELS = (_integrate_batch_into,)

@@ -59,6 +59,11 @@ def run_fit(track: Any, *, out_dir: str | os.PathLike, initial_state: Any = None
     """
     out = Path(out_dir)
     check_output_dir(out, overwrite=overwrite)          # fail before the (long) fit
+    if progress:
+        from dynamics.integrator import BATCH_KERNELS
+        from dynamics.jitcache import announce_compile
+
+        announce_compile(BATCH_KERNELS, "the flight integrator", seconds="30 s")
     post = fit(track, initial_state=initial_state, free=free, coefficients=coefficients,
                walkers=walkers, steps=steps, likelihood=likelihood, seed=seed, progress=progress,
                **options)

@@ -28,11 +28,13 @@ def forward_many(params, x0, P0, Fs, Qs1, dts, gstart, obs_cam, obs_z, obs_dir, 
     n = params.shape[0]
     out = np.empty(n)
     terms = np.zeros((n, gstart.shape[0] - 1))
+    # run-time (not literal) mode and store flags: one compiled forward() serves every caller
+    mode, store = np.int64(2), n < 0
     for i in nb.prange(n):
         ll, _, _, _, _ = forward(x0, P0, Fs, Qs1, dts, params[i, 0], params[i, 1], params[i, 2],
                                  params[i, 3], params[i, 4], params[i, 5:], gstart, obs_cam,
                                  obs_z, obs_dir, obs_size, diameter, R, t, intr, dist, Rown,
-                                 centre, Wm, Wc, spread, 2, fixed, chi2_table, 0.0, end_after,
-                                 False, terms[i])
+                                 centre, Wm, Wc, spread, mode, fixed, chi2_table, 0.0, end_after,
+                                 store, terms[i])
         out[i] = ll
     return out, terms

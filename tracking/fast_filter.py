@@ -48,7 +48,7 @@ def camera_arrays(cameras: list[Camera]) -> dict[str, np.ndarray]:
     return {"R": R, "t": t, "intr": intr, "dist": dist, "Rown": Rown, "centre": centre}
 
 
-@nb.njit(cache=True, inline="always", error_model="numpy")
+@nb.njit(cache=True, error_model="numpy")
 def _pixel(c, x, y, z, intr, dist):
     """Distorted pixel (u, v) of camera-frame point (x, y, z) of camera c; nan behind it."""
     if z <= 0.0:
@@ -64,7 +64,7 @@ def _pixel(c, x, y, z, intr, dist):
     return xd * intr[c, 0] + intr[c, 2], yd * intr[c, 1] + intr[c, 3]
 
 
-@nb.njit(cache=True, inline="always", error_model="numpy")
+@nb.njit(cache=True, error_model="numpy")
 def project_xyz(c, X0, X1, X2, R, t, intr, dist):
     """Distorted pixel (u, v) of world point (X0, X1, X2) in camera c; nan behind the camera."""
     x = R[c, 0, 0] * X0 + R[c, 0, 1] * X1 + R[c, 0, 2] * X2 + t[c, 0]
@@ -82,7 +82,7 @@ def project_points(c, X, R, t, intr, dist):
     return out
 
 
-@nb.njit(cache=True, inline="always", error_model="numpy")
+@nb.njit(cache=True, error_model="numpy")
 def _major(c, X0, X1, X2, a0, a1, diameter, R, t, intr, dist, Rown, centre):
     """Predicted major axis (px): image of the diameter perpendicular to the line of sight that
     images along (a0, a1) (see :func:`tracking.triangulate.predict_major`).
@@ -112,7 +112,7 @@ def _major(c, X0, X1, X2, a0, a1, diameter, R, t, intr, dist, Rown, centre):
     return math.sqrt((up - um) ** 2 + (vp - vm) ** 2)
 
 
-@nb.njit(cache=True, inline="always", error_model="numpy")
+@nb.njit(cache=True, error_model="numpy")
 def _chol(A, m, L):
     """Lower Cholesky factor of A[:m, :m] into L; False if not positive definite."""
     for i in range(m):
@@ -131,7 +131,7 @@ def _chol(A, m, L):
     return True
 
 
-@nb.njit(cache=True, inline="always", error_model="numpy")
+@nb.njit(cache=True, error_model="numpy")
 def _chol_solve(L, m, b, out):
     """Solve (L L^T) out = b for vectors of length m."""
     for i in range(m):
@@ -146,7 +146,7 @@ def _chol_solve(L, m, b, out):
         out[i] = s / L[i, i]
 
 
-@nb.njit(cache=True, inline="always", error_model="numpy")
+@nb.njit(cache=True, error_model="numpy")
 def _gate_passes(S, m, y, Ls, yt, chi2_table, floor2, W):
     """Chi-square gate ``d^2 = y^T (S + floor2 I)^-1 y < chi2_table[m]`` of an m-vector innovation
     (False if that matrix is not positive definite); ``Ls``, ``yt``, ``W`` are work arrays."""
@@ -308,6 +308,7 @@ def forward(x0, P0, Fs, Qs1, dts, q, tau, sigma_bias, sigma_px, sigma_size, cam_
     ended = False
     run_rejected = 0
     log2pi = math.log(2 * math.pi)
+    one = np.int64(1)  # a run-time count (a literal 1 would compile a second _innovation)
     for k in range(ng):
         if k > 0:
             # x = F x, P = F P F^T + Q with F = diag(F_ca(dt), phi I), Q = diag(q Q1(dt),
@@ -363,7 +364,7 @@ def forward(x0, P0, Fs, Qs1, dts, q, tau, sigma_bias, sigma_px, sigma_size, cam_
             elif b - a > 1:
                 for o in range(a, b):
                     idx[0] = o
-                    m1, ok = _innovation(x, P, idx, 1, obs_cam, obs_z, obs_dir, obs_size, diameter,
+                    m1, ok = _innovation(x, P, idx, one, obs_cam, obs_z, obs_dir, obs_size, diameter,
                                          R, t, intr, dist, Rown, centre, Wm, Wc, spread, sigma_px,
                                          sigma_size, cam_scale, P33, L33, sig, Z, zm, y, bcol,
                                          isz, Szz, Cpz, A, PHt, S, colv, solv)
@@ -376,7 +377,7 @@ def forward(x0, P0, Fs, Qs1, dts, q, tau, sigma_bias, sigma_px, sigma_size, cam_
         else:
             for o in range(a, b):
                 used[o] = True
-        nk = 0
+        nk = one - one  # a run-time count (not the literal 0)
         for o in range(a, b):
             if used[o]:
                 idx[nk] = o

@@ -22,7 +22,7 @@ from .fast_filter import _major, project_xyz
 STEP = 1e-4  # Jacobian difference step, m (as tracking.triangulate._jacobian_residual)
 
 
-@nb.njit(cache=True, inline="always", error_model="numpy")
+@nb.njit(cache=True, error_model="numpy")
 def _h(X0, X1, X2, a, b, used, obs_cam, obs_dir, obs_size, diameter, R, t, intr, dist, Rown, centre,
        out):
     """Stacked predictions of the kept observations a..b-1 at (X0, X1, X2) into ``out``; count."""
@@ -40,7 +40,7 @@ def _h(X0, X1, X2, a, b, used, obs_cam, obs_dir, obs_size, diameter, R, t, intr,
     return m
 
 
-@nb.njit(cache=True, inline="always", error_model="numpy")
+@nb.njit(cache=True, error_model="numpy")
 def _inv3(A, out):
     """Inverse of a 3x3 matrix by cofactors; False if singular or not finite."""
     c00 = A[1, 1] * A[2, 2] - A[1, 2] * A[2, 1]
@@ -60,7 +60,7 @@ def _inv3(A, out):
     return True
 
 
-@nb.njit(cache=True, inline="always", error_model="numpy")
+@nb.njit(cache=True, error_model="numpy")
 def _normal_matrix(J, w, m, A):
     """``A = J^T W J`` (3, 3) over the first ``m`` rows, ``W = diag(w)``."""
     for i in range(3):
@@ -71,7 +71,7 @@ def _normal_matrix(J, w, m, A):
             A[i, j] = acc
 
 
-@nb.njit(cache=True, inline="always", error_model="numpy")
+@nb.njit(cache=True, error_model="numpy")
 def _jac_res(X, a, b, z, used, obs_cam, obs_dir, obs_size, diameter, R, t, intr, dist, Rown, centre,
              hp, hm, J, r):
     """Central-difference Jacobian J (m, 3) and residual r = z - h(X); False if not finite."""

@@ -24,7 +24,7 @@ from .smoother import TrackSmoother, group_observations, reprojection_errors
 from .track_result import Track
 from .triangulate import SIZE_SYSTEMATIC, Observation, size_scale_covariance
 from .video import probe_video
-from .warmup import start_warmup
+from .warmup import announce_first_compile, start_warmup
 
 
 class DiscNotFoundError(ValueError):
@@ -251,6 +251,8 @@ def track(videos: Sequence[str | os.PathLike] = (), *, rig: Rig | str | os.PathL
         raise ValueError(f"size_systematic must be a fraction in [0, 0.5), got {size_systematic}")
     if out is not None:
         outputs.check_target(out, overwrite=overwrite)
+    if progress and rig is not None:
+        announce_first_compile()
     if detections is not None:
         if rig is None:
             raise ValueError("--detections needs --rig (3D recovery needs calibrated cameras)")

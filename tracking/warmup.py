@@ -65,6 +65,21 @@ def _run(rig: Rig) -> None:
         pass
 
 
+def backend_kernels() -> tuple:
+    """The compiled (numba) kernels the smoother runs: the warm-up loads or compiles them."""
+    from . import fast_batch, fast_filter, fast_points
+
+    return fast_filter.forward, fast_batch.forward_many, fast_points.raw_points
+
+
+def announce_first_compile() -> bool:
+    """Print one line on stderr if the back end's kernels are not in numba's cache yet (the
+    first run of a fresh install compiles them); returns whether it did."""
+    from dynamics.jitcache import announce_compile
+
+    return announce_compile(backend_kernels(), "the tracker's filter kernels", seconds="30 s")
+
+
 def start_warmup(rig: Rig) -> threading.Thread | None:
     """Start loading the back end's compiled kernels for ``rig`` in a daemon thread.
 
