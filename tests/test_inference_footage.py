@@ -3,9 +3,12 @@
 Nine initial-state values are free (``FOOTAGE_NUISANCE``); ``gamma0 dphi0 dtheta0`` are held,
 and the physics behind that is tested here: the spin angle has no effect at all, and initial
 wobble is absorbed by the orientation to micrometres. The footage posterior is still a thin,
-slightly curved ridge in 13 dimensions (autocorrelation time of several hundred steps), so a
-suite-sized chain cannot converge: the recovery test checks the optimum, the Laplace width and a
-short chain, and that the short chain is honestly reported as not converged.
+slightly curved ridge in 13 dimensions (autocorrelation time of a few hundred steps, so a run to
+convergence takes 7,500-18,000 steps): the recovery test checks the optimum, the Laplace width and
+a short chain, the sampler's settings, and that the short chain is honestly reported as not
+converged. That footage-mode chains converge (> 50 tau, tau stable to 1 %) and cover the truth
+as they claim is checked on rendered, tracked footage by CI's calibration
+(``scripts/calibration_footage.py --check``, every chain must converge).
 """
 
 from __future__ import annotations
@@ -28,6 +31,9 @@ def test_footage_mode_recovers_coefficients_within_three_sigma():
         post = fit(data, seed=31, steps=1000, threads=1, progress=False)
     assert post.names == NAMES + FOOTAGE_NUISANCE
     assert post.settings["mode"] == "footage" and not post.converged
+    # the ridge along the spin is straightened and differential-evolution moves are used
+    assert post.settings["moves"].startswith("DEMove")
+    assert post.settings["straightened_ridge"]["parameter"] == "dgamma0"
     assert np.all(np.isfinite(post.samples)) and np.all(np.isfinite(post.chain.log_prob[-1]))
     laplace = np.sqrt(np.diag(post.optimum.cov))
     z_map = (post.optimum.x[:4] - TRUTH) / laplace[:4]
@@ -93,21 +99,3 @@ def test_prior_on_a_held_value_frees_it():
     x = np.r_[TRUTH, lp.space.nuisance_from_state(REFERENCE_THROW.to_array())]
     states, _ = lp.space.unpack(x[None])
     np.testing.assert_array_equal(states[0], REFERENCE_THROW.to_array())
-
-
-def test_footage_mode_runs_to_convergence():
-    """With the spin ridge straightened and DE moves, the 13-parameter footage posterior of the
-    track converges (> 50 tau, tau stable to 1 %) in a suite-sized run. The track has 1 cm
-    errors (a camera rig's scale; at the thesis's 5 cm the wider posterior bends more and tau is
-    ~1,000 steps, so a converged run there takes ~60,000 steps)."""
-    data = synthetic_track(seed=3, sigma=0.01)
-    post = fit(data, seed=3, max_steps=30_000, progress=False)
-    assert post.converged, post.tau
-    assert post.chain.steps > 50 * np.max(post.tau)
-    assert post.settings["moves"].startswith("DEMove")
-    assert post.settings["straightened_ridge"]["parameter"] == "dgamma0"
-    laplace = np.sqrt(np.diag(post.optimum.cov))
-    ratio = post.std / laplace
-    assert np.all((ratio > 0.7) & (ratio < 1.4)), ratio
-    z = (post.mean[:4] - TRUTH) / post.std[:4]
-    assert np.all(np.abs(z) < 3.0), z
