@@ -7,6 +7,8 @@ Examples
     render-throw --out footage                       # stereo rig, reference throw, 3 s at 120 fps
     render-throw --out f --rig single --fps 240 --resolution 1280x720 --noise 3
     render-throw --out f --rig myrig.json --throw x=0,z=1.2,vx=12,theta=-0.2,dgamma=60
+    render-throw --out f --scene field --resolution 1280x720 --camera-height 1.2
+    render-throw --out f --scene field --lighting night --bitrate 8000 --people 3
 """
 
 from __future__ import annotations
@@ -22,8 +24,15 @@ from dynamics.cliutil import Parser, run_main
 from dynamics.state import parse_throw
 from tracking.rig import Rig, load_rig
 
-from .render import render_throw
+from .field import DISC_COLOURS, LIGHTINGS, STYLES, FieldScene
+from .render import SCENES, render_throw
 from .rigs import RIG_NAMES, standard_rig
+
+#: Field-scene options: CLI dest -> FieldScene knob.
+_FIELD_KNOBS = {"lighting": "lighting", "hold": "hold", "style": "style", "people": "people",
+                "jitter": "jitter", "flicker": "flicker", "mains_hz": "mains_hz",
+                "drift": "exposure_drift", "sway": "foliage_sway", "stripes": "stripe_contrast",
+                "tree_cover": "tree_cover", "disc_colour": "disc"}
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -48,7 +57,29 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--rolling-shutter", type=float, default=0.0, help="row readout time, s (default 0)")
     p.add_argument("--crf", type=int, default=18, help="libx264 CRF 0-51 (default 18)")
     p.add_argument("--preset", default="ultrafast", help="libx264 preset (default ultrafast)")
+    p.add_argument("--bitrate", type=float, default=None,
+                   help="cap each video's bitrate, kbit/s, as a phone does (default: no cap)")
+    p.add_argument("--camera-height", type=float, default=None,
+                   help="standard rig: camera height, m (default 3; ~1.2 puts the horizon behind the flight)")
     p.add_argument("--seed", type=int, default=0, help="seed of texture, distractors, noise")
+    f = p.add_argument_group("field scene (with --scene field; defaults: docs/scenes.md)")
+    f.add_argument("--scene", choices=SCENES, default="clean",
+                   help="clean (uniform sunlit field, default) or field (real-world effects)")
+    f.add_argument("--lighting", choices=LIGHTINGS, default=None,
+                   help="day (default) or night (floodlit, flicker 0.3, white disc)")
+    f.add_argument("--hold", type=float, default=None, help="s of the clip before release (default 0.5)")
+    f.add_argument("--no-thrower", action="store_true", help="no thrower: the clip starts at release")
+    f.add_argument("--style", choices=STYLES, default=None, help="throw of the right-handed thrower")
+    f.add_argument("--people", type=int, default=None, help="people crossing in front of the flight")
+    f.add_argument("--jitter", type=float, default=None, help="camera shake, rms px per axis (default 0.4)")
+    f.add_argument("--flicker", type=float, default=None, help="light modulation depth 0-1")
+    f.add_argument("--mains-hz", type=float, default=None, help="mains frequency, Hz (default 50)")
+    f.add_argument("--drift", type=float, default=None, help="auto-exposure drift, rms log gain")
+    f.add_argument("--sway", type=float, default=None, help="tree-top sway amplitude, degrees")
+    f.add_argument("--stripes", type=float, default=None, help="mowing-stripe contrast (fraction)")
+    f.add_argument("--tree-cover", type=float, default=None, help="fraction of the horizon with trees")
+    f.add_argument("--disc-colour", default=None,
+                   help=f"disc colour: {'|'.join(DISC_COLOURS)} or R,G,B (default orange; night: white)")
     p.add_argument("--overwrite", action="store_true", help="replace a non-empty output folder")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     return p
@@ -73,12 +104,14 @@ def _build_rig(args: argparse.Namespace) -> Rig:
     if args.rig in RIG_NAMES:
         size = _resolution(args.resolution) if args.resolution is not None else (1920, 1080)
         fps = 120.0 if args.fps is None else args.fps
-        return standard_rig(args.rig, fps=fps, resolution=size, exposure=args.exposure)
+        height = {} if args.camera_height is None else {"height": args.camera_height}
+        return standard_rig(args.rig, fps=fps, resolution=size, exposure=args.exposure, **height)
     path = Path(args.rig)
     if not path.suffix == ".json" and not path.exists():
         standard_rig(args.rig)  # raises: unknown rig name, listing the known ones
-    if args.resolution is not None:
-        raise ValueError("--resolution applies to standard rigs only (a rig file fixes K and image_size)")
+    if args.resolution is not None or args.camera_height is not None:
+        raise ValueError("--resolution and --camera-height apply to standard rigs only "
+                         "(a rig file fixes K, image_size and the pose)")
     rig = load_rig(path)
     cams = []
     for cam in rig:
@@ -89,8 +122,37 @@ def _build_rig(args: argparse.Namespace) -> Rig:
     return Rig(tuple(cams))
 
 
+def _disc_colour(text: str) -> str | tuple[float, ...]:
+    if text in DISC_COLOURS:
+        return text
+    try:
+        rgb = tuple(float(v) for v in text.split(","))
+    except ValueError:
+        rgb = ()
+    if len(rgb) != 3:
+        raise ValueError(f"--disc-colour must be {'|'.join(DISC_COLOURS)} or R,G,B (0-255), got {text!r}")
+    return rgb
+
+
+def _field(args: argparse.Namespace) -> FieldScene | None:
+    """The FieldScene of the field options (None for the clean scene, which refuses them)."""
+    used = [dest for dest in _FIELD_KNOBS if getattr(args, dest) is not None]
+    if args.scene != "field":
+        if used or args.no_thrower:
+            opts = [f"--{d.replace('_', '-')}" for d in used] + ["--no-thrower"] * args.no_thrower
+            raise ValueError(f"{', '.join(opts)} need --scene field")
+        return None
+    given = {_FIELD_KNOBS[d]: getattr(args, d) for d in used}
+    if args.no_thrower:
+        given["thrower"] = False
+    if "disc" in given:
+        given["disc"] = _disc_colour(given["disc"])
+    return FieldScene.night(**given) if given.get("lighting") == "night" else FieldScene(**given)
+
+
 def _run(args: argparse.Namespace) -> int:
     rig = _build_rig(args)
+    look = _field(args)
     throw = REFERENCE_THROW if args.throw is None else parse_throw(args.throw)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
@@ -99,6 +161,7 @@ def _run(args: argparse.Namespace) -> int:
             noise=args.noise, blur=not args.no_blur, seed=args.seed, overwrite=args.overwrite,
             progress=not args.quiet, distractors=args.distractors,
             rolling_shutter=args.rolling_shutter, crf=args.crf, preset=args.preset,
+            scene=args.scene, field=look, bitrate=args.bitrate,
         )
     for w in caught:
         print(f"warning: {w.message}", file=sys.stderr)

@@ -9,6 +9,7 @@ band (outer 18 % of the radius), shaded by the sun and darker seen from below.
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import cv2
 import numpy as np
@@ -120,11 +121,16 @@ class DiscPainter:
     camera : Camera
     diameter : float
         Disc diameter, m.
+    body_rgb, rim_rgb : (3,) floats
+        Colours (RGB, 0-255 DN) of the body (before shading) and of the rim band.
     """
 
-    def __init__(self, camera: Camera, diameter: float) -> None:
+    def __init__(self, camera: Camera, diameter: float, *, body_rgb: Any = BODY_RGB,
+                 rim_rgb: Any = RIM_RGB) -> None:
         self.camera = camera
         self.diameter = float(diameter)
+        self.body_rgb = np.asarray(body_rgb, dtype=np.float32).reshape(3)
+        self.rim_rgb = np.asarray(rim_rgb, dtype=np.float32).reshape(3)
 
     def outlines(self, states: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Projected outer rim, body outline (n, N_RIM, 2) px, and body shade (n,)."""
@@ -156,6 +162,16 @@ class DiscPainter:
         Each sample's coverage is computed on a ``SUPERSAMPLE``-times finer grid (polygon fill)
         and area-averaged, so the blob's intensity centroid keeps sub-pixel accuracy.
         """
+        done = self.composite(background, states)
+        return None if done is None else done[:2]
+
+    def composite(self, background: np.ndarray, states: np.ndarray
+                  ) -> tuple[tuple[int, int, int, int], np.ndarray, np.ndarray] | None:
+        """As :meth:`paint`, also returning the disc's coverage of each box pixel (h, w) float32.
+
+        The coverage (0-1) is the fraction of the exposure each pixel's area is covered by the
+        disc (outer rim), averaged over the sub-frame samples; its sum is the disc's area, px^2.
+        """
         outer, inner, body = self.outlines(states)
         box = self.bbox(outer)
         if box is None:
@@ -164,6 +180,7 @@ class DiscPainter:
         S = SUPERSAMPLE
         bg = background[y0:y1, x0:x1].astype(np.float32)
         acc = np.zeros_like(bg)
+        cover = np.zeros(bg.shape[:2] + (1,), dtype=np.float32)
         big = np.zeros(((y1 - y0) * S, (x1 - x0) * S), dtype=np.uint8)
         origin = np.array([x0, y0], dtype=np.float64)
         for k in range(len(outer)):
@@ -178,6 +195,8 @@ class DiscPainter:
                 alphas.append(a.astype(np.float32)[..., None] * (1.0 / 255.0))
             ao, ai = alphas
             ai = np.minimum(ai, ao)
-            acc += bg * (1.0 - ao) + RIM_RGB * (ao - ai) + (BODY_RGB * np.float32(body[k])) * ai
+            acc += bg * (1.0 - ao) + self.rim_rgb * (ao - ai) + (self.body_rgb * np.float32(body[k])) * ai
+            cover += ao
         acc *= 1.0 / len(outer)
-        return box, np.clip(acc + 0.5, 0, 255).astype(np.uint8)
+        cover *= 1.0 / len(outer)
+        return box, np.clip(acc + 0.5, 0, 255).astype(np.uint8), cover[..., 0]

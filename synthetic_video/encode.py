@@ -33,10 +33,13 @@ class VideoWriter:
         libx264 constant rate factor (0 lossless ... 51; 18 is visually lossless).
     preset : str
         libx264 preset (``ultrafast`` ... ``veryslow``).
+    bitrate : float, optional
+        Cap on the bitrate, kbit/s (libx264 VBV ``maxrate`` with a 1 s ``bufsize``), as a phone
+        encodes; ``crf`` still sets the quality where the cap leaves room.
     """
 
     def __init__(self, path: str | os.PathLike, image_size: tuple[int, int], fps: float, *,
-                 crf: int = 18, preset: str = "ultrafast") -> None:
+                 crf: int = 18, preset: str = "ultrafast", bitrate: float | None = None) -> None:
         self.width, self.height = (int(v) for v in image_size)
         if self.width % 2 or self.height % 2:
             raise ValueError(f"H.264 yuv420p needs an even image size, got {self.width}x{self.height}")
@@ -47,6 +50,9 @@ class VideoWriter:
         self.stream.pix_fmt = "yuv420p"
         self.stream.codec_context.time_base = 1 / self.rate
         self.stream.options = {"crf": str(int(crf)), "preset": str(preset)}
+        if bitrate is not None:
+            kbit = str(max(int(round(bitrate)), 1))
+            self.stream.options = {**self.stream.options, "maxrate": f"{kbit}k", "bufsize": f"{kbit}k"}
         cc = self.stream.codec_context
         # BT.601 (SMPTE 170M) limited range: the matrix cv2.COLOR_RGB2YUV_I420 uses
         cc.color_primaries, cc.color_trc, cc.colorspace, cc.color_range = 6, 6, 6, 1

@@ -17,12 +17,26 @@ Outputs (one folder, written to a temporary sibling and renamed into place when 
     in :func:`cv2.fitEllipse` conventions -- ``((u_e, v_e), (minor, major), angle)`` is the
     RotatedRect fitEllipse returns for the projected rim, so ``angle`` is the direction of the
     minor axis from +u towards +v in [0, 180) (major axis at ``angle - 90``) -- and
-    ``visible`` (1 if the centre is in front of the camera and inside the image, else 0).
+    ``visible`` (1 if the centre is in front of the camera and inside the image, else 0);
+    then ``held`` (1 while the disc is in the thrower's hand, before release, else 0),
+    ``occluded`` (fraction 0-1 of the disc's exposure-averaged projected area hidden by
+    people or the thrower), ``jitter_u, jitter_v`` (px, the image shift of that frame from
+    camera jitter; ``u, v`` already include it: they are where the disc's centre appears in
+    that frame) and ``gain`` (brightness gain of the light and auto-exposure at the disc's
+    capture, 1 = nominal). The clean scene has no thrower, occluder, jitter or gain:
+    ``0, 0, 0, 0, 1``. In the field scene rows before release (``t < 0``) carry the held
+    disc's state (:mod:`synthetic_video.thrower`).
 ``render.rrd``
     Rerun recording: true 3D path and disc, camera frusta, videos, true 2D centres, plots,
     with a blueprint.
 
 After landing the disc rests flat on the ground at its landing point (it stays in the shot).
+
+Scenes: ``scene="clean"`` (default) is the uniform sunlit field of
+:func:`~synthetic_video.render_background`; ``scene="field"`` with ``field=FieldScene(...)``
+adds the real world's failure classes (``docs/scenes.md``). With a thrower the clip starts
+``field.hold`` s before release and ``rig.json``'s ``time_offset`` says so (frame 0 at
+``time_offset - hold``); ``rig.json`` is the nominal rig (no jitter).
 """
 
 from __future__ import annotations
@@ -48,11 +62,17 @@ from tracking.rig import Rig, save_rig
 
 from .disc_image import DiscPainter, pixel_truth
 from .encode import VideoWriter
+from .field import FieldScene
+from .field_render import render_field_camera
 from .scene import SensorNoise, Walkers, render_background
+from .thrower import HeldFlight, Thrower
 from .timing import FlightSampler, n_frames, subframe_offsets
 
 TRUTH_COLUMNS: tuple[str, ...] = ("camera", "frame", "t", *STATE_NAMES,
-                                  "u", "v", "major", "minor", "angle", "visible")
+                                  "u", "v", "major", "minor", "angle", "visible",
+                                  "held", "occluded", "jitter_u", "jitter_v", "gain")
+#: Scene names of :func:`render_throw`.
+SCENES: tuple[str, ...] = ("clean", "field")
 
 _BLUR_STEP_PX = 0.3  # largest disc displacement between blur samples, px
 _MAX_BLUR_SAMPLES = 48
@@ -84,6 +104,8 @@ class RenderResult:
         Wall-clock seconds: ``simulate``, ``background`` (scene textures), ``frames`` (the
         per-frame render + encode loops of all cameras), ``rrd``.
     warnings : tuple of str
+    hold : float
+        s of the clip before release (0 without a thrower).
     """
 
     out: Path
@@ -97,6 +119,7 @@ class RenderResult:
     landing_time: float
     timings: dict[str, float] = field(default_factory=dict)
     warnings: tuple[str, ...] = field(default_factory=tuple)
+    hold: float = 0.0
 
 
 @dataclass
@@ -116,7 +139,7 @@ def _check_out(out: Path, overwrite: bool) -> None:
         raise ValueError(f"output folder {out} exists and is not empty (use overwrite / --overwrite)")
 
 
-def _plan(camera: Camera, sampler: FlightSampler, coarse_t: np.ndarray, coarse_p: np.ndarray,
+def _plan(camera: Camera, sampler: Any, coarse_t: np.ndarray, coarse_p: np.ndarray,
           *, duration: float, blur: bool, rolling_shutter: float) -> _Plan:
     nf = n_frames(camera.fps, duration)
     tf = camera.frame_times(nf)
@@ -142,7 +165,16 @@ def _plan(camera: Camera, sampler: FlightSampler, coarse_t: np.ndarray, coarse_p
 
 
 def _validate(rig: Any, duration: float, noise: float, distractors: int, rolling_shutter: float,
-              crf: int) -> None:
+              crf: int, scene: Any, field_scene: Any, bitrate: Any) -> None:
+    if scene not in SCENES:
+        raise ValueError(f"scene must be one of {', '.join(SCENES)}, got {scene!r}")
+    if field_scene is not None:
+        if scene != "field":
+            raise ValueError("field= describes the field scene: pass scene='field' with it")
+        if not isinstance(field_scene, FieldScene):
+            raise ValueError(f"field must be a FieldScene, got {type(field_scene).__name__}")
+    if bitrate is not None and not (math.isfinite(float(bitrate)) and float(bitrate) > 0):
+        raise ValueError(f"bitrate must be > 0 kbit/s, got {bitrate}")
     if not isinstance(rig, Rig):
         raise ValueError(f"rig must be a tracking.Rig, got {type(rig).__name__}")
     if not (math.isfinite(duration) and duration > 0):
@@ -182,6 +214,9 @@ def render_throw(
     preset: str = "ultrafast",
     disc: Disc | None = None,
     write_rrd: bool = True,
+    scene: str = "clean",
+    field: FieldScene | None = None,
+    bitrate: float | None = None,
 ) -> RenderResult:
     """Film a simulated flight with every camera of ``rig``.
 
@@ -219,6 +254,13 @@ def render_throw(
         Disc (its ``diameter`` sets the drawn size) and environment for the simulation.
     write_rrd : bool
         Write ``render.rrd``.
+    scene : {"clean", "field"}
+        ``clean``: today's uniform field. ``field``: the realistic scene ``field``.
+    field : FieldScene, optional
+        Knobs of the field scene (default ``FieldScene()``); only with ``scene="field"``.
+        With its thrower the clip is ``field.hold + duration`` s long, from ``-hold`` s.
+    bitrate : float, optional
+        Cap on each video's bitrate, kbit/s (a phone's encoder; default: no cap).
 
     Returns
     -------
@@ -230,12 +272,20 @@ def render_throw(
         Bad inputs (nothing is written).
     """
     duration, noise, rolling_shutter = float(duration), float(noise), float(rolling_shutter)
-    _validate(rig, duration, noise, distractors, rolling_shutter, crf)
+    _validate(rig, duration, noise, distractors, rolling_shutter, crf, scene, field, bitrate)
     out = Path(out)
     _check_out(out, overwrite)
     disc_obj = disc if disc is not None else Disc()
-    sampler = FlightSampler(throw_or_trajectory, coefficients=coefficients, disc=disc_obj)
+    sampler: Any = FlightSampler(throw_or_trajectory, coefficients=coefficients, disc=disc_obj)
     t_start = time.perf_counter()
+    look = (field if field is not None else FieldScene()) if scene == "field" else None
+    thrower, hold = None, 0.0
+    if look is not None and look.thrower:
+        thrower = Thrower(sampler.states([0.0])[0], style=look.style, diameter=disc_obj.diameter)
+        sampler = HeldFlight(sampler, thrower)
+        hold = float(look.hold)
+        rig = Rig(tuple(c.with_(time_offset=c.time_offset - hold) for c in rig))
+        duration += hold
     # ---- when does each camera look: a coarse pass (2 ms grid) sizes blur and rolling shutter
     t_lo = min(0.0, min(c.time_offset for c in rig) - 0.01)
     t_hi = max(c.time_offset + duration + 0.01 for c in rig)
@@ -258,29 +308,33 @@ def render_throw(
         result = _write_all(tmp, out, rig, plans, sampler, (coarse_t, coarse_p), disc_obj.diameter,
                             noise=noise,
                             seed=seed, progress=progress, distractors=int(distractors), crf=crf,
-                            preset=preset, write_rrd=write_rrd, timings=timings)
+                            preset=preset, write_rrd=write_rrd, timings=timings,
+                            look=look, thrower=thrower, hold=hold, bitrate=bitrate,
+                            rolling_shutter=rolling_shutter)
     for w in result.warnings:
         warnings.warn(w, stacklevel=2)
     return result
 
 
-def _write_all(tmp: Path, out: Path, rig: Rig, plans: list[_Plan], sampler: FlightSampler,
+def _write_all(tmp: Path, out: Path, rig: Rig, plans: list[_Plan], sampler: Any,
                path: tuple[np.ndarray, np.ndarray], diameter: float, *, noise: float, seed: int,
                progress: bool, distractors: int, crf: int, preset: str, write_rrd: bool,
-               timings: dict[str, float]) -> RenderResult:
+               timings: dict[str, float], look: FieldScene | None, thrower: Thrower | None,
+               hold: float, bitrate: float | None, rolling_shutter: float) -> RenderResult:
     cams = tuple(p.camera.with_(video=f"{p.camera.name}.mp4") for p in plans)
     out_rig = Rig(cams, base_dir=out.resolve())
     save_rig(out_rig, tmp / "rig.json")
     truths = [pixel_truth(p.camera, p.states, diameter) for p in plans]
-    with (tmp / "truth.csv").open("w", newline="") as fh:
-        w = csv.writer(fh)
-        w.writerow(TRUTH_COLUMNS)
-        for p, tr in zip(plans, truths, strict=True):
-            for k in range(len(p.capture_times)):
-                w.writerow([p.camera.name, k, f"{p.capture_times[k]:.9f}",
-                            *(f"{v:.10g}" for v in p.states[k]),
-                            *(f"{tr[c][k]:.6f}" for c in ("u", "v", "major", "minor", "angle")),
-                            int(tr["visible"][k])])
+    extras = []  # per camera: held, occluded, jitter (nf, 2), gain
+    for ci, (p, tr) in enumerate(zip(plans, truths, strict=True)):
+        nf = len(p.frame_times)
+        held = (p.capture_times < 0) if thrower is not None else np.zeros(nf, dtype=bool)
+        shake, gain = np.zeros((nf, 2)), np.ones(nf)
+        if look is not None:
+            shake = look.shake(p.frame_times, seed=seed, camera=ci)
+            gain = look.gain(p.capture_times, exposure=p.camera.exposure, seed=seed, camera=ci)
+            _shift_truth(p.camera, tr, shake)
+        extras.append([held, np.zeros(nf), shake, gain])
     visible = {p.camera.name: int(tr["visible"].sum()) for p, tr in zip(plans, truths, strict=True)}
     warn: list[str] = []
     if not any(visible.values()):
@@ -291,8 +345,27 @@ def _write_all(tmp: Path, out: Path, rig: Rig, plans: list[_Plan], sampler: Flig
     with tqdm(total=total, disable=not progress, file=sys.stderr, unit="frame",
               desc="render-throw") as bar:
         for ci, p in enumerate(plans):
-            _render_camera(tmp / f"{p.camera.name}.mp4", p, diameter, noise=noise, seed=seed,
-                           index=ci, walkers=walkers, crf=crf, preset=preset, bar=bar, timings=timings)
+            video = tmp / f"{p.camera.name}.mp4"
+            if look is None:
+                _render_camera(video, p, diameter, noise=noise, seed=seed, index=ci, walkers=walkers,
+                               crf=crf, preset=preset, bitrate=bitrate, bar=bar, timings=timings)
+            else:
+                extras[ci][1] = render_field_camera(
+                    video, p, diameter, scene=look, thrower=thrower,
+                    walkers=[*([walkers] if walkers else []), *_people(look, seed)],
+                    shake=extras[ci][2], noise=noise, seed=seed, index=ci,
+                    rolling_shutter=rolling_shutter, crf=crf, preset=preset, bitrate=bitrate,
+                    bar=bar, timings=timings)
+    with (tmp / "truth.csv").open("w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(TRUTH_COLUMNS)
+        for p, tr, (held, occ, shake, gain) in zip(plans, truths, extras, strict=True):
+            for k in range(len(p.capture_times)):
+                w.writerow([p.camera.name, k, f"{p.capture_times[k]:.9f}",
+                            *(f"{v:.10g}" for v in p.states[k]),
+                            *(f"{tr[c][k]:.6f}" for c in ("u", "v", "major", "minor", "angle")),
+                            int(tr["visible"][k]), int(held[k]), f"{occ[k]:.4f}",
+                            f"{shake[k, 0]:.5f}", f"{shake[k, 1]:.5f}", f"{gain[k]:.6f}"])
     rrd = None
     t0 = time.perf_counter()
     if write_rrd:
@@ -307,11 +380,31 @@ def _write_all(tmp: Path, out: Path, rig: Rig, plans: list[_Plan], sampler: Flig
         truth_csv=out / "truth.csv", rrd=rrd,
         n_frames={p.camera.name: len(p.frame_times) for p in plans}, visible_frames=visible,
         blur_samples={p.camera.name: p.sample_times.shape[1] for p in plans},
-        landing_time=sampler.landing_time, timings=timings, warnings=tuple(warn))
+        landing_time=sampler.landing_time, timings=timings, warnings=tuple(warn), hold=hold)
+
+
+def _shift_truth(camera: Camera, truth: dict[str, np.ndarray], shake: np.ndarray) -> None:
+    """Move the pixel truth by each frame's jitter shift (px) and redo ``visible``, in place."""
+    front = np.isfinite(truth["major"])
+    truth["u"] = truth["u"] + shake[:, 0]
+    truth["v"] = truth["v"] + shake[:, 1]
+    uv = np.column_stack([truth["u"], truth["v"]])
+    truth["visible"] = front & camera.in_view(np.where(np.isfinite(uv), uv, -1.0))
+
+
+def _people(look: FieldScene, seed: int) -> list[Walkers]:
+    """The field's people crossing (a count on random lines, or explicit paths)."""
+    people = look.people_paths()
+    if isinstance(people, int):
+        if people == 0:
+            return []
+        return [Walkers(people, seed=seed + 7, x_range=(-4.0, 18.0), y_range=look.people_y,
+                        speed=(1.0, 1.8))]
+    return [Walkers.along(people, seed=seed + 7)] if len(people) else []
 
 
 def _render_camera(path: Path, plan: _Plan, diameter: float, *, noise: float, seed: int, index: int,
-                   walkers: Walkers | None, crf: int, preset: str, bar: Any,
+                   walkers: Walkers | None, crf: int, preset: str, bitrate: float | None, bar: Any,
                    timings: dict[str, float]) -> None:
     """Stream one camera's frames into ``path``: cached background, repaint only dirty boxes."""
     cam = plan.camera
@@ -324,7 +417,7 @@ def _render_camera(path: Path, plan: _Plan, diameter: float, *, noise: float, se
     dirty: list[tuple[int, int, int, int]] = []
     t1 = time.perf_counter()
     timings["background"] += t1 - t0
-    with VideoWriter(path, cam.image_size, cam.fps, crf=crf, preset=preset) as writer:
+    with VideoWriter(path, cam.image_size, cam.fps, crf=crf, preset=preset, bitrate=bitrate) as writer:
         for k in range(len(plan.frame_times)):
             for x0, y0, x1, y1 in dirty:
                 buf[y0:y1, x0:x1] = bg[y0:y1, x0:x1]

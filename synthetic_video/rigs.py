@@ -32,6 +32,13 @@ def _resolution(resolution: tuple[int, int]) -> tuple[int, int]:
     return w, h
 
 
+def _height(height: float) -> float:
+    h = float(height)
+    if not (np.isfinite(h) and 0.1 <= h <= 50.0):
+        raise ValueError(f"camera height must be in [0.1, 50] m, got {height}")
+    return h
+
+
 def _exposure(exposure: float | None, fps: float) -> float:
     fps = float(fps)
     if not fps > 0:
@@ -45,6 +52,7 @@ def single_rig(
     resolution: tuple[int, int] = (1920, 1080),
     exposure: float | None = None,
     time_offset: float = 0.0,
+    height: float = _HEIGHT,
 ) -> Rig:
     """One sideline camera ``cam0`` 10 m from the flight's middle, seeing the whole flight.
 
@@ -58,16 +66,19 @@ def single_rig(
         Shutter time per frame, s (<= 1/fps); default ``min(0.002, 1/fps)``.
     time_offset : float
         Flight time of frame 0, s.
+    height : float
+        Camera height above the ground, m (default 3, on a stand: the disc is seen against
+        the grass; at ~1.2 m, a phone on a tripod, it crosses the horizon into the sky).
 
     Returns
     -------
     Rig
-        Camera at (7, 9.15, 3.0) m looking at (7, -0.85, 0.9) m with an 80 deg horizontal
+        Camera at (7, 9.15, ``height``) m looking at (7, -0.85, 0.9) m with an 80 deg horizontal
         field of view (range ~10 m; the disc is ~1/40 of the image width at 1920 px).
     """
     size = _resolution(resolution)
     cam = Camera.look_at(
-        "cam0", position=(7.0, _LINE_Y + 10.0, _HEIGHT), target=(7.0, _LINE_Y, 0.9),
+        "cam0", position=(7.0, _LINE_Y + 10.0, _height(height)), target=(7.0, _LINE_Y, 0.9),
         hfov_deg=80.0, image_size=size, fps=fps, exposure=_exposure(exposure, fps),
         time_offset=time_offset,
     )
@@ -80,6 +91,7 @@ def stereo_rig(
     resolution: tuple[int, int] = (1920, 1080),
     exposure: float | None = None,
     time_offset: float = 0.0,
+    height: float = _HEIGHT,
 ) -> Rig:
     """Two sideline cameras ``cam0`` (near the thrower) and ``cam1`` (near the landing point).
 
@@ -90,14 +102,16 @@ def stereo_rig(
     Returns
     -------
     Rig
-        ``cam0`` at (0, 8, 3.0) m and ``cam1`` at (14, 8, 3.0) m, 75 deg horizontal FOV.
+        ``cam0`` at (0, 8, ``height``) m and ``cam1`` at (14, 8, ``height``) m, 75 deg
+        horizontal FOV.
     """
     size = _resolution(resolution)
     exposure = _exposure(exposure, fps)
+    z = _height(height)
     cams = []
     for name, x, aim in (("cam0", 0.0, 4.5), ("cam1", 14.0, 9.5)):
         cams.append(Camera.look_at(
-            name, position=(x, 8.0, _HEIGHT), target=(aim, _LINE_Y, 0.9), hfov_deg=75.0,
+            name, position=(x, 8.0, z), target=(aim, _LINE_Y, 0.9), hfov_deg=75.0,
             image_size=size, fps=fps, exposure=exposure, time_offset=time_offset,
         ))
     return Rig(tuple(cams))
@@ -110,6 +124,7 @@ def standard_rig(
     resolution: tuple[int, int] = (1920, 1080),
     exposure: float | None = None,
     time_offset: float = 0.0,
+    height: float = _HEIGHT,
 ) -> Rig:
     """A standard rig by name: ``"single"`` (:func:`single_rig`) or ``"stereo"`` (:func:`stereo_rig`).
 
@@ -122,7 +137,8 @@ def standard_rig(
     if name not in builders:
         raise ValueError(f"unknown rig {name!r}; standard rigs are: {', '.join(RIG_NAMES)} "
                          "(or give a rig JSON file)")
-    return builders[name](fps=fps, resolution=resolution, exposure=exposure, time_offset=time_offset)
+    return builders[name](fps=fps, resolution=resolution, exposure=exposure, time_offset=time_offset,
+                          height=height)
 
 
 def rig_angle_deg(rig: Rig, point: np.ndarray | tuple[float, float, float]) -> float:

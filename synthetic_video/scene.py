@@ -8,6 +8,8 @@ the same field; it is deterministic from ``seed``. Colours are RGB, 0-255 DN.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
+from typing import Any
 
 import cv2
 import numpy as np
@@ -28,6 +30,54 @@ def _sample(tile: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
                      interpolation=cv2.INTER_LINEAR, borderMode=cv2.BORDER_WRAP)
 
 
+@dataclass(frozen=True)
+class BackgroundLook:
+    """Colours and shapes of the static field (RGB, 0-255 DN; lengths in m; angles in degrees).
+
+    The defaults are the clean scene of :func:`render_background`; :class:`~synthetic_video.FieldScene`
+    builds other looks (stronger stripes, gaps in the tree line, a floodlit night).
+
+    Attributes
+    ----------
+    grass_rgb : (3,) floats
+        Mean grass colour.
+    stripe_contrast : float
+        Mowing-stripe brightness amplitude (fraction of the grass level).
+    stripe_width : float
+        Stripe width, m (stripes run along x).
+    texture : float
+        Scale of the multi-scale grass texture (1 = clean scene).
+    tree_cover : float
+        Fraction of the horizon covered by the tree line (1 = unbroken).
+    tree_height : float
+        Scale of the tree line's elevation (1 = 1.2-3.4 deg).
+    tree_rgb, sky_low_rgb, sky_high_rgb, cloud_rgb, haze_rgb : (3,) floats
+        Tree line, sky at the horizon and at 35 deg elevation, clouds, distant-grass haze.
+    cloud : float
+        Cloud opacity (0-1).
+    pools : tuple of (x, y, radius, level)
+        Floodlit pools on the ground (m, m, m, brightness added at the centre); when given the
+        grass is lit by ``ambient`` plus the pools (a floodlit night).
+    ambient : float
+        Grass brightness outside the pools (with ``pools`` only).
+    """
+
+    grass_rgb: tuple[float, float, float] = (72.0, 118.0, 48.0)
+    stripe_contrast: float = 0.05
+    stripe_width: float = 3.0
+    texture: float = 1.0
+    tree_cover: float = 1.0
+    tree_height: float = 1.0
+    tree_rgb: tuple[float, float, float] = (38.0, 62.0, 34.0)
+    sky_low_rgb: tuple[float, float, float] = (172.0, 190.0, 212.0)
+    sky_high_rgb: tuple[float, float, float] = (80.0, 125.0, 196.0)
+    cloud_rgb: tuple[float, float, float] = (190.0, 192.0, 198.0)
+    cloud: float = 0.6
+    haze_rgb: tuple[float, float, float] = (140.0, 160.0, 150.0)
+    pools: tuple[tuple[float, float, float, float], ...] = ()
+    ambient: float = 1.0
+
+
 def render_background(camera: Camera, *, seed: int = 0) -> np.ndarray:
     """The static scene seen by ``camera``: (H, W, 3) uint8 RGB.
 
@@ -35,6 +85,24 @@ def render_background(camera: Camera, *, seed: int = 0) -> np.ndarray:
     where a wavelength covers fewer than ~2 px, so distant grass does not alias). Above the
     horizon: a dark tree line and a blue sky gradient with soft clouds, all dimmer than the disc.
     """
+    return background_layers(camera, seed=seed)[0]
+
+
+def background_layers(camera: Camera, *, seed: int = 0,
+                      look: BackgroundLook | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The static scene of ``look`` (default: the clean scene) and where its trees are.
+
+    Returns
+    -------
+    image : (H, W, 3) uint8
+        RGB.
+    trees : (H, W) bool
+        Pixels of the tree line.
+    tree_frac : (H, W) float32
+        Elevation of each pixel as a fraction of the local tree top (0 at the horizon, 1 at
+        the top; meaningful on ``trees``).
+    """
+    lk = BackgroundLook() if look is None else look
     w, h = camera.image_size
     uu, vv = np.meshgrid(np.arange(w, dtype=np.float64), np.arange(h, dtype=np.float64))
     rays = camera.rays(np.column_stack([uu.ravel(), vv.ravel()])).reshape(h, w, 3)
@@ -50,31 +118,48 @@ def render_background(camera: Camera, *, seed: int = 0) -> np.ndarray:
     tex = np.zeros((h, w), dtype=np.float32)
     for i, (lam, amp) in enumerate(((4.0, 0.10), (0.9, 0.10), (0.25, 0.10), (0.06, 0.12), (0.02, 0.12))):
         fade = np.clip((lam / np.maximum(footprint, 1e-6) - 2.0) / 3.0, 0.0, 1.0).astype(np.float32)
-        tex += amp * fade * (_sample(tiles[i], gx / lam, gy / lam) - 0.5)
-    stripes = 0.05 * np.tanh(3.0 * np.sin(np.pi * gx / 3.0)).astype(np.float32)
+        tex += amp * lk.texture * fade * (_sample(tiles[i], gx / lam, gy / lam) - 0.5)
+    stripes = lk.stripe_contrast * np.tanh(3.0 * np.sin(np.pi * gx / lk.stripe_width)).astype(np.float32)
     level = (1.0 + tex + stripes)[..., None]
-    grass = np.array([72.0, 118.0, 48.0], dtype=np.float32) * level
+    if lk.pools:  # floodlit: ambient light plus Gaussian pools of light on the grass
+        lit = np.full((h, w), lk.ambient, dtype=np.float32)
+        for px, py, radius, add in lk.pools:
+            lit += (add * np.exp(-((gx - px) ** 2 + (gy - py) ** 2) / (2 * radius**2))).astype(np.float32)
+        level = level * lit[..., None]
+    grass = np.array(lk.grass_rgb, dtype=np.float32) * level
     haze = np.clip((s - 30.0) / 150.0, 0.0, 0.6).astype(np.float32)[..., None]  # aerial perspective
-    grass = grass * (1 - haze) + np.array([140.0, 160.0, 150.0], dtype=np.float32) * haze
+    grass = grass * (1 - haze) + np.array(lk.haze_rgb, dtype=np.float32) * haze
     # ---- above the horizon: tree line then sky, by elevation angle and azimuth
     elev = np.degrees(np.arcsin(np.clip(dz, -1, 1)))
     az = np.degrees(np.arctan2(rays[..., 1], rays[..., 0]))
     tree_top = 1.2 + 1.6 * _sample(tiles[5], az / 2.0, np.zeros_like(az)) \
         + 0.6 * _sample(tiles[5], az / 0.4, np.full_like(az, 40.0))
+    if lk.tree_height != 1.0:
+        tree_top = tree_top * lk.tree_height
+    if lk.tree_cover < 1.0:  # gaps in the tree line: clumps where smooth noise is low, tapered
+        around = np.linspace(-180.0, 180.0, 3601, dtype=np.float32)[None, :] / 6.0
+        level_cut = np.quantile(_sample(tiles[2], around, np.full_like(around, 90.0)), lk.tree_cover)
+        clump = _sample(tiles[2], az / 6.0, np.full_like(az, 90.0))
+        tree_top = tree_top * np.sqrt(np.clip((level_cut - clump) / 0.06, 0.0, 1.0))
     trees = (~ground) & (elev < tree_top)
     leaf = 0.8 + 0.4 * _sample(tiles[4], az / 0.15, elev / 0.15)
-    tree_rgb = np.array([38.0, 62.0, 34.0], dtype=np.float32) * leaf[..., None]
+    tree_rgb = np.array(lk.tree_rgb, dtype=np.float32) * leaf[..., None]
     t_sky = np.clip(elev / 35.0, 0.0, 1.0).astype(np.float32)[..., None]
-    sky = (np.array([172.0, 190.0, 212.0], dtype=np.float32) * (1 - t_sky)
-           + np.array([80.0, 125.0, 196.0], dtype=np.float32) * t_sky)
+    sky = (np.array(lk.sky_low_rgb, dtype=np.float32) * (1 - t_sky)
+           + np.array(lk.sky_high_rgb, dtype=np.float32) * t_sky)
     cloud = np.clip(1.6 * (_sample(tiles[3], az / 9.0, elev / 4.0) - 0.55), 0, 1)
     cloud = cloud.astype(np.float32)[..., None]
-    sky = sky * (1 - 0.6 * cloud) + np.array([190.0, 192.0, 198.0], dtype=np.float32) * 0.6 * cloud
+    sky = sky * (1 - lk.cloud * cloud) + np.array(lk.cloud_rgb, dtype=np.float32) * lk.cloud * cloud
     img = np.where(ground[..., None], grass, np.where(trees[..., None], tree_rgb, sky))
-    return np.clip(img + 0.5, 0, 255).astype(np.uint8)
+    frac = np.clip(elev / np.maximum(tree_top, 1e-6), 0.0, 1.0).astype(np.float32)
+    return np.clip(img + 0.5, 0, 255).astype(np.uint8), trees, frac
 
 
 _SHIFT = 4  # fractional bits of cv2 drawing coordinates
+
+#: One drawing primitive in pixel coordinates: ``("poly", (n, 2) convex polygon, rgb)``,
+#: ``("fill", (n, 2) any polygon, rgb)`` or ``("circle", ((2,) centre, radius px), rgb)``.
+Primitive = tuple[str, Any, tuple[int, int, int]]
 
 
 def _fixed(points: np.ndarray) -> np.ndarray:
@@ -82,29 +167,88 @@ def _fixed(points: np.ndarray) -> np.ndarray:
     return np.round(np.asarray(points) * (1 << _SHIFT)).astype(np.int32).reshape(-1, 1, 2)
 
 
-class Walkers:
-    """Slow distractors: ``n`` people (1.75 m tall, 0.45 m wide) walking across the far field.
+@dataclass
+class Sprite:
+    """Something drawn over the background in one frame (a person, a thrower's limb).
 
-    People walk along +-x at 1.0-1.5 m/s on lines y in [-14, -6] m (behind the flight, seen
-    from the standard rigs), deterministic from ``seed``. Drawn at each frame's time without
-    motion blur (they move < 0.1 px per exposure).
+    Attributes
+    ----------
+    prims : list of Primitive
+        What to draw, in order (pixel coordinates of the image it is drawn into).
+    box : (x0, y0, x1, y1) or None
+        Pixels it may touch (exclusive end), clipped to the image; None if empty.
+    depth : float
+        Distance from the camera centre, m (larger is drawn first).
     """
 
-    def __init__(self, n: int, *, seed: int = 0) -> None:
+    prims: list[Primitive]
+    box: tuple[int, int, int, int] | None
+    depth: float
+
+
+def draw_sprite(image: np.ndarray, prims: list[Primitive], *, offset: tuple[int, int] = (0, 0),
+                value: Any = None) -> None:
+    """Draw ``prims`` anti-aliased into ``image`` in place.
+
+    ``offset`` (px, integers) is subtracted from every coordinate (draw into a crop whose
+    top-left pixel is ``offset``); ``value`` replaces every colour (e.g. 255 for a coverage mask).
+    """
+    off = np.asarray(offset, dtype=np.float64)
+    for kind, geom, rgb in prims:
+        colour = rgb if value is None else value
+        if kind == "poly":
+            cv2.fillConvexPoly(image, _fixed(geom - off), colour, lineType=cv2.LINE_AA, shift=_SHIFT)
+        elif kind == "fill":
+            cv2.fillPoly(image, [_fixed(geom - off)], colour, lineType=cv2.LINE_AA, shift=_SHIFT)
+        else:
+            centre, radius = geom
+            cv2.circle(image, tuple(int(c) for c in np.round((centre - off) * (1 << _SHIFT))),
+                       int(round(radius * (1 << _SHIFT))), colour, -1, cv2.LINE_AA, _SHIFT)
+
+
+class Walkers:
+    """People (1.75 m tall, 0.45 m wide) walking along +-x across the field.
+
+    By default ``n`` slow distractors in the far field: 1.0-1.5 m/s on lines y in [-14, -6] m
+    (behind the flight, seen from the standard rigs), deterministic from ``seed``. Drawn at
+    each frame's time without motion blur (far away they move < 0.1 px per exposure).
+
+    Parameters
+    ----------
+    n : int
+        Number of people.
+    seed : int
+    x_range, y_range : (float, float)
+        Start x and walking line y are uniform in these ranges, m.
+    speed : (float, float)
+        Walking speed range, m/s.
+    """
+
+    def __init__(self, n: int, *, seed: int = 0, x_range: tuple[float, float] = (-2.0, 16.0),
+                 y_range: tuple[float, float] = (-14.0, -6.0),
+                 speed: tuple[float, float] = (1.0, 1.5)) -> None:
         rng = np.random.default_rng([seed, 104729])
-        self.start = np.column_stack([rng.uniform(-2, 16, n), rng.uniform(-14, -6, n)])
-        self.velocity = np.column_stack([rng.choice([-1, 1], n) * rng.uniform(1.0, 1.5, n), np.zeros(n)])
+        self.start = np.column_stack([rng.uniform(*x_range, n), rng.uniform(*y_range, n)])
+        self.velocity = np.column_stack([rng.choice([-1, 1], n) * rng.uniform(*speed, n), np.zeros(n)])
         shirts = np.array([[40, 50, 110], [120, 30, 35], [60, 60, 60], [30, 80, 70], [110, 80, 40]])
         self.shirt = shirts[rng.integers(0, len(shirts), n)]
         self.phase = rng.uniform(0, 2 * np.pi, n)
 
+    @classmethod
+    def along(cls, paths: Any, *, seed: int = 0) -> Walkers:
+        """People on given straight paths: rows ``(x0, y0, vx, vy)`` (m at t = 0 s, m/s)."""
+        p = np.asarray(paths, dtype=np.float64).reshape(-1, 4)
+        w = cls(len(p), seed=seed)
+        w.start, w.velocity = p[:, 0:2].copy(), p[:, 2:4].copy()
+        return w
+
     def __len__(self) -> int:
         return len(self.start)
 
-    def draw(self, image: np.ndarray, camera: Camera, t: float) -> list[tuple[int, int, int, int]]:
-        """Draw everyone at time ``t`` (s) into ``image`` in place; returns the touched boxes."""
-        boxes: list[tuple[int, int, int, int]] = []
-        h_img, w_img = image.shape[:2]
+    def sprites(self, camera: Camera, t: float, image_size: tuple[int, int]) -> list[Sprite]:
+        """Everyone in view of ``camera`` at time ``t`` (s), as sprites in an image of ``image_size``."""
+        out: list[Sprite] = []
+        w_img, h_img = image_size
         for i in range(len(self)):
             p = self.start[i] + self.velocity[i] * t
             bob = 0.03 * math.sin(2 * math.pi * 1.8 * t + self.phase[i])
@@ -121,24 +265,30 @@ class Walkers:
             lo = min(uv[:, 0].min(), uv[:, 0].max()) - px * 0.4
             if lo > w_img or uv[:, 0].max() + px * 0.4 < 0 or head[1] - px * 0.2 > h_img or foot[1] < 0:
                 continue
-            shift = _SHIFT
-
             stride = 0.12 * math.sin(2 * math.pi * 0.9 * t + self.phase[i]) * px
             legs = np.array([hip + [-0.12 * px, 0], hip + [0.12 * px, 0],
                              foot + [0.1 * px + stride, 0], foot + [-0.1 * px - stride, 0]])
             torso = np.array([neck + [-0.22 * px, 0], neck + [0.22 * px, 0], hip + [0.18 * px, 0],
                               hip + [-0.18 * px, 0]])
-            cv2.fillConvexPoly(image, _fixed(legs), (45, 45, 55), lineType=cv2.LINE_AA, shift=shift)
-            cv2.fillConvexPoly(image, _fixed(torso), tuple(int(c) for c in self.shirt[i]),
-                               lineType=cv2.LINE_AA, shift=shift)
-            cv2.circle(image, tuple(int(c) for c in np.round((head + [0, 0.1 * px]) * (1 << shift))),
-                       int(round(0.11 * px * (1 << shift))), (150, 110, 90), -1, cv2.LINE_AA, shift)
+            prims: list[Primitive] = [
+                ("poly", legs, (45, 45, 55)),
+                ("poly", torso, tuple(int(c) for c in self.shirt[i])),
+                ("circle", (head + [0, 0.1 * px], 0.11 * px), (150, 110, 90)),
+            ]
             x0 = max(int(min(uv[:, 0].min(), foot[0]) - 0.5 * px) - 2, 0)
             x1 = min(int(uv[:, 0].max() + 0.5 * px) + 3, w_img)
             y0 = max(int(head[1] - 0.1 * px) - 3, 0)
             y1 = min(int(foot[1]) + 3, h_img)
-            if x1 > x0 and y1 > y0:
-                boxes.append((x0, y0, x1, y1))
+            out.append(Sprite(prims, (x0, y0, x1, y1) if x1 > x0 and y1 > y0 else None, float(dist)))
+        return out
+
+    def draw(self, image: np.ndarray, camera: Camera, t: float) -> list[tuple[int, int, int, int]]:
+        """Draw everyone at time ``t`` (s) into ``image`` in place; returns the touched boxes."""
+        boxes: list[tuple[int, int, int, int]] = []
+        for sp in self.sprites(camera, t, (image.shape[1], image.shape[0])):
+            draw_sprite(image, sp.prims)
+            if sp.box is not None:
+                boxes.append(sp.box)
         return boxes
 
 
