@@ -169,7 +169,7 @@ class FieldScene:
         """The static field (:func:`synthetic_video.scene.background_layers`)."""
         night = _NIGHT_LOOK if self.lighting == "night" else {}
         return BackgroundLook(stripe_contrast=self.stripe_contrast, stripe_width=self.stripe_width,
-                              tree_cover=self.tree_cover, **night)
+                              tree_cover=self.tree_cover, haze=0.15, **night)
 
     def disc_colours(self) -> tuple[np.ndarray, np.ndarray]:
         """Body and rim colours (3,) of the disc, RGB DN."""

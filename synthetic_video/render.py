@@ -398,9 +398,9 @@ def _people(look: FieldScene, seed: int) -> list[Walkers]:
     if isinstance(people, int):
         if people == 0:
             return []
-        return [Walkers(people, seed=seed + 7, x_range=(-4.0, 18.0), y_range=look.people_y,
+        return [Walkers(people, seed=seed + 7, x_range=(-4.0, 18.0), y_range=look.people_y, limbs=True,
                         speed=(1.0, 1.8))]
-    return [Walkers.along(people, seed=seed + 7)] if len(people) else []
+    return [Walkers.along(people, seed=seed + 7, limbs=True)] if len(people) else []
 
 
 def _render_camera(path: Path, plan: _Plan, diameter: float, *, noise: float, seed: int, index: int,

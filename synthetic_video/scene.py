@@ -16,6 +16,8 @@ import numpy as np
 
 from tracking.camera import Camera
 
+from .figure import Primitive, Sprite, draw_sprite, figure_sprites, walking_joints
+
 _TILE = 256  # value-noise tile, cells
 
 
@@ -55,6 +57,9 @@ class BackgroundLook:
         Tree line, sky at the horizon and at 35 deg elevation, clouds, distant-grass haze.
     cloud : float
         Cloud opacity (0-1).
+    haze : float
+        Largest weight (0-1) of ``haze_rgb`` in distant grass (aerial perspective, from 30 m
+        rising over 150 m).
     pools : tuple of (x, y, radius, level)
         Floodlit pools on the ground (m, m, m, brightness added at the centre); when given the
         grass is lit by ``ambient`` plus the pools (a floodlit night).
@@ -74,6 +79,7 @@ class BackgroundLook:
     cloud_rgb: tuple[float, float, float] = (190.0, 192.0, 198.0)
     cloud: float = 0.6
     haze_rgb: tuple[float, float, float] = (140.0, 160.0, 150.0)
+    haze: float = 0.6
     pools: tuple[tuple[float, float, float, float], ...] = ()
     ambient: float = 1.0
 
@@ -127,7 +133,7 @@ def background_layers(camera: Camera, *, seed: int = 0,
             lit += (add * np.exp(-((gx - px) ** 2 + (gy - py) ** 2) / (2 * radius**2))).astype(np.float32)
         level = level * lit[..., None]
     grass = np.array(lk.grass_rgb, dtype=np.float32) * level
-    haze = np.clip((s - 30.0) / 150.0, 0.0, 0.6).astype(np.float32)[..., None]  # aerial perspective
+    haze = np.clip((s - 30.0) / 150.0, 0.0, lk.haze).astype(np.float32)[..., None]  # aerial perspective
     grass = grass * (1 - haze) + np.array(lk.haze_rgb, dtype=np.float32) * haze
     # ---- above the horizon: tree line then sky, by elevation angle and azimuth
     elev = np.degrees(np.arcsin(np.clip(dz, -1, 1)))
@@ -155,57 +161,6 @@ def background_layers(camera: Camera, *, seed: int = 0,
     return np.clip(img + 0.5, 0, 255).astype(np.uint8), trees, frac
 
 
-_SHIFT = 4  # fractional bits of cv2 drawing coordinates
-
-#: One drawing primitive in pixel coordinates: ``("poly", (n, 2) convex polygon, rgb)``,
-#: ``("fill", (n, 2) any polygon, rgb)`` or ``("circle", ((2,) centre, radius px), rgb)``.
-Primitive = tuple[str, Any, tuple[int, int, int]]
-
-
-def _fixed(points: np.ndarray) -> np.ndarray:
-    """Pixel coordinates -> cv2 fixed-point polygon (``shift = _SHIFT``)."""
-    return np.round(np.asarray(points) * (1 << _SHIFT)).astype(np.int32).reshape(-1, 1, 2)
-
-
-@dataclass
-class Sprite:
-    """Something drawn over the background in one frame (a person, a thrower's limb).
-
-    Attributes
-    ----------
-    prims : list of Primitive
-        What to draw, in order (pixel coordinates of the image it is drawn into).
-    box : (x0, y0, x1, y1) or None
-        Pixels it may touch (exclusive end), clipped to the image; None if empty.
-    depth : float
-        Distance from the camera centre, m (larger is drawn first).
-    """
-
-    prims: list[Primitive]
-    box: tuple[int, int, int, int] | None
-    depth: float
-
-
-def draw_sprite(image: np.ndarray, prims: list[Primitive], *, offset: tuple[int, int] = (0, 0),
-                value: Any = None) -> None:
-    """Draw ``prims`` anti-aliased into ``image`` in place.
-
-    ``offset`` (px, integers) is subtracted from every coordinate (draw into a crop whose
-    top-left pixel is ``offset``); ``value`` replaces every colour (e.g. 255 for a coverage mask).
-    """
-    off = np.asarray(offset, dtype=np.float64)
-    for kind, geom, rgb in prims:
-        colour = rgb if value is None else value
-        if kind == "poly":
-            cv2.fillConvexPoly(image, _fixed(geom - off), colour, lineType=cv2.LINE_AA, shift=_SHIFT)
-        elif kind == "fill":
-            cv2.fillPoly(image, [_fixed(geom - off)], colour, lineType=cv2.LINE_AA, shift=_SHIFT)
-        else:
-            centre, radius = geom
-            cv2.circle(image, tuple(int(c) for c in np.round((centre - off) * (1 << _SHIFT))),
-                       int(round(radius * (1 << _SHIFT))), colour, -1, cv2.LINE_AA, _SHIFT)
-
-
 class Walkers:
     """People (1.75 m tall, 0.45 m wide) walking along +-x across the field.
 
@@ -222,11 +177,15 @@ class Walkers:
         Start x and walking line y are uniform in these ranges, m.
     speed : (float, float)
         Walking speed range, m/s.
+    limbs : bool
+        Draw articulated people (:func:`~synthetic_video.figure.figure_sprites`: swinging legs
+        and arms, one sprite per body part) instead of the far field's flat silhouettes.
     """
 
     def __init__(self, n: int, *, seed: int = 0, x_range: tuple[float, float] = (-2.0, 16.0),
                  y_range: tuple[float, float] = (-14.0, -6.0),
-                 speed: tuple[float, float] = (1.0, 1.5)) -> None:
+                 speed: tuple[float, float] = (1.0, 1.5), limbs: bool = False) -> None:
+        self.limbs = limbs
         rng = np.random.default_rng([seed, 104729])
         self.start = np.column_stack([rng.uniform(*x_range, n), rng.uniform(*y_range, n)])
         self.velocity = np.column_stack([rng.choice([-1, 1], n) * rng.uniform(*speed, n), np.zeros(n)])
@@ -235,10 +194,10 @@ class Walkers:
         self.phase = rng.uniform(0, 2 * np.pi, n)
 
     @classmethod
-    def along(cls, paths: Any, *, seed: int = 0) -> Walkers:
+    def along(cls, paths: Any, *, seed: int = 0, limbs: bool = False) -> Walkers:
         """People on given straight paths: rows ``(x0, y0, vx, vy)`` (m at t = 0 s, m/s)."""
         p = np.asarray(paths, dtype=np.float64).reshape(-1, 4)
-        w = cls(len(p), seed=seed)
+        w = cls(len(p), seed=seed, limbs=limbs)
         w.start, w.velocity = p[:, 0:2].copy(), p[:, 2:4].copy()
         return w
 
@@ -252,6 +211,13 @@ class Walkers:
         for i in range(len(self)):
             p = self.start[i] + self.velocity[i] * t
             bob = 0.03 * math.sin(2 * math.pi * 1.8 * t + self.phase[i])
+            if self.limbs:
+                gait = 2 * math.pi * 0.9 * t + self.phase[i]
+                joints = walking_joints(p, self.velocity[i], gait, bob=bob)
+                shirt = tuple(int(c) for c in self.shirt[i])
+                out += [s for s in figure_sprites(camera, joints, shirt=shirt, image_size=image_size)
+                        if s.box is not None]
+                continue
             pts = np.array([[p[0], p[1], 0.0], [p[0], p[1], 0.9], [p[0], p[1], 1.45 + bob],
                             [p[0], p[1], 1.62 + bob]])
             uv = camera.project(pts)

@@ -28,25 +28,13 @@ import numpy as np
 from dynamics.state import ANGLES, POSITION, VELOCITY
 from tracking.camera import Camera
 
-from .scene import Primitive, Sprite
+from .figure import Sprite, figure_sprites
 
 REACH = 0.7  # radius of the hand's arc, m
 SWING = math.radians(120.0)  # angle swept from wind-up to release, rad
 FOLLOW = 0.25  # follow-through time, s
 SHOULDER_Z, HIP_Z = 1.42, 0.95  # heights, m
-SKIN, SHIRT, TROUSERS = (205, 150, 120), (30, 62, 150), (42, 42, 52)
-
-
-def _capsule(a: np.ndarray, b: np.ndarray, width: float, rgb: tuple[int, int, int]) -> list[Primitive]:
-    """A limb from pixel ``a`` to ``b`` of ``width`` px: a rectangle with round ends."""
-    d = b - a
-    n = np.linalg.norm(d)
-    prims: list[Primitive] = []
-    if n > 1e-6:
-        side = np.array([-d[1], d[0]]) / n * (0.5 * width)
-        prims.append(("poly", np.array([a + side, b + side, b - side, a - side]), rgb))
-    prims += [("circle", (a, 0.5 * width), rgb), ("circle", (b, 0.5 * width), rgb)]
-    return prims
+SHIRT = (30, 62, 150)  # the thrower's shirt, RGB
 
 
 class Thrower:
@@ -75,6 +63,7 @@ class Thrower:
             horiz = np.array([1.0, 0.0, 0.0])
         horiz /= np.linalg.norm(horiz)
         left = np.cross([0.0, 0.0, 1.0], horiz)
+        self.style = style
         self.n = -left if style == "backhand" else left
         self.c = s0[POSITION] + REACH * self.n
         self.w0 = speed / REACH
@@ -130,59 +119,22 @@ class Thrower:
             return np.array([c * x - s * y, s * x + c * y, 0.0])
 
         sh_axis, hip_axis = turned(0.5 * th), turned(0.25 * th)
-        neck = self.base + [0, 0, SHOULDER_Z]
-        hip = self.base + [0, 0, HIP_Z]
-        sh_r, sh_l = neck + 0.19 * sh_axis, neck - 0.19 * sh_axis
-        hip_r, hip_l = hip + 0.13 * hip_axis, hip - 0.13 * hip_axis
-        foot_r, foot_l = self.base + 0.28 * hip_axis, self.base - 0.28 * hip_axis
-        hand = self.arc(np.array([th]), self.grip)[0]  # the grip: the disc's rim
-        elbow = 0.5 * (sh_r + hand) + [0, 0, -0.08]
-        off_hand = hip_l + 0.12 * np.array([-self.n[0], -self.n[1], 0.0]) + [0, 0, 0.05]
-        head = neck + [0, 0, 0.22]
-        pts = np.array([sh_r, sh_l, hip_r, hip_l, foot_r, foot_l, hand, elbow, off_hand, head, hip, neck])
-        uv = camera.project(pts)
-        if not np.all(np.isfinite(uv)):
-            return []
-        z = camera.to_camera(pts)[:, 2]
-        ppm = camera.K[0, 0] / z  # px per metre at each point
-        dist = np.linalg.norm(pts - camera.center, axis=1)
-        P = dict(zip(("sh_r", "sh_l", "hip_r", "hip_l", "foot_r", "foot_l", "hand", "elbow",
-                      "off_hand", "head", "hip", "neck"), range(len(pts)), strict=True))
-
-        def cap(a: str, b: str, w: float, rgb: tuple[int, int, int]) -> list[Primitive]:
-            return _capsule(uv[P[a]], uv[P[b]], w * 0.5 * (ppm[P[a]] + ppm[P[b]]), rgb)
-
-        body = (cap("hip_r", "foot_r", 0.15, TROUSERS) + cap("hip_l", "foot_l", 0.15, TROUSERS)
-                + [("fill", uv[[P["sh_r"], P["sh_l"], P["hip_l"], P["hip_r"]]], SHIRT)]
-                + cap("sh_r", "sh_l", 0.12, SHIRT) + cap("hip_r", "hip_l", 0.1, SHIRT)
-                + [("circle", (uv[P["head"]], 0.11 * ppm[P["head"]]), SKIN)])
-        parts = [
-            (body, 0.5 * (dist[P["hip"]] + dist[P["neck"]])),
-            (cap("sh_l", "off_hand", 0.085, SHIRT), 0.5 * (dist[P["sh_l"]] + dist[P["off_hand"]])),
-            (cap("sh_r", "elbow", 0.09, SHIRT), 0.5 * (dist[P["sh_r"]] + dist[P["elbow"]])),
-            (cap("elbow", "hand", 0.075, SKIN), 0.5 * (dist[P["elbow"]] + dist[P["hand"]])),
-            ([("circle", (uv[P["hand"]], 0.055 * ppm[P["hand"]]), SKIN)],
-             min(dist[P["hand"]], disc_depth - 0.01) if t < 0 else dist[P["hand"]]),
-        ]
-        w_img, h_img = image_size
-        out = []
-        for prims, depth in parts:
-            out.append(Sprite(prims, _box(prims, w_img, h_img), float(depth)))
-        return out
-
-
-def _box(prims: list[Primitive], w_img: int, h_img: int) -> tuple[int, int, int, int] | None:
-    """Integer pixel box (exclusive end) covering ``prims``, clipped to the image, or None."""
-    lo, hi = np.full(2, np.inf), np.full(2, -np.inf)
-    for kind, geom, _ in prims:
-        if kind == "circle":
-            c, r = geom
-            lo, hi = np.minimum(lo, c - r), np.maximum(hi, c + r)
-        else:
-            lo, hi = np.minimum(lo, geom.min(axis=0)), np.maximum(hi, geom.max(axis=0))
-    x0, y0 = max(int(math.floor(lo[0])) - 2, 0), max(int(math.floor(lo[1])) - 2, 0)
-    x1, y1 = min(int(math.ceil(hi[0])) + 3, w_img), min(int(math.ceil(hi[1])) + 3, h_img)
-    return (x0, y0, x1, y1) if x1 > x0 and y1 > y0 else None
+        up = np.array([0.0, 0.0, 1.0])
+        front = np.cross(up, hip_axis) * (1.0 if self.style == "backhand" else -1.0)
+        neck, hip = self.base + up * SHOULDER_Z, self.base + up * HIP_Z
+        j = {"sh_r": neck + 0.19 * sh_axis, "sh_l": neck - 0.19 * sh_axis,
+             "hip_r": hip + 0.13 * hip_axis, "hip_l": hip - 0.13 * hip_axis,
+             "foot_r": self.base + 0.3 * hip_axis, "foot_l": self.base - 0.3 * hip_axis,
+             "hand_r": self.arc(np.array([th]), self.grip)[0],  # the grip: the disc's rim
+             "head": neck + up * 0.22}
+        j["knee_r"] = 0.5 * (j["hip_r"] + j["foot_r"]) + 0.08 * front
+        j["knee_l"] = 0.5 * (j["hip_l"] + j["foot_l"]) + 0.08 * front
+        j["elbow_r"] = 0.5 * (j["sh_r"] + j["hand_r"]) - 0.08 * up
+        j["hand_l"] = j["hip_l"] + 0.15 * front + 0.05 * up
+        j["elbow_l"] = 0.5 * (j["sh_l"] + j["hand_l"]) - 0.04 * hip_axis
+        hand = float(np.linalg.norm(j["hand_r"] - camera.center))
+        return figure_sprites(camera, j, shirt=SHIRT, image_size=image_size,
+                              hand_depth=min(hand, disc_depth - 0.01) if t < 0 else None)
 
 
 class HeldFlight:
