@@ -123,8 +123,8 @@ class FieldScene:
     sway_hz: float = 0.7
     flicker: float = 0.0
     mains_hz: float = 50.0
-    exposure_drift: float = 0.03
-    drift_time: float = 2.0
+    exposure_drift: float = 0.06
+    drift_time: float = 3.0
     thrower: bool = True
     hold: float = 0.5
     style: str = "backhand"

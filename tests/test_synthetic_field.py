@@ -27,6 +27,7 @@ from synthetic_video import (
     render_throw,
     single_rig,
 )
+from synthetic_video.cli import main
 from synthetic_video.disc_image import shade
 from tracking import Camera, Rig
 
@@ -294,3 +295,40 @@ def test_foliage_sways_and_the_grass_stays(shaken):
                                       np.array([tr["u"][0], tr["v"][0]])[:, None, None])) > 40
         assert diff[edge].mean() > 4.0 * max(diff[away].mean(), 0.25)
         assert np.percentile(diff[away], 99.9) <= 4
+
+
+# ---- the command --------------------------------------------------------------------------------
+def test_render_throw_field_stereo_with_a_bitrate_cap(tmp_path):
+    """``render-throw --scene field``: stereo truth, the hold in rig.json, a capped bitrate."""
+    args = ["--resolution", "320x180", "--fps", "30", "--duration", "0.6", "--hold", "0.2", "--quiet",
+            "--scene", "field", "--people", "1", "--seed", "4"]
+    assert main(["--out", str(tmp_path / "capped"), *args, "--bitrate", "60"]) == 0
+    assert main(["--out", str(tmp_path / "free"), *args]) == 0
+    rig = json.loads((tmp_path / "capped" / "rig.json").read_text())
+    assert [c["time_offset"] for c in rig["cameras"]] == pytest.approx([-0.2, -0.2])
+    cams = [truth(tmp_path / "capped" / "truth.csv", c) for c in ("cam0", "cam1")]
+    for tr in cams:
+        assert len(tr["t"]) == 24 and tr["t"][0] == pytest.approx(-0.2)
+        assert np.array_equal(tr["held"] == 1, tr["t"] < 0)
+    assert not np.allclose(cams[0]["jitter_u"], cams[1]["jitter_u"])  # a tripod each
+    assert np.array_equal(cams[0]["x"], cams[1]["x"])  # one disc
+    for cam in ("cam0", "cam1"):
+        capped, free = ((tmp_path / d / f"{cam}.mp4").stat().st_size * 8 / 1000 for d in ("capped", "free"))
+        assert capped < 60 * (0.8 + 1.0) * 1.1  # kbit: the clip's 0.8 s plus the 1 s buffer
+        assert free > 2 * capped
+
+
+@pytest.mark.parametrize(("args", "message"), [
+    (["--jitter", "1"], "--jitter need --scene field"),
+    (["--no-thrower", "--people", "2"], "--people, --no-thrower need --scene field"),
+    (["--scene", "field", "--disc-colour", "pink"], "--disc-colour must be"),
+    (["--scene", "field", "--flicker", "2"], "flicker must be in [0, 1]"),
+    (["--scene", "field", "--bitrate", "0"], "bitrate must be > 0"),
+    (["--camera-height", "0"], "camera height must be in"),
+])
+def test_bad_field_options_give_one_line_errors(tmp_path, capsys, args, message):
+    out = tmp_path / "out"
+    code = main(["--out", str(out), "--resolution", "160x96", "--duration", "0.1", "--quiet", *args])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and err[0].startswith("error: ") and message in err[0], err
+    assert not out.exists()
