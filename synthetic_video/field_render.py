@@ -29,6 +29,7 @@ from .scene import SensorNoise, Sprite, Walkers, background_layers, draw_sprite
 from .thrower import Thrower
 
 _GAIN_ROWS = 8  # rows per gain band under a rolling shutter
+_FIGURE_LIGHT = 0.75  # people's brightness per unit of floodlight on the grass (night)
 
 
 def canvas_camera(camera: Any, margin: int) -> Any:
@@ -71,7 +72,8 @@ def render_field_camera(path: Path, plan: Any, diameter: float, *, scene: FieldS
     margin = scene.jitter_margin()
     canvas_cam = canvas_camera(cam, margin)
     size = canvas_cam.image_size
-    bg, trees, frac = background_layers(canvas_cam, seed=seed, look=scene.look())
+    look = scene.look()
+    bg, trees, frac = background_layers(canvas_cam, seed=seed, look=look)
     foliage = Foliage(trees, frac, scene, cam.K[0, 0], seed=seed)
     buf = bg.copy()
     w, h = cam.image_size
@@ -101,6 +103,9 @@ def render_field_camera(path: Path, plan: Any, diameter: float, *, scene: FieldS
             sprites: list[Sprite] = [s for wk in walkers for s in wk.sprites(canvas_cam, tk, size)]
             if thrower is not None:
                 sprites += thrower.sprites(canvas_cam, tk, disc_depth, size)
+            if look.pools:  # people at night are lit like the grass they stand on
+                sprites = [s.lit(float(_FIGURE_LIGHT * look.light(*s.ground))) if s.ground else s
+                           for s in sprites]
             sprites.sort(key=lambda s: -s.depth)
             front = [s for s in sprites if s.depth <= disc_depth]
             for s in sprites:

@@ -40,11 +40,19 @@ class Sprite:
         Pixels it may touch (exclusive end), clipped to the image; None if empty.
     depth : float
         Distance from the camera centre, m (larger is drawn first).
+    ground : (float, float) or None
+        Where it stands on the ground (x, y), m, for the light that falls on it.
     """
 
     prims: list[Primitive]
     box: tuple[int, int, int, int] | None
     depth: float
+    ground: tuple[float, float] | None = None
+
+    def lit(self, factor: float) -> Sprite:
+        """The sprite with every colour scaled by ``factor`` (clipped to 0-255)."""
+        prims = [(k, g, tuple(int(min(255.0, c * factor)) for c in rgb)) for k, g, rgb in self.prims]
+        return Sprite(prims, self.box, self.depth, self.ground)
 
 
 def draw_sprite(image: np.ndarray, prims: list[Primitive], *, offset: tuple[int, int] = (0, 0),
@@ -134,7 +142,9 @@ def figure_sprites(camera: Camera, joints: dict[str, Any], *, shirt: tuple[int, 
              (arm_l, depth("sh_l", "elbow_l", "hand_l")),
              (arm_r, depth("sh_r", "elbow_r", "hand_r")),
              (hand, depth("hand_r") if hand_depth is None else hand_depth)]
-    return [Sprite(prims, prims_box(prims, image_size), d) for prims, d in parts]
+    feet = 0.5 * (pts[at["foot_r"], :2] + pts[at["foot_l"], :2])
+    return [Sprite(prims, prims_box(prims, image_size), d, (float(feet[0]), float(feet[1])))
+            for prims, d in parts]
 
 
 def walking_joints(position: np.ndarray, heading: np.ndarray, phase: float, *,

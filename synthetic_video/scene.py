@@ -83,6 +83,17 @@ class BackgroundLook:
     pools: tuple[tuple[float, float, float, float], ...] = ()
     ambient: float = 1.0
 
+    def light(self, x: Any, y: Any) -> np.ndarray:
+        """Light on the ground at points ``(x, y)`` (m, arrays): 1 without pools, else
+        ``ambient + sum(level exp(-d^2 / (2 radius^2)))`` over the pools (float32)."""
+        x, y = np.asarray(x), np.asarray(y)
+        if not self.pools:
+            return np.ones(np.broadcast_shapes(x.shape, y.shape), dtype=np.float32)
+        lit = np.full(np.broadcast_shapes(x.shape, y.shape), self.ambient, dtype=np.float32)
+        for px, py, radius, add in self.pools:
+            lit += (add * np.exp(-((x - px) ** 2 + (y - py) ** 2) / (2 * radius**2))).astype(np.float32)
+        return lit
+
 
 def render_background(camera: Camera, *, seed: int = 0) -> np.ndarray:
     """The static scene seen by ``camera``: (H, W, 3) uint8 RGB.
@@ -128,10 +139,7 @@ def background_layers(camera: Camera, *, seed: int = 0,
     stripes = lk.stripe_contrast * np.tanh(3.0 * np.sin(np.pi * gx / lk.stripe_width)).astype(np.float32)
     level = (1.0 + tex + stripes)[..., None]
     if lk.pools:  # floodlit: ambient light plus Gaussian pools of light on the grass
-        lit = np.full((h, w), lk.ambient, dtype=np.float32)
-        for px, py, radius, add in lk.pools:
-            lit += (add * np.exp(-((gx - px) ** 2 + (gy - py) ** 2) / (2 * radius**2))).astype(np.float32)
-        level = level * lit[..., None]
+        level = level * lk.light(gx, gy)[..., None]
     grass = np.array(lk.grass_rgb, dtype=np.float32) * level
     haze = np.clip((s - 30.0) / 150.0, 0.0, lk.haze).astype(np.float32)[..., None]  # aerial perspective
     grass = grass * (1 - haze) + np.array(lk.haze_rgb, dtype=np.float32) * haze
