@@ -149,8 +149,8 @@ def test_held_disc_sits_in_the_thrower_hand(main_scene):
     held = tr["held"] == 1
     flying = (tr["t"] > 0.13) & (tr["occluded"] == 0)  # the hand has followed through
     assert held.sum() >= 30 and flying.sum() >= 8
-    assert np.all(near[held] >= 10), near[held]
-    assert np.all(near[flying] == 0), near[flying]
+    assert np.all(near[held] >= 50), near[held]  # the hand: ~110 px at this range
+    assert np.all(near[flying] <= 5), near[flying]  # at most a few skin-like rim pixels
 
 
 def test_occluded_matches_the_hidden_share_of_the_disc(main_scene):
