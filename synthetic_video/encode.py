@@ -34,8 +34,8 @@ class VideoWriter:
     preset : str
         libx264 preset (``ultrafast`` ... ``veryslow``).
     bitrate : float, optional
-        Cap on the bitrate, kbit/s (libx264 VBV ``maxrate`` with a 1 s ``bufsize``), as a phone
-        encodes; ``crf`` still sets the quality where the cap leaves room.
+        Cap on the bitrate, kbit/s (libx264 VBV ``maxrate`` with a 0.5 s ``bufsize``), as a
+        phone encodes; ``crf`` still sets the quality where the cap leaves room.
     """
 
     def __init__(self, path: str | os.PathLike, image_size: tuple[int, int], fps: float, *,
@@ -51,8 +51,8 @@ class VideoWriter:
         self.stream.codec_context.time_base = 1 / self.rate
         self.stream.options = {"crf": str(int(crf)), "preset": str(preset)}
         if bitrate is not None:
-            kbit = str(max(int(round(bitrate)), 1))
-            self.stream.options = {**self.stream.options, "maxrate": f"{kbit}k", "bufsize": f"{kbit}k"}
+            kbit = max(int(round(bitrate)), 2)
+            self.stream.options = {**self.stream.options, "maxrate": f"{kbit}k", "bufsize": f"{kbit // 2}k"}
         cc = self.stream.codec_context
         # BT.601 (SMPTE 170M) limited range: the matrix cv2.COLOR_RGB2YUV_I420 uses
         cc.color_primaries, cc.color_trc, cc.colorspace, cc.color_range = 6, 6, 6, 1

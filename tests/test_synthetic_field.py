@@ -314,7 +314,7 @@ def test_render_throw_field_stereo_with_a_bitrate_cap(tmp_path):
     assert np.array_equal(cams[0]["x"], cams[1]["x"])  # one disc
     for cam in ("cam0", "cam1"):
         capped, free = ((tmp_path / d / f"{cam}.mp4").stat().st_size * 8 / 1000 for d in ("capped", "free"))
-        assert capped < 60 * (0.8 + 1.0) * 1.1  # kbit: the clip's 0.8 s plus the 1 s buffer
+        assert capped < 60 * (0.8 + 0.5) + 12  # kbit: 0.8 s of clip, the 0.5 s buffer, the MP4 boxes
         assert free > 2 * capped
 
 
