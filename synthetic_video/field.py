@@ -79,6 +79,8 @@ class FieldScene:
         Mowing-stripe brightness amplitude, fraction of the grass level (clean scene 0.05).
     stripe_width : float
         Mowing-stripe width, m (stripes run along x).
+    grass_texture : float
+        Scale of the grass's multi-scale brightness texture (clean scene 1).
     tree_cover : float
         Fraction of the horizon behind a tree line, 0-1 (elsewhere the sky meets the grass).
     foliage_sway : float
@@ -118,6 +120,7 @@ class FieldScene:
     lighting: str = "day"
     stripe_contrast: float = 0.12
     stripe_width: float = 3.0
+    grass_texture: float = 1.0
     tree_cover: float = 0.6
     foliage_sway: float = 0.1
     sway_hz: float = 0.7
@@ -138,7 +141,8 @@ class FieldScene:
             raise ValueError(f"lighting must be one of {', '.join(LIGHTINGS)}, got {self.lighting!r}")
         if self.style not in STYLES:
             raise ValueError(f"style must be one of {', '.join(STYLES)}, got {self.style!r}")
-        for name, lo, hi in (("stripe_contrast", 0, 0.5), ("tree_cover", 0, 1), ("flicker", 0, 1),
+        for name, lo, hi in (("stripe_contrast", 0, 0.5), ("grass_texture", 0, 4), ("tree_cover", 0, 1),
+                             ("flicker", 0, 1),
                              ("foliage_sway", 0, 5), ("exposure_drift", 0, 1), ("jitter", 0, 50),
                              ("hold", 0, 10)):
             v = float(getattr(self, name))
@@ -169,7 +173,7 @@ class FieldScene:
         """The static field (:func:`synthetic_video.scene.background_layers`)."""
         night = _NIGHT_LOOK if self.lighting == "night" else {}
         return BackgroundLook(stripe_contrast=self.stripe_contrast, stripe_width=self.stripe_width,
-                              tree_cover=self.tree_cover, haze=0.15, **night)
+                              texture=self.grass_texture, tree_cover=self.tree_cover, haze=0.15, **night)
 
     def disc_colours(self) -> tuple[np.ndarray, np.ndarray]:
         """Body and rim colours (3,) of the disc, RGB DN."""

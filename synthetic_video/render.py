@@ -255,7 +255,7 @@ def render_throw(
     write_rrd : bool
         Write ``render.rrd``.
     scene : {"clean", "field"}
-        ``clean``: today's uniform field. ``field``: the realistic scene ``field``.
+        ``clean``: the uniform sunlit field. ``field``: the real-world scene ``field`` describes.
     field : FieldScene, optional
         Knobs of the field scene (default ``FieldScene()``); only with ``scene="field"``.
         With its thrower the clip is ``field.hold + duration`` s long, from ``-hold`` s.
@@ -278,12 +278,13 @@ def render_throw(
     disc_obj = disc if disc is not None else Disc()
     sampler: Any = FlightSampler(throw_or_trajectory, coefficients=coefficients, disc=disc_obj)
     t_start = time.perf_counter()
-    look = (field if field is not None else FieldScene()) if scene == "field" else None
+    field_scene = (field if field is not None else FieldScene()) if scene == "field" else None
     thrower, hold = None, 0.0
-    if look is not None and look.thrower:
-        thrower = Thrower(sampler.states([0.0])[0], style=look.style, diameter=disc_obj.diameter)
+    if field_scene is not None and field_scene.thrower:
+        thrower = Thrower(sampler.states([0.0])[0], style=field_scene.style,
+                          diameter=disc_obj.diameter)
         sampler = HeldFlight(sampler, thrower)
-        hold = float(look.hold)
+        hold = float(field_scene.hold)
         rig = Rig(tuple(c.with_(time_offset=c.time_offset - hold) for c in rig))
         duration += hold
     # ---- when does each camera look: a coarse pass (2 ms grid) sizes blur and rolling shutter
@@ -309,7 +310,7 @@ def render_throw(
                             noise=noise,
                             seed=seed, progress=progress, distractors=int(distractors), crf=crf,
                             preset=preset, write_rrd=write_rrd, timings=timings,
-                            look=look, thrower=thrower, hold=hold, bitrate=bitrate,
+                            field_scene=field_scene, thrower=thrower, hold=hold, bitrate=bitrate,
                             rolling_shutter=rolling_shutter)
     for w in result.warnings:
         warnings.warn(w, stacklevel=2)
@@ -319,7 +320,7 @@ def render_throw(
 def _write_all(tmp: Path, out: Path, rig: Rig, plans: list[_Plan], sampler: Any,
                path: tuple[np.ndarray, np.ndarray], diameter: float, *, noise: float, seed: int,
                progress: bool, distractors: int, crf: int, preset: str, write_rrd: bool,
-               timings: dict[str, float], look: FieldScene | None, thrower: Thrower | None,
+               timings: dict[str, float], field_scene: FieldScene | None, thrower: Thrower | None,
                hold: float, bitrate: float | None, rolling_shutter: float) -> RenderResult:
     cams = tuple(p.camera.with_(video=f"{p.camera.name}.mp4") for p in plans)
     out_rig = Rig(cams, base_dir=out.resolve())
@@ -330,9 +331,9 @@ def _write_all(tmp: Path, out: Path, rig: Rig, plans: list[_Plan], sampler: Any,
         nf = len(p.frame_times)
         held = (p.capture_times < 0) if thrower is not None else np.zeros(nf, dtype=bool)
         shake, gain = np.zeros((nf, 2)), np.ones(nf)
-        if look is not None:
-            shake = look.shake(p.frame_times, seed=seed, camera=ci)
-            gain = look.gain(p.capture_times, exposure=p.camera.exposure, seed=seed, camera=ci)
+        if field_scene is not None:
+            shake = field_scene.shake(p.frame_times, seed=seed, camera=ci)
+            gain = field_scene.gain(p.capture_times, exposure=p.camera.exposure, seed=seed, camera=ci)
             _shift_truth(p.camera, tr, shake)
         extras.append([held, np.zeros(nf), shake, gain])
     visible = {p.camera.name: int(tr["visible"].sum()) for p, tr in zip(plans, truths, strict=True)}
@@ -346,13 +347,13 @@ def _write_all(tmp: Path, out: Path, rig: Rig, plans: list[_Plan], sampler: Any,
               desc="render-throw") as bar:
         for ci, p in enumerate(plans):
             video = tmp / f"{p.camera.name}.mp4"
-            if look is None:
+            if field_scene is None:
                 _render_camera(video, p, diameter, noise=noise, seed=seed, index=ci, walkers=walkers,
                                crf=crf, preset=preset, bitrate=bitrate, bar=bar, timings=timings)
             else:
                 extras[ci][1] = render_field_camera(
-                    video, p, diameter, scene=look, thrower=thrower,
-                    walkers=[*([walkers] if walkers else []), *_people(look, seed)],
+                    video, p, diameter, scene=field_scene, thrower=thrower,
+                    walkers=[*([walkers] if walkers else []), *_people(field_scene, seed)],
                     shake=extras[ci][2], noise=noise, seed=seed, index=ci,
                     rolling_shutter=rolling_shutter, crf=crf, preset=preset, bitrate=bitrate,
                     bar=bar, timings=timings)
@@ -392,13 +393,14 @@ def _shift_truth(camera: Camera, truth: dict[str, np.ndarray], shake: np.ndarray
     truth["visible"] = front & camera.in_view(np.where(np.isfinite(uv), uv, -1.0))
 
 
-def _people(look: FieldScene, seed: int) -> list[Walkers]:
+def _people(field_scene: FieldScene, seed: int) -> list[Walkers]:
     """The field's people crossing (a count on random lines, or explicit paths)."""
-    people = look.people_paths()
+    people = field_scene.people_paths()
     if isinstance(people, int):
         if people == 0:
             return []
-        return [Walkers(people, seed=seed + 7, x_range=(-4.0, 18.0), y_range=look.people_y, limbs=True,
+        return [Walkers(people, seed=seed + 7, x_range=(-4.0, 18.0), y_range=field_scene.people_y,
+                        limbs=True,
                         speed=(1.0, 1.8))]
     return [Walkers.along(people, seed=seed + 7, limbs=True)] if len(people) else []
 

@@ -50,9 +50,8 @@ class BackgroundLook:
     texture : float
         Scale of the multi-scale grass texture (1 = clean scene).
     tree_cover : float
-        Fraction of the horizon covered by the tree line (1 = unbroken).
-    tree_height : float
-        Scale of the tree line's elevation (1 = 1.2-3.4 deg).
+        Fraction of the horizon covered by the tree line (1 = unbroken; the line rises
+        1.2-3.4 deg above the horizon).
     tree_rgb, sky_low_rgb, sky_high_rgb, cloud_rgb, haze_rgb : (3,) floats
         Tree line, sky at the horizon and at 35 deg elevation, clouds, distant-grass haze.
     cloud : float
@@ -72,7 +71,6 @@ class BackgroundLook:
     stripe_width: float = 3.0
     texture: float = 1.0
     tree_cover: float = 1.0
-    tree_height: float = 1.0
     tree_rgb: tuple[float, float, float] = (38.0, 62.0, 34.0)
     sky_low_rgb: tuple[float, float, float] = (172.0, 190.0, 212.0)
     sky_high_rgb: tuple[float, float, float] = (80.0, 125.0, 196.0)
@@ -148,8 +146,6 @@ def background_layers(camera: Camera, *, seed: int = 0,
     az = np.degrees(np.arctan2(rays[..., 1], rays[..., 0]))
     tree_top = 1.2 + 1.6 * _sample(tiles[5], az / 2.0, np.zeros_like(az)) \
         + 0.6 * _sample(tiles[5], az / 0.4, np.full_like(az, 40.0))
-    if lk.tree_height != 1.0:
-        tree_top = tree_top * lk.tree_height
     if lk.tree_cover < 1.0:  # gaps in the tree line: clumps where smooth noise is low, tapered
         around = np.linspace(-180.0, 180.0, 3601, dtype=np.float32)[None, :] / 6.0
         level_cut = np.quantile(_sample(tiles[2], around, np.full_like(around, 90.0)), lk.tree_cover)

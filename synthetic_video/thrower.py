@@ -56,7 +56,8 @@ class Thrower:
         v0 = s0[VELOCITY]
         speed = float(np.linalg.norm(v0))
         if speed < 1.0:
-            raise ValueError(f"a thrower needs a release speed >= 1 m/s, got {speed:.3g} m/s")
+            raise ValueError(f"a thrower needs a release speed >= 1 m/s, got {speed:.3g} m/s "
+                             "(or use a field scene without a thrower: thrower=False, --no-thrower)")
         self.u = v0 / speed
         horiz = np.array([self.u[0], self.u[1], 0.0])
         if np.linalg.norm(horiz) < 1e-6:
