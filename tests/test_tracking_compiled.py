@@ -56,12 +56,14 @@ def _assert_same(ref, fast):
 
 
 # the third scales the errors per camera and axis: v_0 0.4x u_0, camera 1's u 2.5x, v 1.2x (a
-# single camera uses only v_0)
+# single camera uses only v_0); the fourth adds rig error states (0.7 px, 0.15 s)
 NOISES = [NoiseModel(0.3, 20.0, 0.2, 0.02, 1.0), NoiseModel(0.05, 5.0, 0.5, 0.1, 0.5),
-          NoiseModel(0.2, 10.0, 0.15, 0.03, 0.8, (0.4, 2.5, 1.2))]
+          NoiseModel(0.2, 10.0, 0.15, 0.03, 0.8, (0.4, 2.5, 1.2)),
+          NoiseModel(0.2, 10.0, 0.15, 0.03, 0.8, (0.4, 2.5, 1.2), sigma_rig=0.7, tau_rig=0.15)]
 
 
-@pytest.mark.parametrize("noise", NOISES, ids=["noise-a", "noise-b", "noise-c-axis-scale"])
+@pytest.mark.parametrize("noise", NOISES, ids=["noise-a", "noise-b", "noise-c-axis-scale",
+                                               "noise-d-rig"])
 @pytest.mark.parametrize("which", ["mono_sm", "stereo_sm"])
 def test_compiled_pass_equals_reference(which, noise, request):
     sm = request.getfixturevalue(which)
@@ -124,15 +126,18 @@ def test_batched_passes_equal_single_passes(which, request):
     sm = request.getfixturevalue(which)
     used = sm.run_fast(NOISES[0], gate=True)[3]
     flat = sm._flatten(used)
-    thetas = np.array([sm._pack(nz) for nz in NOISES] + [sm._pack(NOISES[0]) + 1e-6])
-    ll, terms = sm._loglik_many(thetas, flat)
-    for th, got, tk in zip(thetas, ll, terms, strict=True):
-        want = sm.run_fast(sm._unpack(th), gate=False, fixed=used, states=False)[0]
-        assert np.isfinite(want) and got == want
-        assert abs(tk.sum() - want) <= 1e-9 * max(1.0, abs(want))
-    # times without a kept measurement contribute nothing
-    none = np.array([not any(u) for u in used])
-    assert np.all(terms[:, none] == 0.0)
+    plain = [nz for nz in NOISES if not nz.has_rig]
+    for batch in ([sm._pack(nz) for nz in plain] + [sm._pack(NOISES[0]) + 1e-6],
+                  [sm._pack(NOISES[3]), sm._pack(NOISES[3]) + 1e-6]):  # with rig error states
+        thetas = np.array(batch)
+        ll, terms = sm._loglik_many(thetas, flat)
+        for th, got, tk in zip(thetas, ll, terms, strict=True):
+            want = sm.run_fast(sm._unpack(th), gate=False, fixed=used, states=False)[0]
+            assert np.isfinite(want) and got == want
+            assert abs(tk.sum() - want) <= 1e-9 * max(1.0, abs(want))
+        # times without a kept measurement contribute nothing
+        none = np.array([not any(u) for u in used])
+        assert np.all(terms[:, none] == 0.0)
 
 
 @pytest.mark.parametrize("which", ["mono_sm", "stereo_sm"])

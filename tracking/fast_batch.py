@@ -22,15 +22,17 @@ from .fast_filter import forward
 def forward_many(params, x0, P0, Fs, Qs1, dts, gstart, obs_cam, obs_z, obs_dir, obs_size, diameter,
                  R, t, intr, dist, Rown, centre, Wm, Wc, spread, fixed, chi2_table, end_after):
     """Log-likelihoods (k,) and per-time terms (k, groups) of the fixed-kept-set pass for each
-    row ``(q, tau, sigma_bias, sigma_px, sigma_size, scales)`` of ``params`` (units of
-    :class:`tracking.smoother.NoiseModel`; ``scales``: :meth:`NoiseModel.scales`);
-    ``-inf`` where an innovation covariance is not positive definite."""
+    row ``(q, tau, sigma_bias, sigma_px, sigma_size, sigma_rig, tau_rig, scales)`` of ``params``
+    (units of :class:`tracking.smoother.NoiseModel`; ``scales``: :meth:`NoiseModel.scales`; the
+    rig columns are read only when ``x0`` holds rig error states); ``-inf`` where an innovation
+    covariance is not positive definite."""
     n = params.shape[0]
     out = np.empty(n)
     terms = np.zeros((n, gstart.shape[0] - 1))
     for i in nb.prange(n):
         ll, _, _, _, _ = forward(x0, P0, Fs, Qs1, dts, params[i, 0], params[i, 1], params[i, 2],
-                                 params[i, 3], params[i, 4], params[i, 5:], gstart, obs_cam,
+                                 params[i, 3], params[i, 4], params[i, 7:], params[i, 5],
+                                 params[i, 6], gstart, obs_cam,
                                  obs_z, obs_dir, obs_size, diameter, R, t, intr, dist, Rown,
                                  centre, Wm, Wc, spread, 2, fixed, chi2_table, 0.0, end_after,
                                  False, terms[i])

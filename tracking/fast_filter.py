@@ -165,10 +165,12 @@ def _gate_passes(S, m, y, Ls, yt, chi2_table, floor2, W):
 
 @nb.njit(cache=True, error_model="numpy")
 def _innovation(x, P, idx, nidx, obs_cam, obs_z, obs_dir, obs_size, diameter, R, t, intr, dist,
-                Rown, centre, Wm, Wc, spread, white_px, white_size, cam_scale, P33, L33, sig, Z, zm,
-                y, bcol, isz, Szz, Cpz, A, PHt, S, colv, solv):
+                Rown, centre, Wm, Wc, spread, white_px, white_size, cam_scale, rig_off, P33, L33, sig,
+                Z, zm, y, bcol, isz, Szz, Cpz, A, PHt, S, colv, solv):
     """Innovation y, covariance S and P H^T for observations idx[:nidx] (into the work arrays);
     the white noise of camera c's centre coordinate a (0: u, 1: v) is ``white_px * cam_scale[2 c + a]``.
+    Coordinate ``2 c + a`` carries the correlated error state ``9 + 2 c + a`` and, with
+    ``rig_off`` > 0, the rig error state ``9 + rig_off + 2 c + a`` (both added to ``h``).
 
     Returns (m, ok): the measurement count and False if P33 is not positive definite or a
     prediction is not finite.
@@ -210,7 +212,11 @@ def _innovation(x, P, idx, nidx, obs_cam, obs_z, obs_dir, obs_size, diameter, R,
         for s in range(7):
             acc += Wm[s] * Z[s, i]
         zm[i] = acc
-        zh = acc + (x[bcol[i]] if bcol[i] >= 0 else 0.0)
+        zh = acc
+        if bcol[i] >= 0:
+            zh += x[bcol[i]]
+            if rig_off > 0:
+                zh += x[bcol[i] + rig_off]
         y[i] = y[i] - zh
         if not math.isfinite(y[i]):
             ok = False
@@ -233,12 +239,14 @@ def _innovation(x, P, idx, nidx, obs_cam, obs_z, obs_dir, obs_size, diameter, R,
         for a in range(3):
             Cpz[a, i] = colv[a]
             A[i, a] = solv[a]
-    # P H^T with H = [A, bias selector, 0]
+    # P H^T with H = [A, 0, 0, bias selector, rig selector]
     for r in range(n):
         for i in range(m):
             acc = P[r, 0] * A[i, 0] + P[r, 1] * A[i, 1] + P[r, 2] * A[i, 2]
             if bcol[i] >= 0:
                 acc += P[r, bcol[i]]
+                if rig_off > 0:
+                    acc += P[r, bcol[i] + rig_off]
             PHt[r, i] = acc
     # S = H P H^T - A P33 A^T + Szz + R
     for i in range(m):
@@ -249,6 +257,8 @@ def _innovation(x, P, idx, nidx, obs_cam, obs_z, obs_dir, obs_size, diameter, R,
             hph = A[i, 0] * PHt[0, j] + A[i, 1] * PHt[1, j] + A[i, 2] * PHt[2, j]
             if bcol[i] >= 0:
                 hph += PHt[bcol[i], j]
+                if rig_off > 0:
+                    hph += PHt[bcol[i] + rig_off, j]
             S[i, j] = hph - (b0 * A[j, 0] + b1 * A[j, 1] + b2 * A[j, 2]) + Szz[i, j]
         w = white_size if isz[i] else white_px * cam_scale[bcol[i] - 9]
         S[i, i] += w * w
@@ -259,11 +269,13 @@ def _innovation(x, P, idx, nidx, obs_cam, obs_z, obs_dir, obs_size, diameter, R,
 
 
 @nb.njit(cache=True, error_model="numpy")
-def forward(x0, P0, Fs, Qs1, dts, q, tau, sigma_bias, sigma_px, sigma_size, cam_scale, gstart,
-            obs_cam, obs_z, obs_dir, obs_size, diameter, R, t, intr, dist, Rown, centre, Wm, Wc,
-            spread, mode, fixed, chi2_table, gate_floor, end_after, store, terms):
+def forward(x0, P0, Fs, Qs1, dts, q, tau, sigma_bias, sigma_px, sigma_size, cam_scale, sigma_rig,
+            tau_rig, gstart, obs_cam, obs_z, obs_dir, obs_size, diameter, R, t, intr, dist, Rown,
+            centre, Wm, Wc, spread, mode, fixed, chi2_table, gate_floor, end_after, store, terms):
     """One forward pass. Camera c's errors (white and correlated) of centre coordinate a (0: u,
-    1: v) are ``cam_scale[2 c + a]`` times ``sigma_px`` and ``sigma_bias``.
+    1: v) are ``cam_scale[2 c + a]`` times ``sigma_px`` and ``sigma_bias``. If ``x0`` has
+    ``9 + 2 len(cam_scale)`` entries, each coordinate also carries a rig error state (stationary
+    std ``sigma_rig`` px in every camera, correlation time ``tau_rig`` s) after the correlated ones.
     ``mode`` 0: gate, 1: all kept, 2: ``fixed`` kept flags (per observation); the gate tests
     ``d^2`` with ``S + gate_floor^2 I`` (``gate_floor``: least tolerance per measured value, px);
     ``store`` False skips writing the per-step states (Xs, Ps then hold one dummy row); ``terms``,
@@ -276,7 +288,9 @@ def forward(x0, P0, Fs, Qs1, dts, q, tau, sigma_bias, sigma_px, sigma_size, cam_
     n = x0.shape[0]
     ng = gstart.shape[0] - 1
     nobs = obs_cam.shape[0]
-    nbias = n - 9
+    nco = cam_scale.shape[0]  # centre coordinates, 2 per camera
+    nbias = n - 9  # correlated-error states, then rig-error states if any
+    rig_off = nco if nbias > nco else 0
     MM = chi2_table.shape[0]
     Xs = np.zeros((ng if store else 1, n))
     Ps = np.zeros((ng if store else 1, n, n))
@@ -295,10 +309,11 @@ def forward(x0, P0, Fs, Qs1, dts, q, tau, sigma_bias, sigma_px, sigma_size, cam_
     PHt, K = np.empty((n, MM)), np.empty((n, MM))
     colv, solv = np.empty(MM), np.empty(MM)
     idx = np.empty(MM, np.int64)
-    # stationary variance of each correlated-error state (coordinate i % 2 of camera i // 2)
+    # stationary variance of each correlated-error state (coordinate i % 2 of camera i // 2),
+    # then of each rig-error state (sigma_rig in every camera)
     sb2 = np.empty(nbias)
     for i in range(nbias):
-        sb2[i] = (sigma_bias * cam_scale[i]) ** 2
+        sb2[i] = (sigma_bias * cam_scale[i]) ** 2 if i < nco else sigma_rig * sigma_rig
         P[9 + i, 9 + i] = sb2[i]
     floor2 = gate_floor * gate_floor
     ll = 0.0
@@ -315,30 +330,32 @@ def forward(x0, P0, Fs, Qs1, dts, q, tau, sigma_bias, sigma_px, sigma_size, cam_
             Fk, Qk = Fs[k - 1], Qs1[k - 1]
             f01, f02, f12 = Fk[0, 3], Fk[0, 6], Fk[3, 6]
             phi = math.exp(-dts[k - 1] / tau)
+            phi_r = math.exp(-dts[k - 1] / tau_rig) if rig_off > 0 else 1.0
             for c in range(3):
                 x[c] = x[c] + f01 * x[3 + c] + f02 * x[6 + c]
                 x[3 + c] = x[3 + c] + f12 * x[6 + c]
             for i in range(9, n):
-                x[i] = phi * x[i]
+                x[i] = (phi if i < 9 + nco else phi_r) * x[i]
             for j in range(n):  # rows: FP = F P
                 for c in range(3):
                     FP[c, j] = P[c, j] + f01 * P[3 + c, j] + f02 * P[6 + c, j]
                     FP[3 + c, j] = P[3 + c, j] + f12 * P[6 + c, j]
                     FP[6 + c, j] = P[6 + c, j]
                 for i in range(9, n):
-                    FP[i, j] = phi * P[i, j]
+                    FP[i, j] = (phi if i < 9 + nco else phi_r) * P[i, j]
             for i in range(n):  # columns: P = FP F^T
                 for c in range(3):
                     P[i, c] = FP[i, c] + f01 * FP[i, 3 + c] + f02 * FP[i, 6 + c]
                     P[i, 3 + c] = FP[i, 3 + c] + f12 * FP[i, 6 + c]
                     P[i, 6 + c] = FP[i, 6 + c]
                 for j in range(9, n):
-                    P[i, j] = FP[i, j] * phi
+                    P[i, j] = FP[i, j] * (phi if j < 9 + nco else phi_r)
             for i in range(9):
                 for j in range(9):
                     P[i, j] += q * Qk[i, j]
             for i in range(9, n):
-                P[i, i] += sb2[i - 9] * (1.0 - phi * phi)
+                f = phi if i < 9 + nco else phi_r
+                P[i, i] += sb2[i - 9] * (1.0 - f * f)
         a, b = gstart[k], gstart[k + 1]
         have = False  # innovation of the kept set already in the work arrays
         m = 0
@@ -353,8 +370,8 @@ def forward(x0, P0, Fs, Qs1, dts, q, tau, sigma_bias, sigma_px, sigma_size, cam_
                 idx[j] = a + j
             m, ok = _innovation(x, P, idx, b - a, obs_cam, obs_z, obs_dir, obs_size, diameter, R, t,
                                 intr, dist, Rown, centre, Wm, Wc, spread, sigma_px, sigma_size,
-                                cam_scale, P33, L33, sig, Z, zm, y, bcol, isz, Szz, Cpz, A, PHt, S,
-                                colv, solv)
+                                cam_scale, rig_off, P33, L33, sig, Z, zm, y, bcol, isz, Szz, Cpz, A, PHt,
+                                S, colv, solv)
             passed = ok and _gate_passes(S, m, y, Ls, yt, chi2_table, floor2, Sinv)
             if passed:
                 for o in range(a, b):
@@ -365,8 +382,8 @@ def forward(x0, P0, Fs, Qs1, dts, q, tau, sigma_bias, sigma_px, sigma_size, cam_
                     idx[0] = o
                     m1, ok = _innovation(x, P, idx, 1, obs_cam, obs_z, obs_dir, obs_size, diameter,
                                          R, t, intr, dist, Rown, centre, Wm, Wc, spread, sigma_px,
-                                         sigma_size, cam_scale, P33, L33, sig, Z, zm, y, bcol,
-                                         isz, Szz, Cpz, A, PHt, S, colv, solv)
+                                         sigma_size, cam_scale, rig_off, P33, L33, sig, Z, zm,
+                                         y, bcol, isz, Szz, Cpz, A, PHt, S, colv, solv)
                     used[o] = ok and _gate_passes(S, m1, y, Ls, yt, chi2_table, floor2, Sinv)
             any_kept = False
             for o in range(a, b):
@@ -386,8 +403,8 @@ def forward(x0, P0, Fs, Qs1, dts, q, tau, sigma_bias, sigma_px, sigma_size, cam_
             if not have:
                 m, ok = _innovation(x, P, idx, nk, obs_cam, obs_z, obs_dir, obs_size, diameter, R, t,
                                     intr, dist, Rown, centre, Wm, Wc, spread, sigma_px, sigma_size,
-                                    cam_scale, P33, L33, sig, Z, zm, y, bcol, isz, Szz, Cpz, A, PHt, S, colv,
-                                    solv)
+                                    cam_scale, rig_off, P33, L33, sig, Z, zm, y, bcol, isz, Szz, Cpz, A,
+                                    PHt, S, colv, solv)
             if not ok:
                 for o in range(a, b):
                     used[o] = False

@@ -20,8 +20,10 @@ BFGS on the negative log-likelihood, a sum over measurement times
   where ``y^T s <= 0``);
 * Armijo backtracking ``f(x + t d) <= f(x) + c1 t g^T d``;
 * convergence when the predicted gain ``1/2 g^T H g`` is below ``tol`` and every free gradient
-  component below ``gtol``, or a step is below the difference step's resolution, or a step
-  gains less than ``tol / 100`` with the gradient below ``gtol``.
+  component below ``gtol``, or a step is below the difference step's resolution (optionally,
+  where the gradient is above ``gtol`` such a step is taken as a bad curvature estimate and the
+  search restarts once from the outer product), or a step gains less than ``tol / 100`` with
+  the gradient below ``gtol``.
 """
 
 from __future__ import annotations
@@ -102,8 +104,12 @@ def _fd_hessian(evaluate, x: np.ndarray, f: float, ub: np.ndarray, h: float) -> 
 def minimise(fun: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]], x0: np.ndarray,
              lb: np.ndarray, ub: np.ndarray, *, step: float = 1e-6, tol: float = 1e-3,
              gtol: float = 1e-2, curvature: str = "outer", hinv0: np.ndarray | None = None,
-             max_iter: int = 40) -> SearchResult:
+             max_iter: int = 40, restart: bool = False) -> SearchResult:
     """Minimise ``f = sum_k f_k`` within ``lb <= x <= ub``.
+
+    ``restart``: a step below the difference step's resolution while a free gradient component
+    is above ``gtol`` restarts the curvature once from the outer product instead of ending the
+    search (see the module docstring).
 
     ``fun`` maps rows of points (n, p) to their values (n,) and terms (n, K). Non-finite values
     count as worse than any finite one (the line search backs off).
@@ -138,7 +144,7 @@ def minimise(fun: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]], x0: np.
         H = _inverse_psd(G.T @ G)
     else:
         H = _inverse_psd(_fd_hessian(evaluate, x, f, ub, HESS_STEP))
-    expand, converged, it = False, False, 0
+    expand, converged, restarted, it = False, False, False, 0
     for it in range(1, max_iter + 1):  # noqa: B007 (the count is returned)
         d, free = _direction(H, g, x, lb, ub)
         if float(g @ d) >= 0:  # not a descent direction: restart from the outer product
@@ -185,6 +191,12 @@ def minimise(fun: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]], x0: np.
                 xn, fn, pn, t = xe, float(fe[0]), pe[0], 2 * t
         stalled = float(np.max(np.abs(xn - x))) < 10 * step  # below the gradient's resolution
         small = f - fn < 0.01 * tol
+        if stalled and restart and gmax >= gtol and not restarted:
+            # a step below the resolution where the gradient is not small: the curvature
+            # estimate is far off (a differenced Hessian where the likelihood bends sharply);
+            # once, restart from the outer product of the scores
+            H, restarted = _inverse_psd(G.T @ G), True
+            continue
         if stalled:
             x, f, converged = xn, fn, True
             break

@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 
 from .detect_video import deblurred_axes, detect_video, direction_of
+from .noise_fit import fit_noise
 from .disc_centroid import perspective_offsets
 from .rig import Rig, load_rig
 from .smoother import TrackSmoother, group_observations, reprojection_errors
@@ -171,7 +172,8 @@ def make_smoother(meas: list[Measurement], rig: Rig, *, shifts: np.ndarray | Non
 
 
 def smooth_measurements(meas: list[Measurement], rig: Rig, *,
-                        size_systematic: float = SIZE_SYSTEMATIC) -> dict[str, Any]:
+                        size_systematic: float = SIZE_SYSTEMATIC, rig_error: float = 0.0
+                        ) -> dict[str, Any]:
     """3D recovery + noise estimation + RTS smoothing of 2D measurements (any cameras of the rig).
 
     With one camera the positions' covariances (smoothed and raw) include
@@ -179,14 +181,15 @@ def smooth_measurements(meas: list[Measurement], rig: Rig, *,
     """
     shifts = centroid_shifts(meas, rig)
     sm, groups = make_smoother(meas, rig, shifts=shifts)
-    noise, used = sm.estimate_noise()
-    res = sm.smooth(noise, used)
+    fit = fit_noise(sm, rig_floor=rig_error)
+    res = sm.smooth(fit.noise, fit.used)
     if len(rig) == 1 and size_systematic > 0:
         centre = rig[0].center
         res.covs[:, :3, :3] += size_scale_covariance(res.states[:, :3], centre, size_systematic)
         res.raw_cov += size_scale_covariance(res.raw_positions, centre, size_systematic)
     reproj = reprojection_errors(list(rig.cameras), groups, res.states[:, :3], res.used)
-    return {"groups": groups, "result": res, "reprojection": reproj, "centroid_shifts": shifts}
+    return {"groups": groups, "result": res, "reprojection": reproj, "centroid_shifts": shifts,
+            "noise_fit": fit, "smoother": sm}
 
 
 def _summary_base(rig: Rig | None, info: dict[str, Any]) -> dict[str, Any]:
@@ -314,6 +317,10 @@ def track(videos: Sequence[str | os.PathLike] = (), *, rig: Rig | str | os.PathL
         "noise": {"sigma_px": res.noise.sigma_px, "q_jerk_m2_s5": res.noise.q,
                   "sigma_size_px": res.noise.sigma_size, "sigma_bias_px": res.noise.sigma_bias,
                   "tau_s": res.noise.tau,
+                  "sigma_rig_px": res.noise.sigma_rig, "tau_rig_s": res.noise.tau_rig,
+                  "rig_lr": sm["noise_fit"].rig_lr,
+                  "rig_tried": None if sm["noise_fit"].rig is None else sm["noise_fit"].rig.sigma_rig,
+                  "rig_size": sm["noise_fit"].rig_size, "rig_det": sm["noise_fit"].detector_rms,
                   # each camera's centre error std per image axis, relative to sigma_px and
                   # sigma_bias_px (camera 0's u)
                   "axis_scale": {name: {"u": float(s[0]), "v": float(s[1])} for name, s in

@@ -55,6 +55,7 @@ from .triangulate import (
 GATE_P = 1e-4
 GATE_FLOOR_PX = 0.1  # least tolerance of the gate per measured value, px (see TrackSmoother.gate)
 _NO_TERMS = np.empty(0)  # fast_filter.forward's per-time terms not wanted
+START_RMS_PX = 3.0  # largest reprojection RMS of a point of the rough start (px), if any meet it
 END_AFTER = 8  # consecutive fully rejected measurement times that end the track
 
 
@@ -69,6 +70,11 @@ class NoiseModel:
     (:meth:`scales`): cameras at other ranges, resolutions and viewing angles measure the centre
     to different accuracies, and along the ellipse's long axis (mostly u for a disc seen from
     the side) worse than across it (2-4x on rendered footage); empty: all 1.
+    ``sigma_rig``, ``tau_rig`` stationary std (px, every camera and coordinate alike) and
+    correlation time (s) of the rig error: where the cameras' calibration is off, each camera's
+    image of the disc is displaced by an error that changes only as the disc crosses the image
+    (a rotation, focal length or distortion error), carried as one more Gauss-Markov state per
+    camera coordinate; 0: no rig error states (the filter's layout of a right rig).
     """
 
     sigma_px: float
@@ -77,6 +83,13 @@ class NoiseModel:
     tau: float = 0.05
     sigma_size: float = float("nan")
     axis_scale: tuple[float, ...] = ()
+    sigma_rig: float = 0.0
+    tau_rig: float = float("inf")
+
+    @property
+    def has_rig(self) -> bool:
+        """True if the filter carries rig error states (``sigma_rig`` > 0)."""
+        return self.sigma_rig > 0.0
 
     def scales(self, n_cameras: int) -> np.ndarray:
         """Error scale per camera and centre coordinate, ``(u_0, v_0, u_1, v_1, ...)``
@@ -87,9 +100,15 @@ class NoiseModel:
         out[1:1 + k] = self.axis_scale[:k]
         return out
 
-    def total_px(self, n_cameras: int = 1) -> np.ndarray:
-        """Marginal std of each centre coordinate of each camera (:meth:`scales` order), px."""
+    def detector_px(self, n_cameras: int = 1) -> np.ndarray:
+        """Marginal std of the detector's error of each centre coordinate of each camera (white
+        and correlated; :meth:`scales` order), px."""
         return float(np.hypot(self.sigma_px, self.sigma_bias)) * self.scales(n_cameras)
+
+    def total_px(self, n_cameras: int = 1) -> np.ndarray:
+        """Marginal std of each centre coordinate of each camera (:meth:`scales` order), px: the
+        detector's (:meth:`detector_px`) and the rig error, in quadrature."""
+        return np.hypot(self.detector_px(n_cameras), self.sigma_rig)
 
     def total_size(self) -> float:
         return float(self.sigma_size)
@@ -105,9 +124,13 @@ class NoiseModel:
         (exact while the viewing geometry changes little over ``tau``; for two or more cameras:
         with one, the depth from the white size error does not share it). ``f`` is kept below
         ``1 - 1e-6`` (a sliver of white noise keeps the correlation matrix well conditioned).
+        With a rig error (camera 0's u as the reference coordinate) its share joins ``f`` and
+        ``tau`` is the time constant of the larger correlated share (one exponential stands for
+        two; the rig error's is the slower, ``tau_rig``).
         """
-        vw, vb = self.sigma_px**2, self.sigma_bias**2
-        return {"fraction": float(min(vb / (vw + vb), 1.0 - 1e-6)), "tau_s": float(self.tau)}
+        vw, vb, vr = self.sigma_px**2, self.sigma_bias**2, self.sigma_rig**2
+        tau = self.tau_rig if vr > vb else self.tau
+        return {"fraction": float(min((vb + vr) / (vw + vb + vr), 1.0 - 1e-6)), "tau_s": float(tau)}
 
 
 @dataclass
@@ -160,7 +183,8 @@ class TrackSmoother:
         self._h = [[measurement_function(cameras, [o], use_size=use_size, diameter=diameter)
                     for o in g] for g in groups]
         self._z = [[measurement_vector([o], use_size=use_size) for o in g] for g in groups]
-        # correlated-error states: (u, v) per camera, then the size per camera (mono)
+        # correlated-error states: (u, v) per camera; rig-error states (the same layout) follow
+        # them in passes whose noise has a rig error (NoiseModel.has_rig)
         nc = len(cameras)
         self.nb = 2 * nc
         self.n = 9 + self.nb
@@ -256,13 +280,52 @@ class TrackSmoother:
                         return ts, ps
         return ts, ps
 
+    def _residual_chi(self, sig_px: np.ndarray, used: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Chi-square (weights ``1 / sig_px^2`` per camera coordinate) and redundant-value count
+        ``m - 3`` of each time's least-squares point of the ``used`` measurements (flat flags),
+        from the DLT start; times without redundancy or a point have count 0."""
+        X0s = np.full((len(self.groups), 3), np.nan)
+        for k, g in enumerate(self.groups):
+            X0 = self._start_point(g) if len(g) >= 2 else None
+            if X0 is not None:
+                X0s[k] = X0
+        c = self._cam
+        _, _, chi, ok = fast_points.raw_points(
+            X0s, self._gstart, used, self._obs_cam, self._obs_z, self._obs_dir, self._obs_size,
+            np.asarray(sig_px, dtype=np.float64), 1.0, float(self.diameter), c["R"], c["t"],
+            c["intr"], c["dist"], c["Rown"], c["centre"], 8)
+        per = 2 + self._obs_size.astype(np.int64)
+        m = np.add.reduceat(per * used, self._gstart[:-1]) if len(used) else np.zeros(0, np.int64)
+        dof = np.where(ok & (m > 3), m - 3, 0)
+        return np.where(dof > 0, chi, 0.0), dof
+
+    def disagreement_px(self) -> float:
+        """RMS pixel residual per redundant measured value of each time's least-squares point
+        (unit weights, every measurement), px: how far the cameras disagree, the detector's noise
+        included (0 without redundant times)."""
+        chi, dof = self._residual_chi(np.ones(self.nb), np.ones(len(self._obs_cam), np.bool_))
+        return float(np.sqrt(np.sum(chi) / np.sum(dof))) if np.any(dof) else 0.0
+
+    def residual_chi2(self, sig_px: np.ndarray, used: list[list[bool]]) -> float:
+        """Mean of ``chi_k / (m_k - 3)`` over the times with redundant kept measurements (1 if the
+        per-coordinate stds ``sig_px`` (:meth:`NoiseModel.scales` order, px) explain them; nan
+        without redundancy)."""
+        chi, dof = self._residual_chi(sig_px, self._flatten(used))
+        red = dof > 0
+        return float(np.mean(chi[red] / dof[red])) if np.any(red) else float("nan")
+
     def _initial_state(self) -> tuple[np.ndarray, np.ndarray]:
         """Rough start: a quadratic fitted to the first consistent raw points (outliers removed)."""
-        ts, ps = self._quick_points(max_rms_px=3.0, count=15)
-        if len(ts) < 5 and len(self.cameras) > 1:
-            # unsynchronised cameras: pair each observation with the nearest-in-time one of
-            # another camera (within 1.5 frame intervals) for this rough start only
-            ts, ps = self._paired_start()
+        for max_rms in (START_RMS_PX, np.inf):
+            # np.inf: no point reprojects within START_RMS_PX (a rig far off); start from
+            # every point, the quadratic's outlier rejection below keeps the consistent ones
+            ts, ps = self._quick_points(max_rms_px=max_rms, count=15)
+            if len(ts) < 5 and len(self.cameras) > 1:
+                # unsynchronised cameras: pair each observation with the nearest-in-time one
+                # of another camera (within 1.5 frame intervals) for this rough start only
+                ts, ps = self._paired_start(max_rms_px=max_rms)
+            if len(ts) >= 5:
+                break
         if len(ts) < 1:
             raise ValueError("3D recovery needs two cameras seeing the disc at the same time "
                              "(consistently), or one camera with the disc's apparent size")
@@ -292,7 +355,7 @@ class TrackSmoother:
         """Median interval between measurement times, s (0.01 for a single time)."""
         return float(np.median(np.diff(self.t))) if len(self.t) > 1 else 0.01
 
-    def _paired_start(self) -> tuple[list[float], list[np.ndarray]]:
+    def _paired_start(self, *, max_rms_px: float) -> tuple[list[float], list[np.ndarray]]:
         obs = [o for g in self.groups for o in g]
         dt = self.frame_interval()
         tol = 1.5 * max(dt, 1e-6) * len(self.cameras)
@@ -302,7 +365,7 @@ class TrackSmoother:
             if not others:
                 continue
             q = min(others, key=lambda p: abs(p.t - o.t))
-            X = self._quick_point([o, q], max_rms_px=3.0)
+            X = self._quick_point([o, q], max_rms_px=max_rms_px)
             if X is not None:
                 ts.append(0.5 * (o.t + q.t))
                 ps.append(X)
@@ -312,21 +375,40 @@ class TrackSmoother:
 
     # ------------------------------------------------------------------ filter
     def _noise_vectors(self, noise: NoiseModel) -> tuple[np.ndarray, np.ndarray]:
-        """Per bias state (coordinate i % 2 of camera i // 2): stationary std; and the white std
-        of each centre coordinate (same order), then of the size (last entry)."""
+        """Per error state (correlated: coordinate i % 2 of camera i // 2; then the rig's, if any):
+        stationary std; and the white std of each centre coordinate (same order), then of the
+        size (last entry)."""
         scale = noise.scales(len(self.cameras))
         sb = noise.sigma_bias * scale
+        if noise.has_rig:
+            sb = np.append(sb, np.full(self.nb, noise.sigma_rig))
         return sb, np.append(noise.sigma_px * scale, noise.sigma_size)
 
+    def state_size(self, noise: NoiseModel) -> int:
+        """Filter state length for ``noise``: 9 motion, ``2 n_cameras`` correlated-error, and as
+        many rig-error states if ``noise.has_rig``."""
+        return self.n + (self.nb if noise.has_rig else 0)
+
+    def _start(self, noise: NoiseModel) -> tuple[np.ndarray, np.ndarray]:
+        """Initial state and covariance for ``noise``'s layout (error states at 0; their
+        stationary variances are set by the passes)."""
+        n = self.state_size(noise)
+        x0, P0 = np.zeros(n), np.zeros((n, n))
+        x0[:self.n], P0[:self.n, :self.n] = self.x0, self.P0
+        return x0, P0
+
     def _FQ(self, k: int, noise: NoiseModel, sb: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Transition and process noise from sample k-1 to k."""
+        """Transition and process noise from sample k-1 to k (``sb``: :meth:`_noise_vectors`)."""
         dt = self._dts[k - 1]
-        F = np.eye(self.n)
-        Q = np.zeros((self.n, self.n))
+        n = self.state_size(noise)
+        F = np.eye(n)
+        Q = np.zeros((n, n))
         F[:9, :9] = self._Fca[k - 1]
         Q[:9, :9] = noise.q * self._Q1[k - 1]
-        phi = np.exp(-dt / noise.tau)
-        F[9:, 9:] = np.eye(self.nb) * phi
+        phi = np.full(n - 9, np.exp(-dt / noise.tau))
+        if noise.has_rig:
+            phi[self.nb:] = np.exp(-dt / noise.tau_rig)
+        F[9:, 9:] = np.diag(phi)
         Q[9:, 9:] = np.diag(sb**2 * (1 - phi * phi))
         return F, Q
 
@@ -341,11 +423,18 @@ class TrackSmoother:
         return np.asarray(out, dtype=np.int64)
 
     def _innovation(self, x: np.ndarray, P: np.ndarray, k: int, idx: list[int], white: np.ndarray):
-        """Innovation y, its covariance S and the state cross-covariance for observations idx."""
+        """Innovation y, its covariance S and the state cross-covariance for observations idx.
+
+        ``h`` of a centre coordinate is the projection plus its correlated error state and, in
+        a layout with rig error states (``x`` longer than :attr:`n`), its rig error state.
+        """
         z = np.concatenate([self._z[k][i][0] for i in idx])
         is_size = np.concatenate([self._z[k][i][1] for i in idx])
         bidx = np.concatenate([self._bidx[k][i] for i in idx])
         has_b = ~is_size
+        if len(x) > self.n:  # the rig error states, one per centre coordinate after the others
+            bidx = np.concatenate([bidx, bidx + self.nb])
+            has_b = np.concatenate([has_b, has_b])
         hs = [self._h[k][i] for i in idx]
         P33 = 0.5 * (P[:3, :3] + P[:3, :3].T)
         L = np.linalg.cholesky(P33) * self._spread
@@ -353,15 +442,16 @@ class TrackSmoother:
         Z = np.hstack([hh(sig) for hh in hs])
         Wm, Wc = self._points.Wm, self._points.Wc
         zhat = Wm @ Z
-        zhat[has_b] += x[bidx]
+        rows_b = np.tile(np.arange(len(z)), len(has_b) // len(z))[has_b]  # row of each error state
+        np.add.at(zhat, rows_b, x[bidx])
         dZ = Z - Wm @ Z
         Szz = (Wc[:, None] * dZ).T @ dZ  # unscented covariance of h(position)
         Cpz = (Wc[:, None] * (sig - x[:3])).T @ dZ  # (3, m)
         A = np.linalg.solve(P33, Cpz).T  # statistical linearisation of h, (m, 3)
         m = len(z)
-        H = np.zeros((m, self.n))
+        H = np.zeros((m, len(x)))
         H[:, :3] = A
-        H[np.arange(m)[has_b], bidx] += 1.0
+        H[rows_b, bidx] += 1.0
         PHt = P @ H.T
         S = H @ PHt - A @ P33 @ A.T + Szz
         w = white[self._rows(k, idx)]
@@ -371,8 +461,8 @@ class TrackSmoother:
     def run(self, noise: NoiseModel, *, gate: bool = True, fixed: list[list[bool]] | None = None):
         """One forward pass. Returns (loglik, posteriors Xs, Ps, used-flags per observation)."""
         n = len(self.groups)
-        Xs, Ps = np.zeros((n, self.n)), np.zeros((n, self.n, self.n))
-        x, P = self.x0.copy(), self.P0.copy()
+        x, P = self._start(noise)
+        Xs, Ps = np.zeros((n, len(x))), np.zeros((n, len(x), len(x)))
         sb, white = self._noise_vectors(noise)
         P[9:, 9:] = np.diag(sb**2)
         ll = 0.0
@@ -449,10 +539,12 @@ class TrackSmoother:
         c = self._cam
         self.passes += 1
         sigma_size = noise.sigma_size if self.use_size else np.nan
+        x0, P0 = self._start(noise)
         ll, Xs, Ps, used, _ = fast_filter.forward(
-            self.x0, self.P0, self._Fs, self._Qs1, self._dts, float(noise.q), float(noise.tau),
+            x0, P0, self._Fs, self._Qs1, self._dts, float(noise.q), float(noise.tau),
             float(noise.sigma_bias), float(noise.sigma_px), float(sigma_size),
-            noise.scales(len(self.cameras)), self._gstart,
+            noise.scales(len(self.cameras)), float(noise.sigma_rig), float(noise.tau_rig),
+            self._gstart,
             self._obs_cam, self._obs_z, self._obs_dir, self._obs_size, float(self.diameter),
             c["R"], c["t"], c["intr"], c["dist"], c["Rown"], c["centre"], self._points.Wm,
             self._points.Wc, float(self._spread), mode, flat, self._chi2, GATE_FLOOR_PX, END_AFTER,
@@ -478,21 +570,32 @@ class TrackSmoother:
     # ------------------------------------------------------------------ noise estimation
     def _pack(self, noise: NoiseModel) -> np.ndarray:
         """Log noise parameters: ``sigma_px, q, sigma_bias, tau[, sigma_size]``, then the scale of
-        each image coordinate of each camera after camera 0's u (:meth:`NoiseModel.scales`)."""
+        each image coordinate of each camera after camera 0's u (:meth:`NoiseModel.scales`),
+        then, with a rig error, ``sigma_rig, tau_rig`` (:meth:`rig_indices`)."""
         th = [noise.sigma_px, noise.q, noise.sigma_bias, noise.tau]
         if self.use_size:
             th += [noise.sigma_size]
-        return np.log(th + list(noise.scales(len(self.cameras))[1:]))
+        th += list(noise.scales(len(self.cameras))[1:])
+        if noise.has_rig:
+            th += [noise.sigma_rig, noise.tau_rig]
+        return np.log(th)
 
     def scale_indices(self) -> list[int]:
         """Positions of the axis scales in :meth:`_pack`'s vector."""
         a = 5 if self.use_size else 4
         return list(range(a, a + 2 * len(self.cameras) - 1))
 
+    def rig_indices(self) -> list[int]:
+        """Positions of ``sigma_rig, tau_rig`` in :meth:`_pack`'s vector of a rig error model."""
+        a = self.scale_indices()[-1] + 1
+        return [a, a + 1]
+
     def _unpack(self, theta: np.ndarray) -> NoiseModel:
         e = np.exp(theta)
+        rig = len(theta) > self.rig_indices()[0]
         return NoiseModel(e[0], e[1], e[2], e[3], e[4] if self.use_size else float("nan"),
-                          tuple(float(v) for v in e[self.scale_indices()]))
+                          tuple(float(v) for v in e[self.scale_indices()]),
+                          *(e[self.rig_indices()] if rig else ()))
 
     def estimate_noise(self, *, initial: NoiseModel | None = None, max_rounds: int = 2
                        ) -> tuple[NoiseModel, list[list[bool]]]:
@@ -505,15 +608,18 @@ class TrackSmoother:
         at each row of log parameters ``thetas`` (:meth:`_pack` order; one compiled call,
         :func:`fast_batch.forward_many`)."""
         e = np.exp(thetas)
-        params = np.ones((len(thetas), 5 + 2 * len(self.cameras)))
-        # forward_many's column order: q, tau, sigma_bias, sigma_px, sigma_size, then
-        # NoiseModel.scales (column 5, camera 0's u, is 1)
+        params = np.ones((len(thetas), 7 + 2 * len(self.cameras)))
+        # forward_many's column order: q, tau, sigma_bias, sigma_px, sigma_size, sigma_rig,
+        # tau_rig, then NoiseModel.scales (column 7, camera 0's u, is 1)
         params[:, 0], params[:, 1], params[:, 2], params[:, 3] = e[:, 1], e[:, 3], e[:, 2], e[:, 0]
         params[:, 4] = e[:, 4] if self.use_size else np.nan
-        params[:, 6:] = e[:, self.scale_indices()]
+        params[:, 8:] = e[:, self.scale_indices()]
+        rig = thetas.shape[1] > self.rig_indices()[0]
+        params[:, 5:7] = e[:, self.rig_indices()] if rig else (0.0, np.inf)
+        x0, P0 = self._start(NoiseModel(1.0, 1.0, sigma_rig=1.0 if rig else 0.0))
         c = self._cam
         return fast_batch.forward_many(
-            params, self.x0, self.P0, self._Fs, self._Qs1, self._dts, self._gstart, self._obs_cam,
+            params, x0, P0, self._Fs, self._Qs1, self._dts, self._gstart, self._obs_cam,
             self._obs_z, self._obs_dir, self._obs_size, float(self.diameter), c["R"], c["t"],
             c["intr"], c["dist"], c["Rown"], c["centre"], self._points.Wm, self._points.Wc,
             float(self._spread), flat, self._chi2, END_AFTER)
@@ -535,8 +641,9 @@ class TrackSmoother:
         n = len(self.groups)
         sb, _ = self._noise_vectors(noise)
         FQ = [self._FQ(k, noise, sb) for k in range(1, n)]
-        Fs = [f for f, _ in FQ] + [np.eye(self.n)]
-        Qs = [q for _, q in FQ] + [np.zeros((self.n, self.n))]
+        ns = self.state_size(noise)
+        Fs = [f for f, _ in FQ] + [np.eye(ns)]
+        Qs = [q for _, q in FQ] + [np.zeros((ns, ns))]
         xs, Pss, _, _ = rts_smoother(Xs, Ps, Fs, Qs)
         res = SmoothResult(t=self.t.copy(), states=xs[:, :9], covs=Pss[:, :9, :9], noise=noise,
                            used=used, loglik=ll)
