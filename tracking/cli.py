@@ -16,6 +16,8 @@ from pathlib import Path
 
 from dynamics.cliutil import Parser, run_main
 
+from .report import print_warnings
+
 
 def _parser() -> argparse.ArgumentParser:
     p = Parser(
@@ -39,6 +41,10 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--size-systematic", type=float, default=None, metavar="FRACTION",
                    help="single camera: relative error of the disc's apparent size common to the "
                    "clip, in every sigma (default 0.03)")
+    p.add_argument("--rig-error", type=float, default=None, metavar="PX",
+                   help="two or more cameras: the rig's calibration error (px per camera "
+                   "coordinate, e.g. its reprojection RMS) that sigma includes at least (default: "
+                   "only what the cameras' disagreement shows)")
     return p
 
 
@@ -75,8 +81,10 @@ def _run(args: argparse.Namespace) -> int:
     out = out or "track_out"
     tr = track(videos, rig=rig, out=out, progress=True, detections=args.detections, fps=args.fps,
                overwrite=args.overwrite, recording=not args.no_rrd, extra=extra,
-               **({} if args.size_systematic is None else {"size_systematic": args.size_systematic}))
+               **({} if args.size_systematic is None else {"size_systematic": args.size_systematic}),
+               **({} if args.rig_error is None else {"rig_error": args.rig_error}))
     s = tr.summary
+    print_warnings(s.get("warnings", []))
     if s.get("mode") == "pixels":
         print(f"note: {s['message']}", file=sys.stderr)
         print(f"wrote {out}: pixel track of {s['detections_total']} detections")

@@ -261,9 +261,11 @@ def _fit_rig(sm: TrackSmoother, fit: NoiseFit, *, max_rounds: int) -> None:
     fit.rig_size, fit.detector_rms = size, det
     if fit.rig_floor <= 0 and not size > RIG_MIN_RATIO * det:
         return
-    # the detector's noise and the motion's with the rig error held at its measured size
+    # with the rig error held at its measured size: the motion's noise, the axis scales and the
+    # rig error's time constant (the detector's own noise, far below the rig error where this
+    # matters, is held as fitted: freed, the likelihood drives it to its floor)
     rig = replace(fit.rig, sigma_rig=max(size, SIGMA_RIG_RANGE[0]))
-    held = [i for i in range(len(sm._pack(rig))) if i != sm.rig_indices()[0]]
+    held = [1] + sm.scale_indices() + [sm.rig_indices()[1]]
     used, hinv = fit.used, None
     for _ in range(max_rounds):
         rig, _, hinv = optimise(sm, rig, used, held, hinv=hinv, rig_floor=fit.rig_floor,

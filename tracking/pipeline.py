@@ -17,10 +17,11 @@ from typing import Any
 
 import numpy as np
 
+from .checks import track_warnings
 from .detect_video import deblurred_axes, detect_video, direction_of
-from .noise_fit import fit_noise
 from .disc_centroid import perspective_offsets
-from .rig import Rig, load_rig
+from .noise_fit import SIGMA_RIG_RANGE, fit_noise
+from .rig import Rig, check_rig, load_rig
 from .smoother import TrackSmoother, group_observations, reprojection_errors
 from .track_result import Track
 from .triangulate import SIZE_SYSTEMATIC, Observation, size_scale_covariance
@@ -178,18 +179,22 @@ def smooth_measurements(meas: list[Measurement], rig: Rig, *,
 
     With one camera the positions' covariances (smoothed and raw) include
     :func:`size_scale_covariance` of a clip-common relative size error ``size_systematic``.
+    ``rig_error`` (px) states a rig error the covariances include at least
+    (:func:`tracking.noise_fit.fit_noise`'s ``rig_floor``). The result holds the consistency
+    checks' ``warnings`` and figures (:func:`tracking.checks.track_warnings`).
     """
     shifts = centroid_shifts(meas, rig)
     sm, groups = make_smoother(meas, rig, shifts=shifts)
     fit = fit_noise(sm, rig_floor=rig_error)
     res = sm.smooth(fit.noise, fit.used)
+    warnings, consistency = track_warnings(sm, fit, res)
     if len(rig) == 1 and size_systematic > 0:
         centre = rig[0].center
         res.covs[:, :3, :3] += size_scale_covariance(res.states[:, :3], centre, size_systematic)
         res.raw_cov += size_scale_covariance(res.raw_positions, centre, size_systematic)
     reproj = reprojection_errors(list(rig.cameras), groups, res.states[:, :3], res.used)
     return {"groups": groups, "result": res, "reprojection": reproj, "centroid_shifts": shifts,
-            "noise_fit": fit, "smoother": sm}
+            "warnings": warnings, "consistency": consistency}
 
 
 def _summary_base(rig: Rig | None, info: dict[str, Any]) -> dict[str, Any]:
@@ -207,7 +212,7 @@ def track(videos: Sequence[str | os.PathLike] = (), *, rig: Rig | str | os.PathL
           out: str | os.PathLike | None = None, progress: bool = False,
           detections: str | os.PathLike | None = None, fps: float | None = None,
           overwrite: bool = False, recording: bool = True, extra=None,
-          size_systematic: float = SIZE_SYSTEMATIC) -> Track:
+          size_systematic: float = SIZE_SYSTEMATIC, rig_error: float = 0.0) -> Track:
     """Track the disc: videos (or a detections CSV) -> :class:`Track`.
 
     Parameters
@@ -237,11 +242,17 @@ def track(videos: Sequence[str | os.PathLike] = (), *, rig: Rig | str | os.PathL
         Single camera only: standard deviation of the apparent size's relative error common to
         the clip (the disc's visible outline against its true diameter; default 0.03), included
         in every position's covariance as :func:`tracking.triangulate.size_scale_covariance`.
+    rig_error : float
+        Two or more cameras: a rig error (px, each camera coordinate) that sigma includes at
+        least, e.g. the calibration's reprojection RMS; the data can show only the part of a
+        rig error that crosses the epipolar lines (see ``docs/rig_errors.md``). Default 0: the
+        rig error the data show, if any.
 
     Returns
     -------
     Track
-        Smoothed track (empty 3D arrays without a rig) with ``summary``.
+        Smoothed track (empty 3D arrays without a rig) with ``summary`` (its ``warnings``: the
+        rig's sanity and the track's consistency, :mod:`tracking.checks`).
 
     Raises
     ------
@@ -252,6 +263,9 @@ def track(videos: Sequence[str | os.PathLike] = (), *, rig: Rig | str | os.PathL
 
     if not (math.isfinite(size_systematic) and 0.0 <= size_systematic < 0.5):
         raise ValueError(f"size_systematic must be a fraction in [0, 0.5), got {size_systematic}")
+    if not (math.isfinite(rig_error) and 0.0 <= rig_error <= SIGMA_RIG_RANGE[1]):
+        raise ValueError(f"rig_error must be a pixel error in [0, {SIGMA_RIG_RANGE[1]:g}] px, "
+                         f"got {rig_error}")
     if out is not None:
         outputs.check_target(out, overwrite=overwrite)
     if detections is not None:
@@ -259,6 +273,7 @@ def track(videos: Sequence[str | os.PathLike] = (), *, rig: Rig | str | os.PathL
             raise ValueError("--detections needs --rig (3D recovery needs calibrated cameras)")
         if not isinstance(rig, Rig):
             rig = load_rig(rig)
+        rig_warnings = check_rig(rig)
         meas = outputs.read_detections(detections, rig=rig, fps=fps)
         info: dict[str, Any] = {"detections": {}, "frames_read": {}}
         for m in meas:
@@ -267,12 +282,13 @@ def track(videos: Sequence[str | os.PathLike] = (), *, rig: Rig | str | os.PathL
         source = {"detections": str(detections)}
     else:
         paths, rig = resolve_inputs(videos, rig)
+        rig_warnings = check_rig(rig) if rig is not None else []
         warm = start_warmup(rig) if rig is not None else None  # overlaps the video reading
         meas, info = detect_all(paths, rig, progress=progress)
         if warm is not None:
             warm.join()
         source = {}
-    summary = {**source, **_summary_base(rig, info)}
+    summary = {**source, **_summary_base(rig, info), "warnings": rig_warnings}
     summary["detections_total"] = len(meas)
     n_frames = sum(summary["frames_read"].values()) if summary["frames_read"] else 0
     summary["detection_rate"] = (len(meas) / n_frames) if n_frames else None
@@ -296,7 +312,9 @@ def track(videos: Sequence[str | os.PathLike] = (), *, rig: Rig | str | os.PathL
                                   recording=recording)
         return tr
 
-    sm = smooth_measurements(meas, rig, size_systematic=size_systematic)
+    sm = smooth_measurements(meas, rig, size_systematic=size_systematic, rig_error=rig_error)
+    summary["warnings"] = rig_warnings + sm["warnings"]
+    summary["consistency"] = sm["consistency"]
     res, groups, reproj = sm["result"], sm["groups"], sm["reprojection"]
     raw_corr = res.noise.raw_correlation() if len(rig) >= 2 else None
     sh, cam = sm["centroid_shifts"], np.array([m.camera for m in meas])
@@ -317,10 +335,10 @@ def track(videos: Sequence[str | os.PathLike] = (), *, rig: Rig | str | os.PathL
         "noise": {"sigma_px": res.noise.sigma_px, "q_jerk_m2_s5": res.noise.q,
                   "sigma_size_px": res.noise.sigma_size, "sigma_bias_px": res.noise.sigma_bias,
                   "tau_s": res.noise.tau,
-                  "sigma_rig_px": res.noise.sigma_rig, "tau_rig_s": res.noise.tau_rig,
-                  "rig_lr": sm["noise_fit"].rig_lr,
-                  "rig_tried": None if sm["noise_fit"].rig is None else sm["noise_fit"].rig.sigma_rig,
-                  "rig_size": sm["noise_fit"].rig_size, "rig_det": sm["noise_fit"].detector_rms,
+                  # the rig error (px, every camera coordinate) and its correlation time, s
+                  # (0 and None: not in the model)
+                  "sigma_rig_px": res.noise.sigma_rig,
+                  "tau_rig_s": res.noise.tau_rig if res.noise.has_rig else None,
                   # each camera's centre error std per image axis, relative to sigma_px and
                   # sigma_bias_px (camera 0's u)
                   "axis_scale": {name: {"u": float(s[0]), "v": float(s[1])} for name, s in

@@ -44,7 +44,8 @@ class Track:
         exp(-|dt| / tau)`` between raw times (from the fitted noise model; see
         :meth:`tracking.smoother.NoiseModel.raw_correlation`); None: not known.
     summary : dict
-        What ``track.json`` holds (frames read, detections, gaps, noise, reprojection error...).
+        What ``track.json`` holds (frames read, detections, gaps, noise, reprojection error,
+        ``warnings``...).
     """
 
     t: np.ndarray
@@ -64,6 +65,12 @@ class Track:
     def sigma(self) -> np.ndarray:
         """Empirical 1-sigma of the smoothed positions, ``sqrt(diag(cov))`` (n, 3), m."""
         return _sigma(self.cov)
+
+    @property
+    def warnings(self) -> list[dict[str, Any]]:
+        """The summary's warnings (``track.json``'s ``warnings``: ``{"code", "message", ...}``
+        each, :func:`tracking.report.warning`); empty if none."""
+        return list(self.summary.get("warnings") or [])
 
     @property
     def raw_sigma(self) -> np.ndarray:
@@ -88,8 +95,8 @@ class Track:
 
         The CSV keeps only the diagonal of the covariance, so ``cov`` is diagonal; velocities
         are central differences of the positions (the full values live in the Python object).
-        ``summary`` and ``raw_correlation`` come from ``track.json`` beside ``track_csv`` when it
-        is there (``raw_correlation`` only with the raw points).
+        ``summary`` (with its ``warnings``) and ``raw_correlation`` come from ``track.json`` beside
+        ``track_csv`` when it is there (``raw_correlation`` only with the raw points).
         """
         path = Path(track_csv)
         if not path.is_file():

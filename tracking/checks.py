@@ -1,0 +1,144 @@
+"""Consistency checks of a tracked clip, and the warnings they raise (``track.json``).
+
+* **The rig**: the noise fit's rig error model (:mod:`tracking.noise_fit`) kept means the
+  cameras disagree by more than the detector's noise (``rig_disagreement``).
+* **Noise parameters at a bound** of their physical range (:func:`noise_fit.at_bounds`): the
+  noise model could not explain the data inside it (``noise_at_bound``).
+* **Too few samples** for the noise fit (``noise_few_samples``).
+* **The smoothed track against its own raw points**: with ``d_k`` the smoothed position minus
+  the raw point of time ``k`` and ``C_k`` the raw point's covariance, the normalised distance
+  ``d_k^T C_k^-1 d_k`` averages ``3 - tr(C_k^-1 P_k)`` (``P_k`` the smoothed covariance: the
+  smoothed estimate uses the raw point's measurements, so ``cov d = C - P``); a mean far
+  above that, or single points beyond the 3-sigma chi-square bound, mean the smoother left its
+  measurements (``track_inconsistent``).
+* **Reprojection against the stated pixel noise**: the kept measurements' residuals about the
+  projected smoothed track, each divided by its stated marginal std (white, correlated and rig
+  error), have an RMS at most ~1 if the noise model is right (``track_reprojection``).
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from scipy.stats import chi2
+
+from . import noise_fit
+from .report import warning
+
+if TYPE_CHECKING:
+    from .noise_fit import NoiseFit
+    from .smoother import SmoothResult, TrackSmoother
+
+#: fewer samples than this: the noise fit (4-9 parameters) is poorly determined
+MIN_SAMPLES = 30
+#: mean normalised distance of the smoothed track from its raw points, over its expectation
+NEES_RATIO_MAX = 3.0
+#: share of raw points allowed beyond the chi-square(3) bound of 3 sigma (p = 0.0027 each)
+NEES_OUTSIDE_MAX = 0.15
+#: RMS of the reprojection residuals over the stated pixel noise
+REPROJECTION_RATIO_MAX = 2.0
+
+_PARAMETER_TEXT = {"sigma_px": "white pixel noise", "q": "jerk density",
+                   "sigma_bias": "correlated pixel error", "sigma_size": "size noise",
+                   "sigma_rig": "rig error"}
+_UNITS = {"sigma_px": "px", "sigma_bias": "px", "sigma_size": "px", "sigma_rig": "px", "q": "m^2/s^5"}
+
+
+def raw_consistency(res: SmoothResult) -> dict[str, float]:
+    """The smoothed track against its raw points (see the module docstring).
+
+    Returns ``{"mean", "expected", "ratio", "outside", "points"}``: the mean normalised distance,
+    its expectation, their ratio, the share beyond ``chi2(3)`` at 3 sigma, the raw point count.
+    """
+    if not len(res.raw_t):
+        return {"mean": float("nan"), "expected": float("nan"), "ratio": float("nan"),
+                "outside": float("nan"), "points": 0}
+    d = res.states[res.raw_group, :3] - res.raw_positions
+    Cinv = np.linalg.inv(res.raw_cov)
+    nees = np.einsum("ki,kij,kj->k", d, Cinv, d)
+    expected = 3.0 - np.einsum("kij,kji->k", Cinv, res.covs[res.raw_group, :3, :3])
+    mean, exp_mean = float(np.mean(nees)), float(max(np.mean(expected), 1e-3))
+    return {"mean": mean, "expected": exp_mean, "ratio": mean / exp_mean,
+            "outside": float(np.mean(nees > chi2.ppf(1 - 0.0027, 3))), "points": int(len(nees))}
+
+
+def reprojection_ratio(sm: TrackSmoother, res: SmoothResult) -> float:
+    """RMS over every kept centre coordinate of ``(measured - projected smoothed) / std`` with
+    ``std`` the noise model's marginal std of that camera coordinate (:meth:`NoiseModel.total_px`)
+    (nan without kept measurements)."""
+    std = res.noise.total_px(len(sm.cameras))
+    r = []
+    for k, (g, used) in enumerate(zip(sm.groups, res.used, strict=True)):
+        for o, u in zip(g, used, strict=True):
+            if u:
+                uv = sm.cameras[o.camera].project(res.states[k, :3])[0]
+                r += [(o.u - uv[0]) / std[2 * o.camera], (o.v - uv[1]) / std[2 * o.camera + 1]]
+    return float(np.sqrt(np.mean(np.square(r)))) if r else float("nan")
+
+
+def _at_bound_text(b: dict) -> str:
+    name = b["parameter"]
+    what = (f"the error scale of {name.split('.')[1]}'s {name.split('.')[2]}" if name.startswith("axis_scale")
+            else _PARAMETER_TEXT.get(name, name))
+    edge = "floor" if b["side"] == "lower" else "ceiling"
+    return f"{what} {b['value']:.3g} {_UNITS.get(name, '')}".rstrip() + f" (its {edge})"
+
+
+def track_warnings(sm: TrackSmoother, fit: NoiseFit, res: SmoothResult) -> tuple[list[dict], dict[str, Any]]:
+    """Warnings of one tracked clip and the figures behind them.
+
+    Returns ``(warnings, consistency)``: the :func:`tracking.report.warning` entries and a dict
+    for ``track.json`` (``raw_points`` of :func:`raw_consistency`, ``reprojection_ratio``,
+    ``noise_at_bounds``, ``rig_test``).
+    """
+    out: list[dict] = []
+    noise = res.noise
+    n_cam = len(sm.cameras)
+    if fit.rig_kept and fit.rig_size > fit.rig_floor:
+        det = float(np.sqrt(np.mean(noise.detector_px(n_cam) ** 2)))
+        out.append(warning(
+            "rig_disagreement",
+            f"the cameras disagree by {fit.rig_size:.2g} px RMS, beyond the detector's noise "
+            f"({det:.2g} px): check the rig (camera poses, focal lengths, distortion, time "
+            f"offsets); sigma includes it as a rig error of {noise.sigma_rig:.2g} px",
+            disagreement_px=fit.rig_size, detector_px=det, sigma_rig_px=noise.sigma_rig))
+    bounds = noise_fit.at_bounds(sm, noise, rig_floor=fit.rig_floor)
+    if bounds:
+        out.append(warning(
+            "noise_at_bound",
+            "the noise fit stopped at the edge of a physical range: "
+            + "; ".join(_at_bound_text(b) for b in bounds)
+            + ": the noise model does not explain the measurements (check the rig and the "
+            "detections); sigma may be wrong",
+            parameters=bounds))
+    n = int(np.sum([any(u) for u in res.used]))
+    if n < MIN_SAMPLES:
+        out.append(warning(
+            "noise_few_samples",
+            f"only {n} measurement times: the noise fit ({len(sm._pack(noise))} parameters) is "
+            f"poorly determined from fewer than {MIN_SAMPLES}, so sigma is uncertain; track a "
+            "longer clip or a higher frame rate",
+            samples=n, minimum=MIN_SAMPLES))
+    raw = raw_consistency(res)
+    if raw["points"] and (raw["ratio"] > NEES_RATIO_MAX or raw["outside"] > NEES_OUTSIDE_MAX):
+        out.append(warning(
+            "track_inconsistent",
+            f"the smoothed track is {np.sqrt(raw['ratio']):.2g}x farther from its raw 3D points "
+            f"than their sigma allows ({100 * raw['outside']:.0f} % beyond 3 sigma): the motion "
+            "or noise model does not fit (check the rig and the detections); sigma is not reliable",
+            nees_ratio=raw["ratio"], outside_3sigma=raw["outside"]))
+    rep = reprojection_ratio(sm, res)
+    if rep > REPROJECTION_RATIO_MAX:
+        out.append(warning(
+            "track_reprojection",
+            f"the track's reprojection residuals are {rep:.2g}x the stated pixel noise: the noise "
+            "model does not fit the measurements (check the rig and the detections); sigma may be "
+            "too small",
+            ratio=rep))
+    consistency = {"raw_points": raw, "reprojection_ratio": rep, "noise_at_bounds": bounds,
+                   "rig_test": None if fit.rig is None else {
+                       "likelihood_ratio": fit.rig_lr, "threshold": noise_fit.RIG_LR,
+                       "disagreement_px": fit.rig_size, "detector_px": fit.detector_rms,
+                       "kept": fit.rig_kept, "stated_px": fit.rig_floor}}
+    return out, consistency
