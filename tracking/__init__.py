@@ -3,7 +3,7 @@
 from .camera import Camera
 from .detect import BackgroundModel, Blob, measure_blobs
 from .pipeline import DiscNotFoundError, Measurement, track
-from .rig import Rig, load_rig, save_rig
+from .rig import Rig, check_rig, load_rig, save_rig
 from .rrlog import log_camera, log_rig, log_video, to_rerun_pixels
 from .smoother import NoiseModel, TrackSmoother
 from .track_result import MEASUREMENT_HEADER, TRACK_HEADER, Track
@@ -24,6 +24,7 @@ __all__ = [
     "TRACK_HEADER",
     "Track",
     "TrackSmoother",
+    "check_rig",
     "VideoInfo",
     "iter_frames",
     "load_rig",

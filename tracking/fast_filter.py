@@ -6,7 +6,8 @@ The same filter as :meth:`TrackSmoother.run` (the readable numpy reference throu
 compares the two to 1e-9 on real clips), step for step, written as scalar loops without
 allocations per step:
 
-* predict ``x = F x``, ``P = F P F^T + Q`` (constant acceleration + Gauss-Markov errors);
+* predict ``x = F x``, ``P = F P F^T + Q`` (constant acceleration + Gauss-Markov errors: the
+  correlated detector errors and, if the state holds them, the rig errors);
 * unscented transform of the position marginal (filterpy's ``MerweScaledSigmaPoints`` weights
   and layout: ``x``, ``x + L_j``, ``x - L_j`` with ``L = sqrt(n + lambda) chol(P33)``) through
   the camera projection, statistical linearisation ``A = (Cpz^T P33^-1)`` and the innovation

@@ -152,9 +152,10 @@ _QUIET = {("tau", "lower"), ("tau", "upper"), ("sigma_bias", "lower"), ("sigma_r
           ("tau_rig", "lower"), ("tau_rig", "upper")}
 
 
-def at_bounds(sm: TrackSmoother, noise: NoiseModel, *, rig_floor: float = 0.0, tol: float = 1e-3
+def at_bounds(sm: TrackSmoother, noise: NoiseModel, *, rig_floor: float = 0.0, tol: float = 1e-2
               ) -> list[dict]:
-    """Noise parameters that sit on a bound that signals trouble (within ``tol`` in log).
+    """Noise parameters that sit on a bound that signals trouble (within ``tol`` in log: a
+    search that ends 1 % from a bound has been stopped by it).
 
     Returns ``[{"parameter", "value", "bound", "side"}]`` (``side`` ``"lower"`` or ``"upper"``).
     """

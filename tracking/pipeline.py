@@ -335,10 +335,8 @@ def track(videos: Sequence[str | os.PathLike] = (), *, rig: Rig | str | os.PathL
         "noise": {"sigma_px": res.noise.sigma_px, "q_jerk_m2_s5": res.noise.q,
                   "sigma_size_px": res.noise.sigma_size, "sigma_bias_px": res.noise.sigma_bias,
                   "tau_s": res.noise.tau,
-                  # the rig error (px, every camera coordinate) and its correlation time, s
-                  # (0 and None: not in the model)
+                  # the rig error (px, every camera coordinate; 0: not in the model)
                   "sigma_rig_px": res.noise.sigma_rig,
-                  "tau_rig_s": res.noise.tau_rig if res.noise.has_rig else None,
                   # each camera's centre error std per image axis, relative to sigma_px and
                   # sigma_bias_px (camera 0's u)
                   "axis_scale": {name: {"u": float(s[0]), "v": float(s[1])} for name, s in
@@ -363,6 +361,15 @@ def track(videos: Sequence[str | os.PathLike] = (), *, rig: Rig | str | os.PathL
                                      "camera centre, centre_m), covariance fraction^2 "
                                      "(X - C)(X - C)^T in every sigma, one k for all samples"}
         if len(rig) == 1 else None,
+        # two or more cameras: the rig's calibration error, when the cameras disagree (or one is
+        # stated), in every sigma; correlated over tau_s (the fit's raw_correlation holds it
+        # approximately, as its correlated share)
+        "rig_error": {"sigma_px": res.noise.sigma_rig, "tau_s": res.noise.tau_rig,
+                      "stated_px": rig_error,
+                      "model": "each camera coordinate's image of the disc is displaced by a "
+                               "Gauss-Markov error of std sigma_px and correlation time tau_s, "
+                               "independent between cameras and coordinates (tracking.noise_fit)"}
+        if res.noise.has_rig else None,
         "rms_reprojection_px": float(np.sqrt(np.nanmean(reproj ** 2))) if np.any(np.isfinite(reproj))
         else None,
         "dropped_outliers": len(dropped),

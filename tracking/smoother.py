@@ -23,11 +23,19 @@ first-order Gauss-Markov error ``b`` (one per camera axis): state-augmented,
 (stationary std ``s_{c,a} sigma_b``); the measurement is ``z = h(x) + b + white``. Ignoring this
 correlation would make the smoother average errors that do not average out, i.e. overconfident.
 
+Where the rig's calibration is off, each camera coordinate also carries a rig error ``r`` (a
+second Gauss-Markov state per camera coordinate, stationary std ``sigma_rig`` px in every camera,
+correlation time ``tau_rig`` of 10 frames to 10 clip lengths: it changes only as the disc
+crosses the image), ``z = h(x) + b + r + white``; the state then has ``9 + 4 n_cameras``
+entries (:meth:`TrackSmoother.state_size`). Its unobserved part (the cameras' disagreement shows
+only across the epipolar lines) stays in the smoothed covariance, correlated over the clip.
+
 Noise estimation: ``sigma_px``, ``q``, ``sigma_b``, ``tau`` (at most 3 frame intervals), the size's
 and the scales ``s_{c,a}`` (``s_{0,u} = 1``) maximise the innovation
-log-likelihood ``sum_k -1/2 (y_k^T S_k^-1 y_k + log det 2 pi S_k)`` over log parameters
-(:mod:`tracking.noise_fit`: quasi-Newton with forward-difference gradients, each evaluation a
-compiled filter pass; Nelder-Mead from where it stops if it does not converge). Smoothing:
+log-likelihood ``sum_k -1/2 (y_k^T S_k^-1 y_k + log det 2 pi S_k)`` over log parameters, each
+within a physical range (:mod:`tracking.noise_fit`: quasi-Newton with forward-difference
+gradients, each evaluation a compiled filter pass; Nelder-Mead from where it stops if it does not
+converge); with two or more cameras the rig error is added where the data need it. Smoothing:
 :func:`filterpy.kalman.rts_smoother` (its ``Fs[k]``, ``Qs[k]`` map step ``k`` to ``k+1``) after the
 compiled forward pass.
 """
