@@ -87,19 +87,29 @@ def stereo_clean(request, tmp_path_factory):
     return clip, track([], rig=clip / "rig.json", recording=False)
 
 
-@pytest.fixture(scope="module", params=[((960, 540), True), ((960, 540), False),
-                                        ((1920, 1080), False)],
-                ids=["540-noise+blur", "540-clean", "1080p-clean"])
-def mono(request, tmp_path_factory):
-    """The single-camera rig, 0.6 s. At 1080p the disc is seen almost edge-on (1-3 px by 35-40
-    px) and its outline's size is ~5 % short (the rim's colour is close to the background's in
-    grey): the depth is ~5 % too far, an error common to the clip that ``size_systematic``
-    (3 %) is there to cover."""
-    resolution, noisy = request.param
-    tmp = tmp_path_factory.mktemp("mono")
-    clip = render(tmp, "clip", single_rig(resolution=resolution), duration=0.6,
-                  noise=2.0 if noisy else 0.0, blur=noisy, seed=13)
-    return clip, track([], rig=clip / "rig.json", recording=False, out=tmp / "track")
+MONO_CLIPS = {"540-noise+blur": ((960, 540), True), "540-clean": ((960, 540), False),
+              "1080p-clean": ((1920, 1080), False)}
+
+
+@pytest.fixture(scope="module")
+def mono_clips(tmp_path_factory):
+    """The single-camera rig, 0.6 s, one clip per ``MONO_CLIPS`` entry: (clip folder, track). At
+    1080p the disc is seen almost edge-on (1-3 px by 35-40 px) and its outline's size is ~5 %
+    short (the rim's colour is close to the background's in grey): the depth is ~5 % too far,
+    an error common to the clip that ``size_systematic`` (3 %) is there to cover."""
+    out = {}
+    for name, (resolution, noisy) in MONO_CLIPS.items():
+        tmp = tmp_path_factory.mktemp("mono")
+        clip = render(tmp, "clip", single_rig(resolution=resolution), duration=0.6,
+                      noise=2.0 if noisy else 0.0, blur=noisy, seed=13)
+        out[name] = (clip, track([], rig=clip / "rig.json", recording=False, out=tmp / "track"))
+    return out
+
+
+@pytest.fixture(scope="module", params=list(MONO_CLIPS))
+def mono(request, mono_clips):
+    """One of :func:`mono_clips`' clips: (clip folder, track)."""
+    return mono_clips[request.param]
 
 
 @pytest.fixture(scope="module")
@@ -245,18 +255,24 @@ def test_mono_rmse_per_axis(mono):
     assert tr.summary["mode"] == "mono" and tr.summary["noise"]["sigma_size_px"] > 0
 
 
-def test_mono_honesty(mono):
+def test_mono_honesty(mono_clips):
     """A single camera's error is mostly one draw per clip of the depth scale (the apparent
     size's appearance error), so its sigma includes that clip-common term: per clip the
     normalised errors vary little about their mean (the scale is the same for every sample) and
-    their RMS about zero is one draw's size. Asserted: not overconfident, neither in the
-    sample-to-sample spread nor in the clip-common part (a draw beyond 2 sigma has p = 0.05)."""
-    clip, tr = mono
-    m = errors(tr, read_truth(clip))
-    z = (truth_positions(read_truth(clip), tr.t) - tr.positions) / tr.sigma
-    assert m["z_std"] <= 1.4, m["z_std"]
-    assert np.sqrt(np.mean(z**2)) <= 2.0, np.sqrt(np.mean(z**2))
-    assert tr.summary["size_systematic"]["fraction"] == SIZE_SYSTEMATIC
+    their RMS about zero is one draw's size. Asserted (the mono target): pooled over the clips
+    the RMS lies in 0.7-1.4, and no clip is overconfident, neither in the sample-to-sample
+    spread (std <= 1.4) nor in the clip-common part (RMS <= 2: a draw beyond 2 sigma has
+    p = 0.05). Today: RMS 0.27 / 0.95 / 1.70, pooled 1.14."""
+    pooled = []
+    for name, (clip, tr) in mono_clips.items():
+        m = errors(tr, read_truth(clip))
+        z = (truth_positions(read_truth(clip), tr.t) - tr.positions) / tr.sigma
+        assert m["z_std"] <= 1.4, (name, m["z_std"])
+        assert np.sqrt(np.mean(z**2)) <= 2.0, (name, np.sqrt(np.mean(z**2)))
+        assert tr.summary["size_systematic"]["fraction"] == SIZE_SYSTEMATIC
+        pooled.append(z.ravel())
+    z_all = np.concatenate(pooled)
+    assert 0.7 <= np.sqrt(np.mean(z_all**2)) <= 1.4, np.sqrt(np.mean(z_all**2))
 
 
 def test_mono_is_honest_per_clip_given_an_unbiased_size(mono, tmp_path):

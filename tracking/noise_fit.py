@@ -48,16 +48,16 @@ XATOL, FATOL = 1e-2, 2e-2
 # over 8 seeds, 0.72-1.38 with this bound over 10)
 TAU_MAX_FRAMES = 3.0
 # physical ranges of the noise parameters. Pixel errors of a detector: white at least 0.001 px
-# (rendered clean footage: 0.015-0.12 px at camera 0's u; sensor noise, the pixel grid and the
+# (rendered footage: 0.016-0.12 px at camera 0's u; sensor noise, the pixel grid and the
 # codec never vanish), at most 20 px (white or correlated); the size's alike.
 SIGMA_PX_RANGE = (1e-3, 20.0)
 SIGMA_BIAS_MAX = 20.0
 SIGMA_SIZE_RANGE = (1e-3, 20.0)
 # jerk spectral density of a flying disc, m^2/s^5: the aerodynamic acceleration (<~ 2 g) changes
-# over a flight's ~1 s (rendered throws: 7-30); 1e5 lets the acceleration change by 100 m/s^2 in
+# over a flight's ~1 s (rendered throws: 7-29); 1e5 lets the acceleration change by 100 m/s^2 in
 # 0.1 s, more than a flying disc's (a hand's or a bounce's)
 Q_RANGE = (1e-1, 1e5)
-# relative error scale of one camera axis to camera 0's u (rendered: 0.065-3.3; a search passes
+# relative error scale of one camera axis to camera 0's u (rendered: 0.065-3.0; a search passes
 # through wider values on its way, and a narrower box changes where it ends)
 SCALE_RANGE = (1e-3, 1e3)
 # rig error: std 0.001-50 px; correlation time from 10 frame intervals (faster is the detector's)
