@@ -5,11 +5,13 @@ Every truth here is the rendered flight (:class:`synthetic_video.timing.FlightSa
 trajectory the renderer films) or the geometry of the true rig, never the tracker's output. The
 clips are re-tracked from their detections with deliberately wrong rigs (detection does not
 depend on the rig), ``t`` recomputed from the frame index and each camera's ``time_offset``.
+The wrong rigs and the figures are those of ``scripts/rig_errors.py`` (the table of
+``docs/rig_errors.md``), imported from it.
 """
 
 from __future__ import annotations
 
-import csv
+import importlib.util
 import json
 from pathlib import Path
 
@@ -19,7 +21,6 @@ import pytest
 
 from dynamics import REFERENCE_THROW
 from synthetic_video import render_throw, stereo_rig
-from synthetic_video.timing import FlightSampler
 from tracking import Camera, Rig, Track, check_rig, load_rig, save_rig, track
 from tracking.checks import NEES_RATIO_MAX, raw_consistency, track_warnings
 from tracking.cli import main
@@ -30,27 +31,13 @@ from tracking.rig import distortion_fold_px
 from tracking.smoother import NoiseModel, TrackSmoother
 from tracking.triangulate import Observation
 
-TRUTH = FlightSampler(REFERENCE_THROW)
+_spec = importlib.util.spec_from_file_location(
+    "rig_errors", Path(__file__).resolve().parents[1] / "scripts" / "rig_errors.py")
+rig_errors = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(rig_errors)
+TRUTH = rig_errors.TRUTH  # the rendered flight at any time
 FPS = 120.0
-
-
-def rotated(cam: Camera, deg: float, axis: int) -> Camera:
-    """``cam`` turned by ``deg`` about its own x (tilt), y (pan) or z (roll) axis, centre kept."""
-    a = np.zeros(3)
-    a[axis] = np.radians(deg)
-    R = cv2.Rodrigues(a)[0] @ cam.R
-    return cam.with_(R=R, t=-R @ cam.center)
-
-
-def frame_detections(measurements: Path, dst: Path) -> Path:
-    """``measurements.csv`` without its ``t`` column: times come from frame / fps + time_offset."""
-    with measurements.open() as fh:
-        rows = list(csv.DictReader(fh))
-    with dst.open("w", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=[k for k in rows[0] if k != "t"], extrasaction="ignore")
-        w.writeheader()
-        w.writerows(rows)
-    return dst
+rotated = rig_errors.turned  # (camera, degrees, own axis 0 tilt / 1 pan / 2 roll)
 
 
 def normalised(tr: Track) -> tuple[np.ndarray, np.ndarray]:
@@ -67,10 +54,7 @@ def rms(x: np.ndarray) -> float:
 def smoothed_vs_raw(tr: Track) -> float:
     """Largest distance of the smoothed track from a raw point, per axis, in units of
     ``sqrt(raw var + smoothed var)`` (both at that time)."""
-    k = np.searchsorted(tr.t, tr.raw_t)
-    d = tr.positions[k] - tr.raw_positions
-    s = np.sqrt(np.einsum("kii->ki", tr.cov[k] + tr.raw_cov))
-    return float(np.max(np.abs(d) / s))
+    return rig_errors.figures(tr)["raw_3"]
 
 
 def codes(tr: Track) -> list[str]:
@@ -103,7 +87,7 @@ def clip(tmp_path_factory):
     render_throw(REFERENCE_THROW, stereo_rig(resolution=(640, 360)), tmp / "clip", duration=0.5,
                  noise=2.0, blur=True, seed=21, write_rrd=False)
     right = track([], rig=tmp / "clip" / "rig.json", out=tmp / "right", recording=False)
-    det = frame_detections(tmp / "right" / "measurements.csv", tmp / "frames.csv")
+    det = rig_errors.frame_detections(tmp / "right" / "measurements.csv", tmp / "frames.csv")
     return load_rig(tmp / "clip" / "rig.json"), right, det
 
 
@@ -164,11 +148,7 @@ def test_distorted_rig_off_by_pixels_35_frames_cli(tmp_path, capsys):
     calibration from elsewhere (k1 -0.25 for -0.32, cam1 tilted 2 degrees): the cameras disagree
     by pixels. Before, the noise fit collapsed (an axis scale at 2e-7, jerk 6e5, 20 of 70
     detections dropped). The CLI warns in one line, track.json carries it, the files read back."""
-    cams = []
-    for name, x, aim in (("cam0", 0.0, 4.5), ("cam1", 14.0, 9.5)):
-        c = Camera.look_at(name, position=(x, 8.0, 3.0), target=(aim, -0.85, 0.9), hfov_deg=85.0,
-                           image_size=(640, 480), fps=FPS, exposure=0.002)
-        cams.append(c.with_(dist=np.array([-0.32, 0.10, 0.0, 0.0, 0.0])))
+    cams = list(rig_errors.distorted_rig())
     render_throw(REFERENCE_THROW, Rig(tuple(cams)), tmp_path / "clip", duration=35 / FPS, noise=2.0,
                  blur=True, seed=31, write_rrd=False)
     other = [c.with_(dist=np.array([-0.25, 0.10, 0.0, 0.0, 0.0])) for c in cams]
