@@ -28,7 +28,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from scipy.optimize import minimize
 
-from . import noise_search
+from . import fast_points, noise_search
 
 if TYPE_CHECKING:
     from .smoother import NoiseModel, TrackSmoother
@@ -248,7 +248,7 @@ def _fit_rig(sm: TrackSmoother, fit: NoiseFit, *, max_rounds: int) -> None:
     base = fit.base
     span = max(float(sm.t[-1] - sm.t[0]), 2 * sm.frame_interval())
     floor = max(fit.rig_floor, SIGMA_RIG_RANGE[0])
-    s0 = max(2 * floor, sm.disagreement_px())
+    s0 = max(2 * floor, disagreement_px(sm))
     for scales in (base.axis_scale, ()):
         start = replace(base, axis_scale=scales, sigma_rig=s0, tau_rig=span)
         got, ll, _ = optimise(sm, start, fit.used, sm.rig_indices(), curvature="outer",
@@ -292,7 +292,7 @@ def rig_sigma_from_residuals(sm: TrackSmoother, noise: NoiseModel, used: list[li
     from scipy.optimize import brentq
 
     def excess(log_s: float) -> float:
-        return sm.residual_chi2(np.hypot(noise.detector_px(len(sm.cameras)), np.exp(log_s)), used) - 1.0
+        return residual_chi2(sm, np.hypot(noise.detector_px(len(sm.cameras)), np.exp(log_s)), used) - 1.0
 
     lo, hi = np.log(SIGMA_RIG_RANGE[0]), np.log(SIGMA_RIG_RANGE[1])
     if not excess(lo) > 0:
@@ -347,3 +347,41 @@ def optimise(sm: TrackSmoother, noise: NoiseModel, used: list[list[bool]], free:
     theta = full.copy()
     theta[free] = x
     return sm._unpack(theta), -f, res.hinv
+
+
+def _residual_chi(sm: TrackSmoother, sig_px: np.ndarray, used: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Chi-square (weights ``1 / sig_px^2`` per camera coordinate) and redundant-value count
+    ``m - 3`` of each time's least-squares point of ``sm``'s ``used`` measurements (flat flags),
+    from the DLT start (:func:`tracking.fast_points.raw_points`); times without redundancy or a
+    point have count 0."""
+    X0s = np.full((len(sm.groups), 3), np.nan)
+    for k, g in enumerate(sm.groups):
+        X0 = sm._start_point(g) if len(g) >= 2 else None
+        if X0 is not None:
+            X0s[k] = X0
+    c = sm._cam
+    _, _, chi, ok = fast_points.raw_points(
+        X0s, sm._gstart, used, sm._obs_cam, sm._obs_z, sm._obs_dir, sm._obs_size,
+        np.asarray(sig_px, dtype=np.float64), 1.0, float(sm.diameter), c["R"], c["t"], c["intr"],
+        c["dist"], c["Rown"], c["centre"], 8)
+    per = 2 + sm._obs_size.astype(np.int64)
+    m = np.add.reduceat(per * used, sm._gstart[:-1]) if len(used) else np.zeros(0, np.int64)
+    dof = np.where(ok & (m > 3), m - 3, 0)
+    return np.where(dof > 0, chi, 0.0), dof
+
+
+def disagreement_px(sm: TrackSmoother) -> float:
+    """RMS pixel residual per redundant measured value of each time's least-squares point (unit
+    weights, every measurement), px: how far the cameras disagree, the detector's noise included
+    (0 without redundant times)."""
+    chi, dof = _residual_chi(sm, np.ones(sm.nb), np.ones(len(sm._obs_cam), np.bool_))
+    return float(np.sqrt(np.sum(chi) / np.sum(dof))) if np.any(dof) else 0.0
+
+
+def residual_chi2(sm: TrackSmoother, sig_px: np.ndarray, used: list[list[bool]]) -> float:
+    """Mean of ``chi_k / (m_k - 3)`` over the times with redundant kept measurements: 1 if the
+    per-coordinate stds ``sig_px`` (:meth:`NoiseModel.scales` order, px) explain them (nan
+    without redundancy)."""
+    chi, dof = _residual_chi(sm, sig_px, sm._flatten(used))
+    red = dof > 0
+    return float(np.mean(chi[red] / dof[red])) if np.any(red) else float("nan")

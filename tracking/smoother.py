@@ -288,40 +288,6 @@ class TrackSmoother:
                         return ts, ps
         return ts, ps
 
-    def _residual_chi(self, sig_px: np.ndarray, used: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Chi-square (weights ``1 / sig_px^2`` per camera coordinate) and redundant-value count
-        ``m - 3`` of each time's least-squares point of the ``used`` measurements (flat flags),
-        from the DLT start; times without redundancy or a point have count 0."""
-        X0s = np.full((len(self.groups), 3), np.nan)
-        for k, g in enumerate(self.groups):
-            X0 = self._start_point(g) if len(g) >= 2 else None
-            if X0 is not None:
-                X0s[k] = X0
-        c = self._cam
-        _, _, chi, ok = fast_points.raw_points(
-            X0s, self._gstart, used, self._obs_cam, self._obs_z, self._obs_dir, self._obs_size,
-            np.asarray(sig_px, dtype=np.float64), 1.0, float(self.diameter), c["R"], c["t"],
-            c["intr"], c["dist"], c["Rown"], c["centre"], 8)
-        per = 2 + self._obs_size.astype(np.int64)
-        m = np.add.reduceat(per * used, self._gstart[:-1]) if len(used) else np.zeros(0, np.int64)
-        dof = np.where(ok & (m > 3), m - 3, 0)
-        return np.where(dof > 0, chi, 0.0), dof
-
-    def disagreement_px(self) -> float:
-        """RMS pixel residual per redundant measured value of each time's least-squares point
-        (unit weights, every measurement), px: how far the cameras disagree, the detector's noise
-        included (0 without redundant times)."""
-        chi, dof = self._residual_chi(np.ones(self.nb), np.ones(len(self._obs_cam), np.bool_))
-        return float(np.sqrt(np.sum(chi) / np.sum(dof))) if np.any(dof) else 0.0
-
-    def residual_chi2(self, sig_px: np.ndarray, used: list[list[bool]]) -> float:
-        """Mean of ``chi_k / (m_k - 3)`` over the times with redundant kept measurements (1 if the
-        per-coordinate stds ``sig_px`` (:meth:`NoiseModel.scales` order, px) explain them; nan
-        without redundancy)."""
-        chi, dof = self._residual_chi(sig_px, self._flatten(used))
-        red = dof > 0
-        return float(np.mean(chi[red] / dof[red])) if np.any(red) else float("nan")
-
     def _initial_state(self) -> tuple[np.ndarray, np.ndarray]:
         """Rough start: a quadratic fitted to the first consistent raw points (outliers removed)."""
         for max_rms in (START_RMS_PX, np.inf):
@@ -397,10 +363,10 @@ class TrackSmoother:
         many rig-error states if ``noise.has_rig``."""
         return self.n + (self.nb if noise.has_rig else 0)
 
-    def _start(self, noise: NoiseModel) -> tuple[np.ndarray, np.ndarray]:
-        """Initial state and covariance for ``noise``'s layout (error states at 0; their
-        stationary variances are set by the passes)."""
-        n = self.state_size(noise)
+    def _start(self, rig: bool) -> tuple[np.ndarray, np.ndarray]:
+        """Initial state and covariance, with rig error states if ``rig`` (error states at 0;
+        their stationary variances are set by the passes)."""
+        n = self.n + (self.nb if rig else 0)
         x0, P0 = np.zeros(n), np.zeros((n, n))
         x0[:self.n], P0[:self.n, :self.n] = self.x0, self.P0
         return x0, P0
@@ -469,7 +435,7 @@ class TrackSmoother:
     def run(self, noise: NoiseModel, *, gate: bool = True, fixed: list[list[bool]] | None = None):
         """One forward pass. Returns (loglik, posteriors Xs, Ps, used-flags per observation)."""
         n = len(self.groups)
-        x, P = self._start(noise)
+        x, P = self._start(noise.has_rig)
         Xs, Ps = np.zeros((n, len(x))), np.zeros((n, len(x), len(x)))
         sb, white = self._noise_vectors(noise)
         P[9:, 9:] = np.diag(sb**2)
@@ -547,7 +513,7 @@ class TrackSmoother:
         c = self._cam
         self.passes += 1
         sigma_size = noise.sigma_size if self.use_size else np.nan
-        x0, P0 = self._start(noise)
+        x0, P0 = self._start(noise.has_rig)
         ll, Xs, Ps, used, _ = fast_filter.forward(
             x0, P0, self._Fs, self._Qs1, self._dts, float(noise.q), float(noise.tau),
             float(noise.sigma_bias), float(noise.sigma_px), float(sigma_size),
@@ -624,7 +590,7 @@ class TrackSmoother:
         params[:, 8:] = e[:, self.scale_indices()]
         rig = thetas.shape[1] > self.rig_indices()[0]
         params[:, 5:7] = e[:, self.rig_indices()] if rig else (0.0, np.inf)
-        x0, P0 = self._start(NoiseModel(1.0, 1.0, sigma_rig=1.0 if rig else 0.0))
+        x0, P0 = self._start(rig)
         c = self._cam
         return fast_batch.forward_many(
             params, x0, P0, self._Fs, self._Qs1, self._dts, self._gstart, self._obs_cam,
