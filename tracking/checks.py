@@ -67,13 +67,11 @@ def reprojection_ratio(sm: TrackSmoother, res: SmoothResult) -> float:
     """RMS over every kept centre coordinate of ``(measured - projected smoothed) / std`` with
     ``std`` the noise model's marginal std of that camera coordinate (:meth:`NoiseModel.total_px`)
     (nan without kept measurements)."""
-    std = res.noise.total_px(len(sm.cameras))
-    r = []
-    for k, (g, used) in enumerate(zip(sm.groups, res.used, strict=True)):
-        for o, u in zip(g, used, strict=True):
-            if u:
-                uv = sm.cameras[o.camera].project(res.states[k, :3])[0]
-                r += [(o.u - uv[0]) / std[2 * o.camera], (o.v - uv[1]) / std[2 * o.camera + 1]]
+    std = res.noise.total_px(len(sm.cameras)).reshape(-1, 2)
+    proj = [c.project(res.states[:, :3]) for c in sm.cameras]  # (groups, 2) per camera
+    r = [(np.array([o.u, o.v]) - proj[o.camera][k]) / std[o.camera]
+         for k, (g, used) in enumerate(zip(sm.groups, res.used, strict=True))
+         for o, u in zip(g, used, strict=True) if u]
     return float(np.sqrt(np.mean(np.square(r)))) if r else float("nan")
 
 

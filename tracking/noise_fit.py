@@ -69,6 +69,8 @@ TAU_RIG_MAX_SPANS = 10.0
 # freedom, p = 1e-4) and sigma_rig exceeds RIG_MIN_RATIO x the detector's RMS pixel noise
 RIG_LR = 18.4
 RIG_MIN_RATIO = 1.0
+# an axis scale above this may have been raised to ignore an axis a wrong rig gets wrong
+SCALE_SUSPECT = 5.0
 
 
 @dataclass
@@ -244,32 +246,52 @@ def _fit_rig(sm: TrackSmoother, fit: NoiseFit, *, max_rounds: int) -> None:
     exceed ``RIG_LR``. Its size is then measured where it shows, in each time's triangulation
     residuals (:func:`rig_sigma_from_residuals`), which must exceed the detector's noise; the
     other parameters are refitted with it held.
+
+    A screen spares the fits where they cannot pass (a pass with rig error states costs ~2x
+    one without): the rig error at 0.5-8x the detector's RMS noise and ``tau_rig`` a third of
+    the clip or three clips, all in one batch; the fit from the base's scales runs only if that
+    grid's best likelihood ratio reaches ``RIG_LR / 2``, the one from equal scales only if an
+    axis scale exceeds ``SCALE_SUSPECT`` (a right rig's are 0.065-3.0; one raised to ignore an
+    axis, 6-80).
     """
     base = fit.base
     span = max(float(sm.t[-1] - sm.t[0]), 2 * sm.frame_interval())
     floor = max(fit.rig_floor, SIGMA_RIG_RANGE[0])
-    s0 = max(2 * floor, disagreement_px(sm))
-    for scales in (base.axis_scale, ()):
+    det = float(np.sqrt(np.mean(base.detector_px(len(sm.cameras)) ** 2)))
+    lo, hi = bounds(sm, replace(base, sigma_rig=1.0), rig_floor=fit.rig_floor)
+    grid = [replace(base, sigma_rig=f * det, tau_rig=tr) for f in (0.5, 1.0, 2.0, 4.0, 8.0)
+            for tr in (span / 3, 3 * span)]
+    thetas = np.clip([sm._pack(g) for g in grid], lo, hi)
+    ll_grid, _ = sm._loglik_many(thetas, sm._flatten(fit.used))
+    best = int(np.argmax(ll_grid))
+    fit.rig, fit.ll_rig = sm._unpack(thetas[best]), float(ll_grid[best])
+    stated = fit.rig_floor > 0
+    s0 = None
+    for scales, run in ((base.axis_scale, stated or fit.rig_lr >= RIG_LR / 2),
+                        ((), stated or float(np.max(base.scales(len(sm.cameras)))) > SCALE_SUSPECT)):
+        if not run:
+            continue
+        s0 = max(2 * floor, disagreement_px(sm)) if s0 is None else s0
         start = replace(base, axis_scale=scales, sigma_rig=s0, tau_rig=span)
         got, ll, _ = optimise(sm, start, fit.used, sm.rig_indices(), curvature="outer",
                               rig_floor=fit.rig_floor, restart=True)
-        if fit.rig is None or ll > fit.ll_rig:
+        if ll > fit.ll_rig:
             fit.rig, fit.ll_rig = got, ll
-    if fit.rig_floor <= 0 and not fit.rig_lr > RIG_LR:
+    if not stated and not fit.rig_lr > RIG_LR:
         return
     size = max(rig_sigma_from_residuals(sm, fit.rig, fit.used), fit.rig_floor)
     det = float(np.sqrt(np.mean(fit.rig.detector_px(len(sm.cameras)) ** 2)))
     fit.rig_size, fit.detector_rms = size, det
-    if fit.rig_floor <= 0 and not size > RIG_MIN_RATIO * det:
+    if not stated and not size > RIG_MIN_RATIO * det:
         return
     # with the rig error held at its measured size: the motion's noise, the axis scales and the
     # rig error's time constant (the detector's own noise, far below the rig error where this
     # matters, is held as fitted: freed, the likelihood drives it to its floor)
     rig = replace(fit.rig, sigma_rig=max(size, SIGMA_RIG_RANGE[0]))
-    held = [1] + sm.scale_indices() + [sm.rig_indices()[1]]
+    freed = [1] + sm.scale_indices() + [sm.rig_indices()[1]]
     used, hinv = fit.used, None
     for _ in range(max_rounds):
-        rig, _, hinv = optimise(sm, rig, used, held, hinv=hinv, rig_floor=fit.rig_floor,
+        rig, _, hinv = optimise(sm, rig, used, freed, hinv=hinv, rig_floor=fit.rig_floor,
                                 restart=True)
         new_used = sm.gate(rig)
         if new_used == used:
