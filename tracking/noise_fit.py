@@ -16,8 +16,9 @@ With two or more cameras a second model adds a rig error (:class:`NoiseModel` ``
 ``tau_rig``): where the rig's calibration is off, the cameras' measurements disagree by an
 error that changes only as the disc crosses the images, which the detector's noise (white, and
 correlated over a few frames) cannot explain without distorting itself. It is kept if it
-explains the data significantly better (likelihood ratio ``> RIG_LR``) and the rig error it
-finds exceeds the detector's own noise (``sigma_rig > RIG_MIN_RATIO`` times its RMS).
+explains the data significantly better (likelihood ratio ``> RIG_LR``; a batch of passes screens
+the fits) and the rig error, measured in the triangulation residuals, exceeds the detector's own
+noise (``sigma_rig > RIG_MIN_RATIO`` times its RMS).
 """
 
 from __future__ import annotations
@@ -81,7 +82,9 @@ class NoiseFit:
     without a rig error (``noise`` itself if that was chosen) and its log-likelihood ``ll_base``;
     ``rig`` the rig error model tried (None with one camera) and ``ll_rig``, both on ``base``'s
     kept set; ``rig_kept`` True if ``noise`` is the rig error model; ``rig_floor`` the least
-    ``sigma_rig`` allowed, px (a stated rig error, 0 for none).
+    ``sigma_rig`` allowed, px (a stated rig error, 0 for none); ``rig_size`` the rig error
+    measured in the triangulation residuals and ``detector_rms`` the detector's RMS pixel noise
+    it was compared with, px (nan where the likelihood ratio did not pass).
     """
 
     noise: NoiseModel
@@ -101,20 +104,22 @@ class NoiseFit:
         return 2.0 * (self.ll_rig - self.ll_base)
 
 
+def _span(sm: TrackSmoother) -> float:
+    """The clip's length, s (at least two frame intervals)."""
+    return max(float(sm.t[-1] - sm.t[0]), 2 * sm.frame_interval())
+
+
 def tau_bounds(sm: TrackSmoother) -> tuple[float, float]:
     """Bounds of ``log tau``: 1/2 to ``TAU_MAX_FRAMES`` frame intervals (and within the clip)."""
     dt = sm.frame_interval()
-    span = max(float(sm.t[-1] - sm.t[0]), 2 * dt)
-    return float(np.log(0.5 * dt)), float(np.log(min(span, TAU_MAX_FRAMES * dt)))
+    return float(np.log(0.5 * dt)), float(np.log(min(_span(sm), TAU_MAX_FRAMES * dt)))
 
 
 def tau_rig_bounds(sm: TrackSmoother) -> tuple[float, float]:
     """Bounds of ``log tau_rig``: ``TAU_RIG_MIN_FRAMES`` frame intervals to ``TAU_RIG_MAX_SPANS``
     clip lengths."""
-    dt = sm.frame_interval()
-    span = max(float(sm.t[-1] - sm.t[0]), 2 * dt)
-    lo = TAU_RIG_MIN_FRAMES * dt
-    return float(np.log(lo)), float(np.log(max(TAU_RIG_MAX_SPANS * span, 2 * lo)))
+    lo = TAU_RIG_MIN_FRAMES * sm.frame_interval()
+    return float(np.log(lo)), float(np.log(max(TAU_RIG_MAX_SPANS * _span(sm), 2 * lo)))
 
 
 def parameter_names(sm: TrackSmoother, noise: NoiseModel) -> list[str]:
@@ -255,7 +260,7 @@ def _fit_rig(sm: TrackSmoother, fit: NoiseFit, *, max_rounds: int) -> None:
     axis, 6-80).
     """
     base = fit.base
-    span = max(float(sm.t[-1] - sm.t[0]), 2 * sm.frame_interval())
+    span = _span(sm)
     floor = max(fit.rig_floor, SIGMA_RIG_RANGE[0])
     det = float(np.sqrt(np.mean(base.detector_px(len(sm.cameras)) ** 2)))
     lo, hi = bounds(sm, replace(base, sigma_rig=1.0), rig_floor=fit.rig_floor)
