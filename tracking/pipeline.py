@@ -17,9 +17,11 @@ from typing import Any
 
 import numpy as np
 
+from .checks import track_warnings
 from .detect_video import deblurred_axes, detect_video, direction_of
 from .disc_centroid import perspective_offsets
-from .rig import Rig, load_rig
+from .noise_fit import SIGMA_RIG_RANGE, fit_noise
+from .rig import Rig, check_rig, load_rig
 from .smoother import TrackSmoother, group_observations, reprojection_errors
 from .track_result import Track
 from .triangulate import SIZE_SYSTEMATIC, Observation, size_scale_covariance
@@ -171,22 +173,28 @@ def make_smoother(meas: list[Measurement], rig: Rig, *, shifts: np.ndarray | Non
 
 
 def smooth_measurements(meas: list[Measurement], rig: Rig, *,
-                        size_systematic: float = SIZE_SYSTEMATIC) -> dict[str, Any]:
+                        size_systematic: float = SIZE_SYSTEMATIC, rig_error: float = 0.0
+                        ) -> dict[str, Any]:
     """3D recovery + noise estimation + RTS smoothing of 2D measurements (any cameras of the rig).
 
     With one camera the positions' covariances (smoothed and raw) include
     :func:`size_scale_covariance` of a clip-common relative size error ``size_systematic``.
+    ``rig_error`` (px) states a rig error the covariances include at least
+    (:func:`tracking.noise_fit.fit_noise`'s ``rig_floor``). The result holds the consistency
+    checks' ``warnings`` and figures (:func:`tracking.checks.track_warnings`).
     """
     shifts = centroid_shifts(meas, rig)
     sm, groups = make_smoother(meas, rig, shifts=shifts)
-    noise, used = sm.estimate_noise()
-    res = sm.smooth(noise, used)
+    fit = fit_noise(sm, rig_floor=rig_error)
+    res = sm.smooth(fit.noise, fit.used)
+    warnings, consistency = track_warnings(sm, fit, res)
     if len(rig) == 1 and size_systematic > 0:
         centre = rig[0].center
         res.covs[:, :3, :3] += size_scale_covariance(res.states[:, :3], centre, size_systematic)
         res.raw_cov += size_scale_covariance(res.raw_positions, centre, size_systematic)
     reproj = reprojection_errors(list(rig.cameras), groups, res.states[:, :3], res.used)
-    return {"groups": groups, "result": res, "reprojection": reproj, "centroid_shifts": shifts}
+    return {"groups": groups, "result": res, "reprojection": reproj, "centroid_shifts": shifts,
+            "warnings": warnings, "consistency": consistency}
 
 
 def _summary_base(rig: Rig | None, info: dict[str, Any]) -> dict[str, Any]:
@@ -204,7 +212,7 @@ def track(videos: Sequence[str | os.PathLike] = (), *, rig: Rig | str | os.PathL
           out: str | os.PathLike | None = None, progress: bool = False,
           detections: str | os.PathLike | None = None, fps: float | None = None,
           overwrite: bool = False, recording: bool = True, extra=None,
-          size_systematic: float = SIZE_SYSTEMATIC) -> Track:
+          size_systematic: float = SIZE_SYSTEMATIC, rig_error: float = 0.0) -> Track:
     """Track the disc: videos (or a detections CSV) -> :class:`Track`.
 
     Parameters
@@ -234,11 +242,17 @@ def track(videos: Sequence[str | os.PathLike] = (), *, rig: Rig | str | os.PathL
         Single camera only: standard deviation of the apparent size's relative error common to
         the clip (the disc's visible outline against its true diameter; default 0.03), included
         in every position's covariance as :func:`tracking.triangulate.size_scale_covariance`.
+    rig_error : float
+        Two or more cameras: a rig error (px, each camera coordinate) that sigma includes at
+        least, e.g. the calibration's reprojection RMS; the data can show only the part of a
+        rig error that crosses the epipolar lines (see ``docs/rig_errors.md``). Default 0: the
+        rig error the data show, if any.
 
     Returns
     -------
     Track
-        Smoothed track (empty 3D arrays without a rig) with ``summary``.
+        Smoothed track (empty 3D arrays without a rig) with ``summary`` (its ``warnings``: the
+        rig's sanity and the track's consistency, :mod:`tracking.checks`).
 
     Raises
     ------
@@ -249,6 +263,9 @@ def track(videos: Sequence[str | os.PathLike] = (), *, rig: Rig | str | os.PathL
 
     if not (math.isfinite(size_systematic) and 0.0 <= size_systematic < 0.5):
         raise ValueError(f"size_systematic must be a fraction in [0, 0.5), got {size_systematic}")
+    if not (math.isfinite(rig_error) and 0.0 <= rig_error <= SIGMA_RIG_RANGE[1]):
+        raise ValueError(f"rig_error must be a pixel error in [0, {SIGMA_RIG_RANGE[1]:g}] px, "
+                         f"got {rig_error}")
     if out is not None:
         outputs.check_target(out, overwrite=overwrite)
     if progress and rig is not None:
@@ -258,6 +275,7 @@ def track(videos: Sequence[str | os.PathLike] = (), *, rig: Rig | str | os.PathL
             raise ValueError("--detections needs --rig (3D recovery needs calibrated cameras)")
         if not isinstance(rig, Rig):
             rig = load_rig(rig)
+        rig_warnings = check_rig(rig)
         meas = outputs.read_detections(detections, rig=rig, fps=fps)
         info: dict[str, Any] = {"detections": {}, "frames_read": {}}
         for m in meas:
@@ -266,12 +284,13 @@ def track(videos: Sequence[str | os.PathLike] = (), *, rig: Rig | str | os.PathL
         source = {"detections": str(detections)}
     else:
         paths, rig = resolve_inputs(videos, rig)
+        rig_warnings = check_rig(rig) if rig is not None else []
         warm = start_warmup(rig) if rig is not None else None  # overlaps the video reading
         meas, info = detect_all(paths, rig, progress=progress)
         if warm is not None:
             warm.join()
         source = {}
-    summary = {**source, **_summary_base(rig, info)}
+    summary = {**source, **_summary_base(rig, info), "warnings": rig_warnings}
     summary["detections_total"] = len(meas)
     n_frames = sum(summary["frames_read"].values()) if summary["frames_read"] else 0
     summary["detection_rate"] = (len(meas) / n_frames) if n_frames else None
@@ -295,7 +314,9 @@ def track(videos: Sequence[str | os.PathLike] = (), *, rig: Rig | str | os.PathL
                                   recording=recording)
         return tr
 
-    sm = smooth_measurements(meas, rig, size_systematic=size_systematic)
+    sm = smooth_measurements(meas, rig, size_systematic=size_systematic, rig_error=rig_error)
+    summary["warnings"] = rig_warnings + sm["warnings"]
+    summary["consistency"] = sm["consistency"]
     res, groups, reproj = sm["result"], sm["groups"], sm["reprojection"]
     raw_corr = res.noise.raw_correlation() if len(rig) >= 2 else None
     sh, cam = sm["centroid_shifts"], np.array([m.camera for m in meas])
@@ -316,6 +337,8 @@ def track(videos: Sequence[str | os.PathLike] = (), *, rig: Rig | str | os.PathL
         "noise": {"sigma_px": res.noise.sigma_px, "q_jerk_m2_s5": res.noise.q,
                   "sigma_size_px": res.noise.sigma_size, "sigma_bias_px": res.noise.sigma_bias,
                   "tau_s": res.noise.tau,
+                  # the rig error (px, every camera coordinate; 0: not in the model)
+                  "sigma_rig_px": res.noise.sigma_rig,
                   # each camera's centre error std per image axis, relative to sigma_px and
                   # sigma_bias_px (camera 0's u)
                   "axis_scale": {name: {"u": float(s[0]), "v": float(s[1])} for name, s in
@@ -340,6 +363,15 @@ def track(videos: Sequence[str | os.PathLike] = (), *, rig: Rig | str | os.PathL
                                      "camera centre, centre_m), covariance fraction^2 "
                                      "(X - C)(X - C)^T in every sigma, one k for all samples"}
         if len(rig) == 1 else None,
+        # two or more cameras: the rig's calibration error, when the cameras disagree (or one is
+        # stated), in every sigma; correlated over tau_s (the fit's raw_correlation holds it
+        # approximately, as its correlated share)
+        "rig_error": {"sigma_px": res.noise.sigma_rig, "tau_s": res.noise.tau_rig,
+                      "stated_px": rig_error,
+                      "model": "each camera coordinate's image of the disc is displaced by a "
+                               "Gauss-Markov error of std sigma_px and correlation time tau_s, "
+                               "independent between cameras and coordinates (tracking.noise_fit)"}
+        if res.noise.has_rig else None,
         "rms_reprojection_px": float(np.sqrt(np.nanmean(reproj ** 2))) if np.any(np.isfinite(reproj))
         else None,
         "dropped_outliers": len(dropped),
