@@ -10,11 +10,12 @@ documented in :mod:`inference.initial`; the coefficients' default bounds in
 :mod:`inference.priors`; a fit's warnings (prior edges, misfit) in :mod:`inference.checks`.
 """
 
+from dynamics.userwarnings import print_warnings
+
 from .calibration import coverage_summary, covers
 from .checks import (
     FitWarning,
     assess_errors,
-    print_warnings,
     prior_edge_warnings,
     residual_tests,
     track_warnings,

@@ -37,12 +37,12 @@ structure).
 
 from __future__ import annotations
 
-import sys
-from collections.abc import Iterable, Sequence
-from typing import Any, TextIO
+from typing import Any
 
 import numpy as np
 from scipy import stats
+
+from dynamics.userwarnings import warning
 
 from .data import TrackData
 from .error_model import MAX_FRACTION, error_model_summary
@@ -64,11 +64,6 @@ EDGE_SIGMA = 3.0
 
 class FitWarning(RuntimeWarning):
     """A fit's result is not to be trusted as it stands (see :mod:`inference.checks`)."""
-
-
-def warning(code: str, message: str, **values: Any) -> dict[str, Any]:
-    """A warning entry ``{"code", "message", **values}`` (values: JSON-able numbers, strings)."""
-    return {"code": code, "message": message, **values}
 
 
 def residual_tests(logpost: LogPosterior, x: np.ndarray) -> dict[str, Any]:
@@ -227,20 +222,3 @@ def prior_edge_warnings(priors: PriorSet, samples: np.ndarray, optimum: np.ndarr
 def track_warnings(data: TrackData) -> list[dict[str, Any]]:
     """The track's own warnings (``track.json``), each marked ``"source": "track"``."""
     return [{**w, "source": "track"} for w in data.warnings]
-
-
-def print_warnings(entries: Iterable[dict[str, Any]], caught: Sequence[Any] = (), *,
-                   skip_source: str | None = None, file: TextIO | None = None) -> None:
-    """Print ``warning: <message>`` for each entry (except those from ``skip_source``), then for
-    each caught Python warning (``warnings.catch_warnings(record=True)``) not printed yet."""
-    file = sys.stderr if file is None else file
-    seen = set()
-    for entry in entries:
-        seen.add(entry["message"])
-        if skip_source is None or entry.get("source") != skip_source:
-            print(f"warning: {entry['message']}", file=file)
-    for w in caught:
-        message = str(w.message)
-        if message not in seen:
-            seen.add(message)
-            print(f"warning: {message}", file=file)

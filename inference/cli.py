@@ -11,8 +11,8 @@ from typing import Any
 from dynamics import LITERATURE, InitialState, Trajectory
 from dynamics.cliutil import Parser, run_main
 from dynamics.statefile import load_initial_state
+from dynamics.userwarnings import print_warnings
 
-from .checks import print_warnings
 from .data import TrackData
 from .fitting import ERROR_MODES
 from .parameters import DEFAULT_FREE

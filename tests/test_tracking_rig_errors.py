@@ -20,13 +20,13 @@ import numpy as np
 import pytest
 
 from dynamics import REFERENCE_THROW
+from dynamics.userwarnings import print_warnings, warning
 from synthetic_video import render_throw, stereo_rig
 from tracking import Camera, Rig, Track, check_rig, load_rig, save_rig, track
 from tracking.checks import NEES_RATIO_MAX, raw_consistency, track_warnings
 from tracking.cli import main
 from tracking.noise_fit import bounds, fit_noise, parameter_names, rig_sigma_from_residuals
 from tracking.pipeline import make_smoother
-from tracking.report import print_warnings, warning
 from tracking.rig import distortion_fold_px
 from tracking.smoother import NoiseModel, TrackSmoother
 from tracking.triangulate import Observation

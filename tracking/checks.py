@@ -23,8 +23,9 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from scipy.stats import chi2
 
+from dynamics.userwarnings import warning
+
 from . import noise_fit
-from .report import warning
 
 if TYPE_CHECKING:
     from .noise_fit import NoiseFit
@@ -86,7 +87,7 @@ def _at_bound_text(b: dict) -> str:
 def track_warnings(sm: TrackSmoother, fit: NoiseFit, res: SmoothResult) -> tuple[list[dict], dict[str, Any]]:
     """Warnings of one tracked clip and the figures behind them.
 
-    Returns ``(warnings, consistency)``: the :func:`tracking.report.warning` entries and a dict
+    Returns ``(warnings, consistency)``: the :func:`dynamics.userwarnings.warning` entries and a dict
     for ``track.json`` (``raw_points`` of :func:`raw_consistency`, ``reprojection_ratio``,
     ``noise_at_bounds``, ``rig_test``).
     """

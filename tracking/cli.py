@@ -16,8 +16,7 @@ import warnings
 from pathlib import Path
 
 from dynamics.cliutil import Parser, run_main
-
-from .report import print_warnings
+from dynamics.userwarnings import print_warnings
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -70,7 +69,7 @@ def _run(args: argparse.Namespace) -> int:
     extra = None
     if args.fit:
         try:
-            from inference import print_warnings, run_fit
+            from inference import run_fit
         except ImportError:
             raise ValueError("--fit needs the inference package (inference.run_fit)") from None
 

@@ -22,8 +22,9 @@ from typing import Any
 
 import numpy as np
 
+from dynamics.userwarnings import warning
+
 from .camera import Camera
-from .report import warning
 
 #: camera centres closer than this (m) are "at the same place"
 MIN_BASELINE_M = 1e-3
@@ -155,7 +156,7 @@ def check_rig(rig: Rig) -> list[dict]:
     Raises ValueError (one line saying what to fix) where tracking cannot work: two cameras at
     the same place (no baseline to triangulate over), or two cameras that see no common point
     (one faces away from the other's view, as a camera-to-world pose given for the
-    world-to-camera ``R, t`` does). Returns warnings (:func:`tracking.report.warning`) for what
+    world-to-camera ``R, t`` does). Returns warnings (:func:`dynamics.userwarnings.warning`) for what
     is doubtful: a principal point outside the image (K for another resolution), a distortion
     that folds over inside the image (:func:`distortion_fold_px`), a camera below the ground.
     """

@@ -69,7 +69,7 @@ class Track:
     @property
     def warnings(self) -> list[dict[str, Any]]:
         """The summary's warnings (``track.json``'s ``warnings``: ``{"code", "message", ...}``
-        each, :func:`tracking.report.warning`); empty if none."""
+        each, :func:`dynamics.userwarnings.warning`); empty if none."""
         return list(self.summary.get("warnings") or [])
 
     @property

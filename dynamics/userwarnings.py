@@ -1,9 +1,11 @@
-"""Warnings of ``track.json`` (and ``posterior.json``): one shared form.
+"""The warnings every command writes and prints: one shared form, for ``track.json`` and
+``posterior.json`` alike.
 
 Each warning is a dict ``{"code": "<snake_case id>", "message": "<one line a user understands,
 saying what to check>", ...optional numbers}``; the commands print each as one line
 ``warning: <message>`` on stderr (:func:`print_warnings`). Codes are prefixed by what they are
-about (``rig_...``, ``noise_...``, ``track_...``).
+about (``rig_...``, ``noise_...``, ``track_...``, ``camera_...``; the fit's: ``misfit``,
+``prior_edge``, ...). It lives in ``dynamics`` (the bottom layer) so tracking and inference share it.
 """
 
 from __future__ import annotations
@@ -11,7 +13,7 @@ from __future__ import annotations
 import math
 import re
 import sys
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Mapping, Sequence
 from typing import Any, TextIO
 
 _CODE = re.compile(r"^[a-z][a-z0-9]*(_[a-z0-9]+)*$")
@@ -55,8 +57,19 @@ def warning(code: str, message: str, **values: Any) -> dict:
     return {"code": code, "message": message.strip(), **{k: _plain(v) for k, v in values.items()}}
 
 
-def print_warnings(warnings: Iterable[Mapping[str, Any]], *, file: TextIO | None = None) -> None:
-    """Print each warning as one line ``warning: <message>`` (stderr by default)."""
-    out = sys.stderr if file is None else file
-    for w in warnings:
-        print(f"warning: {w['message']}", file=out)
+def print_warnings(entries: Iterable[Mapping[str, Any]], caught: Sequence[Any] = (), *,
+                   skip_source: str | None = None, file: TextIO | None = None) -> None:
+    """Print ``warning: <message>`` for each entry (except those whose ``source`` is
+    ``skip_source``), then for each caught Python warning (``warnings.catch_warnings(record=True)``)
+    whose message was not printed yet; stderr by default."""
+    file = sys.stderr if file is None else file
+    seen = set()
+    for entry in entries:
+        seen.add(entry["message"])
+        if skip_source is None or entry.get("source") != skip_source:
+            print(f"warning: {entry['message']}", file=file)
+    for w in caught:
+        message = str(w.message)
+        if message not in seen:
+            seen.add(message)
+            print(f"warning: {message}", file=file)
