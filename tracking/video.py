@@ -53,11 +53,16 @@ class Frame:
         Presentation time relative to the first frame, s.
     image : ndarray, (h, w) uint8
         Luma plane (the stream's Y values for YUV video; grey otherwise).
+    chroma : ndarray, (2, ceil(h/2), ceil(w/2)) uint8, or None
+        The 4:2:0 chroma planes U (Cb), V (Cr) when read with ``colour=True`` (other pixel
+        formats are converted to 4:2:0); None for luma-only reading. Sample ``(i, j)`` of a
+        plane sits at luma position ``u = 2 j, v = 2 i + 0.5`` (H.264's default chroma siting).
     """
 
     index: int
     t: float
     image: np.ndarray
+    chroma: np.ndarray | None = None
 
 
 def _open(path: str | os.PathLike) -> av.container.InputContainer:
@@ -103,19 +108,38 @@ def probe_video(path: str | os.PathLike) -> VideoInfo:
 _PLANAR_YUV = {"yuv420p", "yuvj420p", "yuv422p", "yuvj422p", "yuv444p", "yuvj444p", "nv12", "nv21"}
 
 
+_YUV420 = {"yuv420p", "yuvj420p"}
+
+
+def _plane(frame: av.VideoFrame, i: int, width: int, height: int) -> np.ndarray:
+    """Plane ``i`` as (height, width) uint8: a view of the decoded frame's own buffer (which it
+    keeps alive) when its rows are unpadded, else a copy."""
+    plane = frame.planes[i]
+    buf = np.frombuffer(plane, dtype=np.uint8).reshape(-1, plane.line_size)
+    y = buf[:height, :width]
+    return y if plane.line_size == width else y.copy()
+
+
 def _luma(frame: av.VideoFrame) -> np.ndarray:
     """The luma plane as (h, w) uint8: the Y plane itself for planar YUV (no colour
-    conversion, and no copy when its rows are unpadded: the array then views the decoded
-    frame's own buffer, which it keeps alive), else a grey conversion."""
+    conversion, no copy when its rows are unpadded), else a grey conversion."""
     if frame.format.name in _PLANAR_YUV:
-        plane = frame.planes[0]
-        buf = np.frombuffer(plane, dtype=np.uint8).reshape(-1, plane.line_size)
-        y = buf[: frame.height, : frame.width]
-        return y if plane.line_size == frame.width else y.copy()
+        return _plane(frame, 0, frame.width, frame.height)
     return frame.to_ndarray(format="gray")
 
 
-def iter_frames(path: str | os.PathLike, *, threads: bool = True) -> Iterator[Frame]:
+def _chroma(frame: av.VideoFrame) -> np.ndarray:
+    """The 4:2:0 chroma planes as (2, ceil(h/2), ceil(w/2)) uint8 (U, V); other formats are
+    converted by FFmpeg (full-range JPEG YUV stays full range)."""
+    if frame.format.name not in _YUV420:
+        full = frame.format.name.startswith("yuvj")
+        frame = frame.reformat(format="yuvj420p" if full else "yuv420p")
+    w2, h2 = (frame.width + 1) // 2, (frame.height + 1) // 2
+    return np.stack([_plane(frame, 1, w2, h2), _plane(frame, 2, w2, h2)])
+
+
+def iter_frames(path: str | os.PathLike, *, threads: bool = True,
+                colour: bool = False) -> Iterator[Frame]:
     """Yield the frames of a video as grey images, streaming (constant memory).
 
     Parameters
@@ -124,11 +148,13 @@ def iter_frames(path: str | os.PathLike, *, threads: bool = True) -> Iterator[Fr
         Video file (any container/codec FFmpeg reads).
     threads : bool
         Let the decoder use frame/slice threads (PyAV ``thread_type = "AUTO"``).
+    colour : bool
+        Also give each frame's 4:2:0 chroma planes (:attr:`Frame.chroma`).
 
     Yields
     ------
     Frame
-        Index, presentation time (s, relative to the first frame) and luma plane.
+        Index, presentation time (s, relative to the first frame), luma plane (and chroma).
 
     Raises
     ------
@@ -158,8 +184,8 @@ def iter_frames(path: str | os.PathLike, *, threads: bool = True) -> Iterator[Fr
                 if t <= last_t:  # repeated / non-monotone pts: keep strictly increasing times
                     t = last_t + 1e-6
                 last_t = t
-                img = _luma(frame)
-                yield Frame(index=index, t=t, image=img)
+                yield Frame(index=index, t=t, image=_luma(frame),
+                            chroma=_chroma(frame) if colour else None)
                 index += 1
         except av.FFmpegError as exc:
             if index == 0:
