@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from synthetic_video import single_rig, stereo_rig
-from tracking.detect import BackgroundModel, median_image
+from tracking.background import BackgroundModel, median_image
 from tracking.pipeline import smooth_measurements
 from tracking.warmup import _synthetic_measurements
 

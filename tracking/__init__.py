@@ -1,7 +1,8 @@
 """Find the disc in video, recover 3D positions from calibrated cameras, and smooth them."""
 
+from .background import BackgroundModel, Foreground
 from .camera import Camera
-from .detect import BackgroundModel, Blob, measure_blobs
+from .detect import Blob, measure_blobs
 from .pipeline import DiscNotFoundError, Measurement, track
 from .rig import Rig, load_rig, save_rig
 from .rrlog import log_camera, log_rig, log_video, to_rerun_pixels
@@ -15,6 +16,7 @@ __all__ = [
     "Blob",
     "Camera",
     "DiscNotFoundError",
+    "Foreground",
     "Frame",
     "MEASUREMENT_HEADER",
     "Measurement",

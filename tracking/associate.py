@@ -1,13 +1,28 @@
 """Association of per-frame blobs into one disc track per camera, gated by a pixel Kalman filter.
 
 Each camera is tracked in the image with a constant-acceleration Kalman filter (filterpy) on
-``(u, v)``. Search mode (no lock): coarse whole-frame search; every blob of disc-like shape
-starts or extends a hypothesis; a hypothesis with 3 consecutive gated hits that moves at least
-``MIN_SPEED_PX`` per frame is confirmed (the fastest, if several).
+``(u, v)``.
+
+Search mode (no lock): the frame's coarse candidates (:mod:`tracking.candidates`), ranked,
+and at most :data:`MAX_MEASURED` sub-pixel measurements per frame; every disc-like blob starts
+or extends a hypothesis. A hypothesis is confirmed as the disc after :data:`CONFIRM_HITS`
+gated hits (the fourth and later ones tests of the constant-acceleration prediction: a limb or
+a shadow that jerks about fails them) that move at least :data:`MIN_SPEED_PX` per frame
+between any two of them (a ghost of the background, a flag, a limb that stops does not move),
+turning by less than 60 degrees between steps (a flickering speck or a swinging arm turns
+back), with a consistent size; among several the one with the largest score
+(contrast x sqrt(area)) wins, the disc rather than its shadow.
+
 Locked mode: detection runs at full resolution only in a region of interest around the
 prediction; a blob is accepted if its Mahalanobis distance ``d^2 = r^T S^-1 r`` is inside the
-gate (chi-square, 2 dof) and its size agrees with the track's. A lock is dropped after
-``max_misses`` frames without an accepted blob (the disc left the view): a gap.
+gate (chi-square, 2 dof), its size agrees with the track's and its colour with the disc's
+learned colour; outside the gate but within :data:`WIDE_GATE_CHI2`, the one blob of the disc's
+size and colour is taken as a manoeuvre (a bounce, the release) and the filter's motion
+estimate is widened. A lock is dropped after ``max_misses`` frames without an accepted blob (the
+disc left the view or is hidden): a gap.
+
+The measurement noise of the gate grows with the blob (``max(sigma_px, 0.03 major)``): the
+centroid of a large, blurred, irregular blob on real footage wanders by a few pixels.
 """
 
 from __future__ import annotations
@@ -19,11 +34,21 @@ from dataclasses import dataclass, field
 import numpy as np
 from filterpy.kalman import KalmanFilter
 
-from .detect import BackgroundModel, Blob, coarse_candidates, measure_blobs
+from .background import Foreground
+from .candidates import box_around, coarse_candidates
+from .detect import Blob, measure_blobs
 from .motion import transition_ca
 
 GATE_CHI2 = 16.0  # 2-dof chi-square at p = 3.4e-4
+WIDE_GATE_CHI2 = 100.0  # locked: a lone blob of the disc's size and colour within 10 sigma
 MIN_SPEED_PX = 0.75  # px / frame a candidate must move to be confirmed as the disc
+CONFIRM_HITS = 5  # detections of a hypothesis before it is confirmed
+MAX_TENTATIVE = 12  # hypotheses followed at once in search mode
+MAX_CANDIDATES = 8  # coarse candidates measured per frame in search mode
+MAX_MEASURED = 12  # sub-pixel blob measurements per frame (the expensive step)
+MAX_TURN_COS = 0.5  # cos(60 deg): a confirmed hypothesis turns less than this between steps
+SIZE_TOL = 0.45  # |log(major / track's major)| accepted
+CHROMA_TOL = 24.0  # DN: a blob's chroma this far from the disc's learned chroma is not the disc
 
 
 @functools.lru_cache(maxsize=64)
@@ -47,6 +72,11 @@ class Detection:
     blob: Blob
 
 
+def _median(values: list[float]) -> float:
+    s, n = sorted(values), len(values)
+    return float(s[n // 2] if n % 2 else 0.5 * (s[n // 2 - 1] + s[n // 2]))
+
+
 class _Hypothesis:
     """A pixel-space constant-acceleration Kalman filter with its accepted detections."""
 
@@ -55,16 +85,21 @@ class _Hypothesis:
         # state u v du dv ddu ddv
         kf.x = np.array([det.blob.u, det.blob.v, 0.0, 0.0, 0.0, 0.0])
         big = max(det.blob.major, 10.0)
-        kf.P = np.diag([sigma_px**2, sigma_px**2, (300 * big) ** 2, (300 * big) ** 2,
+        self.sigma0 = sigma_px
+        sigma = self._sigma(det.blob.major)
+        kf.P = np.diag([sigma**2, sigma**2, (300 * big) ** 2, (300 * big) ** 2,
                         (3000 * big) ** 2, (3000 * big) ** 2])
         kf.H = np.zeros((2, 6))
         kf.H[0, 0] = kf.H[1, 1] = 1.0
-        kf.R = np.eye(2) * sigma_px**2
+        kf.R = np.eye(2) * sigma**2
         self.kf, self.q_px = kf, q_px
         self.dets = [det]
         self.t = det.t
         self.misses = 0
         self.majors = [det.blob.major]
+
+    def _sigma(self, major: float) -> float:
+        return max(self.sigma0, 0.03 * major) if math.isfinite(major) else self.sigma0
 
     def predict(self, t: float) -> None:
         dt = t - self.t
@@ -80,8 +115,7 @@ class _Hypothesis:
         recent = self.majors[-9:]
         if any(m != m for m in recent):
             return float("nan")
-        s, n = sorted(recent), len(recent)
-        return float(s[n // 2] if n % 2 else 0.5 * (s[n // 2 - 1] + s[n // 2]))
+        return _median(recent)
 
     def innovation(self, blob: Blob) -> float:
         r = np.array([blob.u, blob.v]) - self.kf.x[:2]
@@ -92,38 +126,99 @@ class _Hypothesis:
         S = self.kf.P[:2, :2] + self.kf.R
         return math.sqrt(GATE_CHI2 * float(np.max(np.linalg.eigvalsh(S))))
 
+    def manoeuvre(self) -> None:
+        """Forget the velocity and acceleration estimates' confidence (``P``'s motion block
+        widened) before an update far outside the gate."""
+        big = max(self.major, 10.0) if math.isfinite(self.major) else 10.0
+        self.kf.P[2:, :] = 0.0
+        self.kf.P[:, 2:] = 0.0
+        self.kf.P[2:, 2:] = np.diag([(30 * big) ** 2] * 2 + [(300 * big) ** 2] * 2)
+
     def accept(self, det: Detection) -> None:
+        self.kf.R = np.eye(2) * self._sigma(self.major) ** 2
         self.kf.update(np.array([det.blob.u, det.blob.v]))
         self.dets.append(det)
         self.majors.append(det.blob.major)
         self.misses = 0
 
     def speed(self) -> float:
-        """Mean image displacement per frame over the accepted detections, px."""
-        a, b = self.dets[0], self.dets[-1]
-        frames = max(1, b.frame - a.frame)
-        return math.hypot(b.blob.u - a.blob.u, b.blob.v - a.blob.v) / frames
+        """Slowest image displacement per frame between consecutive detections, px: a flying
+        disc moves in every frame, a ghost or a limb that stops does not."""
+        return min(math.hypot(b.blob.u - a.blob.u, b.blob.v - a.blob.v) / max(1, b.frame - a.frame)
+                   for a, b in zip(self.dets[:-1], self.dets[1:], strict=True))
+
+    def straight(self) -> bool:
+        """Each displacement between consecutive detections turns by less than 60 degrees
+        from the one before: a flight goes one way, a flickering speck or a swinging limb
+        turns back."""
+        steps = [(b.blob.u - a.blob.u, b.blob.v - a.blob.v)
+                 for a, b in zip(self.dets[:-1], self.dets[1:], strict=True)]
+        return all(p[0] * q[0] + p[1] * q[1] > MAX_TURN_COS * math.hypot(*p) * math.hypot(*q)
+                   for p, q in zip(steps[:-1], steps[1:], strict=True))
+
+    def score(self) -> float:
+        """Median contrast (DN) x sqrt(median coverage area, px^2) of the detections."""
+        c = _median([d.blob.contrast for d in self.dets if math.isfinite(d.blob.contrast)] or [1.0])
+        return c * math.sqrt(max(_median([d.blob.area for d in self.dets]), 0.0))
 
     def size_ok(self, blob: Blob) -> bool:
-        """The blob's major axis is within a factor e^0.45 of the track's recent median.
+        """The blob's major axis is within a factor e^0.45 of the track's recent median, and
+        its area within e^0.9 of theirs (a thin edge nearby is not the disc seen open).
 
         A degenerate (zero or non-finite) size on either side never matches, and never raises.
         """
         ref, major = self.major, blob.major
         if not (math.isfinite(ref) and math.isfinite(major) and ref > 0 and major > 0):
             return False
-        return abs(math.log(major / ref)) < 0.45
+        area = _median([d.blob.area for d in self.dets[-9:]])
+        if not (area > 0 and blob.area > 0):
+            return False
+        return abs(math.log(major / ref)) < SIZE_TOL and abs(math.log(blob.area / area)) < 2 * SIZE_TOL
+
+    def colour_ok(self, blob: Blob) -> bool:
+        """The blob's chroma is within :data:`CHROMA_TOL` of the median of the last 3
+        detections' (a disc's colour changes slowly as it turns and the light changes; a
+        person's shirt beside it is another colour at once). True without colour."""
+        recent = [d.blob.colour for d in self.dets[-3:] if len(d.blob.colour) == 3]
+        if len(blob.colour) < 3 or not recent:
+            return True
+        cu, cv = _median([c[1] for c in recent]), _median([c[2] for c in recent])
+        return math.hypot(blob.colour[1] - cu, blob.colour[2] - cv) < CHROMA_TOL
 
 
 @dataclass
 class CameraTrack:
-    """Result of tracking the disc in one camera's video."""
+    """Result of tracking the disc in one camera's video.
+
+    Attributes
+    ----------
+    camera : str
+    detections : list of Detection
+        The disc's detections in frame order.
+    frames_read : int
+    gaps : list of dict
+        Runs of frames without the disc inside the track.
+    rejected_blobs : int
+        Measured blobs not taken as the disc.
+    measured : int
+        Sub-pixel blob measurements made (the expensive step).
+    max_measured : int
+        The most made in one frame (bounded by :data:`MAX_MEASURED`).
+    skipped_candidates : int
+        Coarse candidates left unmeasured by the per-frame cap.
+    shifts : (n, 2) ndarray
+        Each frame's image shift against the background (camera shake), px.
+    """
 
     camera: str
     detections: list[Detection] = field(default_factory=list)
     frames_read: int = 0
     gaps: list[dict] = field(default_factory=list)
     rejected_blobs: int = 0
+    measured: int = 0
+    max_measured: int = 0
+    skipped_candidates: int = 0
+    shifts: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
 
 
 class DiscAssociator:
@@ -133,9 +228,11 @@ class DiscAssociator:
     ----------
     camera_name : str
     size_range : (float, float)
-        Plausible full major axis of the disc, px (from the rig and a range of distances).
+        Plausible full major axis of the disc, px (from the rig and a range of distances, or
+        ``--disc-px``).
     sigma_px, q_px : float
-        Pixel noise (px) and white-jerk spectral density (px^2/s^5) of the gating filter.
+        Smallest pixel noise (px) and white-jerk spectral density (px^2/s^5) of the gating
+        filter.
     max_misses : int
         Frames without a gated blob after which the lock is dropped.
     """
@@ -149,37 +246,54 @@ class DiscAssociator:
         self.tentative: list[_Hypothesis] = []
         self._last_frame: tuple[int, float] | None = None
         self._gap_start: tuple[int, float] | None = None
+        self._budget = MAX_MEASURED
 
     # ------------------------------------------------------------------ per frame
-    def process(self, index: int, t: float, image: np.ndarray, bg: BackgroundModel) -> None:
+    def process(self, index: int, t: float, fg: Foreground) -> None:
         """Detect and associate in one frame (``t`` flight time, s)."""
         self.result.frames_read += 1
+        self._budget = MAX_MEASURED
         if self.locked is not None:
-            self._process_locked(index, t, image, bg)
+            self._process_locked(index, t, fg)
         else:
-            self._process_search(index, t, image, bg)
+            self._process_search(index, t, fg)
+        used = MAX_MEASURED - self._budget
+        self.result.measured += used
+        self.result.max_measured = max(self.result.max_measured, used)
         self._last_frame = (index, t)
 
-    def _blobs(self, image: np.ndarray, bg: BackgroundModel, box) -> list[Blob]:
-        lo, hi = self.size_range
-        blobs = measure_blobs(image, bg, box, min_major=lo, max_major=hi)
+    def _blobs(self, fg: Foreground, box, *, size_range=None) -> list[Blob]:
+        """Measured blobs in ``box`` within the per-frame budget, border blobs left out."""
+        if self._budget <= 0:
+            self.result.skipped_candidates += 1
+            return []
+        lo, hi = size_range or self.size_range
+        blobs = measure_blobs(fg, box, min_major=lo, max_major=hi, max_blobs=self._budget)
+        self._budget -= len(blobs)
         good = [b for b in blobs if not b.touches_border]
         self.result.rejected_blobs += len(blobs) - len(good)
         return good
 
-    def _process_locked(self, index: int, t: float, image: np.ndarray, bg: BackgroundModel) -> None:
+    def _process_locked(self, index: int, t: float, fg: Foreground) -> None:
         h = self.locked
         h.predict(t)
         u, v = h.kf.x[:2]
         half = h.gate_radius() + 0.75 * h.major + 6.0
-        box = (u - half, v - half, u + half, v + half)
-        best, best_d2 = None, GATE_CHI2
-        for b in self._blobs(image, bg, box):
-            d2 = h.innovation(b)
-            if d2 < best_d2 and h.size_ok(b):
-                best, best_d2 = b, d2
-            else:
-                self.result.rejected_blobs += 1
+        # the track's own size sets what is measured: a person the disc passes is not
+        ref = h.major
+        size = (ref * math.exp(-SIZE_TOL), ref * math.exp(SIZE_TOL)) if math.isfinite(ref) else None
+        blobs = self._blobs(fg, box_around(u, v, half), size_range=size)
+        like = [(h.innovation(b), i) for i, b in enumerate(blobs) if h.size_ok(b) and h.colour_ok(b)]
+        gated = [c for c in like if c[0] < GATE_CHI2]
+        best = blobs[min(gated)[1]] if gated else None
+        wide = [c for c in like if c[0] < WIDE_GATE_CHI2]
+        if best is None and len(wide) == 1:
+            # a manoeuvre (a bounce, a gust, the filter's acceleration still settling): the one
+            # blob of the disc's size and colour near the prediction is taken, and the motion
+            # is re-learnt from it on
+            best = blobs[wide[0][1]]
+            h.manoeuvre()
+        self.result.rejected_blobs += len(blobs) - (best is not None)
         if best is not None:
             if h.misses and self._gap_start is not None:
                 self._close_gap(index, t)
@@ -193,13 +307,20 @@ class DiscAssociator:
             self.locked = None  # lost; gap stays open until re-acquisition or end
             self.tentative = []
 
-    def _process_search(self, index: int, t: float, image: np.ndarray, bg: BackgroundModel) -> None:
-        blobs: list[Blob] = []
-        for box in coarse_candidates(image, bg):
-            blobs.extend(self._blobs(image, bg, box))
-        used: set[int] = set()
+    def _process_search(self, index: int, t: float, fg: Foreground) -> None:
         for h in self.tentative:
             h.predict(t)
+        near = [(float(h.kf.x[0]), float(h.kf.x[1]),
+                 h.gate_radius() if len(h.dets) > 1 else 3 * h.major + 10) for h in self.tentative]
+        cands, n_all = coarse_candidates(fg, size_range=self.size_range, near=near,
+                                         max_candidates=MAX_CANDIDATES)
+        self.result.skipped_candidates += n_all - len(cands)
+        blobs: list[Blob] = []
+        for c in cands:
+            blobs.extend(self._blobs(fg, c.box))
+        used: set[int] = set()
+        # the longest hypotheses choose first
+        for h in sorted(self.tentative, key=lambda h: -len(h.dets)):
             cand = [(h.innovation(b), i) for i, b in enumerate(blobs)
                     if i not in used and h.size_ok(b)]
             cand = [c for c in cand if c[0] < GATE_CHI2 or len(h.dets) == 1]
@@ -214,14 +335,15 @@ class DiscAssociator:
                 h.misses += 1
         self.tentative = [h for h in self.tentative if h.misses == 0]
         for i, b in enumerate(blobs):
-            if i not in used and len(self.tentative) < 8:
+            if i not in used and len(self.tentative) < MAX_TENTATIVE:
                 self.tentative.append(_Hypothesis(Detection(index, t, b), sigma_px=self.sigma_px,
                                                   q_px=self.q_px))
         # a flying disc moves: a blob that stays put (a person's limb, a flag, a ghost of the
-        # background) is not confirmed; among the moving ones the fastest wins
-        confirmed = [h for h in self.tentative if len(h.dets) >= 3 and h.speed() >= MIN_SPEED_PX]
+        # background) is not confirmed; among the moving ones the strongest wins
+        confirmed = [h for h in self.tentative
+                     if len(h.dets) >= CONFIRM_HITS and h.speed() >= MIN_SPEED_PX and h.straight()]
         if confirmed:
-            h = max(confirmed, key=lambda h: h.speed())
+            h = max(confirmed, key=lambda h: h.score())
             self.locked, self.tentative = h, []
             if self._gap_start is not None:
                 self._close_gap(h.dets[0].frame, h.dets[0].t)
@@ -244,7 +366,5 @@ class DiscAssociator:
                 self.result.gaps.append({"camera": self.result.camera, "from_frame": int(f0),
                                          "to_frame": None, "from_t": float(t0), "to_t": None,
                                          "missing_frames": int(f1 - f0), "at_end": True})
-        elif not self.result.detections and self._last_frame is not None:
-            pass
         self.result.detections.sort(key=lambda d: d.frame)
         return self.result

@@ -1,12 +1,13 @@
 """Colour background of a fixed camera, and each frame's foreground against it.
 
 Model: from sample frames spread over time, per pixel and channel (luma Y at full resolution,
-chroma U, V at the video's 4:2:0 half resolution) the median and an *envelope*, the lower and
-upper quartile order statistics of the samples. A pixel is foreground where a channel leaves
-its envelope by more than that channel's threshold (6 robust noise sigmas, with a floor): a
-still pixel's envelope is its value, a swaying leaf's or a flickering lamp's spans what the
-pixel does, so the background's own variation never counts. A moving disc covers a pixel in
-fewer than a quarter of the samples and leaves the envelope unchanged.
+chroma U, V at the video's 4:2:0 half resolution) the median ``m`` and the *envelope*
+``[lo, hi]``, the lower and upper quartile order statistics of the samples. A pixel is
+foreground where a channel leaves its band ``[min(m - t, lo - t/2), max(m + t, hi + t/2)]``,
+``t`` that channel's threshold (6 robust noise sigmas, with a floor): a still pixel's band is
+``m +- t``, a swaying leaf's or a flickering lamp's spans what the pixel does, so the
+background's own variation does not count. A moving disc covers a pixel in fewer than a
+quarter of the samples and leaves the envelope unchanged.
 
 Each frame is compared after two global corrections measured on the coarse image (luma
 down-sampled by :data:`LOW_SCALE`):
@@ -17,6 +18,10 @@ down-sampled by :data:`LOW_SCALE`):
   steps on the coarse luma with foreground pixels left out; when it exceeds
   :data:`SHIFT_DEADBAND_PX` the background is resampled at the shifted position, and measured
   centres are moved back into the background's (the rig's) image frame.
+
+Shadows (a ball's on the floor, a person's on the grass) are not foreground: pixels darker
+than the background by a factor ``r`` in :data:`SHADOW_RATIO` whose chroma's offset from
+neutral is the background's times ``r`` to half the chroma threshold (colour models only).
 
 Chroma siting: sample ``(i, j)`` of a 4:2:0 plane sits at luma position ``u = 2 j,
 v = 2 i + 0.5`` (H.264's default, "left").
@@ -36,6 +41,7 @@ LOW_SCALE = 4  # coarse image = luma / 4 (chroma / 2) per axis
 GAIN_DEADBAND = 0.01  # |gain - 1| below this: no gain correction
 SHIFT_DEADBAND_PX = 0.15  # full-resolution px; below this: no registration
 LK_ITERATIONS = 3
+SHADOW_RATIO = (0.4, 0.92)  # luma / background luma of a shadow (with the background's chroma)
 
 
 def median_image(samples: list[np.ndarray]) -> np.ndarray:
@@ -96,18 +102,36 @@ def _robust_noise(a: np.ndarray, b: np.ndarray) -> float:
 
 @dataclass(frozen=True)
 class _Channels:
-    """Median and envelope (lower, upper quartile) of one set of planes (uint8 arrays)."""
+    """One plane's median and background band (uint8 arrays): a value below ``lower`` or
+    above ``upper`` is foreground."""
 
     median: np.ndarray
-    lo: np.ndarray
-    hi: np.ndarray
+    lower: np.ndarray
+    upper: np.ndarray
 
 
-def _channels(samples: list[np.ndarray]) -> _Channels:
-    vals = sorted_images(samples)
+def _band(med: np.ndarray, lo: np.ndarray, hi: np.ndarray, t: float
+          ) -> tuple[np.ndarray, np.ndarray]:
+    """Background band ``[min(med - t, lo - t/2), max(med + t, hi + t/2)]`` (uint8, saturated):
+    a still pixel's is ``med +- t``; a varying pixel's envelope ``[lo, hi]`` widens it."""
+    def full(x: float) -> np.ndarray:
+        return np.full_like(med, int(round(min(x, 255))))
+    lower = cv2.min(cv2.subtract(med, full(t)), cv2.subtract(lo, full(t / 2)))
+    upper = cv2.max(cv2.add(med, full(t)), cv2.add(hi, full(t / 2)))
+    return lower, upper
+
+
+def _channels(vals: list[np.ndarray], t: float, low: tuple[int, float]
+              ) -> tuple[_Channels, _Channels]:
+    """A plane's band at full resolution for threshold ``t`` and the down-sampled plane's
+    (``low = (factor, t_low)``), from the samples' order statistics ``vals``."""
     n = len(vals)
     q = n // 4  # lower quartile order statistic (0 for fewer than 4 samples: the minimum)
-    return _Channels(vals[(n - 1) // 2], vals[q], vals[n - 1 - q])
+    med, lo, hi = vals[(n - 1) // 2], vals[q], vals[n - 1 - q]
+    full = _Channels(med, *_band(med, lo, hi, t))
+    f, tl = low
+    cm = coarse(med, f)
+    return full, _Channels(cm, *_band(cm, coarse(lo, f), coarse(hi, f), tl))
 
 
 class BackgroundModel:
@@ -137,32 +161,31 @@ class BackgroundModel:
             raise ValueError("BackgroundModel needs at least one sample frame")
         if low_scale < 1 or low_scale & (low_scale - 1):
             raise ValueError(f"low_scale must be a power of 2, got {low_scale}")
-        self.y = _channels(samples)
-        self.image = self.y.median
+        self.low_scale = s = int(low_scale)
         mid = len(samples) // 2
+        y = sorted_images(samples)
+        self.image = y[(len(y) - 1) // 2]
         self.noise = _robust_noise(samples[mid], self.image)
-        self.low_scale = int(low_scale)
+        self.thr_y = threshold_for(self.noise)
+        # down-sampling averages noise: the coarse threshold is lower, with a floor
+        self.low_thr_y = max(8.0, self.thr_y / max(1.0, s / 2))
+        self.y, self._low_y = _channels(y, self.thr_y, (s, self.low_thr_y))
+        self.low = self._low_y.median
         self.c: tuple[_Channels, _Channels] | None = None
+        self._low_c: tuple[_Channels, _Channels] | None = None
         self.chroma_noise = float("nan")
+        self.thr_c = self.low_thr_c = math.inf
         if chroma is not None:
             if len(chroma) != len(samples):
                 raise ValueError("BackgroundModel needs one chroma sample per luma sample")
-            self.c = (_channels([c[0] for c in chroma]), _channels([c[1] for c in chroma]))
-            self.chroma_noise = max(_robust_noise(chroma[mid][k], self.c[k].median)
-                                    for k in range(2))
-        self.thr_y = threshold_for(self.noise)
-        self.thr_c = threshold_for(self.chroma_noise, floor=8.0) if self.c else math.inf
-        # the coarse model: down-sampled envelopes (conservative: the envelope of block means
-        # lies inside the mean of the envelopes); down-sampling averages noise, keep a floor
-        s = self.low_scale
-        self.low = coarse(self.image, s)
-        self._low_lo, self._low_hi = coarse(self.y.lo, s), coarse(self.y.hi, s)
-        self.low_thr_y = max(8.0, self.thr_y / max(1.0, s / 2))
-        self._low_c = None if self.c is None else [
-            (coarse(ch.lo, s // 2), coarse(ch.hi, s // 2)) for ch in self.c]
-        self.low_thr_c = max(6.0, self.thr_c / max(1.0, s / 2)) if self.c else math.inf
-        self._low_c_bounds = None if self._low_c is None else [
-            (_minus(lo, self.low_thr_c), _plus(hi, self.low_thr_c)) for lo, hi in self._low_c]
+            planes = [sorted_images([c[k] for c in chroma]) for k in range(2)]
+            self.chroma_noise = max(_robust_noise(chroma[mid][k], v[(len(v) - 1) // 2])
+                                    for k, v in enumerate(planes))
+            self.thr_c = threshold_for(self.chroma_noise, floor=8.0)
+            self.low_thr_c = max(6.0, self.thr_c / max(1.0, s / 2))
+            both = [_channels(v, self.thr_c, (s // 2, self.low_thr_c)) for v in planes]
+            self.c = (both[0][0], both[1][0])
+            self._low_c = (both[0][1], both[1][1])
         self._bounds_gain: float | None = None
         self._bounds_y: tuple[np.ndarray, np.ndarray] | None = None
         # Lucas-Kanade registration: the smoothed coarse luma and its gradients (DN / px)
@@ -218,7 +241,8 @@ class BackgroundModel:
         Lucas-Kanade on the coarse luma, both smoothed (Gaussian, 1 coarse px: the coarse
         images alias, and an aliased pattern does not shift as a whole): ``f(x) = g b(x - d)``,
         linearised, ``r = f - g b(x - d) ~ -g grad b . delta``, solved by least squares over
-        pixels away from anything that moves, iterated on the resampled background. Accurate to ~0.05 px on rendered and real footage.
+        pixels away from anything that moves, iterated on the resampled background. Accurate
+        to ~0.05 px on rendered and real frames shifted by known amounts.
         """
         f = cv2.GaussianBlur(low.astype(np.float32), (0, 0), 1.0)
         d = np.zeros(2)
@@ -250,12 +274,12 @@ class BackgroundModel:
         return float(full[0]), float(full[1])
 
     def low_bounds(self, gain: float) -> tuple[np.ndarray, np.ndarray]:
-        """Coarse luma foreground bounds ``g lo - t`` and ``g hi + t`` (uint8, saturated)."""
+        """Coarse luma background band scaled by the frame's gain (uint8, saturated)."""
         if self._bounds_gain != gain:
-            lo, hi = self._low_lo, self._low_hi
+            lo, hi = self._low_y.lower, self._low_y.upper
             if gain != 1.0:
                 lo, hi = cv2.convertScaleAbs(lo, alpha=gain), cv2.convertScaleAbs(hi, alpha=gain)
-            self._bounds_y = (_minus(lo, self.low_thr_y), _plus(hi, self.low_thr_y))
+            self._bounds_y = (lo, hi)
             self._bounds_gain = gain
         return self._bounds_y
 
@@ -264,14 +288,6 @@ def _gradients(img: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Sobel derivatives of a float32 image per pixel (DN / px) along u and v."""
     return (cv2.Sobel(img, cv2.CV_32F, 1, 0, ksize=3, scale=1.0 / 8),
             cv2.Sobel(img, cv2.CV_32F, 0, 1, ksize=3, scale=1.0 / 8))
-
-
-def _minus(img: np.ndarray, t: float) -> np.ndarray:
-    return cv2.subtract(img, np.full_like(img, int(round(min(t, 255)))))
-
-
-def _plus(img: np.ndarray, t: float) -> np.ndarray:
-    return cv2.add(img, np.full_like(img, int(round(min(t, 255)))))
 
 
 def _outside(img: np.ndarray, lo_t: np.ndarray, hi_t: np.ndarray) -> np.ndarray:
@@ -315,8 +331,9 @@ class Foreground:
         s = bg.low_scale
         lo_t, hi_t = (self._moved(b, s) for b in bg.low_bounds(self.gain))
         mask = _outside(self.low, lo_t, hi_t)
-        if self.chroma is not None and bg._low_c_bounds is not None:
-            for k, (clo, chi) in enumerate(bg._low_c_bounds):
+        if self.chroma is not None and bg._low_c is not None:
+            for k, ch in enumerate(bg._low_c):
+                clo, chi = ch.lower, ch.upper
                 plane = coarse(self.chroma[k], s // 2)
                 h, w = min(plane.shape[0], mask.shape[0]), min(plane.shape[1], mask.shape[1])
                 clo, chi = (self._moved(b, s)[:h, :w] for b in (clo, chi))
@@ -332,43 +349,63 @@ class Foreground:
         return cv2.warpAffine(img, M, (img.shape[1], img.shape[0]), flags=cv2.INTER_LINEAR,
                               borderMode=cv2.BORDER_REPLICATE)
 
-    def patch(self, box: tuple[int, int, int, int]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Difference, foreground mask and frame values at full resolution inside ``box``
-        (``x0, y0, x1, y1``, px, inside the image).
-
-        Returns
-        -------
-        diff : (h, w, C) float32
-            Frame minus background median per channel, DN: ``C = 3`` (Y, U, V; chroma
-            up-sampled to full resolution with its siting) or 1 (luma only).
-        mask : (h, w) uint8
-            1 where any channel leaves its envelope by more than its threshold.
-        frame : (h, w, C) float32
-            The frame's own values, DN (same channels).
-        """
+    def patch(self, box: tuple[int, int, int, int]) -> Patch:
+        """Difference, foreground masks and frame values at full resolution inside ``box``
+        (``x0, y0, x1, y1``, px, inside the image); see :class:`Patch`."""
         x0, y0, x1, y1 = box
         bg = self.bg
         img = self.image[y0:y1, x0:x1].astype(np.float32)
         du, dv = self.shift
         med, lo, hi = (_sample(a, x0, y0, x1, y1, du, dv, 1)
-                       for a in (bg.y.median, bg.y.lo, bg.y.hi))
+                       for a in (bg.y.median, bg.y.lower, bg.y.upper))
         g = self.gain
         diff_y = img - g * med
-        ty = bg.thr_y
-        exc = np.maximum(g * lo - img, img - g * hi)
-        mask = exc > ty
+        luma = (img < g * lo) | (img > g * hi)
         if self.chroma is None or bg.c is None:
-            return diff_y[..., None], mask.astype(np.uint8), img[..., None]
+            m = luma.astype(np.uint8)
+            return Patch(diff_y[..., None], m, m, img[..., None])
         chans, values = [diff_y], [img]
+        colour = luma.copy()
+        # a shadow: darker by a factor r in SHADOW_RATIO, the background's colour scaled by r
+        # (in gamma-encoded YCbCr a shade scales luma and the chroma's offset from neutral)
+        ratio = img / np.maximum(g * med, 1.0)
+        shadow = (ratio > SHADOW_RATIO[0]) & (ratio < SHADOW_RATIO[1])
         for k in range(2):
             ch = bg.c[k]
             plane = _sample(self.chroma[k], x0, y0, x1, y1, 0.0, 0.0, 2)
             cmed, clo, chi = (_sample(a, x0, y0, x1, y1, du, dv, 2)
-                              for a in (ch.median, ch.lo, ch.hi))
+                              for a in (ch.median, ch.lower, ch.upper))
             chans.append(plane - cmed)
             values.append(plane)
-            mask |= np.maximum(clo - plane, plane - chi) > bg.thr_c
-        return np.stack(chans, axis=-1), mask.astype(np.uint8), np.stack(values, axis=-1)
+            colour |= (plane < clo) | (plane > chi)
+            shadow &= np.abs(plane - 128.0 - ratio * (cmed - 128.0)) < 0.5 * bg.thr_c
+        luma &= ~shadow
+        colour &= ~shadow
+        return Patch(np.stack(chans, axis=-1), luma.astype(np.uint8), colour.astype(np.uint8),
+                     np.stack(values, axis=-1))
+
+
+@dataclass(frozen=True)
+class Patch:
+    """One box of a frame against the background, full resolution.
+
+    Attributes
+    ----------
+    diff : (h, w, C) float32
+        Frame minus background median per channel, DN: ``C = 3`` (Y, U, V; chroma up-sampled
+        to full resolution with its siting) or 1 (luma only).
+    luma : (h, w) uint8
+        1 where the luma leaves its envelope by more than its threshold (shadows excepted).
+    colour : (h, w) uint8
+        1 where any channel does (shadows excepted); ``luma`` without chroma.
+    frame : (h, w, C) float32
+        The frame's own values, DN (same channels).
+    """
+
+    diff: np.ndarray
+    luma: np.ndarray
+    colour: np.ndarray
+    frame: np.ndarray
 
 
 def _sample(plane: np.ndarray, x0: int, y0: int, x1: int, y1: int, du: float, dv: float,

@@ -109,34 +109,34 @@ def measure_blobs(fg: Foreground, box: tuple[int, int, int, int], *, min_major: 
     x1, y1 = min(w, int(math.ceil(box[2]))), min(h, int(math.ceil(box[3])))
     if x1 - x0 < 3 or y1 - y0 < 3:
         return []
-    diff, mask, frame = fg.patch((x0, y0, x1, y1))
-    mask = cv2.morphologyEx(mask, cv2.MORPH_CLOSE, np.ones((3, 3), np.uint8))
-    contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+    patch = fg.patch((x0, y0, x1, y1))
+    diff = patch.diff
+    closed = [cv2.morphologyEx(m, cv2.MORPH_CLOSE, np.ones((3, 3), np.uint8))
+              for m in (patch.luma, patch.colour)]
+    strong = LUMA_STRONG * fg.bg.thr_y
     shapes = []
-    for c in contours:
-        if len(c) < 5:
-            continue
-        (cx, cy), (a1, a2), _ = cv2.fitEllipse(c)
-        (_, _), (r1, r2), _ = cv2.minAreaRect(c)
-        if min(a1, a2) < 0.5 or max(a1, a2) < 0.8 * max(r1, r2):  # degenerate fit (1-2 px line)
-            a1, a2 = max(r1, r2) + 1.0, min(r1, r2) + 1.0
-        fit_major = max(a1, a2)
-        if not (min_major <= fit_major <= max_major):
-            continue
-        ell_area = math.pi * a1 * a2 / 4.0
-        area = float(cv2.contourArea(c))
-        solidity = area / ell_area if ell_area > 0 else 0.0
-        # thin (edge-on) blobs: pixel contours of a 1-3 px line do not fill their ellipse
-        if min(a1, a2) >= 4.0 and not 0.75 < solidity < 1.25:
-            continue
-        if min(a1, a2) < 4.0 and fit_major > 25 * max(min(a1, a2), 0.5):
-            continue
-        shapes.append((area, c, solidity))
+    for c in cv2.findContours(closed[1], cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)[0]:
+        # a blob with strong luma contrast is outlined by its luma (full resolution); one
+        # without, by its colour (chroma is half resolution and blurs the outline)
+        bx, by, bw, bh = cv2.boundingRect(c)
+        region = np.zeros((bh, bw), np.uint8)
+        cv2.drawContours(region, [c], -1, 1, thickness=-1, offset=(-bx, -by))
+        dy = diff[by:by + bh, bx:bx + bw, 0]
+        if diff.shape[2] == 1 or float(np.max(np.abs(dy[region > 0]), initial=0.0)) >= strong:
+            sub = closed[0][by:by + bh, bx:bx + bw] & region
+            found = [(piece + (bx, by), False) for piece in
+                     cv2.findContours(sub, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)[0]]
+        else:
+            found = [(c, True)]
+        for piece, use_colour in found:
+            shape = _shape(piece, min_major, max_major)
+            if shape is not None:
+                shapes.append((shape[0], piece, shape[1], use_colour))
     shapes.sort(key=lambda s: -s[0])
     out: list[Blob] = []
     du, dv = fg.shift
-    for _, c, solidity in shapes[:max_blobs]:
-        blob = _moments(diff, frame, c, x0, y0)
+    for _, c, solidity, use_colour in shapes[:max_blobs]:
+        blob = _moments(diff if use_colour else diff[..., :1], patch.frame, c, x0, y0)
         if blob is None:
             continue
         blob["u"] -= du
@@ -148,6 +148,29 @@ def measure_blobs(fg: Foreground, box: tuple[int, int, int, int], *, min_major: 
 
 
 LUMA_REF_DN = 8.0  # a fully covered pixel's contrast below which its luma cannot give coverage
+LUMA_STRONG = 3.0  # luma thresholds a blob's strongest luma contrast reaches to be outlined by luma
+
+
+def _shape(c: np.ndarray, min_major: float, max_major: float) -> tuple[float, float] | None:
+    """Area (px^2) and solidity of an ellipse-like contour in the size range, else None."""
+    if len(c) < 5:
+        return None
+    (_, _), (a1, a2), _ = cv2.fitEllipse(c)
+    (_, _), (r1, r2), _ = cv2.minAreaRect(c)
+    if min(a1, a2) < 0.5 or max(a1, a2) < 0.8 * max(r1, r2):  # degenerate fit (1-2 px line)
+        a1, a2 = max(r1, r2) + 1.0, min(r1, r2) + 1.0
+    fit_major = max(a1, a2)
+    if not (min_major <= fit_major <= max_major):
+        return None
+    ell_area = math.pi * a1 * a2 / 4.0
+    area = float(cv2.contourArea(c))
+    solidity = area / ell_area if ell_area > 0 else 0.0
+    # thin (edge-on) blobs: pixel contours of a 1-3 px line do not fill their ellipse
+    if min(a1, a2) >= 4.0 and not 0.75 < solidity < 1.25:
+        return None
+    if min(a1, a2) < 4.0 and fit_major > 25 * max(min(a1, a2), 0.5):
+        return None
+    return area, solidity
 
 
 def _moments(diff: np.ndarray, frame: np.ndarray, contour: np.ndarray, x0: int, y0: int

@@ -1,8 +1,11 @@
 """Run detection and association over one camera's video, streaming.
 
-Background samples: every 4th of the first 25 frames (a bounded look-ahead buffer), then a ring
-of every 12th frame that refreshes the median every 84 frames. Memory is constant in clip
-length (at most 25 full frames are held).
+Background samples (colour, :class:`tracking.background.BackgroundModel`): every 4th of the
+first 25 frames (a bounded look-ahead buffer), then a ring of every 8th frame that refreshes
+the model every 24 frames from the last 9 samples (72 frames). Memory is constant in clip
+length (at most 25 full frames are held). Each frame is compared with the model after its gain
+(exposure drift, flicker) and shift (camera shake) are measured; the shifts are summarised
+for ``track.json``.
 """
 
 from __future__ import annotations
@@ -15,14 +18,16 @@ from collections.abc import Callable
 import numpy as np
 
 from .associate import CameraTrack, DiscAssociator
+from .background import BackgroundModel
 from .camera import Camera
-from .detect import BackgroundModel, axes_from_moments
+from .detect import axes_from_moments
 from .video import iter_frames
 
 WARMUP = 25
 WARMUP_STEP = 4
-RING_STEP = 12
-RING_SIZE = 7
+RING_STEP = 8
+RING_SIZE = 9
+REFRESH_EVERY = 24
 
 
 def size_range_px(camera: Camera | None, diameter: float, image_size: tuple[int, int]
@@ -36,7 +41,7 @@ def size_range_px(camera: Camera | None, diameter: float, image_size: tuple[int,
 
 
 def detect_video(path: str | os.PathLike, *, name: str, camera: Camera | None, diameter: float,
-                 time_offset: float = 0.0,
+                 time_offset: float = 0.0, disc_px: tuple[float, float] | None = None,
                  on_frame: Callable[[int], None] | None = None) -> tuple[CameraTrack, np.ndarray]:
     """Detect the disc in every frame of one video.
 
@@ -52,61 +57,67 @@ def detect_video(path: str | os.PathLike, *, name: str, camera: Camera | None, d
         Disc diameter, m.
     time_offset : float
         Flight time of the first frame, s (frame time = offset + container pts time).
+    disc_px : (float, float), optional
+        Plausible full major axis of the disc in this video, px (instead of the rig's range).
     on_frame : callable, optional
         Called with the frame index after each frame (progress bars).
 
     Returns
     -------
     (CameraTrack, ndarray)
-        Accepted detections with gaps/counts, and every frame's flight time (s).
+        Accepted detections with gaps/counts (``CameraTrack.shifts``: each frame's measured
+        image shift, px), and every frame's flight time (s).
     """
-    frames = iter_frames(path)
+    frames = iter_frames(path, colour=True)
     assoc: DiscAssociator | None = None
     buffer: list = []
     ring: deque = deque(maxlen=RING_SIZE)
     bg: BackgroundModel | None = None
     times: list[float] = []
+    shifts: list[tuple[float, float]] = []
 
     def run(fr) -> None:
         t = time_offset + fr.t
         times.append(t)
-        assoc.process(fr.index, t, fr.image, bg)
+        fg = bg.compare(fr.image, fr.chroma)
+        shifts.append(fg.shift)
+        assoc.process(fr.index, t, fg)
         if fr.index % RING_STEP == 0:
-            ring.append(fr.image.copy())
-        if fr.index > WARMUP and fr.index % (RING_STEP * RING_SIZE) == 0 and len(ring) == RING_SIZE:
+            ring.append((fr.image.copy(), fr.chroma.copy()))
+        if fr.index > WARMUP and fr.index % REFRESH_EVERY == 0 and len(ring) == RING_SIZE:
             _refresh(list(ring))
         if on_frame is not None:
             on_frame(fr.index)
 
     def _refresh(samples) -> None:
         nonlocal bg
-        bg = BackgroundModel(samples)
+        bg = BackgroundModel([s[0] for s in samples], chroma=[s[1] for s in samples])
+
+    def _start(samples) -> None:
+        nonlocal assoc
+        _refresh([(b.image, b.chroma) for b in samples])
+        h, w = buffer[0].image.shape[:2]
+        size = disc_px if disc_px is not None else size_range_px(camera, diameter, (w, h))
+        assoc = DiscAssociator(name, size_range=size)
 
     for fr in frames:
         if bg is None:
             buffer.append(fr)
             if len(buffer) < WARMUP:
                 continue
-            bg = BackgroundModel([b.image for b in buffer[::WARMUP_STEP]])
-            assoc = _make_assoc(name, camera, diameter, buffer[0].image.shape)
+            _start(buffer[::WARMUP_STEP])
             for b in buffer:
                 run(b)
             buffer = []
         else:
             run(fr)
     if bg is None:  # clip shorter than the warm-up
-        step = max(1, len(buffer) // 7)
-        bg = BackgroundModel([b.image for b in buffer[::step]])
-        assoc = _make_assoc(name, camera, diameter, buffer[0].image.shape)
+        _start(buffer[:: max(1, len(buffer) // 7)])
         for b in buffer:
             run(b)
     result = assoc.finish()
+    result.shifts = np.asarray(shifts, dtype=float).reshape(-1, 2)
     return result, np.asarray(times)
-
-
-def _make_assoc(name: str, camera: Camera | None, diameter: float, shape) -> DiscAssociator:
-    h, w = shape[:2]
-    return DiscAssociator(name, size_range=size_range_px(camera, diameter, (w, h)))
 
 
 def deblurred_axes(track: CameraTrack, exposure: float) -> list[tuple[float, float, float, float]]:

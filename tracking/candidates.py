@@ -1,0 +1,93 @@
+"""Whole-frame search: cheap coarse candidates first, ranked, so that only a few are measured.
+
+The coarse foreground (:meth:`tracking.background.Foreground.coarse_mask`, 1/4 resolution)
+is split into connected components; each is judged on what is known about a disc before any
+full-resolution work: its extent must fit the plausible disc size (a motion-blurred streak may
+be longer by its blur), its area must be more than a speck. Survivors are ranked (near a
+hypothesis' prediction first, then the most compact) and at most ``max_candidates`` are kept:
+whatever the clutter (a crowd, swaying trees), a frame costs a bounded amount.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import cv2
+
+from .background import Foreground
+
+BLUR_ALLOWANCE = 2.0  # a candidate may be this many times the largest disc long (motion blur)
+
+
+@dataclass(frozen=True)
+class Candidate:
+    """A coarse foreground component, full-resolution px.
+
+    Attributes
+    ----------
+    box : (x0, y0, x1, y1)
+        Region to measure at full resolution (the component's box, padded).
+    u, v : float
+        The component's centroid.
+    extent : float
+        Longest side of its bounding box.
+    fill : float
+        Component area / bounding-box area (about pi/4 for an ellipse, less for an L or a
+        limb with a foot).
+    """
+
+    box: tuple[int, int, int, int]
+    u: float
+    v: float
+    extent: float
+    fill: float
+
+
+def coarse_candidates(fg: Foreground, *, size_range: tuple[float, float] = (4.0, 1e9),
+                      near: list[tuple[float, float, float]] = (),
+                      max_candidates: int = 8) -> tuple[list[Candidate], int]:
+    """Disc candidates of one frame from its coarse foreground.
+
+    Parameters
+    ----------
+    fg : Foreground
+    size_range : (float, float)
+        Plausible full major axis of the disc, px.
+    near : list of (u, v, radius)
+        Predicted positions (px) of hypotheses being followed: candidates within ``radius`` of
+        one are ranked first.
+    max_candidates : int
+        At most this many candidates are returned.
+
+    Returns
+    -------
+    (list of Candidate, int)
+        The ranked candidates kept, and how many passed the size test in all.
+    """
+    s = fg.bg.low_scale
+    mask = fg.coarse_mask()
+    n, _, stats, cents = cv2.connectedComponentsWithStats(mask, connectivity=8)
+    lo, hi = size_range
+    ranked = []
+    for i in range(1, n):
+        x, y, w, h, area = (int(a) for a in stats[i])
+        extent = max(w, h) * s
+        if area * s * s < 4.0 or extent < lo - 2 * s or extent > BLUR_ALLOWANCE * hi + 2 * s:
+            continue
+        u, v = (float(c) * s + (s - 1) / 2 for c in cents[i])
+        fill = area / float(w * h)
+        close = any(math.hypot(u - pu, v - pv) < r + 0.5 * extent for pu, pv, r in near)
+        pad = s + 2
+        box = (x * s - pad, y * s - pad, (x + w) * s + pad, (y + h) * s + pad)
+        # small components (a few coarse px) have no meaningful shape: rank them as compact
+        shape = fill if min(w, h) >= 4 else 1.0
+        ranked.append(((0 if close else 1, -shape, -area), Candidate(box, u, v, float(extent), fill)))
+    ranked.sort(key=lambda r: r[0])
+    return [c for _, c in ranked[:max_candidates]], len(ranked)
+
+
+def box_around(u: float, v: float, half: float) -> tuple[int, int, int, int]:
+    """Square box of half-width ``half`` px about ``(u, v)`` (integer px, not clipped)."""
+    return (int(math.floor(u - half)), int(math.floor(v - half)), int(math.ceil(u + half)),
+            int(math.ceil(v + half)))
