@@ -10,8 +10,13 @@ gated hits (the fourth and later ones tests of the constant-acceleration predict
 a shadow that jerks about fails them) that move at least :data:`MIN_SPEED_PX` per frame
 between any two of them (a ghost of the background, a flag, a limb that stops does not move),
 turning by less than 60 degrees between steps (a flickering speck or a swinging arm turns
-back), with a consistent size; among several the one with the largest score
+back), fast for its size (:func:`min_relative_speed`: a walking person's head is not), with
+a consistent size; among several the one with the largest score
 (contrast x sqrt(area)) wins, the disc rather than its shadow.
+
+On confirmation the track is followed backwards through the last :data:`BACKTRACK`
+frames of the search (the disc beside the thrower's hand right after release, or too faint
+for the whole-frame search, is found where the track says it was).
 
 Locked mode: detection runs at full resolution only in a region of interest around the
 prediction; a blob is accepted if its Mahalanobis distance ``d^2 = r^T S^-1 r`` is inside the
@@ -29,6 +34,7 @@ from __future__ import annotations
 
 import functools
 import math
+from collections import deque
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -42,12 +48,16 @@ from .motion import transition_ca
 GATE_CHI2 = 16.0  # 2-dof chi-square at p = 3.4e-4
 WIDE_GATE_CHI2 = 100.0  # locked: a lone blob of the disc's size and colour within 10 sigma
 MIN_SPEED_PX = 0.75  # px / frame a candidate must move to be confirmed as the disc
+MIN_DISC_SPEED = 4.0  # m/s: slower than this a blob is not taken for a flying disc
 CONFIRM_HITS = 5  # detections of a hypothesis before it is confirmed
 MAX_TENTATIVE = 12  # hypotheses followed at once in search mode
 MAX_CANDIDATES = 8  # coarse candidates measured per frame in search mode
 MAX_MEASURED = 12  # sub-pixel blob measurements per frame (the expensive step)
 MAX_TURN_COS = 0.5  # cos(60 deg): a confirmed hypothesis turns less than this between steps
 SIZE_TOL = 0.45  # |log(major / track's major)| accepted
+FALLBACK_SIZE_TOL = 0.25  # the same for the second looks (lower thresholds, colour key)
+LOCKED_SENSITIVITY = 0.5  # threshold scale of the second look for a faint disc where expected
+BACKTRACK = 30  # search-mode frames kept to look back from a newly confirmed track
 CHROMA_TOL = 24.0  # DN: a blob's chroma this far from the disc's learned chroma is not the disc
 
 
@@ -61,6 +71,18 @@ def _transition(dt: float, q_px: float) -> tuple[np.ndarray, np.ndarray]:
     F.setflags(write=False)
     Q.setflags(write=False)
     return F, Q
+
+
+def min_relative_speed(diameter: float, *, min_speed: float = MIN_DISC_SPEED) -> float:
+    """Image speed in blob lengths per second below which a blob is not a flying disc, 1/s.
+
+    A disc of diameter ``d`` (m) at range ``Z`` flying at ``v`` (m/s) across the view moves
+    ``f v / Z`` px/s while its major axis is at most ``f d / Z`` px: at least ``v / d`` of its
+    lengths per second, ``0.7 v / d`` allowing a flight 45 degrees off the image plane. A
+    walking person's head (0.2 m at 1.5 m/s) makes ~7.5, a disc thrown at 4 m/s or more
+    ~10.4 (the default) and up.
+    """
+    return 0.7 * min_speed / diameter
 
 
 @dataclass
@@ -147,6 +169,13 @@ class _Hypothesis:
         return min(math.hypot(b.blob.u - a.blob.u, b.blob.v - a.blob.v) / max(1, b.frame - a.frame)
                    for a, b in zip(self.dets[:-1], self.dets[1:], strict=True))
 
+    def relative_speed(self) -> float:
+        """Mean image speed over the detections in blob lengths (median major) per second."""
+        a, b = self.dets[0], self.dets[-1]
+        if not (b.t > a.t and self.major > 0):
+            return 0.0
+        return math.hypot(b.blob.u - a.blob.u, b.blob.v - a.blob.v) / (b.t - a.t) / self.major
+
     def straight(self) -> bool:
         """Each displacement between consecutive detections turns by less than 60 degrees
         from the one before: a flight goes one way, a flickering speck or a swinging limb
@@ -161,9 +190,10 @@ class _Hypothesis:
         c = _median([d.blob.contrast for d in self.dets if math.isfinite(d.blob.contrast)] or [1.0])
         return c * math.sqrt(max(_median([d.blob.area for d in self.dets]), 0.0))
 
-    def size_ok(self, blob: Blob) -> bool:
-        """The blob's major axis is within a factor e^0.45 of the track's recent median, and
-        its area within e^0.9 of theirs (a thin edge nearby is not the disc seen open).
+    def size_ok(self, blob: Blob, *, tol: float = SIZE_TOL) -> bool:
+        """The blob's major axis is within a factor ``e^tol`` of the track's recent median,
+        and its area within ``e^(2 tol)`` of theirs (a thin edge nearby is not the disc seen
+        open).
 
         A degenerate (zero or non-finite) size on either side never matches, and never raises.
         """
@@ -173,7 +203,14 @@ class _Hypothesis:
         area = _median([d.blob.area for d in self.dets[-9:]])
         if not (area > 0 and blob.area > 0):
             return False
-        return abs(math.log(major / ref)) < SIZE_TOL and abs(math.log(blob.area / area)) < 2 * SIZE_TOL
+        return abs(math.log(major / ref)) < tol and abs(math.log(blob.area / area)) < 2 * tol
+
+    def chroma(self) -> tuple[float, float, float] | None:
+        """``(U, V, CHROMA_TOL)`` of the last 3 detections' median chroma (None without)."""
+        recent = [d.blob.colour for d in self.dets[-3:] if len(d.blob.colour) == 3]
+        if not recent:
+            return None
+        return _median([c[1] for c in recent]), _median([c[2] for c in recent]), CHROMA_TOL
 
     def colour_ok(self, blob: Blob) -> bool:
         """The blob's chroma is within :data:`CHROMA_TOL` of the median of the last 3
@@ -206,6 +243,9 @@ class CameraTrack:
         The most made in one frame (bounded by :data:`MAX_MEASURED`).
     skipped_candidates : int
         Coarse candidates left unmeasured by the per-frame cap.
+    lookback_measured : int
+        Sub-pixel measurements made looking back from newly confirmed tracks (at most
+        :data:`MAX_MEASURED` per looked-back frame, :data:`BACKTRACK` frames per confirmation).
     shifts : (n, 2) ndarray
         Each frame's image shift against the background (camera shake), px.
     """
@@ -218,6 +258,7 @@ class CameraTrack:
     measured: int = 0
     max_measured: int = 0
     skipped_candidates: int = 0
+    lookback_measured: int = 0
     shifts: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
 
 
@@ -235,10 +276,15 @@ class DiscAssociator:
         filter.
     max_misses : int
         Frames without a gated blob after which the lock is dropped.
+    min_rel_speed : float
+        Image speed, in the blob's own lengths per second, a hypothesis must reach to be
+        confirmed (:func:`min_relative_speed`).
     """
 
     def __init__(self, camera_name: str, *, size_range: tuple[float, float] = (4.0, 1e9),
-                 sigma_px: float = 1.0, q_px: float = 1e7, max_misses: int = 6) -> None:
+                 sigma_px: float = 1.0, q_px: float = 1e7, max_misses: int = 6,
+                 min_rel_speed: float = 0.0) -> None:
+        self.min_rel_speed = float(min_rel_speed)
         self.result = CameraTrack(camera=camera_name)
         self.size_range = size_range
         self.sigma_px, self.q_px, self.max_misses = sigma_px, q_px, max_misses
@@ -247,6 +293,7 @@ class DiscAssociator:
         self._last_frame: tuple[int, float] | None = None
         self._gap_start: tuple[int, float] | None = None
         self._budget = MAX_MEASURED
+        self._recent: deque[tuple[int, float, Foreground]] = deque(maxlen=BACKTRACK)
 
     # ------------------------------------------------------------------ per frame
     def process(self, index: int, t: float, fg: Foreground) -> None:
@@ -262,13 +309,15 @@ class DiscAssociator:
         self.result.max_measured = max(self.result.max_measured, used)
         self._last_frame = (index, t)
 
-    def _blobs(self, fg: Foreground, box, *, size_range=None) -> list[Blob]:
+    def _blobs(self, fg: Foreground, box, *, size_range=None, sensitivity: float = 1.0,
+               split: bool = False, key=None) -> list[Blob]:
         """Measured blobs in ``box`` within the per-frame budget, border blobs left out."""
         if self._budget <= 0:
             self.result.skipped_candidates += 1
             return []
         lo, hi = size_range or self.size_range
-        blobs = measure_blobs(fg, box, min_major=lo, max_major=hi, max_blobs=self._budget)
+        blobs = measure_blobs(fg, box, min_major=lo, max_major=hi, max_blobs=self._budget,
+                              sensitivity=sensitivity, split=split, key=key)
         self._budget -= len(blobs)
         good = [b for b in blobs if not b.touches_border]
         self.result.rejected_blobs += len(blobs) - len(good)
@@ -277,23 +326,7 @@ class DiscAssociator:
     def _process_locked(self, index: int, t: float, fg: Foreground) -> None:
         h = self.locked
         h.predict(t)
-        u, v = h.kf.x[:2]
-        half = h.gate_radius() + 0.75 * h.major + 6.0
-        # the track's own size sets what is measured: a person the disc passes is not
-        ref = h.major
-        size = (ref * math.exp(-SIZE_TOL), ref * math.exp(SIZE_TOL)) if math.isfinite(ref) else None
-        blobs = self._blobs(fg, box_around(u, v, half), size_range=size)
-        like = [(h.innovation(b), i) for i, b in enumerate(blobs) if h.size_ok(b) and h.colour_ok(b)]
-        gated = [c for c in like if c[0] < GATE_CHI2]
-        best = blobs[min(gated)[1]] if gated else None
-        wide = [c for c in like if c[0] < WIDE_GATE_CHI2]
-        if best is None and len(wide) == 1:
-            # a manoeuvre (a bounce, a gust, the filter's acceleration still settling): the one
-            # blob of the disc's size and colour near the prediction is taken, and the motion
-            # is re-learnt from it on
-            best = blobs[wide[0][1]]
-            h.manoeuvre()
-        self.result.rejected_blobs += len(blobs) - (best is not None)
+        best = self._find(h, fg)
         if best is not None:
             if h.misses and self._gap_start is not None:
                 self._close_gap(index, t)
@@ -307,7 +340,83 @@ class DiscAssociator:
             self.locked = None  # lost; gap stays open until re-acquisition or end
             self.tentative = []
 
+    def _find(self, h: _Hypothesis, fg: Foreground, *, manoeuvre: bool = True) -> Blob | None:
+        """The disc near a followed hypothesis' prediction (after ``h.predict``), or None.
+
+        Measured at full resolution in a region of interest around the prediction, for the
+        track's own size (a person the disc passes is not measured), with blobs that are not
+        ellipse-like split by contrast class (the disc touching the thrower's hand).
+        """
+        u, v = h.kf.x[:2]
+        half = h.gate_radius() + 0.75 * h.major + 6.0
+        ref = h.major
+        size = (ref * math.exp(-SIZE_TOL), ref * math.exp(SIZE_TOL)) if math.isfinite(ref) else None
+        key = h.chroma()
+        passes = [(1.0, None), (LOCKED_SENSITIVITY, None)] + ([(LOCKED_SENSITIVITY, key)] if key else [])
+        for n, (sensitivity, k) in enumerate(passes):
+            # a faint disc (its contrast near the threshold) is looked for again with lower
+            # thresholds: in the small region where it is expected, a few false pixels are
+            # harmless; then by its learned colour alone (beside a hand of another colour).
+            # These second looks take only a blob inside the gate and close to the track's size
+            blobs = self._blobs(fg, box_around(u, v, half), size_range=size,
+                                sensitivity=sensitivity, split=True, key=k)
+            if n:
+                blobs = [b for b in blobs if h.size_ok(b, tol=FALLBACK_SIZE_TOL)]
+            best = self._choose(h, blobs, manoeuvre=manoeuvre and n == 0)
+            self.result.rejected_blobs += len(blobs) - (best is not None)
+            if best is not None:
+                return best
+        return None
+
+    def _look_back(self, h: _Hypothesis) -> list[Detection]:
+        """Detections of a newly confirmed track in the frames before its first one, found by
+        following it backwards in time through the last :data:`BACKTRACK` frames (the disc
+        was there, but beside the thrower's hand or too faint for the whole-frame search).
+        Only blobs inside the gate are taken (no manoeuvre: the release, seen backwards, is
+        where the disc's motion ends and the hand's begins). Each looked-back frame has its
+        own measurement budget."""
+        first = h.dets[0]
+        rev = [Detection(d.frame, -d.t, d.blob) for d in reversed(h.dets)]
+        back = _Hypothesis(rev[0], sigma_px=self.sigma_px, q_px=self.q_px)
+        for d in rev[1:]:
+            back.predict(d.t)
+            back.accept(d)
+        found: list[Detection] = []
+        for index, t, fg in reversed(self._recent):
+            if index >= first.frame:
+                continue
+            back.predict(-t)
+            self._budget = MAX_MEASURED
+            blob = self._find(back, fg, manoeuvre=False)
+            self.result.lookback_measured += MAX_MEASURED - self._budget
+            if blob is None:
+                back.misses += 1
+                if back.misses >= self.max_misses:
+                    break
+                continue
+            back.accept(Detection(index, -t, blob))
+            found.append(Detection(index, t, blob))
+        self._budget = 0
+        return found[::-1]
+
+    @staticmethod
+    def _choose(h: _Hypothesis, blobs: list[Blob], *, manoeuvre: bool = True) -> Blob | None:
+        """The blob the locked track takes: the gated one of the disc's size and colour
+        nearest the prediction, else the only one of them within the wide gate (a manoeuvre:
+        a bounce, a gust, the filter's acceleration still settling; the motion is re-learnt
+        from it on)."""
+        like = [(h.innovation(b), i) for i, b in enumerate(blobs) if h.size_ok(b) and h.colour_ok(b)]
+        gated = [c for c in like if c[0] < GATE_CHI2]
+        if gated:
+            return blobs[min(gated)[1]]
+        wide = [c for c in like if c[0] < WIDE_GATE_CHI2]
+        if manoeuvre and len(wide) == 1:
+            h.manoeuvre()
+            return blobs[wide[0][1]]
+        return None
+
     def _process_search(self, index: int, t: float, fg: Foreground) -> None:
+        self._recent.append((index, t, fg))
         for h in self.tentative:
             h.predict(t)
         near = [(float(h.kf.x[0]), float(h.kf.x[1]),
@@ -341,13 +450,19 @@ class DiscAssociator:
         # a flying disc moves: a blob that stays put (a person's limb, a flag, a ghost of the
         # background) is not confirmed; among the moving ones the strongest wins
         confirmed = [h for h in self.tentative
-                     if len(h.dets) >= CONFIRM_HITS and h.speed() >= MIN_SPEED_PX and h.straight()]
+                     if len(h.dets) >= CONFIRM_HITS and h.speed() >= MIN_SPEED_PX and h.straight()
+                     and h.relative_speed() >= self.min_rel_speed]
         if confirmed:
             h = max(confirmed, key=lambda h: h.score())
             self.locked, self.tentative = h, []
+            used = MAX_MEASURED - self._budget
+            earlier = self._look_back(h)
+            self._budget = MAX_MEASURED - used
+            self._recent.clear()
+            dets = earlier + h.dets
             if self._gap_start is not None:
-                self._close_gap(h.dets[0].frame, h.dets[0].t)
-            self.result.detections.extend(h.dets)
+                self._close_gap(dets[0].frame, dets[0].t)
+            self.result.detections.extend(dets)
 
     def _close_gap(self, index: int, t: float) -> None:
         f0, t0 = self._gap_start

@@ -5,8 +5,9 @@ chroma U, V at the video's 4:2:0 half resolution) the median ``m`` and the *enve
 ``[lo, hi]``, the lower and upper quartile order statistics of the samples. A pixel is
 foreground where a channel leaves its band ``[min(m - t, lo - t/2), max(m + t, hi + t/2)]``,
 ``t`` that channel's threshold (6 robust noise sigmas, with a floor): a still pixel's band is
-``m +- t``, a swaying leaf's or a flickering lamp's spans what the pixel does, so the
-background's own variation does not count. A moving disc covers a pixel in fewer than a
+``m +- t``, a swaying leaf's or a flickering lamp's spans what the pixel does (and, for a
+pixel that varies, what its neighbours within :data:`SWAY_PX` do), so the background's own
+variation does not count. A moving disc covers a pixel in fewer than a
 quarter of the samples and leaves the envelope unchanged.
 
 Each frame is compared after two global corrections measured on the coarse image (luma
@@ -41,6 +42,7 @@ LOW_SCALE = 4  # coarse image = luma / 4 (chroma / 2) per axis
 GAIN_DEADBAND = 0.01  # |gain - 1| below this: no gain correction
 SHIFT_DEADBAND_PX = 0.15  # full-resolution px; below this: no registration
 LK_ITERATIONS = 3
+SWAY_PX = 2  # px a varying pixel's envelope is widened to its neighbours'
 SHADOW_RATIO = (0.4, 0.92)  # luma / background luma of a shadow (with the background's chroma)
 
 
@@ -102,6 +104,15 @@ def _robust_noise(a: np.ndarray, b: np.ndarray) -> float:
 
 @dataclass(frozen=True)
 class _Channels:
+    """One plane's median and quartile envelope (uint8 arrays)."""
+
+    median: np.ndarray
+    lo: np.ndarray
+    hi: np.ndarray
+
+
+@dataclass(frozen=True)
+class _Band:
     """One plane's median and background band (uint8 arrays): a value below ``lower`` or
     above ``upper`` is foreground."""
 
@@ -121,17 +132,35 @@ def _band(med: np.ndarray, lo: np.ndarray, hi: np.ndarray, t: float
     return lower, upper
 
 
-def _channels(vals: list[np.ndarray], t: float, low: tuple[int, float]
-              ) -> tuple[_Channels, _Channels]:
-    """A plane's band at full resolution for threshold ``t`` and the down-sampled plane's
-    (``low = (factor, t_low)``), from the samples' order statistics ``vals``."""
+def _outside_band(img: np.ndarray, med: np.ndarray, lo: np.ndarray, hi: np.ndarray, t: float,
+                  gain: float = 1.0) -> np.ndarray:
+    """Bool mask of float arrays: ``img`` outside ``gain`` times the band of :func:`_band`."""
+    lower = np.minimum(med - t, lo - 0.5 * t)
+    upper = np.maximum(med + t, hi + 0.5 * t)
+    return (img < gain * lower) | (img > gain * upper)
+
+
+def _channels(vals: list[np.ndarray], t: float, t_low: float, factor: int
+              ) -> tuple[_Channels, _Band]:
+    """A plane's median and envelope from the samples' order statistics ``vals``, and the
+    band of the plane down-sampled by ``factor`` for the coarse threshold ``t_low``.
+
+    Where the samples vary by more than ``t / 2`` (a swaying branch, an edge the camera's
+    shake moves) the envelope is widened to its neighbours' within :data:`SWAY_PX` px: the
+    samples catch part of a slow sway, not all of it.
+    """
     n = len(vals)
     q = n // 4  # lower quartile order statistic (0 for fewer than 4 samples: the minimum)
     med, lo, hi = vals[(n - 1) // 2], vals[q], vals[n - 1 - q]
-    full = _Channels(med, *_band(med, lo, hi, t))
-    f, tl = low
-    cm = coarse(med, f)
-    return full, _Channels(cm, *_band(cm, coarse(lo, f), coarse(hi, f), tl))
+    varying = cv2.compare(cv2.subtract(hi, lo), int(round(t / 2)), cv2.CMP_GT)
+    if cv2.countNonZero(varying):
+        k = np.ones((2 * SWAY_PX + 1, 2 * SWAY_PX + 1), np.uint8)
+        near = cv2.dilate(varying, k) > 0
+        lo, hi = lo.copy(), hi.copy()
+        lo[near] = cv2.erode(lo, k)[near]
+        hi[near] = cv2.dilate(hi, k)[near]
+    cm = coarse(med, factor)
+    return _Channels(med, lo, hi), _Band(cm, *_band(cm, coarse(lo, factor), coarse(hi, factor), t_low))
 
 
 class BackgroundModel:
@@ -169,10 +198,10 @@ class BackgroundModel:
         self.thr_y = threshold_for(self.noise)
         # down-sampling averages noise: the coarse threshold is lower, with a floor
         self.low_thr_y = max(8.0, self.thr_y / max(1.0, s / 2))
-        self.y, self._low_y = _channels(y, self.thr_y, (s, self.low_thr_y))
+        self.y, self._low_y = _channels(y, self.thr_y, self.low_thr_y, s)
         self.low = self._low_y.median
         self.c: tuple[_Channels, _Channels] | None = None
-        self._low_c: tuple[_Channels, _Channels] | None = None
+        self._low_c: tuple[_Band, _Band] | None = None
         self.chroma_noise = float("nan")
         self.thr_c = self.low_thr_c = math.inf
         if chroma is not None:
@@ -183,7 +212,7 @@ class BackgroundModel:
                                     for k, v in enumerate(planes))
             self.thr_c = threshold_for(self.chroma_noise, floor=8.0)
             self.low_thr_c = max(6.0, self.thr_c / max(1.0, s / 2))
-            both = [_channels(v, self.thr_c, (s // 2, self.low_thr_c)) for v in planes]
+            both = [_channels(v, self.thr_c, self.low_thr_c, s // 2) for v in planes]
             self.c = (both[0][0], both[1][0])
             self._low_c = (both[0][1], both[1][1])
         self._bounds_gain: float | None = None
@@ -349,18 +378,21 @@ class Foreground:
         return cv2.warpAffine(img, M, (img.shape[1], img.shape[0]), flags=cv2.INTER_LINEAR,
                               borderMode=cv2.BORDER_REPLICATE)
 
-    def patch(self, box: tuple[int, int, int, int]) -> Patch:
+    def patch(self, box: tuple[int, int, int, int], *, sensitivity: float = 1.0) -> Patch:
         """Difference, foreground masks and frame values at full resolution inside ``box``
-        (``x0, y0, x1, y1``, px, inside the image); see :class:`Patch`."""
+        (``x0, y0, x1, y1``, px, inside the image); see :class:`Patch`.
+
+        ``sensitivity`` scales the thresholds (< 1 where the disc is expected: a small region
+        where a few false pixels are harmless).
+        """
         x0, y0, x1, y1 = box
         bg = self.bg
         img = self.image[y0:y1, x0:x1].astype(np.float32)
         du, dv = self.shift
-        med, lo, hi = (_sample(a, x0, y0, x1, y1, du, dv, 1)
-                       for a in (bg.y.median, bg.y.lower, bg.y.upper))
+        med, lo, hi = (_sample(a, x0, y0, x1, y1, du, dv, 1) for a in (bg.y.median, bg.y.lo, bg.y.hi))
         g = self.gain
         diff_y = img - g * med
-        luma = (img < g * lo) | (img > g * hi)
+        luma = _outside_band(img, med, lo, hi, sensitivity * bg.thr_y, g)
         if self.chroma is None or bg.c is None:
             m = luma.astype(np.uint8)
             return Patch(diff_y[..., None], m, m, img[..., None])
@@ -370,15 +402,15 @@ class Foreground:
         # (in gamma-encoded YCbCr a shade scales luma and the chroma's offset from neutral)
         ratio = img / np.maximum(g * med, 1.0)
         shadow = (ratio > SHADOW_RATIO[0]) & (ratio < SHADOW_RATIO[1])
+        tc = sensitivity * bg.thr_c
         for k in range(2):
             ch = bg.c[k]
             plane = _sample(self.chroma[k], x0, y0, x1, y1, 0.0, 0.0, 2)
-            cmed, clo, chi = (_sample(a, x0, y0, x1, y1, du, dv, 2)
-                              for a in (ch.median, ch.lower, ch.upper))
+            cmed, clo, chi = (_sample(a, x0, y0, x1, y1, du, dv, 2) for a in (ch.median, ch.lo, ch.hi))
             chans.append(plane - cmed)
             values.append(plane)
-            colour |= (plane < clo) | (plane > chi)
-            shadow &= np.abs(plane - 128.0 - ratio * (cmed - 128.0)) < 0.5 * bg.thr_c
+            colour |= _outside_band(plane, cmed, clo, chi, tc)
+            shadow &= np.abs(plane - 128.0 - ratio * (cmed - 128.0)) < 0.5 * tc
         luma &= ~shadow
         colour &= ~shadow
         return Patch(np.stack(chans, axis=-1), luma.astype(np.uint8), colour.astype(np.uint8),

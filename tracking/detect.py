@@ -83,7 +83,9 @@ class Blob:
 
 
 def measure_blobs(fg: Foreground, box: tuple[int, int, int, int], *, min_major: float = 3.0,
-                  max_major: float = 1e9, max_blobs: int | None = None) -> list[Blob]:
+                  max_major: float = 1e9, max_blobs: int | None = None,
+                  sensitivity: float = 1.0, split: bool = False,
+                  key: tuple[float, float, float] | None = None) -> list[Blob]:
     """Find and measure the ellipse-like blobs inside a full-resolution box.
 
     Parameters
@@ -97,6 +99,16 @@ def measure_blobs(fg: Foreground, box: tuple[int, int, int, int], *, min_major: 
     max_blobs : int, optional
         Measure at most this many contours (the largest first): the sub-pixel measurement is
         the expensive step, so a cluttered box costs a bounded amount.
+    sensitivity : float
+        Scale of the foreground thresholds (:meth:`Foreground.patch`).
+    split : bool
+        Split a blob that is not ellipse-like by contrast class (bright, dark, colour with
+        weak luma) and measure its ellipse-like parts: a disc touching the thrower's hand
+        or a person it passes. Only where the disc is expected: elsewhere the parts of
+        people (a hand, a face) would be offered as discs.
+    key : (float, float, float), optional
+        ``(U, V, tol)``: outline only the foreground whose chroma is within ``tol`` DN of the
+        disc's learned chroma ``(U, V)`` (the disc among a hand and a sleeve of other colours).
 
     Returns
     -------
@@ -109,11 +121,16 @@ def measure_blobs(fg: Foreground, box: tuple[int, int, int, int], *, min_major: 
     x1, y1 = min(w, int(math.ceil(box[2]))), min(h, int(math.ceil(box[3])))
     if x1 - x0 < 3 or y1 - y0 < 3:
         return []
-    patch = fg.patch((x0, y0, x1, y1))
+    patch = fg.patch((x0, y0, x1, y1), sensitivity=sensitivity)
     diff = patch.diff
+    colour = patch.colour
+    if key is not None and diff.shape[2] > 1:
+        ku, kv, tol = key
+        colour = colour & ((np.abs(patch.frame[..., 1] - ku) <= tol)
+                           & (np.abs(patch.frame[..., 2] - kv) <= tol)).astype(np.uint8)
     closed = [cv2.morphologyEx(m, cv2.MORPH_CLOSE, np.ones((3, 3), np.uint8))
-              for m in (patch.luma, patch.colour)]
-    strong = LUMA_STRONG * fg.bg.thr_y
+              for m in (patch.luma if key is None else colour, colour)]
+    strong = LUMA_STRONG * sensitivity * fg.bg.thr_y
     shapes = []
     for c in cv2.findContours(closed[1], cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)[0]:
         # a blob with strong luma contrast is outlined by its luma (full resolution); one
@@ -122,16 +139,23 @@ def measure_blobs(fg: Foreground, box: tuple[int, int, int, int], *, min_major: 
         region = np.zeros((bh, bw), np.uint8)
         cv2.drawContours(region, [c], -1, 1, thickness=-1, offset=(-bx, -by))
         dy = diff[by:by + bh, bx:bx + bw, 0]
-        if diff.shape[2] == 1 or float(np.max(np.abs(dy[region > 0]), initial=0.0)) >= strong:
-            sub = closed[0][by:by + bh, bx:bx + bw] & region
-            found = [(piece + (bx, by), False) for piece in
-                     cv2.findContours(sub, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)[0]]
+        if key is None and (diff.shape[2] == 1
+                            or float(np.max(np.abs(dy[region > 0]), initial=0.0)) >= strong):
+            found = _pieces(closed[0][by:by + bh, bx:bx + bw] & region, bx, by, False)
         else:
-            found = [(c, True)]
-        for piece, use_colour in found:
-            shape = _shape(piece, min_major, max_major)
-            if shape is not None:
-                shapes.append((shape[0], piece, shape[1], use_colour))
+            found = [(c, False if diff.shape[2] == 1 else True)]
+        good = [(piece, col, sh) for piece, col in found
+                if (sh := _shape(piece, min_major, max_major)) is not None]
+        if split and not good and diff.shape[2] > 1:
+            # not ellipse-like: a disc touching something of another kind (the thrower's hand
+            # and sleeve, a person it passes) is split from it by contrast class
+            col = closed[1][by:by + bh, bx:bx + bw] & region
+            for cls, use_colour in ((dy >= strong, False), (dy <= -strong, False),
+                                    (np.abs(dy) < strong, True)):
+                for piece, _ in _pieces(col & cls.astype(np.uint8), bx, by, use_colour):
+                    if (sh := _shape(piece, min_major, max_major)) is not None:
+                        good.append((piece, use_colour, sh))
+        shapes.extend((sh[0], piece, sh[1], col) for piece, col, sh in good)
     shapes.sort(key=lambda s: -s[0])
     out: list[Blob] = []
     du, dv = fg.shift
@@ -149,6 +173,12 @@ def measure_blobs(fg: Foreground, box: tuple[int, int, int, int], *, min_major: 
 
 LUMA_REF_DN = 8.0  # a fully covered pixel's contrast below which its luma cannot give coverage
 LUMA_STRONG = 3.0  # luma thresholds a blob's strongest luma contrast reaches to be outlined by luma
+
+
+def _pieces(mask: np.ndarray, bx: int, by: int, use_colour: bool) -> list[tuple[np.ndarray, bool]]:
+    """External contours of a sub-mask at offset ``(bx, by)``, each with ``use_colour``."""
+    return [(c + (bx, by), use_colour)
+            for c in cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)[0]]
 
 
 def _shape(c: np.ndarray, min_major: float, max_major: float) -> tuple[float, float] | None:

@@ -17,7 +17,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from .associate import CameraTrack, DiscAssociator
+from .associate import CameraTrack, DiscAssociator, min_relative_speed
 from .background import BackgroundModel
 from .camera import Camera
 from .detect import axes_from_moments
@@ -98,7 +98,7 @@ def detect_video(path: str | os.PathLike, *, name: str, camera: Camera | None, d
         _refresh([(b.image, b.chroma) for b in samples])
         h, w = buffer[0].image.shape[:2]
         size = disc_px if disc_px is not None else size_range_px(camera, diameter, (w, h))
-        assoc = DiscAssociator(name, size_range=size)
+        assoc = DiscAssociator(name, size_range=size, min_rel_speed=min_relative_speed(diameter))
 
     for fr in frames:
         if bg is None:
