@@ -40,7 +40,7 @@ import numpy as np
 
 LOW_SCALE = 4  # coarse image = luma / 4 (chroma / 2) per axis
 GAIN_DEADBAND = 0.01  # |gain - 1| below this: no gain correction
-SHIFT_DEADBAND_PX = 0.15  # full-resolution px; below this: no registration
+SHIFT_DEADBAND_PX = 0.1  # full-resolution px; below this: no registration
 LK_ITERATIONS = 3
 SWAY_PX = 2  # px a varying pixel's envelope is widened to its neighbours'
 SHADOW_RATIO = (0.4, 0.92)  # luma / background luma of a shadow (with the background's chroma)
@@ -264,7 +264,14 @@ class BackgroundModel:
         g = float(np.median(f[ok] / b[ok]))
         return g if abs(g - 1.0) > GAIN_DEADBAND else 1.0
 
-    def _shift(self, low: np.ndarray, gain: float) -> tuple[float, float]:
+    def offset_from(self, other: BackgroundModel) -> tuple[float, float]:
+        """This model's image translation against ``other``'s (same camera), full-resolution
+        px (:meth:`_shift` of this model's coarse median, no dead band): successive models of
+        a shaking camera sit at their samples' mean poses."""
+        return other._shift(self.low, 1.0, deadband=0.0)
+
+    def _shift(self, low: np.ndarray, gain: float, *, deadband: float = SHIFT_DEADBAND_PX
+               ) -> tuple[float, float]:
         """Translation (du, dv) of the frame against the background, full-resolution px.
 
         Lucas-Kanade on the coarse luma, both smoothed (Gaussian, 1 coarse px: the coarse
@@ -291,7 +298,7 @@ class BackgroundModel:
                 return (0.0, 0.0)  # no texture to register on
             step = -np.linalg.solve(A, gain * np.array([a @ rv, c @ rv], dtype=np.float64))
             d += step
-            if np.hypot(*d) * self.low_scale < SHIFT_DEADBAND_PX:
+            if np.hypot(*d) * self.low_scale < deadband:
                 return (0.0, 0.0)
             if np.hypot(*step) < 0.005:
                 break

@@ -14,6 +14,7 @@ import math
 import os
 from collections import deque
 from collections.abc import Callable
+from dataclasses import replace
 
 import numpy as np
 
@@ -74,13 +75,16 @@ def detect_video(path: str | os.PathLike, *, name: str, camera: Camera | None, d
     ring: deque = deque(maxlen=RING_SIZE)
     bg: BackgroundModel | None = None
     times: list[float] = []
-    shifts: list[tuple[float, float]] = []
+    shifts: list[tuple[float, float]] = []  # each frame's against its model, px
+    poses: list[tuple[float, float]] = []  # its model's against the first model, px
+    offset = np.zeros(2)
 
     def run(fr) -> None:
         t = time_offset + fr.t
         times.append(t)
         fg = bg.compare(fr.image, fr.chroma)
         shifts.append(fg.shift)
+        poses.append((float(offset[0]), float(offset[1])))
         assoc.process(fr.index, t, fg)
         if fr.index % RING_STEP == 0:
             ring.append((fr.image.copy(), fr.chroma.copy()))
@@ -91,7 +95,10 @@ def detect_video(path: str | os.PathLike, *, name: str, camera: Camera | None, d
 
     def _refresh(samples) -> None:
         nonlocal bg
-        bg = BackgroundModel([s[0] for s in samples], chroma=[s[1] for s in samples])
+        new = BackgroundModel([s[0] for s in samples], chroma=[s[1] for s in samples])
+        if bg is not None:
+            offset[:] += new.offset_from(bg)
+        bg = new
 
     def _start(samples) -> None:
         nonlocal assoc
@@ -116,8 +123,27 @@ def detect_video(path: str | os.PathLike, *, name: str, camera: Camera | None, d
         for b in buffer:
             run(b)
     result = assoc.finish()
-    result.shifts = np.asarray(shifts, dtype=float).reshape(-1, 2)
+    _to_mean_pose(result, np.asarray(shifts, dtype=float).reshape(-1, 2),
+                  np.asarray(poses, dtype=float).reshape(-1, 2))
     return result, np.asarray(times)
+
+
+def _to_mean_pose(ct: CameraTrack, shifts: np.ndarray, poses: np.ndarray) -> None:
+    """Move the detections into the clip's mean camera pose and set ``ct.shifts`` to each
+    frame's shift from it, px.
+
+    A detection's centre is in its background model's image frame (its frame's shift against
+    the model removed); each model sits at its samples' mean pose, ``poses`` against the first
+    model's. A camera calibrated at rest shakes about that pose, so the clip's mean is taken
+    for it.
+    """
+    total = shifts + poses
+    mean = total.mean(axis=0) if len(total) else np.zeros(2)
+    for k, d in enumerate(ct.detections):
+        du, dv = poses[d.frame] - mean
+        if du or dv:
+            ct.detections[k] = replace(d, blob=replace(d.blob, u=d.blob.u - du, v=d.blob.v - dv))
+    ct.shifts = total - mean
 
 
 def deblurred_axes(track: CameraTrack, exposure: float) -> list[tuple[float, float, float, float]]:
