@@ -4,15 +4,16 @@ Each camera is tracked in the image with a constant-acceleration Kalman filter (
 ``(u, v)``.
 
 Search mode (no lock): the frame's coarse candidates (:mod:`tracking.candidates`), ranked,
-and at most :data:`MAX_MEASURED` sub-pixel measurements per frame; every disc-like blob starts
-or extends a hypothesis. A hypothesis is confirmed as the disc after :data:`CONFIRM_HITS`
-gated hits (the fourth and later ones tests of the constant-acceleration prediction: a limb or
-a shadow that jerks about fails them) that move at least :data:`MIN_SPEED_PX` per frame
-between any two of them (a ghost of the background, a flag, a limb that stops does not move),
-turning by less than 60 degrees between steps (a flickering speck or a swinging arm turns
-back), fast for its size (:func:`min_relative_speed`: a walking person's head is not), with
-a consistent size; among several the one with the largest score
-(contrast x sqrt(area)) wins, the disc rather than its shadow.
+and at most :data:`MAX_MEASURED` sub-pixel measurements per frame; every disc-like blob that
+is most of its coarse component (not a part of a person) starts or extends a hypothesis. A
+hypothesis is confirmed as the disc after :data:`CONFIRM_HITS` gated hits (the fourth and
+later ones tests of the constant-acceleration prediction: a limb or a shadow that jerks about
+fails them) that move at least :data:`MIN_SPEED_PX` per frame between any two of them (a
+ghost of the background, a flag, a limb that stops does not move), turning by less than 60
+degrees between steps (a flickering speck or a swinging arm turns back), fast for their size
+(:func:`min_relative_speed`: a walking person's head is not), with a consistent size; among
+several the one with the largest score (contrast x sqrt(area)) wins, the disc rather than its
+shadow.
 
 On confirmation the track is followed backwards through the last :data:`BACKTRACK`
 frames of the search (the disc beside the thrower's hand right after release, or too faint
@@ -35,7 +36,7 @@ from __future__ import annotations
 import functools
 import math
 from collections import deque
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from filterpy.kalman import KalmanFilter
@@ -44,12 +45,14 @@ from .background import Foreground
 from .candidates import box_around, coarse_candidates
 from .detect import Blob, measure_blobs
 from .motion import transition_ca
+from .tracklets import flight_chain
 
 GATE_CHI2 = 16.0  # 2-dof chi-square at p = 3.4e-4
 WIDE_GATE_CHI2 = 100.0  # locked: a lone blob of the disc's size and colour within 10 sigma
 MIN_SPEED_PX = 0.75  # px / frame a candidate must move to be confirmed as the disc
 MIN_DISC_SPEED = 4.0  # m/s: slower than this a blob is not taken for a flying disc
 CONFIRM_HITS = 5  # detections of a hypothesis before it is confirmed
+MIN_OF_COMPONENT = 0.5  # a search blob's major axis over its coarse component's extent
 MAX_TENTATIVE = 12  # hypotheses followed at once in search mode
 MAX_CANDIDATES = 8  # coarse candidates measured per frame in search mode
 MAX_MEASURED = 12  # sub-pixel blob measurements per frame (the expensive step)
@@ -87,11 +90,13 @@ def min_relative_speed(diameter: float, *, min_speed: float = MIN_DISC_SPEED) ->
 
 @dataclass
 class Detection:
-    """One accepted disc detection: camera frame index, time (s) and the blob (px)."""
+    """One accepted disc detection: camera frame index, time (s), the blob (px) and the
+    tracklet (confirmation) it belongs to."""
 
     frame: int
     t: float
     blob: Blob
+    tracklet: int = 0
 
 
 def _median(values: list[float]) -> float:
@@ -248,6 +253,12 @@ class CameraTrack:
         :data:`MAX_MEASURED` per looked-back frame, :data:`BACKTRACK` frames per confirmation).
     shifts : (n, 2) ndarray
         Each frame's image shift against the background (camera shake), px.
+    dropped_tracklets : int
+        Detections of tracklets that do not continue the flight (:mod:`tracking.tracklets`).
+    held : list of Detection
+        Detections before free flight (the disc in the thrower's hand), not in ``detections``.
+    free_flight : Detection or None
+        The first detection in free flight (:mod:`tracking.release`).
     """
 
     camera: str
@@ -260,6 +271,9 @@ class CameraTrack:
     skipped_candidates: int = 0
     lookback_measured: int = 0
     shifts: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    dropped_tracklets: int = 0
+    held: list[Detection] = field(default_factory=list)
+    free_flight: Detection | None = None
 
 
 class DiscAssociator:
@@ -294,6 +308,7 @@ class DiscAssociator:
         self._gap_start: tuple[int, float] | None = None
         self._budget = MAX_MEASURED
         self._recent: deque[tuple[int, float, Foreground]] = deque(maxlen=BACKTRACK)
+        self._tracklet = 0
 
     # ------------------------------------------------------------------ per frame
     def process(self, index: int, t: float, fg: Foreground) -> None:
@@ -330,7 +345,7 @@ class DiscAssociator:
         if best is not None:
             if h.misses and self._gap_start is not None:
                 self._close_gap(index, t)
-            h.accept(Detection(index, t, best))
+            h.accept(Detection(index, t, best, self._tracklet))
             self.result.detections.append(h.dets[-1])
             return
         if h.misses == 0:
@@ -426,7 +441,10 @@ class DiscAssociator:
         self.result.skipped_candidates += n_all - len(cands)
         blobs: list[Blob] = []
         for c in cands:
-            blobs.extend(self._blobs(fg, c.box))
+            # a blob must be most of its coarse component: a sliver of a person's outline, a
+            # hand or a face is part of something larger, a flying disc is on its own
+            blobs.extend(b for b in self._blobs(fg, c.box)
+                         if b.major >= MIN_OF_COMPONENT * c.extent - 2 * fg.bg.low_scale)
         used: set[int] = set()
         # the longest hypotheses choose first
         for h in sorted(self.tentative, key=lambda h: -len(h.dets)):
@@ -459,7 +477,8 @@ class DiscAssociator:
             earlier = self._look_back(h)
             self._budget = MAX_MEASURED - used
             self._recent.clear()
-            dets = earlier + h.dets
+            self._tracklet += 1
+            dets = [replace(d, tracklet=self._tracklet) for d in earlier + h.dets]
             if self._gap_start is not None:
                 self._close_gap(dets[0].frame, dets[0].t)
             self.result.detections.extend(dets)
@@ -473,7 +492,8 @@ class DiscAssociator:
         self._gap_start = None
 
     def finish(self) -> CameraTrack:
-        """Close an open gap at the end of the clip and return the camera's track."""
+        """Close an open gap at the end of the clip, keep the flight's chain of tracklets
+        (:func:`tracking.tracklets.flight_chain`) and return the camera's track."""
         if self._gap_start is not None and self._last_frame is not None:
             f0, t0 = self._gap_start
             f1, t1 = self._last_frame
@@ -481,5 +501,11 @@ class DiscAssociator:
                 self.result.gaps.append({"camera": self.result.camera, "from_frame": int(f0),
                                          "to_frame": None, "from_t": float(t0), "to_t": None,
                                          "missing_frames": int(f1 - f0), "at_end": True})
-        self.result.detections.sort(key=lambda d: d.frame)
+        dets = sorted(self.result.detections, key=lambda d: d.frame)
+        pieces: dict[int, list[Detection]] = {}
+        for d in dets:
+            pieces.setdefault(d.tracklet, []).append(d)
+        kept = flight_chain(sorted(pieces.values(), key=lambda p: p[0].frame))
+        self.result.dropped_tracklets = len(dets) - len(kept)
+        self.result.detections = kept
         return self.result

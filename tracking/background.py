@@ -2,7 +2,8 @@
 
 Model: from sample frames spread over time, per pixel and channel (luma Y at full resolution,
 chroma U, V at the video's 4:2:0 half resolution) the median ``m`` and the *envelope*
-``[lo, hi]``, the lower and upper quartile order statistics of the samples. A pixel is
+``[lo, hi]``, the samples' order statistics of rank ``n // 3`` from either end (the
+terciles). A pixel is
 foreground where a channel leaves its band ``[min(m - t, lo - t/2), max(m + t, hi + t/2)]``,
 ``t`` that channel's threshold (6 robust noise sigmas, with a floor): a still pixel's band is
 ``m +- t``, a swaying leaf's or a flickering lamp's spans what the pixel does (and, for a
@@ -104,7 +105,7 @@ def _robust_noise(a: np.ndarray, b: np.ndarray) -> float:
 
 @dataclass(frozen=True)
 class _Channels:
-    """One plane's median and quartile envelope (uint8 arrays)."""
+    """One plane's median and tercile envelope (uint8 arrays)."""
 
     median: np.ndarray
     lo: np.ndarray
@@ -150,7 +151,7 @@ def _channels(vals: list[np.ndarray], t: float, t_low: float, factor: int
     samples catch part of a slow sway, not all of it.
     """
     n = len(vals)
-    q = n // 4  # lower quartile order statistic (0 for fewer than 4 samples: the minimum)
+    q = n // 3  # lower tercile order statistic (0 for fewer than 3 samples: the minimum)
     med, lo, hi = vals[(n - 1) // 2], vals[q], vals[n - 1 - q]
     varying = cv2.compare(cv2.subtract(hi, lo), int(round(t / 2)), cv2.CMP_GT)
     if cv2.countNonZero(varying):
@@ -263,12 +264,6 @@ class BackgroundModel:
             return 1.0
         g = float(np.median(f[ok] / b[ok]))
         return g if abs(g - 1.0) > GAIN_DEADBAND else 1.0
-
-    def offset_from(self, other: BackgroundModel) -> tuple[float, float]:
-        """This model's image translation against ``other``'s (same camera), full-resolution
-        px (:meth:`_shift` of this model's coarse median, no dead band): successive models of
-        a shaking camera sit at their samples' mean poses."""
-        return other._shift(self.low, 1.0, deadband=0.0)
 
     def _shift(self, low: np.ndarray, gain: float, *, deadband: float = SHIFT_DEADBAND_PX
                ) -> tuple[float, float]:

@@ -36,10 +36,24 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--fit", action="store_true", help="fit the aerodynamic model to the track "
                    "(needs the inference package)")
     p.add_argument("--no-rrd", action="store_true", help="skip track.rrd")
+    p.add_argument("--disc-px", metavar="MIN:MAX", help="the disc's plausible full length in the "
+                   "video(s), px (e.g. 20:90; default: from the rig, 0.7-150 m away, or from the "
+                   "image size)")
     p.add_argument("--size-systematic", type=float, default=None, metavar="FRACTION",
                    help="single camera: relative error of the disc's apparent size common to the "
                    "clip, in every sigma (default 0.03)")
     return p
+
+
+def _disc_px(text: str | None) -> tuple[float, float] | None:
+    """``MIN:MAX`` (px) -> (MIN, MAX); checked by :func:`tracking.track`."""
+    if text is None:
+        return None
+    try:
+        lo, hi = (float(x) for x in text.split(":"))
+    except ValueError:
+        raise ValueError(f"--disc-px must be MIN:MAX in px (e.g. 20:90), got {text!r}") from None
+    return lo, hi
 
 
 def _run(args: argparse.Namespace) -> int:
@@ -75,8 +89,11 @@ def _run(args: argparse.Namespace) -> int:
     out = out or "track_out"
     tr = track(videos, rig=rig, out=out, progress=True, detections=args.detections, fps=args.fps,
                overwrite=args.overwrite, recording=not args.no_rrd, extra=extra,
+               disc_px=_disc_px(args.disc_px),
                **({} if args.size_systematic is None else {"size_systematic": args.size_systematic}))
     s = tr.summary
+    for w in s.get("warnings", []):
+        print(f"warning: {w['message']}", file=sys.stderr)
     if s.get("mode") == "pixels":
         print(f"note: {s['message']}", file=sys.stderr)
         print(f"wrote {out}: pixel track of {s['detections_total']} detections")

@@ -4,8 +4,9 @@ Background samples (colour, :class:`tracking.background.BackgroundModel`): every
 first 25 frames (a bounded look-ahead buffer), then a ring of every 8th frame that refreshes
 the model every 24 frames from the last 9 samples (72 frames). Memory is constant in clip
 length (at most 25 full frames are held). Each frame is compared with the model after its gain
-(exposure drift, flicker) and shift (camera shake) are measured; the shifts are summarised
-for ``track.json``.
+(exposure drift, flicker) and shift (camera shake) against the model are measured; detections
+are in the model's image frame (the pose its samples share: a shaking camera's mean pose over
+the 72 frames), and the shifts are summarised for ``track.json``.
 """
 
 from __future__ import annotations
@@ -14,7 +15,6 @@ import math
 import os
 from collections import deque
 from collections.abc import Callable
-from dataclasses import replace
 
 import numpy as np
 
@@ -22,6 +22,8 @@ from .associate import CameraTrack, DiscAssociator, min_relative_speed
 from .background import BackgroundModel
 from .camera import Camera
 from .detect import axes_from_moments
+from .release import free_flight_start
+from .report import warning
 from .video import iter_frames
 
 WARMUP = 25
@@ -75,16 +77,13 @@ def detect_video(path: str | os.PathLike, *, name: str, camera: Camera | None, d
     ring: deque = deque(maxlen=RING_SIZE)
     bg: BackgroundModel | None = None
     times: list[float] = []
-    shifts: list[tuple[float, float]] = []  # each frame's against its model, px
-    poses: list[tuple[float, float]] = []  # its model's against the first model, px
-    offset = np.zeros(2)
+    shifts: list[tuple[float, float]] = []  # each frame's against its background model, px
 
     def run(fr) -> None:
         t = time_offset + fr.t
         times.append(t)
         fg = bg.compare(fr.image, fr.chroma)
         shifts.append(fg.shift)
-        poses.append((float(offset[0]), float(offset[1])))
         assoc.process(fr.index, t, fg)
         if fr.index % RING_STEP == 0:
             ring.append((fr.image.copy(), fr.chroma.copy()))
@@ -95,10 +94,7 @@ def detect_video(path: str | os.PathLike, *, name: str, camera: Camera | None, d
 
     def _refresh(samples) -> None:
         nonlocal bg
-        new = BackgroundModel([s[0] for s in samples], chroma=[s[1] for s in samples])
-        if bg is not None:
-            offset[:] += new.offset_from(bg)
-        bg = new
+        bg = BackgroundModel([s[0] for s in samples], chroma=[s[1] for s in samples])
 
     def _start(samples) -> None:
         nonlocal assoc
@@ -123,27 +119,45 @@ def detect_video(path: str | os.PathLike, *, name: str, camera: Camera | None, d
         for b in buffer:
             run(b)
     result = assoc.finish()
-    _to_mean_pose(result, np.asarray(shifts, dtype=float).reshape(-1, 2),
-                  np.asarray(poses, dtype=float).reshape(-1, 2))
+    result.shifts = np.asarray(shifts, dtype=float).reshape(-1, 2)
+    _split_release(result)
     return result, np.asarray(times)
 
 
-def _to_mean_pose(ct: CameraTrack, shifts: np.ndarray, poses: np.ndarray) -> None:
-    """Move the detections into the clip's mean camera pose and set ``ct.shifts`` to each
-    frame's shift from it, px.
+def _split_release(ct: CameraTrack) -> None:
+    """Move the detections before free flight (:func:`tracking.release.free_flight_start`)
+    from ``ct.detections`` to ``ct.held``; ``ct.free_flight`` is the first one after."""
+    dets = ct.detections
+    if not dets:
+        return
+    k = free_flight_start(np.array([d.t for d in dets]), np.array([[d.blob.u, d.blob.v] for d in dets]))
+    ct.held, ct.detections = dets[:k], dets[k:]
+    ct.free_flight = ct.detections[0]
 
-    A detection's centre is in its background model's image frame (its frame's shift against
-    the model removed); each model sits at its samples' mean pose, ``poses`` against the first
-    model's. A camera calibrated at rest shakes about that pose, so the clip's mean is taken
-    for it.
-    """
-    total = shifts + poses
-    mean = total.mean(axis=0) if len(total) else np.zeros(2)
-    for k, d in enumerate(ct.detections):
-        du, dv = poses[d.frame] - mean
-        if du or dv:
-            ct.detections[k] = replace(d, blob=replace(d.blob, u=d.blob.u - du, v=d.blob.v - dv))
-    ct.shifts = total - mean
+
+SHAKE_WARN_PX = 1.5  # camera shake (largest shift against the background) worth a warning, px
+SHAKE_MAX_FRACTION = 0.02  # of the image width: beyond this the camera moves too much to track
+
+
+def camera_shake(name: str, shifts: np.ndarray, width: int) -> tuple[dict[str, float], list[dict]]:
+    """Summary (``rms``, ``max``, px) of one camera's shake, each frame's image shift against
+    its background model (:attr:`CameraTrack.shifts`), and its warnings: ``camera_motion`` above
+    :data:`SHAKE_WARN_PX`, ``camera_moves_too_much`` above :data:`SHAKE_MAX_FRACTION` of the
+    image ``width`` (px)."""
+    mag = np.hypot(*shifts.T) if len(shifts) else np.zeros(1)
+    peak, rms = float(np.max(mag)), float(np.sqrt(np.mean(mag**2)))
+    warnings = []
+    if peak > SHAKE_MAX_FRACTION * width:
+        warnings.append(warning(
+            "camera_moves_too_much", f"camera {name} moves by up to {peak:.0f} px during the clip: "
+            "too much to track against a background; fix the camera (tripod) and film again",
+            camera=name, max_shift_px=peak))
+    elif peak > SHAKE_WARN_PX:
+        warnings.append(warning(
+            "camera_motion", f"camera {name} shakes by up to {peak:.1f} px (rms {rms:.1f} px); "
+            "detections were registered to the background, but check that the tripod is firm",
+            camera=name, max_shift_px=peak, rms_shift_px=rms))
+    return {"rms": rms, "max": peak}, warnings
 
 
 def deblurred_axes(track: CameraTrack, exposure: float) -> list[tuple[float, float, float, float]]:

@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from .detect_video import deblurred_axes, detect_video, direction_of
+from .detect_video import camera_shake, deblurred_axes, detect_video, direction_of
 from .disc_centroid import perspective_offsets
 from .rig import Rig, load_rig
 from .smoother import TrackSmoother, group_observations, reprojection_errors
@@ -90,15 +90,19 @@ def resolve_inputs(videos: Sequence[str | os.PathLike], rig: Rig | str | os.Path
     return paths, rig
 
 
-def detect_all(paths: list[Path], rig: Rig | None, *, progress: bool = False
+def detect_all(paths: list[Path], rig: Rig | None, *, progress: bool = False,
+               disc_px: tuple[float, float] | None = None
                ) -> tuple[list[Measurement], dict[str, Any]]:
-    """Detect the disc in each video; returns the measurements and per-camera counts."""
+    """Detect the disc in each video; returns the measurements (free flight only) and
+    per-camera counts, the free flight's first frame, the camera shake and warnings
+    (``disc_px``: the disc's plausible major axis, px, instead of the rig's range)."""
     from tqdm import tqdm
 
     diameter = _disc_diameter()
     meas: list[Measurement] = []
     info: dict[str, Any] = {"frames_read": {}, "detections": {}, "gaps": [], "rejected_blobs": {},
-                            "videos": {}, "frame_times": {}}
+                            "videos": {}, "frame_times": {}, "free_flight": {}, "camera_shift_px": {},
+                            "warnings": []}
     for i, p in enumerate(paths):
         cam = rig[i] if rig is not None else None
         name = cam.name if cam is not None else f"cam{i}"
@@ -108,6 +112,7 @@ def detect_all(paths: list[Path], rig: Rig | None, *, progress: bool = False
         try:
             ct, times = detect_video(p, name=name, camera=cam, diameter=diameter,
                                      time_offset=cam.time_offset if cam is not None else 0.0,
+                                     disc_px=disc_px,
                                      on_frame=None if bar is None else lambda _k, bar=bar: bar.update(1))
         finally:
             if bar is not None:
@@ -123,6 +128,12 @@ def detect_all(paths: list[Path], rig: Rig | None, *, progress: bool = False
         info["gaps"].extend(ct.gaps)
         info["videos"][name] = str(p)
         info["frame_times"][name] = times
+        ff = ct.free_flight
+        info["free_flight"][name] = None if ff is None else {
+            "frame": int(ff.frame), "t": float(ff.t), "held_detections": len(ct.held)}
+        summary, warnings = camera_shake(name, ct.shifts, probe_video(p).width)
+        info["camera_shift_px"][name] = summary
+        info["warnings"].extend(warnings)
     return meas, info
 
 
@@ -197,6 +208,8 @@ def _summary_base(rig: Rig | None, info: dict[str, Any]) -> dict[str, Any]:
         "detections": info.get("detections", {}),
         "rejected_blobs": info.get("rejected_blobs", {}),
         "gaps": info.get("gaps", []),
+        "free_flight": info.get("free_flight", {}),
+        "camera_shift_px": info.get("camera_shift_px", {}),
     }
 
 
@@ -204,7 +217,8 @@ def track(videos: Sequence[str | os.PathLike] = (), *, rig: Rig | str | os.PathL
           out: str | os.PathLike | None = None, progress: bool = False,
           detections: str | os.PathLike | None = None, fps: float | None = None,
           overwrite: bool = False, recording: bool = True, extra=None,
-          size_systematic: float = SIZE_SYSTEMATIC) -> Track:
+          size_systematic: float = SIZE_SYSTEMATIC,
+          disc_px: tuple[float, float] | None = None) -> Track:
     """Track the disc: videos (or a detections CSV) -> :class:`Track`.
 
     Parameters
@@ -234,6 +248,9 @@ def track(videos: Sequence[str | os.PathLike] = (), *, rig: Rig | str | os.PathL
         Single camera only: standard deviation of the apparent size's relative error common to
         the clip (the disc's visible outline against its true diameter; default 0.03), included
         in every position's covariance as :func:`tracking.triangulate.size_scale_covariance`.
+    disc_px : (float, float), optional
+        The disc's plausible full major axis in the videos, px (instead of the rig's range
+        of 0.7-150 m, or the image-based one without a rig).
 
     Returns
     -------
@@ -249,6 +266,9 @@ def track(videos: Sequence[str | os.PathLike] = (), *, rig: Rig | str | os.PathL
 
     if not (math.isfinite(size_systematic) and 0.0 <= size_systematic < 0.5):
         raise ValueError(f"size_systematic must be a fraction in [0, 0.5), got {size_systematic}")
+    if disc_px is not None and not (len(disc_px) == 2 and all(math.isfinite(x) for x in disc_px)
+                                    and 1.0 <= disc_px[0] < disc_px[1]):
+        raise ValueError(f"disc_px must be MIN:MAX px with 1 <= MIN < MAX, got {disc_px}")
     if out is not None:
         outputs.check_target(out, overwrite=overwrite)
     if detections is not None:
@@ -265,11 +285,12 @@ def track(videos: Sequence[str | os.PathLike] = (), *, rig: Rig | str | os.PathL
     else:
         paths, rig = resolve_inputs(videos, rig)
         warm = start_warmup(rig) if rig is not None else None  # overlaps the video reading
-        meas, info = detect_all(paths, rig, progress=progress)
+        meas, info = detect_all(paths, rig, progress=progress, disc_px=disc_px)
         if warm is not None:
             warm.join()
         source = {}
     summary = {**source, **_summary_base(rig, info)}
+    summary.setdefault("warnings", []).extend(info.get("warnings", []))
     summary["detections_total"] = len(meas)
     n_frames = sum(summary["frames_read"].values()) if summary["frames_read"] else 0
     summary["detection_rate"] = (len(meas) / n_frames) if n_frames else None

@@ -1,0 +1,95 @@
+"""Where free flight begins in one camera's pixel track: the thrower's release.
+
+Before release the disc is in the hand: swung on an arc of ~0.7 m radius at up to its release
+speed, its centripetal acceleration (v^2 / r, ~150 m/s^2 at 10 m/s) is ten times anything it
+meets in flight (gravity, lift, drag: ~1-2 g). In the image the difference survives any
+projection: fitted over short windows, the held disc's acceleration is far from the flight's.
+
+Method: a quadratic in time is fitted to ``u`` and ``v`` over every window of ``W``
+consecutive detections (:data:`WINDOW_S` of footage, 6 to 20 detections: the acceleration's
+noise falls as ``W^-2.5``); the flight's acceleration and its scatter are the median and robust
+spread over the track's second half (free flight by construction: a throw is filmed for
+longer than its swing). A window is *driven* where its acceleration is off the flight's by
+more than :data:`K_SIGMA` spreads and by more than the flight's own magnitude. A hold is a
+run of driven windows (of consecutive frames) from the track's first one, ending in its first
+half and followed by ``W`` clean windows; free flight starts there, refined by extrapolating
+the flight that follows backwards to the first detection off it. Tracks of fewer than
+``4 W`` windows are taken as flight throughout. A disturbance later in the flight (a
+bounce, a partly hidden disc) is not a release.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+WINDOW_S = 0.08  # s of detections per acceleration fit (6 to 20 detections)
+K_SIGMA = 8.0  # robust spreads off the flight's acceleration that make a window driven
+
+
+def window_accelerations(t: np.ndarray, uv: np.ndarray, window: int) -> np.ndarray:
+    """Acceleration (px/s^2, per image axis) of a quadratic fitted to each window of
+    ``window`` consecutive detections, (n - window + 1, 2); times ``t`` in s, ``uv`` px."""
+    n = len(t)
+    out = np.empty((max(0, n - window + 1), 2))
+    for i in range(len(out)):
+        ts = t[i:i + window] - t[i]
+        A = np.column_stack([np.ones(window), ts, 0.5 * ts**2])
+        coef, *_ = np.linalg.lstsq(A, uv[i:i + window], rcond=None)
+        out[i] = coef[2]
+    return out
+
+
+def free_flight_start(t: np.ndarray, uv: np.ndarray) -> int:
+    """Index of the first detection in free flight (0 when the track starts in flight).
+
+    Parameters
+    ----------
+    t : (n,) array
+        Detection times, s (increasing).
+    uv : (n, 2) array
+        Detection centres, px.
+    """
+    t, uv = np.asarray(t, float), np.asarray(uv, float).reshape(-1, 2)
+    if len(t) < 24:
+        return 0
+    w = int(np.clip(round(WINDOW_S / float(np.median(np.diff(t)))), 6, 20))
+    acc = window_accelerations(t, uv, w)
+    if len(acc) < 4 * w:
+        return 0
+    late = acc[len(acc) // 2:]
+    ref = np.median(late, axis=0)
+    spread = 1.4826 * np.median(np.linalg.norm(late - ref, axis=1))
+    off = np.linalg.norm(acc - ref, axis=1)
+    driven = (off > K_SIGMA * max(spread, 1e-9)) & (off > np.linalg.norm(ref))
+    # a hold is where the track begins: a run of driven windows from the first one, each
+    # made of consecutive frames (a window across a gap is no evidence either way)
+    dt = np.median(np.diff(t))
+    gapless = np.array([np.max(np.diff(t[i:i + w])) < 1.5 * dt for i in range(len(acc))])
+    if not (driven[0] and gapless[0]):
+        return 0
+    end = int(np.argmin(driven & gapless))  # the first window that is not driven
+    if end == 0 or end > len(driven) // 2 or driven[end:end + w].any():
+        return 0
+    return _refine(t, uv, end + w // 2, w)
+
+
+def _refine(t: np.ndarray, uv: np.ndarray, s0: int, w: int) -> int:
+    """First detection consistent with the flight after ``s0``: a quadratic fitted to the
+    ``3 w`` detections from ``s0`` is extrapolated backwards, detection by detection, until
+    one is off it by more than 5 sigmas (its residual scatter and the extrapolation's)."""
+    sl = slice(s0, min(len(t), s0 + 3 * w))
+    ts = t[sl] - t[s0]
+    A = np.column_stack([np.ones(len(ts)), ts, 0.5 * ts**2])
+    coef, *_ = np.linalg.lstsq(A, uv[sl], rcond=None)
+    dof = max(1, len(ts) - 3)
+    sigma = max(float(np.sqrt(np.sum((uv[sl] - A @ coef) ** 2) / (2 * dof))), 0.05)
+    cov = np.linalg.inv(A.T @ A)
+    k = s0
+    while k > 0:
+        tk = t[k - 1] - t[s0]
+        a = np.array([1.0, tk, 0.5 * tk * tk])
+        s_pred = sigma * np.sqrt(1.0 + a @ cov @ a)
+        if np.linalg.norm(uv[k - 1] - a @ coef) > 5.0 * s_pred * np.sqrt(2.0):
+            break
+        k -= 1
+    return k
