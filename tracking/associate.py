@@ -25,7 +25,9 @@ gate (chi-square, 2 dof), its size agrees with the track's and its colour with t
 learned colour; outside the gate but within :data:`WIDE_GATE_CHI2`, the one blob of the disc's
 size and colour is taken as a manoeuvre (a bounce, the release) and the filter's motion
 estimate is widened. A lock is dropped after ``max_misses`` frames without an accepted blob (the
-disc left the view or is hidden): a gap.
+disc left the view or is hidden): a gap; and when what it follows stops flying (slower than
+half the confirmation's relative speed, or more than two manoeuvres, over the last
+:data:`FLYING_WINDOW` detections).
 
 The measurement noise of the gate grows with the blob (``max(sigma_px, 0.03 major)``): the
 centroid of a large, blurred, irregular blob on real footage wanders by a few pixels.
@@ -60,6 +62,7 @@ MAX_TURN_COS = 0.5  # cos(60 deg): a confirmed hypothesis turns less than this b
 SIZE_TOL = 0.45  # |log(major / track's major)| accepted
 FALLBACK_SIZE_TOL = 0.25  # the same for the second looks (lower thresholds, colour key)
 LOCKED_SENSITIVITY = 0.5  # threshold scale of the second look for a faint disc where expected
+FLYING_WINDOW = 2 * CONFIRM_HITS  # locked detections over which the lock must still fly
 BACKTRACK = 30  # search-mode frames kept to look back from a newly confirmed track
 CHROMA_TOL = 24.0  # DN: a blob's chroma this far from the disc's learned chroma is not the disc
 
@@ -124,6 +127,7 @@ class _Hypothesis:
         self.t = det.t
         self.misses = 0
         self.majors = [det.blob.major]
+        self.manoeuvres: list[int] = []  # frames (about) of wide-gate updates
 
     def _sigma(self, major: float) -> float:
         return max(self.sigma0, 0.03 * major) if math.isfinite(major) else self.sigma0
@@ -153,9 +157,21 @@ class _Hypothesis:
         S = self.kf.P[:2, :2] + self.kf.R
         return math.sqrt(GATE_CHI2 * float(np.max(np.linalg.eigvalsh(S))))
 
+    def still_flying(self, min_rel_speed: float) -> bool:
+        """Over the last :data:`FLYING_WINDOW` detections: fast for its size (half the
+        confirmation's :func:`min_relative_speed`) with at most two manoeuvres."""
+        recent = self.dets[-FLYING_WINDOW:]
+        if len(recent) < FLYING_WINDOW:
+            return True
+        a, b = recent[0], recent[-1]
+        speed = math.hypot(b.blob.u - a.blob.u, b.blob.v - a.blob.v) / max(b.t - a.t, 1e-9)
+        fast = speed >= 0.5 * min_rel_speed * self.major if self.major > 0 else True
+        return fast and sum(1 for f in self.manoeuvres if f >= a.frame) <= 2
+
     def manoeuvre(self) -> None:
         """Forget the velocity and acceleration estimates' confidence (``P``'s motion block
         widened) before an update far outside the gate."""
+        self.manoeuvres.append(self.dets[-1].frame + 1)
         big = max(self.major, 10.0) if math.isfinite(self.major) else 10.0
         self.kf.P[2:, :] = 0.0
         self.kf.P[:, 2:] = 0.0
@@ -347,6 +363,11 @@ class DiscAssociator:
                 self._close_gap(index, t)
             h.accept(Detection(index, t, best, self._tracklet))
             self.result.detections.append(h.dets[-1])
+            if not h.still_flying(self.min_rel_speed):
+                # what the lock follows has slowed to a walk or keeps jerking about: not a
+                # disc in flight (a person's hand confirmed by a fast swing); search again
+                self.locked, self.tentative = None, []
+                self._gap_start = (index, t)
             return
         if h.misses == 0:
             self._gap_start = self._last_frame or (index, t)
