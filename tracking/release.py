@@ -7,15 +7,16 @@ projection: fitted over short windows, the held disc's acceleration is far from 
 
 Method: a quadratic in time is fitted to ``u`` and ``v`` over every window of ``W``
 consecutive detections (:data:`WINDOW_S` of footage, 6 to 20 detections: the acceleration's
-noise falls as ``W^-2.5``); the flight's acceleration and its scatter are the median and robust
-spread over the track's second half (free flight by construction: a throw is filmed for
-longer than its swing). A window is *driven* where its acceleration is off the flight's by
-more than :data:`K_SIGMA` spreads and by more than the flight's own magnitude. A hold is a
-run of driven windows (of consecutive frames) from the track's first one, ending in its first
-half and followed by ``W`` clean windows; free flight starts there, refined by extrapolating
-the flight that follows backwards to the first detection off it. Tracks of fewer than
-``4 W`` windows are taken as flight throughout. A disturbance later in the flight (a
-bounce, a partly hidden disc) is not a release.
+noise falls as ``W^-2.5``); the flight's acceleration and its scatter are the median and
+robust spread over the track's second half (free flight by construction: a throw is filmed
+for longer than its swing). A window is *driven* where its acceleration is off the flight's
+by more than :data:`K_SIGMA` spreads and by more than three times the flight's own
+magnitude. A hold is a run of at least ``W / 2`` driven windows (of consecutive frames) that begins
+within the track's first ``W`` (the swing's slow start may not show), ends in its first half
+and is followed by ``W`` clean windows; free flight
+starts there, refined by extrapolating the flight that follows backwards to the first
+detection off it. Tracks of fewer than ``4 W`` windows are taken as flight throughout. A
+disturbance later in the flight (a bounce, a partly hidden disc) is not a release.
 """
 
 from __future__ import annotations
@@ -60,15 +61,17 @@ def free_flight_start(t: np.ndarray, uv: np.ndarray) -> int:
     ref = np.median(late, axis=0)
     spread = 1.4826 * np.median(np.linalg.norm(late - ref, axis=1))
     off = np.linalg.norm(acc - ref, axis=1)
-    driven = (off > K_SIGMA * max(spread, 1e-9)) & (off > np.linalg.norm(ref))
+    driven = (off > K_SIGMA * max(spread, 1e-9)) & (off > 3.0 * np.linalg.norm(ref))
     # a hold is where the track begins: a run of driven windows from the first one, each
     # made of consecutive frames (a window across a gap is no evidence either way)
     dt = np.median(np.diff(t))
     gapless = np.array([np.max(np.diff(t[i:i + w])) < 1.5 * dt for i in range(len(acc))])
-    if not (driven[0] and gapless[0]):
+    hot = np.flatnonzero(driven & gapless)
+    if not len(hot) or hot[0] >= w:  # the hold begins the track (its slow start may not show)
         return 0
-    end = int(np.argmin(driven & gapless))  # the first window that is not driven
-    if end == 0 or end > len(driven) // 2 or driven[end:end + w].any():
+    first = int(hot[0])
+    end = first + int(np.argmin((driven & gapless)[first:]))  # the first window after the run
+    if end - first < w // 2 or end > len(driven) // 2 or driven[end:end + w].any():
         return 0
     return _refine(t, uv, end + w // 2, w)
 
