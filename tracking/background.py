@@ -146,14 +146,14 @@ def _channels(vals: list[np.ndarray], t: float, t_low: float, factor: int
     """A plane's median and envelope from the samples' order statistics ``vals``, and the
     band of the plane down-sampled by ``factor`` for the coarse threshold ``t_low``.
 
-    Where the samples vary by more than ``t / 2`` (a swaying branch, an edge the camera's
+    Where the samples vary by more than ``t / 4`` (a swaying branch, an edge the camera's
     shake moves) the envelope is widened to its neighbours' within :data:`SWAY_PX` px: the
     samples catch part of a slow sway, not all of it.
     """
     n = len(vals)
     q = n // 3  # lower tercile order statistic (0 for fewer than 3 samples: the minimum)
     med, lo, hi = vals[(n - 1) // 2], vals[q], vals[n - 1 - q]
-    varying = cv2.compare(cv2.subtract(hi, lo), int(round(t / 2)), cv2.CMP_GT)
+    varying = cv2.compare(cv2.subtract(hi, lo), int(round(max(2.0, t / 4))), cv2.CMP_GT)
     if cv2.countNonZero(varying):
         k = np.ones((2 * SWAY_PX + 1, 2 * SWAY_PX + 1), np.uint8)
         near = cv2.dilate(varying, k) > 0

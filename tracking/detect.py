@@ -16,7 +16,9 @@ Blobs: external contours of the foreground in a full-resolution box; each is mea
 * the apparent size (``size``, single-camera depth) comes from the second moments of the filled
   outline (the foreground blob): a band of the disc whose luma is close to the background's
   (a coloured rim on grass) counts fully there, where the coverage weights it by its contrast
-  against the body's and shortens the axes (~11 % for the synthetic disc's rim seen open).
+  against the body's and shortens the axes (~11 % for the synthetic disc's rim seen open). A
+  blob outlined by colour has its outline where the coverage reaches 1/2 (the chroma's half
+  resolution spreads a threshold's outline by a pixel or two).
 
 Pixel convention: OpenCV, pixel ``(u, v)`` is the centre of column ``u``, row ``v``.
 """
@@ -270,8 +272,10 @@ def _moments(diff: np.ndarray, frame: np.ndarray, contour: np.ndarray, x0: int, 
     cu, cv = m["m10"] / m["m00"], m["m01"] / m["m00"]
     muu, muv, mvv = m["mu20"] / m["m00"], m["mu11"] / m["m00"], m["mu02"] / m["m00"]
     # the filled outline's moments: the foreground region, whose boundary sits where the
-    # coverage exceeds threshold / contrast
-    mb = cv2.moments(filled, binaryImage=True)
+    # coverage exceeds threshold / contrast; outlined by colour, whose half-resolution chroma
+    # spreads the threshold's boundary outwards, where half the pixel is covered
+    outline = filled if diff.shape[2] == 1 else (alpha >= 0.5).astype(np.uint8)
+    mb = cv2.moments(outline, binaryImage=True)
     suu, suv, svv = (mb["mu20"] / mb["m00"], mb["mu11"] / mb["m00"], mb["mu02"] / mb["m00"]) \
         if mb["m00"] >= 3 else (muu, muv, mvv)
     if int(core.sum()) < 3:

@@ -11,7 +11,7 @@ Link test: a straight line in time fitted to the earlier tracklet's last detecti
 :data:`FIT_LAST`; a short tracklet's acceleration is too noisy to extrapolate over a gap) is
 extrapolated to the later one's first detection; they link if it is off by less than
 :data:`LINK_MAJORS` of the disc's length plus :data:`LINK_FRACTION` of the distance the disc
-moved over the gap (the flight's curvature).
+moved over the gap (the flight's curvature), over a gap of at most :data:`MAX_GAP_S`.
 """
 
 from __future__ import annotations
@@ -25,6 +25,7 @@ import numpy as np
 FIT_LAST = 10  # detections of a tracklet's end fitted for extrapolation
 LINK_MAJORS = 3.0  # allowed extrapolation error in the disc's lengths ...
 LINK_FRACTION = 0.3  # ... plus this fraction of the distance moved over the gap
+MAX_GAP_S = 0.3  # s: a longer gap breaks the chain (a person hides the disc for less)
 
 
 class _Det(Protocol):
@@ -39,7 +40,7 @@ def _uv(d: _Det) -> np.ndarray:
 
 def links(a: Sequence[_Det], b: Sequence[_Det]) -> bool:
     """Whether tracklet ``b`` (later) continues tracklet ``a``'s motion (see the module)."""
-    if b[0].t <= a[-1].t:
+    if not 0.0 < b[0].t - a[-1].t <= MAX_GAP_S:
         return False
     end = a[-FIT_LAST:]
     t = np.array([d.t for d in end]) - end[-1].t

@@ -1,0 +1,92 @@
+"""Free flight from a pixel track (tracking.release) and the flight's chain of tracklets.
+
+Truth: a held disc swung on a 0.7 m arc (angular rate rising linearly to 10 m/s at the
+release, as a backhand), then a ballistic flight, projected at 104 px/m with 0.3 px noise;
+the release frame is known by construction.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pytest
+
+from tracking.release import free_flight_start
+from tracking.tracklets import flight_chain
+
+F_OVER_Z = 830 / 8.0  # px per m at the disc
+RADIUS, V0, SWING = 0.7, 10.0, 0.29  # m, m/s, s
+
+
+def throw(fps: float, *, start: float = -0.2, end: float = 0.8, seed: int = 0
+          ) -> tuple[np.ndarray, np.ndarray, int]:
+    """Times (s, release at 0), pixel centres and the index of the first free frame."""
+    t = np.arange(round(start * fps), round(end * fps)) / fps
+    omega = V0 / RADIUS
+    pos = np.empty((len(t), 2))
+    for i, tt in enumerate(t):
+        if tt < 0:  # angle with rate rising linearly from 0 at -SWING to omega at 0
+            th = -0.5 * omega * SWING + 0.5 * omega / SWING * (max(tt, -SWING) + SWING) ** 2
+            pos[i] = RADIUS * np.array([np.sin(th), 1.0 - np.cos(th)])
+        else:  # tangent at th = 0 is +x: fly on with gravity
+            pos[i] = np.array([V0 * tt, -0.5 * 9.81 * tt * tt])
+    uv = pos * F_OVER_Z + np.random.default_rng(seed).normal(0, 0.3, pos.shape)
+    return t, uv, int(np.argmax(t >= 0))
+
+
+@pytest.mark.parametrize("fps", [30.0, 120.0, 240.0])
+def test_free_flight_starts_at_the_release(fps):
+    # the last frames in the hand lie on the flight's path within the noise: at most 2
+    # frames at 120 fps (4 at 240) are taken for flight, never a frame of the swing before
+    for seed in range(3):
+        t, uv, k = throw(fps, seed=seed)
+        got = free_flight_start(t, uv)
+        assert k - max(2, round(fps / 60)) <= got <= k, (seed, got, k)
+
+
+@pytest.mark.parametrize("fps", [30.0, 120.0])
+def test_a_track_in_flight_throughout_keeps_every_detection(fps):
+    t, uv, k = throw(fps)
+    assert free_flight_start(t[k:], uv[k:]) == 0
+    # a bounce early in the flight (the velocity's vertical part reversed) is no release
+    tb, ub = t[k:].copy(), uv[k:].copy()
+    j = len(tb) // 5
+    ub[j:, 1] = 2 * ub[j, 1] - ub[j:, 1]
+    assert free_flight_start(tb, ub) == 0
+
+
+@dataclass
+class _Blob:
+    u: float
+    v: float
+    major: float = 10.0
+
+
+@dataclass
+class _Det:
+    frame: int
+    t: float
+    blob: _Blob
+
+
+def _piece(frames: range, fps: float, start: tuple[float, float], vel: tuple[float, float]):
+    return [_Det(k, k / fps, _Blob(start[0] + vel[0] * (k - frames[0]) / fps,
+                                   start[1] + vel[1] * (k - frames[0]) / fps)) for k in frames]
+
+
+def test_the_flights_tracklets_are_chained_and_a_stray_one_dropped():
+    fps = 120.0
+    vel = (900.0, -200.0)  # px/s
+    flight_a = _piece(range(40, 60), fps, (100.0, 400.0), vel)
+    # the disc hidden for 12 frames by a person, found again where its motion leads
+    k0 = 72
+    resume = (100.0 + vel[0] * (k0 - 40) / fps, 400.0 + vel[1] * (k0 - 40) / fps)
+    flight_b = _piece(range(k0, 100), fps, resume, vel)
+    # a hand confirmed during the wind-up, far from where the flight goes
+    stray = _piece(range(0, 25), fps, (900.0, 600.0), (150.0, 20.0))
+    chain = flight_chain([stray, flight_a, flight_b])
+    assert [d.frame for d in chain] == [d.frame for d in flight_a + flight_b]
+    # a longer stray tracklet that does not continue the flight still loses to the chain
+    long_stray = _piece(range(0, 38), fps, (900.0, 600.0), (150.0, 20.0))
+    assert flight_chain([long_stray, flight_a, flight_b]) == flight_a + flight_b
