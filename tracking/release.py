@@ -11,9 +11,10 @@ noise falls as ``W^-2.5``); the flight's acceleration and its scatter are the me
 robust spread over the track's second half (free flight by construction: a throw is filmed
 for longer than its swing). A window is *driven* where its acceleration is off the flight's
 by more than :data:`K_SIGMA` spreads and by more than three times the flight's own
-magnitude. A hold is a run of at least ``W / 2`` driven windows (of consecutive frames) that begins
-within the track's first ``W`` (the swing's slow start may not show), ends in its first half
-and is followed by ``W`` clean windows; free flight
+magnitude. A hold spans the driven windows (without gaps of more than 5 frames or 0.05 s)
+from one within the track's first ``W`` (the swing's slow start may not show) to the last
+one in its first half, at least two, within :data:`MAX_HOLD_S` of the track's start,
+followed by ``W`` clean windows; free flight
 starts there, refined by extrapolating the flight that follows backwards to the first
 detection off it. Tracks of fewer than ``4 W`` windows are taken as flight throughout. A
 disturbance later in the flight (a bounce, a partly hidden disc) is not a release.
@@ -24,6 +25,7 @@ from __future__ import annotations
 import numpy as np
 
 WINDOW_S = 0.08  # s of detections per acceleration fit (6 to 20 detections)
+MAX_HOLD_S = 0.4  # s: a swing is shorter (0.29 s at 10 m/s on a 0.7 m arc over 120 degrees)
 K_SIGMA = 8.0  # robust spreads off the flight's acceleration that make a window driven
 
 
@@ -62,16 +64,17 @@ def free_flight_start(t: np.ndarray, uv: np.ndarray) -> int:
     spread = 1.4826 * np.median(np.linalg.norm(late - ref, axis=1))
     off = np.linalg.norm(acc - ref, axis=1)
     driven = (off > K_SIGMA * max(spread, 1e-9)) & (off > 3.0 * np.linalg.norm(ref))
-    # a hold is where the track begins: a run of driven windows from the first one, each
-    # made of consecutive frames (a window across a gap is no evidence either way)
+    # a hold is where the track begins: driven windows from near its start (the swing's slow
+    # start may not show), the last of them in the first half (a window across a long gap is
+    # no evidence either way)
     dt = np.median(np.diff(t))
-    gapless = np.array([np.max(np.diff(t[i:i + w])) < 1.5 * dt for i in range(len(acc))])
-    hot = np.flatnonzero(driven & gapless)
-    if not len(hot) or hot[0] >= w:  # the hold begins the track (its slow start may not show)
+    near = np.array([np.max(np.diff(t[i:i + w])) < max(6.5 * dt, 0.05) for i in range(len(acc))])
+    hot = np.flatnonzero(driven & near)
+    if not len(hot) or hot[0] >= w:
         return 0
-    first = int(hot[0])
-    end = first + int(np.argmin((driven & gapless)[first:]))  # the first window after the run
-    if end - first < w // 2 or end > len(driven) // 2 or driven[end:end + w].any():
+    early = hot[hot < len(driven) // 2]
+    end = int(early[-1]) + 1  # the first window after the hold
+    if len(early) < 2 or driven[end:end + w].any() or t[end] - t[0] > MAX_HOLD_S:
         return 0
     return _refine(t, uv, end + w // 2, w)
 

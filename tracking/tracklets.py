@@ -25,7 +25,7 @@ import numpy as np
 FIT_LAST = 10  # detections of a tracklet's end fitted for extrapolation
 LINK_MAJORS = 3.0  # allowed extrapolation error in the disc's lengths ...
 LINK_FRACTION = 0.3  # ... plus this fraction of the distance moved over the gap
-MAX_GAP_S = 0.3  # s: a longer gap breaks the chain (a person hides the disc for less)
+MAX_GAP_S = 0.5  # s: a longer gap breaks the chain (a person hides the disc for less)
 
 
 class _Det(Protocol):
