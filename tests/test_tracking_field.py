@@ -1,0 +1,107 @@
+"""``track`` on the realistic ``field`` scene (synthetic_video, docs/scenes.md), against truth.
+
+Each clip has a thrower who swings the orange disc (luma ~13 above the grass) for 0.3 s and
+releases it, two people crossing between the cameras and the flight, swaying trees, camera
+shake (0.4 px rms), auto-exposure drift. Truth is the renderer's ``truth.csv``: the disc's
+pixel centre in each frame (shake included: the detector reports centres in the background's
+image frame, so the truth compared is ``u - jitter_u, v - jitter_v``), ``held``, ``occluded``
+and the 3D state.
+
+What is asserted (figures per clip in docs/detection.md):
+
+* no detection is of something else: every one within max(3 px, half the disc's length) of
+  the truth;
+* no detection of the disc in the hand, and ``track.json``'s first free-flight frame is after
+  the release;
+* the share of frames with the disc in view and unoccluded where it is found (a floor: the
+  issue's 95 % is not reached next to the thrower's hand right after the release);
+* stereo: the 3D track's error and honesty against the truth.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+
+import numpy as np
+import pytest
+
+from dynamics import REFERENCE_THROW
+from synthetic_video import FieldScene, render_throw, single_rig, stereo_rig
+from tracking import Track, track
+
+CLIPS = {  # name: (rig maker, resolution, seed)
+    "stereo720": (stereo_rig, (1280, 720), 3),
+    "stereo1080": (stereo_rig, (1920, 1080), 8),
+    "mono1080": (single_rig, (1920, 1080), 5),
+}
+HOLD = 0.3  # s of the clip in the thrower's hand (the swing)
+RATE_FLOOR = 0.4
+
+
+@pytest.fixture(scope="module", params=list(CLIPS))
+def clip(request, tmp_path_factory):
+    make, resolution, seed = CLIPS[request.param]
+    tmp = tmp_path_factory.mktemp(request.param)
+    render_throw(REFERENCE_THROW, make(resolution=resolution, height=1.2), tmp / "clip",
+                 duration=0.5, scene="field", seed=seed, write_rrd=False,
+                 field=FieldScene(hold=HOLD))
+    tr = track([], rig=tmp / "clip" / "rig.json", out=tmp / "out", recording=False)
+    with (tmp / "clip" / "truth.csv").open() as fh:
+        truth = list(csv.DictReader(fh))
+    with (tmp / "out" / "measurements.csv").open() as fh:
+        meas = list(csv.DictReader(fh))
+    summary = json.loads((tmp / "out" / "track.json").read_text())
+    return request.param, truth, meas, summary, tr, tmp / "out"
+
+
+def _truth(truth: list[dict]) -> dict[tuple[str, int], dict]:
+    return {(r["camera"], int(r["frame"])): r for r in truth}
+
+
+def test_every_detection_is_the_disc_in_flight(clip):
+    name, truth, meas, summary, _, _ = clip
+    T = _truth(truth)
+    assert meas
+    for m in meas:
+        r = T[(m["camera"], int(m["frame"]))]
+        err = np.hypot(float(m["u"]) - (float(r["u"]) - float(r["jitter_u"])),
+                       float(m["v"]) - (float(r["v"]) - float(r["jitter_v"])))
+        assert err < max(3.0, 0.5 * float(r["major"])), (name, m["camera"], m["frame"], err)
+        assert r["held"] == "0", (name, m["camera"], m["frame"])  # never in the hand
+    release = min(int(r["frame"]) for r in truth if r["held"] == "0")
+    for cam, ff in summary["free_flight"].items():
+        assert ff is not None and ff["frame"] >= release, (name, cam, ff)
+
+
+def test_the_disc_is_found_in_most_frames_it_is_in_view(clip):
+    name, truth, meas, summary, _, _ = clip
+    found = {(m["camera"], int(m["frame"])) for m in meas}
+    w, h = (1920, 1080) if "1080" in name else (1280, 720)
+
+    def in_view(r: dict) -> bool:  # the whole disc inside the image, in flight, not hidden
+        u, v, a = float(r["u"]), float(r["v"]), float(r["major"]) / 2
+        return (r["held"] == "0" and r["visible"] == "1" and float(r["occluded"]) < 0.05
+                and a < u < w - 1 - a and a < v < h - 1 - a)
+
+    rates = {}
+    for cam in summary["cameras"]:
+        rows = [r for r in truth if r["camera"] == cam and in_view(r)]
+        rates[cam] = sum((cam, int(r["frame"])) in found for r in rows) / len(rows)
+    print(name, "detection rate", rates)
+    assert min(rates.values()) >= RATE_FLOOR, rates
+
+
+def test_stereo_3d_accuracy_and_honesty(clip):
+    name, truth, _, _, tr, out = clip
+    if not name.startswith("stereo"):
+        pytest.skip("single camera: depth from the apparent size (not a target here)")
+    by_t = {round(float(r["t"]), 6): [float(r[k]) for k in "xyz"] for r in truth}
+    e = np.array([by_t[round(float(t), 6)] for t in tr.t]) - tr.positions
+    rmse, z = float(np.sqrt(np.mean(np.sum(e**2, axis=1)))), float(np.std(e / tr.sigma))
+    print(name, "3D rmse", rmse, "normalised-error std", z)
+    assert rmse <= (0.01 if "1080" in name else 0.02), rmse
+    assert 0.7 <= z <= 1.5, z
+    # the files say the same
+    back = Track.from_csv(out / "track.csv")
+    np.testing.assert_allclose(back.positions, tr.positions, atol=1e-8)
