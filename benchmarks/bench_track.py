@@ -13,7 +13,14 @@ Prints (no assertions):
   count of compiled filter passes, smoothing with the raw points), wall time in this process
   (best of 3, after the calls above: without numba's start-up);
 * peak memory (RSS, and tracemalloc peak of Python/numpy allocations) of the front end for a
-  clip and one twice as long, each in a fresh process (it should not grow with clip length).
+  clip and one twice as long, each in a fresh process (it should not grow with clip length);
+* the realistic ``field`` scene at 1080p (a thrower and two people moving in view, swaying
+  trees, shake): the front end's frames/s against decode-only of the same file (target
+  >= 0.5), its slowest stretch of 10 frames (target: never below 5 frames/s), and the most
+  sub-pixel measurements made in one frame (bounded by the association's cap).
+
+The machine running it is usually shared: the ratios are measured within one run, the
+absolute frames/s are not comparable across runs.
 
 Run: ``python benchmarks/bench_track.py [--seconds 1.0] [--keep DIR]``.
 """
@@ -22,6 +29,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import resource
 import subprocess
 import sys
 import tempfile
@@ -64,6 +72,55 @@ def render(out: Path, seconds: float) -> Path:
         render_throw(REFERENCE_THROW, single_rig(), out, duration=seconds, noise=2.0, blur=True,
                      seed=0, write_rrd=False, overwrite=True)
     return out
+
+
+def render_field(out: Path, seconds: float) -> Path:
+    from dynamics import REFERENCE_THROW
+    from synthetic_video import FieldScene, render_throw, stereo_rig
+
+    if not (out / "rig.json").is_file():
+        render_throw(REFERENCE_THROW, stereo_rig(resolution=(1920, 1080), height=1.2), out,
+                     duration=seconds, scene="field", seed=8, write_rrd=False, overwrite=True,
+                     field=FieldScene(hold=0.3, people=2))
+    return out
+
+
+def cpu_seconds() -> float:
+    """CPU time of this process, all threads (user + system), s."""
+    r = resource.getrusage(resource.RUSAGE_SELF)
+    return r.ru_utime + r.ru_stime
+
+
+def front_end_timed(rig_path: Path) -> dict[str, float]:
+    """Front end of camera 0 with per-frame wall times: frames/s overall (wall and CPU) and
+    over the slowest 10 consecutive frames, and the most measurements in a frame."""
+    from dynamics import Disc
+    from tracking.detect_video import detect_video
+    from tracking.rig import load_rig
+
+    rig = load_rig(rig_path)
+    stamps: list[float] = []
+    c0, t0 = cpu_seconds(), time.perf_counter()
+    ct, _ = detect_video(rig.video_path(rig[0]), name=rig[0].name, camera=rig[0],
+                         diameter=Disc().diameter, on_frame=lambda _k: stamps.append(time.perf_counter()))
+    total, cpu = time.perf_counter() - t0, cpu_seconds() - c0
+    dt = np.diff(np.concatenate([[t0], stamps]))
+    worst = max(float(np.sum(dt[i:i + 10])) for i in range(max(1, len(dt) - 9)))
+    return {"frames": ct.frames_read, "fps": ct.frames_read / total, "cpu_fps": ct.frames_read / cpu,
+            "worst10_fps": 10.0 / worst, "max_measured": ct.max_measured,
+            "detections": len(ct.detections)}
+
+
+def decode_cpu(path: Path) -> float:
+    """Frames per CPU second of OpenCV decode-only."""
+    import cv2
+
+    cap = cv2.VideoCapture(str(path))
+    n, c0 = 0, cpu_seconds()
+    while cap.read()[0]:
+        n += 1
+    cap.release()
+    return n / (cpu_seconds() - c0)
 
 
 def decode_only(path: Path) -> tuple[int, float]:
@@ -180,6 +237,20 @@ def main() -> None:
           f"tracemalloc {m2['tracemalloc_mb']:6.1f} MB")
     print(f"memory ratio long/short   : RSS {m2['rss_mb'] / m1['rss_mb']:.2f}, "
           f"tracemalloc {m2['tracemalloc_mb'] / m1['tracemalloc_mb']:.2f}")
+    field = render_field(base / "field", args.seconds)
+    fvideo = field / "cam0.mp4"
+    decode_only(fvideo)
+    n_fd, t_fd = min((decode_only(fvideo) for _ in range(3)), key=lambda r: r[1])
+    cpu_dec = max(decode_cpu(fvideo) for _ in range(3))
+    fe = max((front_end_timed(field / "rig.json") for _ in range(3)), key=lambda r: r["fps"])
+    print(f"field scene: {fvideo} (1920x1080, thrower + 2 people in view, {n_fd} frames)")
+    print(f"OpenCV decode-only        : {n_fd / t_fd:8.1f} frames/s, {cpu_dec:.1f} per CPU second")
+    print(f"track front end (detect)  : {fe['fps']:8.1f} frames/s  ratio {fe['fps'] / (n_fd / t_fd):.2f}"
+          f"  (target >= 0.5; {fe['detections']} detections)")
+    print(f"  per CPU second          : {fe['cpu_fps']:8.1f} frames    ratio {fe['cpu_fps'] / cpu_dec:.2f}"
+          "  (the same ratio in CPU time: what a shared machine's wall time hides)")
+    print(f"  slowest 10 frames       : {fe['worst10_fps']:8.1f} frames/s  (target >= 5)")
+    print(f"  most measurements/frame : {fe['max_measured']}")
 
 
 if __name__ == "__main__":

@@ -44,7 +44,7 @@ import numpy as np
 from filterpy.kalman import KalmanFilter
 
 from .background import Foreground
-from .candidates import box_around, coarse_candidates
+from .candidates import BLUR_ALLOWANCE, box_around, coarse_candidates
 from .detect import Blob, measure_blobs
 from .motion import transition_ca
 from .tracklets import flight_chain
@@ -461,11 +461,12 @@ class DiscAssociator:
                                          max_candidates=MAX_CANDIDATES)
         self.result.skipped_candidates += n_all - len(cands)
         blobs: list[Blob] = []
+        lo, hi = self.size_range
         for c in cands:
             # a blob must be most of its coarse component: a sliver of a person's outline, a
             # hand or a face is part of something larger, a flying disc is on its own
-            blobs.extend(b for b in self._blobs(fg, c.box)
-                         if b.major >= MIN_OF_COMPONENT * c.extent - 2 * fg.bg.low_scale)
+            least = max(lo, MIN_OF_COMPONENT * c.extent - 2 * fg.bg.low_scale)
+            blobs.extend(self._blobs(fg, c.box, size_range=(least, BLUR_ALLOWANCE * hi)))
         used: set[int] = set()
         # the longest hypotheses choose first
         for h in sorted(self.tentative, key=lambda h: -len(h.dets)):

@@ -220,8 +220,15 @@ class BackgroundModel:
         self._bounds_y: tuple[np.ndarray, np.ndarray] | None = None
         # Lucas-Kanade registration: the smoothed coarse luma and its gradients (DN / px)
         self._low_f = self.low.astype(np.float32)
-        smooth = cv2.GaussianBlur(self._low_f, (0, 0), 1.0)
+        smooth = _smooth(self.low)
         self._lk = (smooth, *_gradients(smooth))
+        # the sums run over the best-textured tenth of the pixels (away from the border)
+        mag = self._lk[1] ** 2 + self._lk[2] ** 2
+        mag[:3], mag[-3:], mag[:, :3], mag[:, -3:] = 0.0, 0.0, 0.0, 0.0
+        n = max(200, mag.size // 10)
+        idx = np.argpartition(mag.ravel(), -n)[-n:]
+        ys, xs = np.unravel_index(idx, mag.shape)
+        self._lk_points = (ys, xs, *(img[ys, xs] for img in self._lk))
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -257,10 +264,10 @@ class BackgroundModel:
     # ------------------------------------------------------------------ global corrections
     def _gain(self, low: np.ndarray) -> float:
         """Median ratio of the frame's coarse luma to the background's (sparse grid)."""
-        b = self._low_f[::3, ::3]
-        f = low[::3, ::3].astype(np.float32)
+        b = self._low_f[::6, ::6]
+        f = low[::6, ::6].astype(np.float32)
         ok = b >= 24.0
-        if np.count_nonzero(ok) < 50:
+        if np.count_nonzero(ok) < 30:
             return 1.0
         g = float(np.median(f[ok] / b[ok]))
         return g if abs(g - 1.0) > GAIN_DEADBAND else 1.0
@@ -269,23 +276,20 @@ class BackgroundModel:
                ) -> tuple[float, float]:
         """Translation (du, dv) of the frame against the background, full-resolution px.
 
-        Lucas-Kanade on the coarse luma, both smoothed (Gaussian, 1 coarse px: the coarse
-        images alias, and an aliased pattern does not shift as a whole): ``f(x) = g b(x - d)``,
+        Lucas-Kanade on the coarse luma, both smoothed (:func:`_smooth`): ``f(x) = g b(x - d)``,
         linearised, ``r = f - g b(x - d) ~ -g grad b . delta``, solved by least squares over
-        pixels away from anything that moves, iterated on the resampled background. Accurate
-        to ~0.05 px on rendered and real frames shifted by known amounts.
+        the best-textured tenth of the pixels away from anything that moves, iterated on the
+        resampled background. Accurate to ~0.05 px on rendered and real frames shifted by
+        known amounts.
         """
-        f = cv2.GaussianBlur(low.astype(np.float32), (0, 0), 1.0)
+        f = _smooth(low)
         d = np.zeros(2)
-        b, gx, gy = self._lk
-        # leave out what moves: pixels off the background by more than a threshold, and their
-        # neighbours (a moving object's faint edges would pull the estimate along with it)
-        moving = cv2.dilate((np.abs(f - gain * b) > self.low_thr_y).astype(np.uint8),
-                            np.ones((5, 5), np.uint8))
-        still = moving == 0
-        still[:3], still[-3:], still[:, :3], still[:, -3:] = False, False, False, False
+        ys, xs, b, gx, gy = self._lk_points
+        fp = f[ys, xs]
+        # leave out what moves: points off the background by more than a threshold
+        still = np.abs(fp - gain * b) < self.low_thr_y
         for _ in range(LK_ITERATIONS):
-            r = f - gain * b
+            r = fp - gain * b
             ok = still & (np.abs(r) < self.low_thr_y)
             a, c, rv = gx[ok], gy[ok], r[ok]
             A = gain * gain * np.array([[a @ a, a @ c], [a @ c, c @ c]], dtype=np.float64)
@@ -297,10 +301,8 @@ class BackgroundModel:
                 return (0.0, 0.0)
             if np.hypot(*step) < 0.005:
                 break
-            M = np.float32([[1, 0, d[0]], [0, 1, d[1]]])  # forward map: b(x - d)
-            b = cv2.warpAffine(self._lk[0], M, (f.shape[1], f.shape[0]), flags=cv2.INTER_LINEAR,
-                               borderMode=cv2.BORDER_REPLICATE)
-            gx, gy = _gradients(b)
+            # the background and its gradients at the points, moved: b(x - d)
+            b, gx, gy = (_at(img, xs - d[0], ys - d[1]) for img in self._lk)
         full = d * self.low_scale
         return float(full[0]), float(full[1])
 
@@ -313,6 +315,19 @@ class BackgroundModel:
             self._bounds_y = (lo, hi)
             self._bounds_gain = gain
         return self._bounds_y
+
+
+def _smooth(low: np.ndarray) -> np.ndarray:
+    """The coarse luma smoothed for registration (3x3 box twice, ~1 px: the coarse image
+    aliases, and an aliased pattern does not shift as a whole), float32."""
+    f = low.astype(np.float32)
+    return cv2.blur(cv2.blur(f, (3, 3)), (3, 3))
+
+
+def _at(img: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """Bilinear samples of a float32 image at points ``(x, y)`` (px), border replicated."""
+    mx, my = x.astype(np.float32).reshape(1, -1), y.astype(np.float32).reshape(1, -1)
+    return cv2.remap(img, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)[0]
 
 
 def _gradients(img: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -343,6 +358,7 @@ class Foreground:
         self.bg, self.image, self.chroma, self.low = bg, image, chroma, low
         self.gain, self.shift = gain, shift
         self._mask: np.ndarray | None = None
+        self._cache: dict[tuple[int, int, int, int], list[tuple[np.ndarray, ...]]] = {}
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -387,15 +403,13 @@ class Foreground:
         ``sensitivity`` scales the thresholds (< 1 where the disc is expected: a small region
         where a few false pixels are harmless).
         """
-        x0, y0, x1, y1 = box
         bg = self.bg
-        img = self.image[y0:y1, x0:x1].astype(np.float32)
-        du, dv = self.shift
-        med, lo, hi = (_sample(a, x0, y0, x1, y1, du, dv, 1) for a in (bg.y.median, bg.y.lo, bg.y.hi))
+        planes = self._planes(box)
+        img, med, lo, hi = planes[0]
         g = self.gain
         diff_y = img - g * med
         luma = _outside_band(img, med, lo, hi, sensitivity * bg.thr_y, g)
-        if self.chroma is None or bg.c is None:
+        if len(planes) == 1:
             m = luma.astype(np.uint8)
             return Patch(diff_y[..., None], m, m, img[..., None])
         chans, values = [diff_y], [img]
@@ -405,10 +419,7 @@ class Foreground:
         ratio = img / np.maximum(g * med, 1.0)
         shadow = (ratio > SHADOW_RATIO[0]) & (ratio < SHADOW_RATIO[1])
         tc = sensitivity * bg.thr_c
-        for k in range(2):
-            ch = bg.c[k]
-            plane = _sample(self.chroma[k], x0, y0, x1, y1, 0.0, 0.0, 2)
-            cmed, clo, chi = (_sample(a, x0, y0, x1, y1, du, dv, 2) for a in (ch.median, ch.lo, ch.hi))
+        for plane, cmed, clo, chi in planes[1:]:
             chans.append(plane - cmed)
             values.append(plane)
             colour |= _outside_band(plane, cmed, clo, chi, tc)
@@ -417,6 +428,24 @@ class Foreground:
         colour &= ~shadow
         return Patch(np.stack(chans, axis=-1), luma.astype(np.uint8), colour.astype(np.uint8),
                      np.stack(values, axis=-1))
+
+    def _planes(self, box: tuple[int, int, int, int]) -> list[tuple[np.ndarray, ...]]:
+        """Per channel: the frame, the background's median and envelope at the box's pixels
+        (float32; the background moved by the frame's shift, chroma up-sampled), cached for
+        the frame (a box is looked at again with other thresholds)."""
+        if box in self._cache:
+            return self._cache[box]
+        x0, y0, x1, y1 = box
+        bg = self.bg
+        du, dv = self.shift
+        out = [(self.image[y0:y1, x0:x1].astype(np.float32),
+                *(_sample(a, x0, y0, x1, y1, du, dv, 1) for a in (bg.y.median, bg.y.lo, bg.y.hi)))]
+        if self.chroma is not None and bg.c is not None:
+            for k, ch in enumerate(bg.c):
+                out.append((_sample(self.chroma[k], x0, y0, x1, y1, 0.0, 0.0, 2),
+                            *(_sample(a, x0, y0, x1, y1, du, dv, 2) for a in (ch.median, ch.lo, ch.hi))))
+        self._cache[box] = out
+        return out
 
 
 @dataclass(frozen=True)

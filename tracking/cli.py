@@ -37,7 +37,7 @@ def _parser() -> argparse.ArgumentParser:
                    "(needs the inference package)")
     p.add_argument("--no-rrd", action="store_true", help="skip track.rrd")
     p.add_argument("--disc-px", metavar="MIN:MAX", help="the disc's plausible full length in the "
-                   "video(s), px (e.g. 20:90; default: from the rig, 0.7-150 m away, or from the "
+                   "video(s), px (e.g. 20:90; default: from the rig, 2-150 m away, or from the "
                    "image size)")
     p.add_argument("--size-systematic", type=float, default=None, metavar="FRACTION",
                    help="single camera: relative error of the disc's apparent size common to the "

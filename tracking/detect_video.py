@@ -2,7 +2,7 @@
 
 Background samples (colour, :class:`tracking.background.BackgroundModel`): every 4th of the
 first 25 frames (a bounded look-ahead buffer), then a ring of every 8th frame that refreshes
-the model every 24 frames from the last 9 samples (72 frames). Memory is constant in clip
+the model every 48 frames from the last 9 samples (72 frames). Memory is constant in clip
 length (at most 25 full frames are held). Each frame is compared with the model after its gain
 (exposure drift, flicker) and shift (camera shake) against the model are measured; detections
 are in the model's image frame (the pose its samples share: a shaking camera's mean pose over
@@ -30,17 +30,21 @@ WARMUP = 25
 WARMUP_STEP = 4
 RING_STEP = 8
 RING_SIZE = 9
-REFRESH_EVERY = 24
+REFRESH_EVERY = 48
+
+
+NEAREST_M, FARTHEST_M = 2.0, 150.0  # range of the disc from a calibrated camera, m
 
 
 def size_range_px(camera: Camera | None, diameter: float, image_size: tuple[int, int]
                   ) -> tuple[float, float]:
-    """Plausible full major axis of the disc, px: ranges 0.7-150 m with a rig, else image-based."""
+    """Plausible full major axis of the disc, px: at 2-150 m with a rig (nearer, it is a blur
+    across the lens; a person walking past there is larger than a disc), else image-based."""
     w, h = image_size
     if camera is None:
         return 4.0, 0.5 * min(w, h)
     f = 0.5 * (camera.K[0, 0] + camera.K[1, 1])
-    return max(3.0, f * diameter / 150.0), min(0.9 * min(w, h), f * diameter / 0.7)
+    return max(3.0, f * diameter / FARTHEST_M), min(0.9 * min(w, h), f * diameter / NEAREST_M)
 
 
 def detect_video(path: str | os.PathLike, *, name: str, camera: Camera | None, diameter: float,

@@ -250,7 +250,7 @@ def track(videos: Sequence[str | os.PathLike] = (), *, rig: Rig | str | os.PathL
         in every position's covariance as :func:`tracking.triangulate.size_scale_covariance`.
     disc_px : (float, float), optional
         The disc's plausible full major axis in the videos, px (instead of the rig's range
-        of 0.7-150 m, or the image-based one without a rig).
+        of 2-150 m, or the image-based one without a rig).
 
     Returns
     -------
