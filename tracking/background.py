@@ -141,19 +141,19 @@ def _outside_band(img: np.ndarray, med: np.ndarray, lo: np.ndarray, hi: np.ndarr
     return (img < gain * lower) | (img > gain * upper)
 
 
-def _channels(vals: list[np.ndarray], t: float, t_low: float, factor: int
+def _channels(vals: list[np.ndarray], vary: float, t_low: float, factor: int
               ) -> tuple[_Channels, _Band]:
     """A plane's median and envelope from the samples' order statistics ``vals``, and the
     band of the plane down-sampled by ``factor`` for the coarse threshold ``t_low``.
 
-    Where the samples vary by more than ``t / 4`` (a swaying branch, an edge the camera's
+    Where the samples vary by more than ``vary`` DN (a swaying branch, an edge the camera's
     shake moves) the envelope is widened to its neighbours' within :data:`SWAY_PX` px: the
     samples catch part of a slow sway, not all of it.
     """
     n = len(vals)
     q = n // 3  # lower tercile order statistic (0 for fewer than 3 samples: the minimum)
     med, lo, hi = vals[(n - 1) // 2], vals[q], vals[n - 1 - q]
-    varying = cv2.compare(cv2.subtract(hi, lo), int(round(max(2.0, t / 4))), cv2.CMP_GT)
+    varying = cv2.compare(cv2.subtract(hi, lo), int(round(vary)), cv2.CMP_GT)
     if cv2.countNonZero(varying):
         k = np.ones((2 * SWAY_PX + 1, 2 * SWAY_PX + 1), np.uint8)
         near = cv2.dilate(varying, k) > 0
@@ -199,7 +199,9 @@ class BackgroundModel:
         self.thr_y = threshold_for(self.noise)
         # down-sampling averages noise: the coarse threshold is lower, with a floor
         self.low_thr_y = max(8.0, self.thr_y / max(1.0, s / 2))
-        self.y, self._low_y = _channels(y, self.thr_y, self.low_thr_y, s)
+        # luma varies by itself beyond half its threshold (3 noise sigmas, so noise does not
+        # widen it); chroma, whose noise is lower, beyond a quarter
+        self.y, self._low_y = _channels(y, self.thr_y / 2, self.low_thr_y, s)
         self.low = self._low_y.median
         self.c: tuple[_Channels, _Channels] | None = None
         self._low_c: tuple[_Band, _Band] | None = None
@@ -213,7 +215,7 @@ class BackgroundModel:
                                     for k, v in enumerate(planes))
             self.thr_c = threshold_for(self.chroma_noise, floor=8.0)
             self.low_thr_c = max(6.0, self.thr_c / max(1.0, s / 2))
-            both = [_channels(v, self.thr_c, self.low_thr_c, s // 2) for v in planes]
+            both = [_channels(v, max(2.0, self.thr_c / 4), self.low_thr_c, s // 2) for v in planes]
             self.c = (both[0][0], both[1][0])
             self._low_c = (both[0][1], both[1][1])
         self._bounds_gain: float | None = None
