@@ -47,7 +47,7 @@ from .background import Foreground
 from .candidates import BLUR_ALLOWANCE, box_around, coarse_candidates
 from .detect import Blob, measure_blobs
 from .motion import transition_ca
-from .tracklets import flight_chain
+from .tracklets import drop_jumps, flight_chain
 
 GATE_CHI2 = 16.0  # 2-dof chi-square at p = 3.4e-4
 WIDE_GATE_CHI2 = 100.0  # locked: a lone blob of the disc's size and colour within 10 sigma
@@ -270,7 +270,8 @@ class CameraTrack:
     shifts : (n, 2) ndarray
         Each frame's image shift against the background (camera shake), px.
     dropped_tracklets : int
-        Detections of tracklets that do not continue the flight (:mod:`tracking.tracklets`).
+        Detections of tracklets that do not continue the flight, and single jumps off it
+        (:mod:`tracking.tracklets`).
     held : list of Detection
         Detections before free flight (the disc in the thrower's hand), not in ``detections``.
     free_flight : Detection or None
@@ -515,7 +516,7 @@ class DiscAssociator:
 
     def finish(self) -> CameraTrack:
         """Close an open gap at the end of the clip, keep the flight's chain of tracklets
-        (:func:`tracking.tracklets.flight_chain`) and return the camera's track."""
+        without jumps off it (:mod:`tracking.tracklets`) and return the camera's track."""
         if self._gap_start is not None and self._last_frame is not None:
             f0, t0 = self._gap_start
             f1, t1 = self._last_frame
@@ -527,7 +528,7 @@ class DiscAssociator:
         pieces: dict[int, list[Detection]] = {}
         for d in dets:
             pieces.setdefault(d.tracklet, []).append(d)
-        kept = flight_chain(sorted(pieces.values(), key=lambda p: p[0].frame))
+        kept = drop_jumps(flight_chain(sorted(pieces.values(), key=lambda p: p[0].frame)))
         self.result.dropped_tracklets = len(dets) - len(kept)
         self.result.detections = kept
         return self.result

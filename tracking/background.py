@@ -18,8 +18,9 @@ down-sampled by :data:`LOW_SCALE`):
   applied to the background luma when it departs from 1 by more than :data:`GAIN_DEADBAND`;
 * shift: the frame's translation against the background (a tripod in wind), by Lucas-Kanade
   steps on the coarse luma with foreground pixels left out; when it exceeds
-  :data:`SHIFT_DEADBAND_PX` the background is resampled at the shifted position, and measured
-  centres are moved back into the background's (the rig's) image frame.
+  :data:`SHIFT_DEADBAND_PX` the background is resampled at the shifted position (its luma band
+  widened by the shift's error, :data:`REGISTRATION_ERROR_PX`, times the local gradient), and
+  measured centres are moved back into the background's image frame.
 
 Shadows (a ball's on the floor, a person's on the grass) are not foreground: pixels darker
 than the background by a factor ``r`` in :data:`SHADOW_RATIO` whose chroma's offset from
@@ -43,6 +44,7 @@ LOW_SCALE = 4  # coarse image = luma / 4 (chroma / 2) per axis
 GAIN_DEADBAND = 0.01  # |gain - 1| below this: no gain correction
 SHIFT_DEADBAND_PX = 0.1  # full-resolution px; below this: no registration
 LK_ITERATIONS = 3
+REGISTRATION_ERROR_PX = 0.3  # px: the shift's error on shaking footage (rendered shake)
 SWAY_PX = 2  # px a varying pixel's envelope is widened to its neighbours'
 SHADOW_RATIO = (0.4, 0.92)  # luma / background luma of a shadow (with the background's chroma)
 
@@ -146,14 +148,17 @@ def _channels(vals: list[np.ndarray], vary: float, t_low: float, factor: int
     """A plane's median and envelope from the samples' order statistics ``vals``, and the
     band of the plane down-sampled by ``factor`` for the coarse threshold ``t_low``.
 
-    Where the samples vary by more than ``vary`` DN (a swaying branch, an edge the camera's
-    shake moves) the envelope is widened to its neighbours' within :data:`SWAY_PX` px: the
-    samples catch part of a slow sway, not all of it.
+    Where the samples vary by more than ``vary`` DN over 2x2 pixels or more (a swaying
+    branch, an edge the camera's shake moves; noise varies a pixel here and there) the
+    envelope is widened to its neighbours' within :data:`SWAY_PX` px: the samples catch part
+    of a slow sway, not all of it.
     """
     n = len(vals)
     q = n // 3  # lower tercile order statistic (0 for fewer than 3 samples: the minimum)
     med, lo, hi = vals[(n - 1) // 2], vals[q], vals[n - 1 - q]
     varying = cv2.compare(cv2.subtract(hi, lo), int(round(vary)), cv2.CMP_GT)
+    # a sway or a shaken edge varies over a band of pixels; noise, here and there: opened away
+    varying = cv2.morphologyEx(varying, cv2.MORPH_OPEN, np.ones((2, 2), np.uint8))
     if cv2.countNonZero(varying):
         k = np.ones((2 * SWAY_PX + 1, 2 * SWAY_PX + 1), np.uint8)
         near = cv2.dilate(varying, k) > 0
@@ -199,9 +204,7 @@ class BackgroundModel:
         self.thr_y = threshold_for(self.noise)
         # down-sampling averages noise: the coarse threshold is lower, with a floor
         self.low_thr_y = max(8.0, self.thr_y / max(1.0, s / 2))
-        # luma varies by itself beyond half its threshold (3 noise sigmas, so noise does not
-        # widen it); chroma, whose noise is lower, beyond a quarter
-        self.y, self._low_y = _channels(y, self.thr_y / 2, self.low_thr_y, s)
+        self.y, self._low_y = _channels(y, max(2.0, self.thr_y / 4), self.low_thr_y, s)
         self.low = self._low_y.median
         self.c: tuple[_Channels, _Channels] | None = None
         self._low_c: tuple[_Band, _Band] | None = None
@@ -224,6 +227,12 @@ class BackgroundModel:
         self._low_f = self.low.astype(np.float32)
         smooth = _smooth(self.low)
         self._lk = (smooth, *_gradients(smooth))
+        # the median's gradient (DN / px): a registered frame is off by up to
+        # REGISTRATION_ERROR_PX, which moves an edge's value by that much times its gradient
+        gx, gy = _gradients(self.image.astype(np.float32))
+        self.y_grad = cv2.magnitude(gx, gy)
+        lgx, lgy = _gradients(self._low_f)
+        self._low_grad = cv2.magnitude(lgx, lgy) * (REGISTRATION_ERROR_PX / self.low_scale)
         # the sums run over the best-textured tenth of the pixels (away from the border)
         mag = self._lk[1] ** 2 + self._lk[2] ** 2
         mag[:3], mag[-3:], mag[:, :3], mag[:, -3:] = 0.0, 0.0, 0.0, 0.0
@@ -379,6 +388,10 @@ class Foreground:
         bg = self.bg
         s = bg.low_scale
         lo_t, hi_t = (self._moved(b, s) for b in bg.low_bounds(self.gain))
+        if self.registered:  # its registration's error moves edges: widen the band there
+            slack = self._moved(bg._low_grad, s)
+            lo_t = np.clip(lo_t - slack, 0, 255).astype(np.uint8)
+            hi_t = np.clip(hi_t + slack, 0, 255).astype(np.uint8)
         mask = _outside(self.low, lo_t, hi_t)
         if self.chroma is not None and bg._low_c is not None:
             for k, ch in enumerate(bg._low_c):
@@ -410,7 +423,10 @@ class Foreground:
         img, med, lo, hi = planes[0]
         g = self.gain
         diff_y = img - g * med
-        luma = _outside_band(img, med, lo, hi, sensitivity * bg.thr_y, g)
+        t = sensitivity * bg.thr_y
+        if self.registered:  # its registration's error moves edges: widen the band there
+            t = t + REGISTRATION_ERROR_PX * _sample(bg.y_grad, *box, self.shift[0], self.shift[1], 1)
+        luma = _outside_band(img, med, lo, hi, t, g)
         if len(planes) == 1:
             m = luma.astype(np.uint8)
             return Patch(diff_y[..., None], m, m, img[..., None])

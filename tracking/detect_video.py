@@ -24,6 +24,7 @@ from .camera import Camera
 from .detect import axes_from_moments
 from .release import free_flight_start
 from .report import warning
+from .tracklets import drop_jumps
 from .video import iter_frames
 
 WARMUP = 25
@@ -130,12 +131,18 @@ def detect_video(path: str | os.PathLike, *, name: str, camera: Camera | None, d
 
 def _split_release(ct: CameraTrack) -> None:
     """Move the detections before free flight (:func:`tracking.release.free_flight_start`)
-    from ``ct.detections`` to ``ct.held``; ``ct.free_flight`` is the first one after."""
+    from ``ct.detections`` to ``ct.held`` (and the flight's jumps, judged again without the
+    hand's motion: :func:`tracking.tracklets.drop_jumps`); ``ct.free_flight`` is the first one
+    after."""
     dets = ct.detections
     if not dets:
         return
     k = free_flight_start(np.array([d.t for d in dets]), np.array([[d.blob.u, d.blob.v] for d in dets]))
-    ct.held, ct.detections = dets[:k], dets[k:]
+    ct.held = dets[:k]
+    if k:  # judged against the flight alone (the hand's motion hid a jump at its start)
+        free = drop_jumps(dets[k:])
+        ct.dropped_tracklets += len(dets) - k - len(free)
+        ct.detections = free
     ct.free_flight = ct.detections[0]
 
 

@@ -82,7 +82,7 @@ def free_flight_start(t: np.ndarray, uv: np.ndarray) -> int:
 def _refine(t: np.ndarray, uv: np.ndarray, s0: int, w: int) -> int:
     """First detection consistent with the flight after ``s0``: a quadratic fitted to the
     ``3 w`` detections from ``s0`` is extrapolated backwards, detection by detection, until
-    one is off it by more than 5 sigmas (its residual scatter and the extrapolation's)."""
+    one is off it by more than 3 sigmas (its residual scatter and the extrapolation's)."""
     sl = slice(s0, min(len(t), s0 + 3 * w))
     ts = t[sl] - t[s0]
     A = np.column_stack([np.ones(len(ts)), ts, 0.5 * ts**2])
@@ -95,7 +95,7 @@ def _refine(t: np.ndarray, uv: np.ndarray, s0: int, w: int) -> int:
         tk = t[k - 1] - t[s0]
         a = np.array([1.0, tk, 0.5 * tk * tk])
         s_pred = sigma * np.sqrt(1.0 + a @ cov @ a)
-        if np.linalg.norm(uv[k - 1] - a @ coef) > 5.0 * s_pred * np.sqrt(2.0):
+        if np.linalg.norm(uv[k - 1] - a @ coef) > 3.0 * s_pred * np.sqrt(2.0):
             break
         k -= 1
     return k

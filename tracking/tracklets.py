@@ -7,6 +7,9 @@ tracklet on something else (a person's hand confirmed during the wind-up) starts
 the flight's motion does not lead to. The chain with the most detections whose consecutive
 tracklets link is kept; the rest are dropped.
 
+Then single detections off the flight (a jump to the thrower's hand beside the released disc,
+to a person over a half-hidden disc) are dropped: :func:`drop_jumps`.
+
 Link test: a straight line in time fitted to the earlier tracklet's last detections (at most
 :data:`FIT_LAST`; a short tracklet's acceleration is too noisy to extrapolate over a gap) is
 extrapolated to the later one's first detection; they link if it is off by less than
@@ -79,3 +82,37 @@ def flight_chain(tracklets: Sequence[Sequence[_Det]]) -> list[_Det]:
         chain[:0] = list(tracklets[j])
         j = prev[j]
     return chain
+
+
+JUMP_WINDOW = 4  # detections each side fitted to judge one
+JUMP_SIGMAS = 6.0  # robust spreads of the residuals beyond which a detection is a jump
+
+
+def drop_jumps(dets: Sequence[_Det]) -> list[_Det]:
+    """The detections without those off the flight: each is compared with a quadratic in time
+    fitted to its :data:`JUMP_WINDOW` neighbours each side (within 0.1 s; at the track's ends,
+    the ``2 JUMP_WINDOW`` nearest on one side); one off it by more
+    than :data:`JUMP_SIGMAS` robust spreads of all such residuals and by more than
+    max(3 px, a quarter of its length) is dropped."""
+    n = len(dets)
+    if n < 2 * JUMP_WINDOW + 1:
+        return list(dets)
+    t = np.array([d.t for d in dets])
+    uv = np.array([_uv(d) for d in dets])
+    res = np.full(n, np.nan)
+    for i in range(n):
+        # at a track's end its neighbours are on one side: extrapolated from the next ones
+        lo = max(0, min(i - JUMP_WINDOW, n - 1 - 2 * JUMP_WINDOW))
+        j = [k for k in range(lo, min(n, lo + 2 * JUMP_WINDOW + 1))
+             if k != i and abs(t[k] - t[i]) <= 0.1]
+        if len(j) < JUMP_WINDOW + 1:
+            continue
+        coef = np.polyfit(t[j] - t[i], uv[j], 2)
+        res[i] = float(np.hypot(*(uv[i] - coef[-1])))
+    ok = np.isfinite(res)
+    if not ok.any():
+        return list(dets)
+    spread = 1.4826 * float(np.median(res[ok]))
+    keep = [d for d, r in zip(dets, res, strict=True)
+            if not (r > JUMP_SIGMAS * spread and r > max(3.0, 0.25 * d.blob.major))]
+    return keep
