@@ -302,11 +302,14 @@ class BackgroundModel:
         for _ in range(LK_ITERATIONS):
             r = fp - gain * b
             ok = still & (np.abs(r) < self.low_thr_y)
-            a, c, rv = gx[ok], gy[ok], r[ok]
-            A = gain * gain * np.array([[a @ a, a @ c], [a @ c, c @ c]], dtype=np.float64)
+            # float64 sums in numpy's own (pairwise, single-threaded) order: a threaded BLAS
+            # dot product's rounding depends on the threads it gets, and the dead band is sharp
+            a, c, rv = (x[ok].astype(np.float64) for x in (gx, gy, r))
+            saa, sac, scc = float(np.sum(a * a)), float(np.sum(a * c)), float(np.sum(c * c))
+            A = gain * gain * np.array([[saa, sac], [sac, scc]])
             if not A[0, 0] > 0 or np.linalg.det(A) < 1e-6 * A[0, 0] * A[1, 1]:
                 return (0.0, 0.0)  # no texture to register on
-            step = -np.linalg.solve(A, gain * np.array([a @ rv, c @ rv], dtype=np.float64))
+            step = -np.linalg.solve(A, gain * np.array([np.sum(a * rv), np.sum(c * rv)]))
             d += step
             if np.hypot(*d) * self.low_scale < deadband:
                 return (0.0, 0.0)

@@ -82,7 +82,9 @@ def coarse_candidates(fg: Foreground, *, size_range: tuple[float, float] = (4.0,
         box = (x * s - pad, y * s - pad, (x + w) * s + pad, (y + h) * s + pad)
         # small components (a few coarse px) have no meaningful shape: rank them as compact
         shape = fill if min(w, h) >= 4 else 1.0
-        ranked.append(((0 if close else 1, -shape, -area), Candidate(box, u, v, float(extent), fill)))
+        # (ties broken by position: OpenCV's parallel labelling may number components in any
+        # order)
+        ranked.append(((0 if close else 1, -shape, -area, y, x), Candidate(box, u, v, float(extent), fill)))
     ranked.sort(key=lambda r: r[0])
     return [c for _, c in ranked[:max_candidates]], len(ranked)
 

@@ -187,6 +187,9 @@ def _shape(c: np.ndarray, min_major: float, max_major: float) -> tuple[float, fl
     """Area (px^2) and solidity of an ellipse-like contour in the size range, else None."""
     if len(c) < 5:
         return None
+    # OpenCV perturbs a degenerate point set (a few pixels on a line) with its global random
+    # generator before fitting: seeded, the fit does not depend on what ran before
+    cv2.setRNGSeed(0)
     (_, _), (a1, a2), _ = cv2.fitEllipse(c)
     (_, _), (r1, r2), _ = cv2.minAreaRect(c)
     if min(a1, a2) < 0.5 or max(a1, a2) < 0.8 * max(r1, r2):  # degenerate fit (1-2 px line)
