@@ -433,7 +433,6 @@ class DiscAssociator:
                 continue
             back.accept(Detection(index, -t, blob))
             found.append(Detection(index, t, blob))
-        self._budget = 0
         return found[::-1]
 
     @staticmethod
