@@ -1,29 +1,70 @@
 """Association of per-frame blobs into one disc track per camera, gated by a pixel Kalman filter.
 
 Each camera is tracked in the image with a constant-acceleration Kalman filter (filterpy) on
-``(u, v)``. Search mode (no lock): coarse whole-frame search; every blob of disc-like shape
-starts or extends a hypothesis; a hypothesis with 3 consecutive gated hits that moves at least
-``MIN_SPEED_PX`` per frame is confirmed (the fastest, if several).
+``(u, v)``.
+
+Search mode (no lock): the frame's coarse candidates (:mod:`tracking.candidates`), ranked,
+and at most :data:`MAX_MEASURED` sub-pixel measurements per frame; every disc-like blob that
+is most of its coarse component (not a part of a person) starts or extends a hypothesis. A
+hypothesis is confirmed as the disc after :data:`CONFIRM_HITS` gated hits (the fourth and
+later ones tests of the constant-acceleration prediction: a limb or a shadow that jerks about
+fails them) that move at least :data:`MIN_SPEED_PX` per frame between any two of them (a
+ghost of the background, a flag, a limb that stops does not move), turning by less than 60
+degrees between steps (a flickering speck or a swinging arm turns back), fast for their size
+(:func:`min_relative_speed`: a walking person's head is not), with a consistent size; among
+several the one with the largest score (contrast x sqrt(area)) wins, the disc rather than its
+shadow.
+
+On confirmation the track is followed backwards through the last :data:`BACKTRACK`
+frames of the search (the disc beside the thrower's hand right after release, or too faint
+for the whole-frame search, is found where the track says it was).
+
 Locked mode: detection runs at full resolution only in a region of interest around the
 prediction; a blob is accepted if its Mahalanobis distance ``d^2 = r^T S^-1 r`` is inside the
-gate (chi-square, 2 dof) and its size agrees with the track's. A lock is dropped after
-``max_misses`` frames without an accepted blob (the disc left the view): a gap.
+gate (chi-square, 2 dof), its size agrees with the track's and its colour with the disc's
+learned colour; outside the gate but within :data:`WIDE_GATE_CHI2`, the one blob of the disc's
+size and colour is taken as a manoeuvre (a bounce, the release) and the filter's motion
+estimate is widened. A lock is dropped after ``max_misses`` frames without an accepted blob (the
+disc left the view or is hidden): a gap; and when what it follows stops flying (slower than
+half the confirmation's relative speed, or more than two manoeuvres, over the last
+:data:`FLYING_WINDOW` detections).
+
+The measurement noise of the gate grows with the blob (``max(sigma_px, 0.03 major)``): the
+centroid of a large, blurred, irregular blob on real footage wanders by a few pixels.
 """
 
 from __future__ import annotations
 
 import functools
 import math
-from dataclasses import dataclass, field
+from collections import deque
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from filterpy.kalman import KalmanFilter
 
-from .detect import BackgroundModel, Blob, coarse_candidates, measure_blobs
+from .background import Foreground
+from .candidates import BLUR_ALLOWANCE, box_around, coarse_candidates
+from .detect import Blob, measure_blobs
 from .motion import transition_ca
+from .tracklets import drop_jumps, flight_chain
 
 GATE_CHI2 = 16.0  # 2-dof chi-square at p = 3.4e-4
+WIDE_GATE_CHI2 = 100.0  # locked: a lone blob of the disc's size and colour within 10 sigma
 MIN_SPEED_PX = 0.75  # px / frame a candidate must move to be confirmed as the disc
+MIN_DISC_SPEED = 4.0  # m/s: slower than this a blob is not taken for a flying disc
+CONFIRM_HITS = 5  # detections of a hypothesis before it is confirmed
+MIN_OF_COMPONENT = 0.5  # a search blob's major axis over its coarse component's extent
+MAX_TENTATIVE = 12  # hypotheses followed at once in search mode
+MAX_CANDIDATES = 8  # coarse candidates measured per frame in search mode
+MAX_MEASURED = 12  # sub-pixel blob measurements per frame (the expensive step)
+MAX_TURN_COS = 0.5  # cos(60 deg): a confirmed hypothesis turns less than this between steps
+SIZE_TOL = 0.45  # |log(major / track's major)| accepted
+FALLBACK_SIZE_TOL = 0.25  # the same for the second looks (lower thresholds, colour key)
+LOCKED_SENSITIVITY = 0.5  # threshold scale of the second look for a faint disc where expected
+FLYING_WINDOW = 2 * CONFIRM_HITS  # locked detections over which the lock must still fly
+BACKTRACK = 30  # search-mode frames kept to look back from a newly confirmed track
+CHROMA_TOL = 24.0  # DN: a blob's chroma this far from the disc's learned chroma is not the disc
 
 
 @functools.lru_cache(maxsize=64)
@@ -38,13 +79,32 @@ def _transition(dt: float, q_px: float) -> tuple[np.ndarray, np.ndarray]:
     return F, Q
 
 
+def min_relative_speed(diameter: float, *, min_speed: float = MIN_DISC_SPEED) -> float:
+    """Image speed in blob lengths per second below which a blob is not a flying disc, 1/s.
+
+    A disc of diameter ``d`` (m) at range ``Z`` flying at ``v`` (m/s) across the view moves
+    ``f v / Z`` px/s while its major axis is at most ``f d / Z`` px: at least ``v / d`` of its
+    lengths per second, ``0.7 v / d`` allowing a flight 45 degrees off the image plane. A
+    walking person's head (0.2 m at 1.5 m/s) makes ~7.5, a disc thrown at 4 m/s or more
+    ~10.4 (the default) and up.
+    """
+    return 0.7 * min_speed / diameter
+
+
 @dataclass
 class Detection:
-    """One accepted disc detection: camera frame index, time (s) and the blob (px)."""
+    """One accepted disc detection: camera frame index, time (s), the blob (px) and the
+    tracklet (confirmation) it belongs to."""
 
     frame: int
     t: float
     blob: Blob
+    tracklet: int = 0
+
+
+def _median(values: list[float]) -> float:
+    s, n = sorted(values), len(values)
+    return float(s[n // 2] if n % 2 else 0.5 * (s[n // 2 - 1] + s[n // 2]))
 
 
 class _Hypothesis:
@@ -55,16 +115,22 @@ class _Hypothesis:
         # state u v du dv ddu ddv
         kf.x = np.array([det.blob.u, det.blob.v, 0.0, 0.0, 0.0, 0.0])
         big = max(det.blob.major, 10.0)
-        kf.P = np.diag([sigma_px**2, sigma_px**2, (300 * big) ** 2, (300 * big) ** 2,
+        self.sigma0 = sigma_px
+        sigma = self._sigma(det.blob.major)
+        kf.P = np.diag([sigma**2, sigma**2, (300 * big) ** 2, (300 * big) ** 2,
                         (3000 * big) ** 2, (3000 * big) ** 2])
         kf.H = np.zeros((2, 6))
         kf.H[0, 0] = kf.H[1, 1] = 1.0
-        kf.R = np.eye(2) * sigma_px**2
+        kf.R = np.eye(2) * sigma**2
         self.kf, self.q_px = kf, q_px
         self.dets = [det]
         self.t = det.t
         self.misses = 0
         self.majors = [det.blob.major]
+        self.manoeuvres: list[int] = []  # frames (about) of wide-gate updates
+
+    def _sigma(self, major: float) -> float:
+        return max(self.sigma0, 0.03 * major) if math.isfinite(major) else self.sigma0
 
     def predict(self, t: float) -> None:
         dt = t - self.t
@@ -80,8 +146,7 @@ class _Hypothesis:
         recent = self.majors[-9:]
         if any(m != m for m in recent):
             return float("nan")
-        s, n = sorted(recent), len(recent)
-        return float(s[n // 2] if n % 2 else 0.5 * (s[n // 2 - 1] + s[n // 2]))
+        return _median(recent)
 
     def innovation(self, blob: Blob) -> float:
         r = np.array([blob.u, blob.v]) - self.kf.x[:2]
@@ -92,38 +157,140 @@ class _Hypothesis:
         S = self.kf.P[:2, :2] + self.kf.R
         return math.sqrt(GATE_CHI2 * float(np.max(np.linalg.eigvalsh(S))))
 
+    def still_flying(self, min_rel_speed: float) -> bool:
+        """Over the last :data:`FLYING_WINDOW` detections: fast for its size (half the
+        confirmation's :func:`min_relative_speed`) with at most two manoeuvres."""
+        recent = self.dets[-FLYING_WINDOW:]
+        if len(recent) < FLYING_WINDOW:
+            return True
+        a, b = recent[0], recent[-1]
+        speed = math.hypot(b.blob.u - a.blob.u, b.blob.v - a.blob.v) / max(b.t - a.t, 1e-9)
+        fast = speed >= 0.5 * min_rel_speed * self.major if self.major > 0 else True
+        return fast and sum(1 for f in self.manoeuvres if f >= a.frame) <= 2
+
+    def manoeuvre(self) -> None:
+        """Forget the velocity and acceleration estimates' confidence (``P``'s motion block
+        widened) before an update far outside the gate."""
+        self.manoeuvres.append(self.dets[-1].frame + 1)
+        big = max(self.major, 10.0) if math.isfinite(self.major) else 10.0
+        self.kf.P[2:, :] = 0.0
+        self.kf.P[:, 2:] = 0.0
+        self.kf.P[2:, 2:] = np.diag([(30 * big) ** 2] * 2 + [(300 * big) ** 2] * 2)
+
     def accept(self, det: Detection) -> None:
+        self.kf.R = np.eye(2) * self._sigma(self.major) ** 2
         self.kf.update(np.array([det.blob.u, det.blob.v]))
         self.dets.append(det)
         self.majors.append(det.blob.major)
         self.misses = 0
 
     def speed(self) -> float:
-        """Mean image displacement per frame over the accepted detections, px."""
-        a, b = self.dets[0], self.dets[-1]
-        frames = max(1, b.frame - a.frame)
-        return math.hypot(b.blob.u - a.blob.u, b.blob.v - a.blob.v) / frames
+        """Slowest image displacement per frame between consecutive detections, px: a flying
+        disc moves in every frame, a ghost or a limb that stops does not."""
+        return min(math.hypot(b.blob.u - a.blob.u, b.blob.v - a.blob.v) / max(1, b.frame - a.frame)
+                   for a, b in zip(self.dets[:-1], self.dets[1:], strict=True))
 
-    def size_ok(self, blob: Blob) -> bool:
-        """The blob's major axis is within a factor e^0.45 of the track's recent median.
+    def relative_speed(self) -> float:
+        """Mean image speed over the detections in blob lengths (median major) per second."""
+        a, b = self.dets[0], self.dets[-1]
+        if not (b.t > a.t and self.major > 0):
+            return 0.0
+        return math.hypot(b.blob.u - a.blob.u, b.blob.v - a.blob.v) / (b.t - a.t) / self.major
+
+    def straight(self) -> bool:
+        """Each displacement between consecutive detections turns by less than 60 degrees
+        from the one before: a flight goes one way, a flickering speck or a swinging limb
+        turns back."""
+        steps = [(b.blob.u - a.blob.u, b.blob.v - a.blob.v)
+                 for a, b in zip(self.dets[:-1], self.dets[1:], strict=True)]
+        return all(p[0] * q[0] + p[1] * q[1] > MAX_TURN_COS * math.hypot(*p) * math.hypot(*q)
+                   for p, q in zip(steps[:-1], steps[1:], strict=True))
+
+    def score(self) -> float:
+        """Median contrast (DN) x sqrt(median coverage area, px^2) of the detections."""
+        c = _median([d.blob.contrast for d in self.dets if math.isfinite(d.blob.contrast)] or [1.0])
+        return c * math.sqrt(max(_median([d.blob.area for d in self.dets]), 0.0))
+
+    def size_ok(self, blob: Blob, *, tol: float = SIZE_TOL) -> bool:
+        """The blob's major axis is within a factor ``e^tol`` of the track's recent median,
+        and its area within ``e^(2 tol)`` of theirs (a thin edge nearby is not the disc seen
+        open).
 
         A degenerate (zero or non-finite) size on either side never matches, and never raises.
         """
         ref, major = self.major, blob.major
         if not (math.isfinite(ref) and math.isfinite(major) and ref > 0 and major > 0):
             return False
-        return abs(math.log(major / ref)) < 0.45
+        area = _median([d.blob.area for d in self.dets[-9:]])
+        if not (area > 0 and blob.area > 0):
+            return False
+        return abs(math.log(major / ref)) < tol and abs(math.log(blob.area / area)) < 2 * tol
+
+    def chroma(self) -> tuple[float, float, float] | None:
+        """``(U, V, CHROMA_TOL)`` of the last 3 detections' median chroma (None without)."""
+        recent = [d.blob.colour for d in self.dets[-3:] if len(d.blob.colour) == 3]
+        if not recent:
+            return None
+        return _median([c[1] for c in recent]), _median([c[2] for c in recent]), CHROMA_TOL
+
+    def colour_ok(self, blob: Blob) -> bool:
+        """The blob's chroma is within :data:`CHROMA_TOL` of the median of the last 3
+        detections' (a disc's colour changes slowly as it turns and the light changes; a
+        person's shirt beside it is another colour at once). True without colour."""
+        recent = [d.blob.colour for d in self.dets[-3:] if len(d.blob.colour) == 3]
+        if len(blob.colour) < 3 or not recent:
+            return True
+        cu, cv = _median([c[1] for c in recent]), _median([c[2] for c in recent])
+        return math.hypot(blob.colour[1] - cu, blob.colour[2] - cv) < CHROMA_TOL
 
 
 @dataclass
 class CameraTrack:
-    """Result of tracking the disc in one camera's video."""
+    """Result of tracking the disc in one camera's video.
+
+    Attributes
+    ----------
+    camera : str
+    detections : list of Detection
+        The disc's detections in frame order.
+    frames_read : int
+    gaps : list of dict
+        Runs of frames without the disc inside the track.
+    rejected_blobs : int
+        Measured blobs not taken as the disc.
+    measured : int
+        Sub-pixel blob measurements made (the expensive step).
+    max_measured : int
+        The most made in one frame (bounded by :data:`MAX_MEASURED`).
+    skipped_candidates : int
+        Coarse candidates left unmeasured by the per-frame cap.
+    lookback_measured : int
+        Sub-pixel measurements made looking back from newly confirmed tracks (at most
+        :data:`MAX_MEASURED` per looked-back frame, :data:`BACKTRACK` frames per confirmation).
+    shifts : (n, 2) ndarray
+        Each frame's image shift against the background (camera shake), px.
+    dropped_tracklets : int
+        Detections of tracklets that do not continue the flight, and single jumps off it
+        (:mod:`tracking.tracklets`).
+    held : list of Detection
+        Detections before free flight (the disc in the thrower's hand), not in ``detections``.
+    free_flight : Detection or None
+        The first detection in free flight (:mod:`tracking.release`).
+    """
 
     camera: str
     detections: list[Detection] = field(default_factory=list)
     frames_read: int = 0
     gaps: list[dict] = field(default_factory=list)
     rejected_blobs: int = 0
+    measured: int = 0
+    max_measured: int = 0
+    skipped_candidates: int = 0
+    lookback_measured: int = 0
+    shifts: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    dropped_tracklets: int = 0
+    held: list[Detection] = field(default_factory=list)
+    free_flight: Detection | None = None
 
 
 class DiscAssociator:
@@ -133,15 +300,22 @@ class DiscAssociator:
     ----------
     camera_name : str
     size_range : (float, float)
-        Plausible full major axis of the disc, px (from the rig and a range of distances).
+        Plausible full major axis of the disc, px (from the rig and a range of distances, or
+        ``--disc-px``).
     sigma_px, q_px : float
-        Pixel noise (px) and white-jerk spectral density (px^2/s^5) of the gating filter.
+        Smallest pixel noise (px) and white-jerk spectral density (px^2/s^5) of the gating
+        filter.
     max_misses : int
         Frames without a gated blob after which the lock is dropped.
+    min_rel_speed : float
+        Image speed, in the blob's own lengths per second, a hypothesis must reach to be
+        confirmed (:func:`min_relative_speed`).
     """
 
     def __init__(self, camera_name: str, *, size_range: tuple[float, float] = (4.0, 1e9),
-                 sigma_px: float = 1.0, q_px: float = 1e7, max_misses: int = 6) -> None:
+                 sigma_px: float = 1.0, q_px: float = 1e7, max_misses: int = 6,
+                 min_rel_speed: float = 0.0) -> None:
+        self.min_rel_speed = float(min_rel_speed)
         self.result = CameraTrack(camera=camera_name)
         self.size_range = size_range
         self.sigma_px, self.q_px, self.max_misses = sigma_px, q_px, max_misses
@@ -149,42 +323,52 @@ class DiscAssociator:
         self.tentative: list[_Hypothesis] = []
         self._last_frame: tuple[int, float] | None = None
         self._gap_start: tuple[int, float] | None = None
+        self._budget = MAX_MEASURED
+        self._recent: deque[tuple[int, float, Foreground]] = deque(maxlen=BACKTRACK)
+        self._tracklet = 0
 
     # ------------------------------------------------------------------ per frame
-    def process(self, index: int, t: float, image: np.ndarray, bg: BackgroundModel) -> None:
+    def process(self, index: int, t: float, fg: Foreground) -> None:
         """Detect and associate in one frame (``t`` flight time, s)."""
         self.result.frames_read += 1
+        self._budget = MAX_MEASURED
         if self.locked is not None:
-            self._process_locked(index, t, image, bg)
+            self._process_locked(index, t, fg)
         else:
-            self._process_search(index, t, image, bg)
+            self._process_search(index, t, fg)
+        used = MAX_MEASURED - self._budget
+        self.result.measured += used
+        self.result.max_measured = max(self.result.max_measured, used)
         self._last_frame = (index, t)
 
-    def _blobs(self, image: np.ndarray, bg: BackgroundModel, box) -> list[Blob]:
-        lo, hi = self.size_range
-        blobs = measure_blobs(image, bg, box, min_major=lo, max_major=hi)
+    def _blobs(self, fg: Foreground, box, *, size_range=None, sensitivity: float = 1.0,
+               split: bool = False, key=None) -> list[Blob]:
+        """Measured blobs in ``box`` within the per-frame budget, border blobs left out."""
+        if self._budget <= 0:
+            self.result.skipped_candidates += 1
+            return []
+        lo, hi = size_range or self.size_range
+        blobs = measure_blobs(fg, box, min_major=lo, max_major=hi, max_blobs=self._budget,
+                              sensitivity=sensitivity, split=split, key=key)
+        self._budget -= len(blobs)
         good = [b for b in blobs if not b.touches_border]
         self.result.rejected_blobs += len(blobs) - len(good)
         return good
 
-    def _process_locked(self, index: int, t: float, image: np.ndarray, bg: BackgroundModel) -> None:
+    def _process_locked(self, index: int, t: float, fg: Foreground) -> None:
         h = self.locked
         h.predict(t)
-        u, v = h.kf.x[:2]
-        half = h.gate_radius() + 0.75 * h.major + 6.0
-        box = (u - half, v - half, u + half, v + half)
-        best, best_d2 = None, GATE_CHI2
-        for b in self._blobs(image, bg, box):
-            d2 = h.innovation(b)
-            if d2 < best_d2 and h.size_ok(b):
-                best, best_d2 = b, d2
-            else:
-                self.result.rejected_blobs += 1
+        best = self._find(h, fg)
         if best is not None:
             if h.misses and self._gap_start is not None:
                 self._close_gap(index, t)
-            h.accept(Detection(index, t, best))
+            h.accept(Detection(index, t, best, self._tracklet))
             self.result.detections.append(h.dets[-1])
+            if not h.still_flying(self.min_rel_speed):
+                # what the lock follows has slowed to a walk or keeps jerking about: not a
+                # disc in flight (a person's hand confirmed by a fast swing); search again
+                self.locked, self.tentative = None, []
+                self._gap_start = (index, t)
             return
         if h.misses == 0:
             self._gap_start = self._last_frame or (index, t)
@@ -193,13 +377,99 @@ class DiscAssociator:
             self.locked = None  # lost; gap stays open until re-acquisition or end
             self.tentative = []
 
-    def _process_search(self, index: int, t: float, image: np.ndarray, bg: BackgroundModel) -> None:
-        blobs: list[Blob] = []
-        for box in coarse_candidates(image, bg):
-            blobs.extend(self._blobs(image, bg, box))
-        used: set[int] = set()
+    def _find(self, h: _Hypothesis, fg: Foreground, *, manoeuvre: bool = True) -> Blob | None:
+        """The disc near a followed hypothesis' prediction (after ``h.predict``), or None.
+
+        Measured at full resolution in a region of interest around the prediction, for the
+        track's own size (a person the disc passes is not measured), with blobs that are not
+        ellipse-like split by contrast class (the disc touching the thrower's hand).
+        """
+        u, v = h.kf.x[:2]
+        half = h.gate_radius() + 0.75 * h.major + 6.0
+        ref = h.major
+        size = (ref * math.exp(-SIZE_TOL), ref * math.exp(SIZE_TOL)) if math.isfinite(ref) else None
+        key = h.chroma()
+        passes = [(1.0, None), (LOCKED_SENSITIVITY, None)] + ([(LOCKED_SENSITIVITY, key)] if key else [])
+        for n, (sensitivity, k) in enumerate(passes):
+            # a faint disc (its contrast near the threshold) is looked for again with lower
+            # thresholds: in the small region where it is expected, a few false pixels are
+            # harmless; then by its learned colour alone (beside a hand of another colour).
+            # These second looks take only a blob inside the gate and close to the track's size
+            blobs = self._blobs(fg, box_around(u, v, half), size_range=size,
+                                sensitivity=sensitivity, split=True, key=k)
+            if n:
+                blobs = [b for b in blobs if h.size_ok(b, tol=FALLBACK_SIZE_TOL)]
+            best = self._choose(h, blobs, manoeuvre=manoeuvre and n == 0)
+            self.result.rejected_blobs += len(blobs) - (best is not None)
+            if best is not None:
+                return best
+        return None
+
+    def _look_back(self, h: _Hypothesis) -> list[Detection]:
+        """Detections of a newly confirmed track in the frames before its first one, found by
+        following it backwards in time through the last :data:`BACKTRACK` frames (the disc
+        was there, but beside the thrower's hand or too faint for the whole-frame search).
+        Only blobs inside the gate are taken (no manoeuvre: the release, seen backwards, is
+        where the disc's motion ends and the hand's begins). Each looked-back frame has its
+        own measurement budget."""
+        first = h.dets[0]
+        rev = [Detection(d.frame, -d.t, d.blob) for d in reversed(h.dets)]
+        back = _Hypothesis(rev[0], sigma_px=self.sigma_px, q_px=self.q_px)
+        for d in rev[1:]:
+            back.predict(d.t)
+            back.accept(d)
+        found: list[Detection] = []
+        for index, t, fg in reversed(self._recent):
+            if index >= first.frame:
+                continue
+            back.predict(-t)
+            self._budget = MAX_MEASURED
+            blob = self._find(back, fg, manoeuvre=False)
+            self.result.lookback_measured += MAX_MEASURED - self._budget
+            if blob is None:
+                back.misses += 1
+                if back.misses >= self.max_misses:
+                    break
+                continue
+            back.accept(Detection(index, -t, blob))
+            found.append(Detection(index, t, blob))
+        return found[::-1]
+
+    @staticmethod
+    def _choose(h: _Hypothesis, blobs: list[Blob], *, manoeuvre: bool = True) -> Blob | None:
+        """The blob the locked track takes: the gated one of the disc's size and colour
+        nearest the prediction, else the only one of them within the wide gate (a manoeuvre:
+        a bounce, a gust, the filter's acceleration still settling; the motion is re-learnt
+        from it on)."""
+        like = [(h.innovation(b), i) for i, b in enumerate(blobs) if h.size_ok(b) and h.colour_ok(b)]
+        gated = [c for c in like if c[0] < GATE_CHI2]
+        if gated:
+            return blobs[min(gated)[1]]
+        wide = [c for c in like if c[0] < WIDE_GATE_CHI2]
+        if manoeuvre and len(wide) == 1:
+            h.manoeuvre()
+            return blobs[wide[0][1]]
+        return None
+
+    def _process_search(self, index: int, t: float, fg: Foreground) -> None:
+        self._recent.append((index, t, fg))
         for h in self.tentative:
             h.predict(t)
+        near = [(float(h.kf.x[0]), float(h.kf.x[1]),
+                 h.gate_radius() if len(h.dets) > 1 else 3 * h.major + 10) for h in self.tentative]
+        cands, n_all = coarse_candidates(fg, size_range=self.size_range, near=near,
+                                         max_candidates=MAX_CANDIDATES)
+        self.result.skipped_candidates += n_all - len(cands)
+        blobs: list[Blob] = []
+        lo, hi = self.size_range
+        for c in cands:
+            # a blob must be most of its coarse component: a sliver of a person's outline, a
+            # hand or a face is part of something larger, a flying disc is on its own
+            least = max(lo, MIN_OF_COMPONENT * c.extent - 2 * fg.bg.low_scale)
+            blobs.extend(self._blobs(fg, c.box, size_range=(least, BLUR_ALLOWANCE * hi)))
+        used: set[int] = set()
+        # the longest hypotheses choose first
+        for h in sorted(self.tentative, key=lambda h: -len(h.dets)):
             cand = [(h.innovation(b), i) for i, b in enumerate(blobs)
                     if i not in used and h.size_ok(b)]
             cand = [c for c in cand if c[0] < GATE_CHI2 or len(h.dets) == 1]
@@ -214,18 +484,26 @@ class DiscAssociator:
                 h.misses += 1
         self.tentative = [h for h in self.tentative if h.misses == 0]
         for i, b in enumerate(blobs):
-            if i not in used and len(self.tentative) < 8:
+            if i not in used and len(self.tentative) < MAX_TENTATIVE:
                 self.tentative.append(_Hypothesis(Detection(index, t, b), sigma_px=self.sigma_px,
                                                   q_px=self.q_px))
         # a flying disc moves: a blob that stays put (a person's limb, a flag, a ghost of the
-        # background) is not confirmed; among the moving ones the fastest wins
-        confirmed = [h for h in self.tentative if len(h.dets) >= 3 and h.speed() >= MIN_SPEED_PX]
+        # background) is not confirmed; among the moving ones the strongest wins
+        confirmed = [h for h in self.tentative
+                     if len(h.dets) >= CONFIRM_HITS and h.speed() >= MIN_SPEED_PX and h.straight()
+                     and h.relative_speed() >= self.min_rel_speed]
         if confirmed:
-            h = max(confirmed, key=lambda h: h.speed())
+            h = max(confirmed, key=lambda h: h.score())
             self.locked, self.tentative = h, []
+            used = MAX_MEASURED - self._budget
+            earlier = self._look_back(h)
+            self._budget = MAX_MEASURED - used
+            self._recent.clear()
+            self._tracklet += 1
+            dets = [replace(d, tracklet=self._tracklet) for d in earlier + h.dets]
             if self._gap_start is not None:
-                self._close_gap(h.dets[0].frame, h.dets[0].t)
-            self.result.detections.extend(h.dets)
+                self._close_gap(dets[0].frame, dets[0].t)
+            self.result.detections.extend(dets)
 
     def _close_gap(self, index: int, t: float) -> None:
         f0, t0 = self._gap_start
@@ -236,7 +514,8 @@ class DiscAssociator:
         self._gap_start = None
 
     def finish(self) -> CameraTrack:
-        """Close an open gap at the end of the clip and return the camera's track."""
+        """Close an open gap at the end of the clip, keep the flight's chain of tracklets
+        without jumps off it (:mod:`tracking.tracklets`) and return the camera's track."""
         if self._gap_start is not None and self._last_frame is not None:
             f0, t0 = self._gap_start
             f1, t1 = self._last_frame
@@ -244,7 +523,11 @@ class DiscAssociator:
                 self.result.gaps.append({"camera": self.result.camera, "from_frame": int(f0),
                                          "to_frame": None, "from_t": float(t0), "to_t": None,
                                          "missing_frames": int(f1 - f0), "at_end": True})
-        elif not self.result.detections and self._last_frame is not None:
-            pass
-        self.result.detections.sort(key=lambda d: d.frame)
+        dets = sorted(self.result.detections, key=lambda d: d.frame)
+        pieces: dict[int, list[Detection]] = {}
+        for d in dets:
+            pieces.setdefault(d.tracklet, []).append(d)
+        kept = drop_jumps(flight_chain(sorted(pieces.values(), key=lambda p: p[0].frame)))
+        self.result.dropped_tracklets = len(dets) - len(kept)
+        self.result.detections = kept
         return self.result

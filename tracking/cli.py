@@ -38,6 +38,9 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--fit", action="store_true", help="fit the aerodynamic model to the track "
                    "(needs the inference package)")
     p.add_argument("--no-rrd", action="store_true", help="skip track.rrd")
+    p.add_argument("--disc-px", metavar="MIN:MAX", help="the disc's plausible full length in the "
+                   "video(s), px (e.g. 20:90; default: from the rig, 2-150 m away, or from the "
+                   "image size)")
     p.add_argument("--size-systematic", type=float, default=None, metavar="FRACTION",
                    help="single camera: relative error of the disc's apparent size common to the "
                    "clip, in every sigma (default 0.03)")
@@ -46,6 +49,17 @@ def _parser() -> argparse.ArgumentParser:
                    "coordinate, e.g. its reprojection RMS) that sigma includes at least (default: "
                    "only what the cameras' disagreement shows)")
     return p
+
+
+def _disc_px(text: str | None) -> tuple[float, float] | None:
+    """``MIN:MAX`` (px) -> (MIN, MAX); checked by :func:`tracking.track`."""
+    if text is None:
+        return None
+    try:
+        lo, hi = (float(x) for x in text.split(":"))
+    except ValueError:
+        raise ValueError(f"--disc-px must be MIN:MAX in px (e.g. 20:90), got {text!r}") from None
+    return lo, hi
 
 
 def _run(args: argparse.Namespace) -> int:
@@ -85,6 +99,7 @@ def _run(args: argparse.Namespace) -> int:
     out = out or "track_out"
     tr = track(videos, rig=rig, out=out, progress=True, detections=args.detections, fps=args.fps,
                overwrite=args.overwrite, recording=not args.no_rrd, extra=extra,
+               disc_px=_disc_px(args.disc_px),
                **({} if args.size_systematic is None else {"size_systematic": args.size_systematic}),
                **({} if args.rig_error is None else {"rig_error": args.rig_error}))
     s = tr.summary

@@ -1,8 +1,12 @@
 """Run detection and association over one camera's video, streaming.
 
-Background samples: every 4th of the first 25 frames (a bounded look-ahead buffer), then a ring
-of every 12th frame that refreshes the median every 84 frames. Memory is constant in clip
-length (at most 25 full frames are held).
+Background samples (colour, :class:`tracking.background.BackgroundModel`): every 4th of the
+first 25 frames (a bounded look-ahead buffer), then a ring of every 8th frame that refreshes
+the model every 48 frames from the last 9 samples (72 frames). Memory is constant in clip
+length (at most 25 full frames are held). Each frame is compared with the model after its gain
+(exposure drift, flicker) and shift (camera shake) against the model are measured; detections
+are in the model's image frame (the pose its samples share: a shaking camera's mean pose over
+the 72 frames), and the shifts are summarised for ``track.json``.
 """
 
 from __future__ import annotations
@@ -14,29 +18,39 @@ from collections.abc import Callable
 
 import numpy as np
 
-from .associate import CameraTrack, DiscAssociator
+from dynamics.userwarnings import warning
+
+from .associate import CameraTrack, DiscAssociator, min_relative_speed
+from .background import BackgroundModel
 from .camera import Camera
-from .detect import BackgroundModel, axes_from_moments
+from .detect import axes_from_moments
+from .release import free_flight_start
+from .tracklets import drop_jumps
 from .video import iter_frames
 
 WARMUP = 25
 WARMUP_STEP = 4
-RING_STEP = 12
-RING_SIZE = 7
+RING_STEP = 8
+RING_SIZE = 9
+REFRESH_EVERY = 48
+
+
+NEAREST_M, FARTHEST_M = 2.0, 150.0  # range of the disc from a calibrated camera, m
 
 
 def size_range_px(camera: Camera | None, diameter: float, image_size: tuple[int, int]
                   ) -> tuple[float, float]:
-    """Plausible full major axis of the disc, px: ranges 0.7-150 m with a rig, else image-based."""
+    """Plausible full major axis of the disc, px: at 2-150 m with a rig (nearer, it is a blur
+    across the lens; a person walking past there is larger than a disc), else image-based."""
     w, h = image_size
     if camera is None:
         return 4.0, 0.5 * min(w, h)
     f = 0.5 * (camera.K[0, 0] + camera.K[1, 1])
-    return max(3.0, f * diameter / 150.0), min(0.9 * min(w, h), f * diameter / 0.7)
+    return max(3.0, f * diameter / FARTHEST_M), min(0.9 * min(w, h), f * diameter / NEAREST_M)
 
 
 def detect_video(path: str | os.PathLike, *, name: str, camera: Camera | None, diameter: float,
-                 time_offset: float = 0.0,
+                 time_offset: float = 0.0, disc_px: tuple[float, float] | None = None,
                  on_frame: Callable[[int], None] | None = None) -> tuple[CameraTrack, np.ndarray]:
     """Detect the disc in every frame of one video.
 
@@ -52,61 +66,110 @@ def detect_video(path: str | os.PathLike, *, name: str, camera: Camera | None, d
         Disc diameter, m.
     time_offset : float
         Flight time of the first frame, s (frame time = offset + container pts time).
+    disc_px : (float, float), optional
+        Plausible full major axis of the disc in this video, px (instead of the rig's range).
     on_frame : callable, optional
         Called with the frame index after each frame (progress bars).
 
     Returns
     -------
     (CameraTrack, ndarray)
-        Accepted detections with gaps/counts, and every frame's flight time (s).
+        Accepted detections with gaps/counts (``CameraTrack.shifts``: each frame's measured
+        image shift, px), and every frame's flight time (s).
     """
-    frames = iter_frames(path)
+    frames = iter_frames(path, colour=True)
     assoc: DiscAssociator | None = None
     buffer: list = []
     ring: deque = deque(maxlen=RING_SIZE)
     bg: BackgroundModel | None = None
     times: list[float] = []
+    shifts: list[tuple[float, float]] = []  # each frame's against its background model, px
 
     def run(fr) -> None:
         t = time_offset + fr.t
         times.append(t)
-        assoc.process(fr.index, t, fr.image, bg)
+        fg = bg.compare(fr.image, fr.chroma)
+        shifts.append(fg.shift)
+        assoc.process(fr.index, t, fg)
         if fr.index % RING_STEP == 0:
-            ring.append(fr.image.copy())
-        if fr.index > WARMUP and fr.index % (RING_STEP * RING_SIZE) == 0 and len(ring) == RING_SIZE:
+            ring.append((fr.image.copy(), fr.chroma.copy()))
+        if fr.index > WARMUP and fr.index % REFRESH_EVERY == 0 and len(ring) == RING_SIZE:
             _refresh(list(ring))
         if on_frame is not None:
             on_frame(fr.index)
 
     def _refresh(samples) -> None:
         nonlocal bg
-        bg = BackgroundModel(samples)
+        bg = BackgroundModel([s[0] for s in samples], chroma=[s[1] for s in samples])
+
+    def _start(samples) -> None:
+        nonlocal assoc
+        _refresh([(b.image, b.chroma) for b in samples])
+        h, w = buffer[0].image.shape[:2]
+        size = disc_px if disc_px is not None else size_range_px(camera, diameter, (w, h))
+        assoc = DiscAssociator(name, size_range=size, min_rel_speed=min_relative_speed(diameter))
 
     for fr in frames:
         if bg is None:
             buffer.append(fr)
             if len(buffer) < WARMUP:
                 continue
-            bg = BackgroundModel([b.image for b in buffer[::WARMUP_STEP]])
-            assoc = _make_assoc(name, camera, diameter, buffer[0].image.shape)
+            _start(buffer[::WARMUP_STEP])
             for b in buffer:
                 run(b)
             buffer = []
         else:
             run(fr)
     if bg is None:  # clip shorter than the warm-up
-        step = max(1, len(buffer) // 7)
-        bg = BackgroundModel([b.image for b in buffer[::step]])
-        assoc = _make_assoc(name, camera, diameter, buffer[0].image.shape)
+        _start(buffer[:: max(1, len(buffer) // 7)])
         for b in buffer:
             run(b)
     result = assoc.finish()
+    result.shifts = np.asarray(shifts, dtype=float).reshape(-1, 2)
+    _split_release(result)
     return result, np.asarray(times)
 
 
-def _make_assoc(name: str, camera: Camera | None, diameter: float, shape) -> DiscAssociator:
-    h, w = shape[:2]
-    return DiscAssociator(name, size_range=size_range_px(camera, diameter, (w, h)))
+def _split_release(ct: CameraTrack) -> None:
+    """Move the detections before free flight (:func:`tracking.release.free_flight_start`)
+    from ``ct.detections`` to ``ct.held`` (and the flight's jumps, judged again without the
+    hand's motion: :func:`tracking.tracklets.drop_jumps`); ``ct.free_flight`` is the first one
+    after."""
+    dets = ct.detections
+    if not dets:
+        return
+    k = free_flight_start(np.array([d.t for d in dets]), np.array([[d.blob.u, d.blob.v] for d in dets]))
+    ct.held = dets[:k]
+    if k:  # judged against the flight alone (the hand's motion hid a jump at its start)
+        free = drop_jumps(dets[k:])
+        ct.dropped_tracklets += len(dets) - k - len(free)
+        ct.detections = free
+    ct.free_flight = ct.detections[0]
+
+
+SHAKE_WARN_PX = 1.5  # camera shake (largest shift against the background) worth a warning, px
+SHAKE_MAX_FRACTION = 0.02  # of the image width: beyond this the camera moves too much to track
+
+
+def camera_shake(name: str, shifts: np.ndarray, width: int) -> tuple[dict[str, float], list[dict]]:
+    """Summary (``rms``, ``max``, px) of one camera's shake, each frame's image shift against
+    its background model (:attr:`CameraTrack.shifts`), and its warnings: ``camera_motion`` above
+    :data:`SHAKE_WARN_PX`, ``camera_moves_too_much`` above :data:`SHAKE_MAX_FRACTION` of the
+    image ``width`` (px)."""
+    mag = np.hypot(*shifts.T) if len(shifts) else np.zeros(1)
+    peak, rms = float(np.max(mag)), float(np.sqrt(np.mean(mag**2)))
+    warnings = []
+    if peak > SHAKE_MAX_FRACTION * width:
+        warnings.append(warning(
+            "camera_moves_too_much", f"camera {name} moves by up to {peak:.0f} px during the clip: "
+            "too much to track against a background; fix the camera (tripod) and film again",
+            camera=name, max_shift_px=peak))
+    elif peak > SHAKE_WARN_PX:
+        warnings.append(warning(
+            "camera_motion", f"camera {name} shakes by up to {peak:.1f} px (rms {rms:.1f} px); "
+            "detections were registered to the background, but check that the tripod is firm",
+            camera=name, max_shift_px=peak, rms_shift_px=rms))
+    return {"rms": rms, "max": peak}, warnings
 
 
 def deblurred_axes(track: CameraTrack, exposure: float) -> list[tuple[float, float, float, float]]:

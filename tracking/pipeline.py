@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from .checks import track_warnings
-from .detect_video import deblurred_axes, detect_video, direction_of
+from .detect_video import camera_shake, deblurred_axes, detect_video, direction_of
 from .disc_centroid import perspective_offsets
 from .noise_fit import SIGMA_RIG_RANGE, fit_noise
 from .rig import Rig, check_rig, load_rig
@@ -92,15 +92,19 @@ def resolve_inputs(videos: Sequence[str | os.PathLike], rig: Rig | str | os.Path
     return paths, rig
 
 
-def detect_all(paths: list[Path], rig: Rig | None, *, progress: bool = False
+def detect_all(paths: list[Path], rig: Rig | None, *, progress: bool = False,
+               disc_px: tuple[float, float] | None = None
                ) -> tuple[list[Measurement], dict[str, Any]]:
-    """Detect the disc in each video; returns the measurements and per-camera counts."""
+    """Detect the disc in each video; returns the measurements (free flight only) and
+    per-camera counts, the free flight's first frame, the camera shake and warnings
+    (``disc_px``: the disc's plausible major axis, px, instead of the rig's range)."""
     from tqdm import tqdm
 
     diameter = _disc_diameter()
     meas: list[Measurement] = []
     info: dict[str, Any] = {"frames_read": {}, "detections": {}, "gaps": [], "rejected_blobs": {},
-                            "videos": {}, "frame_times": {}}
+                            "videos": {}, "frame_times": {}, "free_flight": {}, "camera_shift_px": {},
+                            "warnings": []}
     for i, p in enumerate(paths):
         cam = rig[i] if rig is not None else None
         name = cam.name if cam is not None else f"cam{i}"
@@ -110,6 +114,7 @@ def detect_all(paths: list[Path], rig: Rig | None, *, progress: bool = False
         try:
             ct, times = detect_video(p, name=name, camera=cam, diameter=diameter,
                                      time_offset=cam.time_offset if cam is not None else 0.0,
+                                     disc_px=disc_px,
                                      on_frame=None if bar is None else lambda _k, bar=bar: bar.update(1))
         finally:
             if bar is not None:
@@ -125,6 +130,12 @@ def detect_all(paths: list[Path], rig: Rig | None, *, progress: bool = False
         info["gaps"].extend(ct.gaps)
         info["videos"][name] = str(p)
         info["frame_times"][name] = times
+        ff = ct.free_flight
+        info["free_flight"][name] = None if ff is None else {
+            "frame": int(ff.frame), "t": float(ff.t), "held_detections": len(ct.held)}
+        summary, warnings = camera_shake(name, ct.shifts, probe_video(p).width)
+        info["camera_shift_px"][name] = summary
+        info["warnings"].extend(warnings)
     return meas, info
 
 
@@ -205,6 +216,8 @@ def _summary_base(rig: Rig | None, info: dict[str, Any]) -> dict[str, Any]:
         "detections": info.get("detections", {}),
         "rejected_blobs": info.get("rejected_blobs", {}),
         "gaps": info.get("gaps", []),
+        "free_flight": info.get("free_flight", {}),
+        "camera_shift_px": info.get("camera_shift_px", {}),
     }
 
 
@@ -212,7 +225,8 @@ def track(videos: Sequence[str | os.PathLike] = (), *, rig: Rig | str | os.PathL
           out: str | os.PathLike | None = None, progress: bool = False,
           detections: str | os.PathLike | None = None, fps: float | None = None,
           overwrite: bool = False, recording: bool = True, extra=None,
-          size_systematic: float = SIZE_SYSTEMATIC, rig_error: float = 0.0) -> Track:
+          size_systematic: float = SIZE_SYSTEMATIC, rig_error: float = 0.0,
+          disc_px: tuple[float, float] | None = None) -> Track:
     """Track the disc: videos (or a detections CSV) -> :class:`Track`.
 
     Parameters
@@ -247,6 +261,9 @@ def track(videos: Sequence[str | os.PathLike] = (), *, rig: Rig | str | os.PathL
         least, e.g. the calibration's reprojection RMS; the data can show only the part of a
         rig error that crosses the epipolar lines (see ``docs/rig_errors.md``). Default 0: the
         rig error the data show, if any.
+    disc_px : (float, float), optional
+        The disc's plausible full major axis in the videos, px (instead of the rig's range
+        of 2-150 m, or the image-based one without a rig).
 
     Returns
     -------
@@ -266,6 +283,9 @@ def track(videos: Sequence[str | os.PathLike] = (), *, rig: Rig | str | os.PathL
     if not (math.isfinite(rig_error) and 0.0 <= rig_error <= SIGMA_RIG_RANGE[1]):
         raise ValueError(f"rig_error must be a pixel error in [0, {SIGMA_RIG_RANGE[1]:g}] px, "
                          f"got {rig_error}")
+    if disc_px is not None and not (len(disc_px) == 2 and all(math.isfinite(x) for x in disc_px)
+                                    and 1.0 <= disc_px[0] < disc_px[1]):
+        raise ValueError(f"disc_px must be MIN:MAX px with 1 <= MIN < MAX, got {disc_px}")
     if out is not None:
         outputs.check_target(out, overwrite=overwrite)
     if progress and rig is not None:
@@ -286,11 +306,12 @@ def track(videos: Sequence[str | os.PathLike] = (), *, rig: Rig | str | os.PathL
         paths, rig = resolve_inputs(videos, rig)
         rig_warnings = check_rig(rig) if rig is not None else []
         warm = start_warmup(rig) if rig is not None else None  # overlaps the video reading
-        meas, info = detect_all(paths, rig, progress=progress)
+        meas, info = detect_all(paths, rig, progress=progress, disc_px=disc_px)
         if warm is not None:
             warm.join()
         source = {}
     summary = {**source, **_summary_base(rig, info), "warnings": rig_warnings}
+    summary["warnings"].extend(info.get("warnings", []))
     summary["detections_total"] = len(meas)
     n_frames = sum(summary["frames_read"].values()) if summary["frames_read"] else 0
     summary["detection_rate"] = (len(meas) / n_frames) if n_frames else None

@@ -1,0 +1,514 @@
+"""Colour background of a fixed camera, and each frame's foreground against it.
+
+Model: from sample frames spread over time, per pixel and channel (luma Y at full resolution,
+chroma U, V at the video's 4:2:0 half resolution) the median ``m`` and the *envelope*
+``[lo, hi]``, the samples' order statistics of rank ``n // 3`` from either end (the
+terciles). A pixel is
+foreground where a channel leaves its band ``[min(m - t, lo - t/2), max(m + t, hi + t/2)]``,
+``t`` that channel's threshold (6 robust noise sigmas, with a floor): a still pixel's band is
+``m +- t``, a swaying leaf's or a flickering lamp's spans what the pixel does (and, for a
+pixel that varies, what its neighbours within :data:`SWAY_PX` do), so the background's own
+variation does not count. A moving disc covers a pixel in fewer than a
+quarter of the samples and leaves the envelope unchanged.
+
+Each frame is compared after two global corrections measured on the coarse image (luma
+down-sampled by :data:`LOW_SCALE`):
+
+* gain: the median ratio of frame to background luma (auto-exposure drift, mains flicker),
+  applied to the background luma when it departs from 1 by more than :data:`GAIN_DEADBAND`;
+* shift: the frame's translation against the background (a tripod in wind), by Lucas-Kanade
+  steps on the coarse luma with foreground pixels left out; when it exceeds
+  :data:`SHIFT_DEADBAND_PX` the background is resampled at the shifted position (its luma band
+  widened by the shift's error, :data:`REGISTRATION_ERROR_PX`, times the local gradient), and
+  measured centres are moved back into the background's image frame.
+
+Shadows (a ball's on the floor, a person's on the grass) are not foreground: pixels darker
+than the background by a factor ``r`` in :data:`SHADOW_RATIO` whose chroma's offset from
+neutral is the background's times ``r`` to half the chroma threshold (colour models only).
+
+Chroma siting: sample ``(i, j)`` of a 4:2:0 plane sits at luma position ``u = 2 j,
+v = 2 i + 0.5`` (H.264's default, "left").
+
+Pixel convention: OpenCV, pixel ``(u, v)`` is the centre of column ``u``, row ``v``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+LOW_SCALE = 4  # coarse image = luma / 4 (chroma / 2) per axis
+GAIN_DEADBAND = 0.01  # |gain - 1| below this: no gain correction
+SHIFT_DEADBAND_PX = 0.1  # full-resolution px; below this: no registration
+LK_ITERATIONS = 3
+REGISTRATION_ERROR_PX = 0.3  # px: the shift's error on shaking footage (rendered shake)
+SWAY_PX = 2  # px a varying pixel's envelope is widened to its neighbours'
+SHADOW_RATIO = (0.4, 0.92)  # luma / background luma of a shadow (with the background's chroma)
+
+
+def median_image(samples: list[np.ndarray]) -> np.ndarray:
+    """Per-pixel median of equally sized uint8 images (the lower middle value for an even count).
+
+    Equals ``np.partition(stack, (n-1)//2, axis=0)[(n-1)//2]``; see :func:`sorted_images`.
+    """
+    vals = sorted_images(samples)
+    return vals[(len(vals) - 1) // 2]
+
+
+def sorted_images(samples: list[np.ndarray]) -> list[np.ndarray]:
+    """Per-pixel order statistics of equally sized uint8 images: ``out[k]`` is each pixel's
+    ``k``-th smallest value.
+
+    An odd-even transposition sorting network of ``cv2.min``/``cv2.max`` compare-exchanges
+    (``n`` rounds sort ``n`` values exactly), without stacking the frames, at memory speed. It
+    works in place on copies of the samples plus one spare image (no fresh memory per exchange).
+    """
+    vals = [np.array(s, dtype=np.uint8, order="C", copy=True) for s in samples]
+    if any(v.shape != vals[0].shape or np.asarray(s).dtype != np.uint8
+           for v, s in zip(vals, samples, strict=True)):
+        raise ValueError("median_image needs uint8 images of one size")
+    n = len(vals)
+    spare = np.empty_like(vals[0])
+    for r in range(n):
+        for i in range(r % 2, n - 1, 2):  # compare-exchange (i, i+1): ascending order
+            cv2.min(vals[i], vals[i + 1], dst=spare)
+            cv2.max(vals[i], vals[i + 1], dst=vals[i + 1])
+            vals[i], spare = spare, vals[i]
+    return vals
+
+
+def threshold_for(noise: float, *, floor: float = 12.0) -> float:
+    """Foreground threshold on a channel's excess over its envelope, DN: 6 robust sigmas, at
+    least ``floor``."""
+    return max(floor, 6.0 * noise)
+
+
+def half(img: np.ndarray) -> np.ndarray:
+    """Down-sample by 2 per axis (2x2 means, OpenCV's fast area path)."""
+    h, w = img.shape[:2]
+    return cv2.resize(img, (max(1, w // 2), max(1, h // 2)), interpolation=cv2.INTER_AREA)
+
+
+def coarse(img: np.ndarray, factor: int) -> np.ndarray:
+    """Down-sample by ``factor`` (a power of 2) per axis, by repeated 2x2 means."""
+    while factor > 1:
+        img, factor = half(img), factor // 2
+    return img
+
+
+def _robust_noise(a: np.ndarray, b: np.ndarray) -> float:
+    """Robust sigma (1.4826 MAD) of ``a - b`` on every second pixel, DN (at least 1)."""
+    d = np.abs(a[::2, ::2].astype(np.int16) - b[::2, ::2].astype(np.int16))
+    return max(1.0, 1.4826 * float(np.median(d)))
+
+
+@dataclass(frozen=True)
+class _Channels:
+    """One plane's median and tercile envelope (uint8 arrays)."""
+
+    median: np.ndarray
+    lo: np.ndarray
+    hi: np.ndarray
+
+
+@dataclass(frozen=True)
+class _Band:
+    """One plane's median and background band (uint8 arrays): a value below ``lower`` or
+    above ``upper`` is foreground."""
+
+    median: np.ndarray
+    lower: np.ndarray
+    upper: np.ndarray
+
+
+def _band(med: np.ndarray, lo: np.ndarray, hi: np.ndarray, t: float
+          ) -> tuple[np.ndarray, np.ndarray]:
+    """Background band ``[min(med - t, lo - t/2), max(med + t, hi + t/2)]`` (uint8, saturated):
+    a still pixel's is ``med +- t``; a varying pixel's envelope ``[lo, hi]`` widens it."""
+    def full(x: float) -> np.ndarray:
+        return np.full_like(med, int(round(min(x, 255))))
+    lower = cv2.min(cv2.subtract(med, full(t)), cv2.subtract(lo, full(t / 2)))
+    upper = cv2.max(cv2.add(med, full(t)), cv2.add(hi, full(t / 2)))
+    return lower, upper
+
+
+def _outside_band(img: np.ndarray, med: np.ndarray, lo: np.ndarray, hi: np.ndarray, t: float,
+                  gain: float = 1.0) -> np.ndarray:
+    """Bool mask of float arrays: ``img`` outside ``gain`` times the band of :func:`_band`."""
+    lower = np.minimum(med - t, lo - 0.5 * t)
+    upper = np.maximum(med + t, hi + 0.5 * t)
+    return (img < gain * lower) | (img > gain * upper)
+
+
+def _channels(vals: list[np.ndarray], vary: float, t_low: float, factor: int
+              ) -> tuple[_Channels, _Band]:
+    """A plane's median and envelope from the samples' order statistics ``vals``, and the
+    band of the plane down-sampled by ``factor`` for the coarse threshold ``t_low``.
+
+    Where the samples vary by more than ``vary`` DN over 2x2 pixels or more (a swaying
+    branch, an edge the camera's shake moves; noise varies a pixel here and there) the
+    envelope is widened to its neighbours' within :data:`SWAY_PX` px: the samples catch part
+    of a slow sway, not all of it.
+    """
+    n = len(vals)
+    q = n // 3  # lower tercile order statistic (0 for fewer than 3 samples: the minimum)
+    med, lo, hi = vals[(n - 1) // 2], vals[q], vals[n - 1 - q]
+    varying = cv2.compare(cv2.subtract(hi, lo), int(round(vary)), cv2.CMP_GT)
+    # a sway or a shaken edge varies over a band of pixels; noise, here and there: opened away
+    varying = cv2.morphologyEx(varying, cv2.MORPH_OPEN, np.ones((2, 2), np.uint8))
+    if cv2.countNonZero(varying):
+        k = np.ones((2 * SWAY_PX + 1, 2 * SWAY_PX + 1), np.uint8)
+        near = cv2.dilate(varying, k) > 0
+        lo, hi = lo.copy(), hi.copy()
+        lo[near] = cv2.erode(lo, k)[near]
+        hi[near] = cv2.dilate(hi, k)[near]
+    cm = coarse(med, factor)
+    return _Channels(med, lo, hi), _Band(cm, *_band(cm, coarse(lo, factor), coarse(hi, factor), t_low))
+
+
+class BackgroundModel:
+    """Colour background of a fixed camera from sample frames spread over time.
+
+    Parameters
+    ----------
+    samples : sequence of (h, w) uint8 arrays
+        Luma of frames spread over time (an odd number >= 3 is best).
+    chroma : sequence of (2, ceil(h/2), ceil(w/2)) uint8 arrays, optional
+        The same frames' 4:2:0 chroma planes (:attr:`tracking.video.Frame.chroma`); without
+        them the model is luma only.
+    low_scale : int
+        Down-sampling factor (a power of 2) of the coarse image for whole-frame searches.
+
+    Attributes
+    ----------
+    image : (h, w) uint8
+        Per-pixel median luma.
+    noise, chroma_noise : float
+        Robust noise of a frame against the median, DN (luma; chroma or nan).
+    """
+
+    def __init__(self, samples: list[np.ndarray], *, chroma: list[np.ndarray] | None = None,
+                 low_scale: int = LOW_SCALE) -> None:
+        if not samples:
+            raise ValueError("BackgroundModel needs at least one sample frame")
+        if low_scale < 1 or low_scale & (low_scale - 1):
+            raise ValueError(f"low_scale must be a power of 2, got {low_scale}")
+        self.low_scale = s = int(low_scale)
+        mid = len(samples) // 2
+        y = sorted_images(samples)
+        self.image = y[(len(y) - 1) // 2]
+        self.noise = _robust_noise(samples[mid], self.image)
+        self.thr_y = threshold_for(self.noise)
+        # down-sampling averages noise: the coarse threshold is lower, with a floor
+        self.low_thr_y = max(8.0, self.thr_y / max(1.0, s / 2))
+        self.y, self._low_y = _channels(y, max(2.0, self.thr_y / 4), self.low_thr_y, s)
+        self.low = self._low_y.median
+        self.c: tuple[_Channels, _Channels] | None = None
+        self._low_c: tuple[_Band, _Band] | None = None
+        self.chroma_noise = float("nan")
+        self.thr_c = self.low_thr_c = math.inf
+        if chroma is not None:
+            if len(chroma) != len(samples):
+                raise ValueError("BackgroundModel needs one chroma sample per luma sample")
+            planes = [sorted_images([c[k] for c in chroma]) for k in range(2)]
+            self.chroma_noise = max(_robust_noise(chroma[mid][k], v[(len(v) - 1) // 2])
+                                    for k, v in enumerate(planes))
+            self.thr_c = threshold_for(self.chroma_noise, floor=8.0)
+            self.low_thr_c = max(6.0, self.thr_c / max(1.0, s / 2))
+            both = [_channels(v, max(2.0, self.thr_c / 4), self.low_thr_c, s // 2) for v in planes]
+            self.c = (both[0][0], both[1][0])
+            self._low_c = (both[0][1], both[1][1])
+        self._bounds_gain: float | None = None
+        self._bounds_y: tuple[np.ndarray, np.ndarray] | None = None
+        # Lucas-Kanade registration: the smoothed coarse luma and its gradients (DN / px)
+        self._low_f = self.low.astype(np.float32)
+        smooth = _smooth(self.low)
+        self._lk = (smooth, *_gradients(smooth))
+        # the median's gradient (DN / px): a registered frame is off by up to
+        # REGISTRATION_ERROR_PX, which moves an edge's value by that much times its gradient
+        gx, gy = _gradients(self.image.astype(np.float32))
+        self.y_grad = cv2.magnitude(gx, gy)
+        lgx, lgy = _gradients(self._low_f)
+        self._low_grad = cv2.magnitude(lgx, lgy) * (REGISTRATION_ERROR_PX / self.low_scale)
+        # the sums run over the best-textured tenth of the pixels (away from the border)
+        mag = self._lk[1] ** 2 + self._lk[2] ** 2
+        mag[:3], mag[-3:], mag[:, :3], mag[:, -3:] = 0.0, 0.0, 0.0, 0.0
+        n = max(200, mag.size // 10)
+        idx = np.argpartition(mag.ravel(), -n)[-n:]
+        ys, xs = np.unravel_index(idx, mag.shape)
+        self._lk_points = (ys, xs, *(img[ys, xs] for img in self._lk))
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return self.image.shape[:2]
+
+    @property
+    def has_colour(self) -> bool:
+        return self.c is not None
+
+    def compare(self, image: np.ndarray, chroma: np.ndarray | None = None, *,
+                register: bool = True) -> Foreground:
+        """The foreground of one frame against this background (see the module docstring).
+
+        Parameters
+        ----------
+        image : (h, w) uint8
+            The frame's luma.
+        chroma : (2, h2, w2) uint8, optional
+            Its chroma planes (ignored by a luma-only model).
+        register : bool
+            Estimate the frame's gain and shift (else both are the identity).
+        """
+        if image.shape != self.image.shape:
+            raise ValueError(f"frame is {image.shape[1]}x{image.shape[0]} but the background is "
+                             f"{self.image.shape[1]}x{self.image.shape[0]}")
+        low = coarse(image, self.low_scale)
+        gain, shift = 1.0, (0.0, 0.0)
+        if register:
+            gain = self._gain(low)
+            shift = self._shift(low, gain)
+        return Foreground(self, image, chroma if self.c is not None else None, low, gain, shift)
+
+    # ------------------------------------------------------------------ global corrections
+    def _gain(self, low: np.ndarray) -> float:
+        """Median ratio of the frame's coarse luma to the background's (sparse grid)."""
+        b = self._low_f[::6, ::6]
+        f = low[::6, ::6].astype(np.float32)
+        ok = b >= 24.0
+        if np.count_nonzero(ok) < 30:
+            return 1.0
+        g = float(np.median(f[ok] / b[ok]))
+        return g if abs(g - 1.0) > GAIN_DEADBAND else 1.0
+
+    def _shift(self, low: np.ndarray, gain: float, *, deadband: float = SHIFT_DEADBAND_PX
+               ) -> tuple[float, float]:
+        """Translation (du, dv) of the frame against the background, full-resolution px.
+
+        Lucas-Kanade on the coarse luma, both smoothed (:func:`_smooth`): ``f(x) = g b(x - d)``,
+        linearised, ``r = f - g b(x - d) ~ -g grad b . delta``, solved by least squares over
+        the best-textured tenth of the pixels away from anything that moves, iterated on the
+        resampled background. Accurate to ~0.05 px on rendered and real frames shifted by
+        known amounts.
+        """
+        f = _smooth(low)
+        d = np.zeros(2)
+        ys, xs, b, gx, gy = self._lk_points
+        fp = f[ys, xs]
+        # leave out what moves: points off the background by more than a threshold
+        still = np.abs(fp - gain * b) < self.low_thr_y
+        for _ in range(LK_ITERATIONS):
+            r = fp - gain * b
+            ok = still & (np.abs(r) < self.low_thr_y)
+            # float64 sums in numpy's own (pairwise, single-threaded) order: a threaded BLAS
+            # dot product's rounding depends on the threads it gets, and the dead band is sharp
+            a, c, rv = (x[ok].astype(np.float64) for x in (gx, gy, r))
+            saa, sac, scc = float(np.sum(a * a)), float(np.sum(a * c)), float(np.sum(c * c))
+            A = gain * gain * np.array([[saa, sac], [sac, scc]])
+            if not A[0, 0] > 0 or np.linalg.det(A) < 1e-6 * A[0, 0] * A[1, 1]:
+                return (0.0, 0.0)  # no texture to register on
+            step = -np.linalg.solve(A, gain * np.array([np.sum(a * rv), np.sum(c * rv)]))
+            d += step
+            if np.hypot(*d) * self.low_scale < deadband:
+                return (0.0, 0.0)
+            if np.hypot(*step) < 0.005:
+                break
+            # the background and its gradients at the points, moved: b(x - d)
+            b, gx, gy = (_at(img, xs - d[0], ys - d[1]) for img in self._lk)
+        full = d * self.low_scale
+        return float(full[0]), float(full[1])
+
+    def low_bounds(self, gain: float) -> tuple[np.ndarray, np.ndarray]:
+        """Coarse luma background band scaled by the frame's gain (uint8, saturated)."""
+        if self._bounds_gain != gain:
+            lo, hi = self._low_y.lower, self._low_y.upper
+            if gain != 1.0:
+                lo, hi = cv2.convertScaleAbs(lo, alpha=gain), cv2.convertScaleAbs(hi, alpha=gain)
+            self._bounds_y = (lo, hi)
+            self._bounds_gain = gain
+        return self._bounds_y
+
+
+def _smooth(low: np.ndarray) -> np.ndarray:
+    """The coarse luma smoothed for registration (3x3 box twice, ~1 px: the coarse image
+    aliases, and an aliased pattern does not shift as a whole), float32."""
+    f = low.astype(np.float32)
+    return cv2.blur(cv2.blur(f, (3, 3)), (3, 3))
+
+
+def _at(img: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """Bilinear samples of a float32 image at points ``(x, y)`` (px), border replicated."""
+    mx, my = x.astype(np.float32).reshape(1, -1), y.astype(np.float32).reshape(1, -1)
+    return cv2.remap(img, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)[0]
+
+
+def _gradients(img: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Sobel derivatives of a float32 image per pixel (DN / px) along u and v."""
+    return (cv2.Sobel(img, cv2.CV_32F, 1, 0, ksize=3, scale=1.0 / 8),
+            cv2.Sobel(img, cv2.CV_32F, 0, 1, ksize=3, scale=1.0 / 8))
+
+
+def _outside(img: np.ndarray, lo_t: np.ndarray, hi_t: np.ndarray) -> np.ndarray:
+    """uint8 mask (0/1): ``img < lo_t`` or ``img > hi_t`` (saturating uint8 arithmetic)."""
+    return cv2.compare(cv2.max(cv2.subtract(lo_t, img), cv2.subtract(img, hi_t)), 0,
+                       cv2.CMP_GT) // 255
+
+
+class Foreground:
+    """One frame against a :class:`BackgroundModel`: its gain, shift, coarse mask and patches.
+
+    Attributes
+    ----------
+    gain : float
+        Frame / background luma ratio applied to the background (1: none).
+    shift : (float, float)
+        The frame's translation against the background, full-resolution px ((0, 0): none).
+    """
+
+    def __init__(self, bg: BackgroundModel, image: np.ndarray, chroma: np.ndarray | None,
+                 low: np.ndarray, gain: float, shift: tuple[float, float]) -> None:
+        self.bg, self.image, self.chroma, self.low = bg, image, chroma, low
+        self.gain, self.shift = gain, shift
+        self._mask: np.ndarray | None = None
+        self._cache: dict[tuple[int, int, int, int], list[tuple[np.ndarray, ...]]] = {}
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return self.image.shape[:2]
+
+    @property
+    def registered(self) -> bool:
+        return self.shift != (0.0, 0.0)
+
+    def coarse_mask(self) -> np.ndarray:
+        """Foreground of the coarse image, (h / s, w / s) uint8 0/1: any channel outside its
+        envelope by more than its coarse threshold (luma after gain; the background moved by
+        the frame's shift when registered). Frame pixel coordinates."""
+        if self._mask is not None:
+            return self._mask
+        bg = self.bg
+        s = bg.low_scale
+        lo_t, hi_t = (self._moved(b, s) for b in bg.low_bounds(self.gain))
+        if self.registered:  # its registration's error moves edges: widen the band there
+            slack = self._moved(bg._low_grad, s)
+            lo_t = np.clip(lo_t - slack, 0, 255).astype(np.uint8)
+            hi_t = np.clip(hi_t + slack, 0, 255).astype(np.uint8)
+        mask = _outside(self.low, lo_t, hi_t)
+        if self.chroma is not None and bg._low_c is not None:
+            for k, ch in enumerate(bg._low_c):
+                clo, chi = ch.lower, ch.upper
+                plane = coarse(self.chroma[k], s // 2)
+                h, w = min(plane.shape[0], mask.shape[0]), min(plane.shape[1], mask.shape[1])
+                clo, chi = (self._moved(b, s)[:h, :w] for b in (clo, chi))
+                mask[:h, :w] |= _outside(plane[:h, :w], clo, chi)
+        self._mask = mask
+        return mask
+
+    def _moved(self, img: np.ndarray, scale: int) -> np.ndarray:
+        """A coarse background image (``scale`` full px per pixel) moved by the frame's shift."""
+        if not self.registered:
+            return img
+        M = np.float32([[1, 0, self.shift[0] / scale], [0, 1, self.shift[1] / scale]])
+        return cv2.warpAffine(img, M, (img.shape[1], img.shape[0]), flags=cv2.INTER_LINEAR,
+                              borderMode=cv2.BORDER_REPLICATE)
+
+    def patch(self, box: tuple[int, int, int, int], *, sensitivity: float = 1.0) -> Patch:
+        """Difference, foreground masks and frame values at full resolution inside ``box``
+        (``x0, y0, x1, y1``, px, inside the image); see :class:`Patch`.
+
+        ``sensitivity`` scales the thresholds (< 1 where the disc is expected: a small region
+        where a few false pixels are harmless).
+        """
+        bg = self.bg
+        planes = self._planes(box)
+        img, med, lo, hi = planes[0]
+        g = self.gain
+        diff_y = img - g * med
+        t = sensitivity * bg.thr_y
+        if self.registered:  # its registration's error moves edges: widen the band there
+            t = t + REGISTRATION_ERROR_PX * _sample(bg.y_grad, *box, self.shift[0], self.shift[1], 1)
+        luma = _outside_band(img, med, lo, hi, t, g)
+        if len(planes) == 1:
+            m = luma.astype(np.uint8)
+            return Patch(diff_y[..., None], m, m, img[..., None])
+        chans, values = [diff_y], [img]
+        colour = luma.copy()
+        # a shadow: darker by a factor r in SHADOW_RATIO, the background's colour scaled by r
+        # (in gamma-encoded YCbCr a shade scales luma and the chroma's offset from neutral)
+        ratio = img / np.maximum(g * med, 1.0)
+        shadow = (ratio > SHADOW_RATIO[0]) & (ratio < SHADOW_RATIO[1])
+        tc = sensitivity * bg.thr_c
+        for plane, cmed, clo, chi in planes[1:]:
+            chans.append(plane - cmed)
+            values.append(plane)
+            colour |= _outside_band(plane, cmed, clo, chi, tc)
+            shadow &= np.abs(plane - 128.0 - ratio * (cmed - 128.0)) < 0.5 * tc
+        luma &= ~shadow
+        colour &= ~shadow
+        return Patch(np.stack(chans, axis=-1), luma.astype(np.uint8), colour.astype(np.uint8),
+                     np.stack(values, axis=-1))
+
+    def _planes(self, box: tuple[int, int, int, int]) -> list[tuple[np.ndarray, ...]]:
+        """Per channel: the frame, the background's median and envelope at the box's pixels
+        (float32; the background moved by the frame's shift, chroma up-sampled), cached for
+        the frame (a box is looked at again with other thresholds)."""
+        if box in self._cache:
+            return self._cache[box]
+        x0, y0, x1, y1 = box
+        bg = self.bg
+        du, dv = self.shift
+        out = [(self.image[y0:y1, x0:x1].astype(np.float32),
+                *(_sample(a, x0, y0, x1, y1, du, dv, 1) for a in (bg.y.median, bg.y.lo, bg.y.hi)))]
+        if self.chroma is not None and bg.c is not None:
+            for k, ch in enumerate(bg.c):
+                out.append((_sample(self.chroma[k], x0, y0, x1, y1, 0.0, 0.0, 2),
+                            *(_sample(a, x0, y0, x1, y1, du, dv, 2) for a in (ch.median, ch.lo, ch.hi))))
+        self._cache[box] = out
+        return out
+
+
+@dataclass(frozen=True)
+class Patch:
+    """One box of a frame against the background, full resolution.
+
+    Attributes
+    ----------
+    diff : (h, w, C) float32
+        Frame minus background median per channel, DN: ``C = 3`` (Y, U, V; chroma up-sampled
+        to full resolution with its siting) or 1 (luma only).
+    luma : (h, w) uint8
+        1 where the luma leaves its envelope by more than its threshold (shadows excepted).
+    colour : (h, w) uint8
+        1 where any channel does (shadows excepted); ``luma`` without chroma.
+    frame : (h, w, C) float32
+        The frame's own values, DN (same channels).
+    """
+
+    diff: np.ndarray
+    luma: np.ndarray
+    colour: np.ndarray
+    frame: np.ndarray
+
+
+def _sample(plane: np.ndarray, x0: int, y0: int, x1: int, y1: int, du: float, dv: float,
+            step: int) -> np.ndarray:
+    """``plane`` (full resolution for ``step`` 1, 4:2:0 chroma for 2) at the full-resolution
+    pixels ``(x, y)`` of the box moved by ``-(du, dv)``, i.e. at ``(x - du, y - dv)``, as
+    float32 (bilinear, in float: no rounding)."""
+    w, h = x1 - x0, y1 - y0
+    if step == 1 and du == 0.0 and dv == 0.0:
+        return plane[y0:y1, x0:x1].astype(np.float32)
+    # full-res (x, y) -> plane coordinates ((x - du) / step, (y - dv - off) / step), off = 0.5
+    # for chroma rows (siting), 0 for luma; read a float copy of the region that covers them
+    off = 0.5 if step == 2 else 0.0
+    px0, py0 = (x0 - du) / step, (y0 - dv - off) / step
+    px1, py1 = (x1 - 1 - du) / step, (y1 - 1 - dv - off) / step
+    H, W = plane.shape[:2]
+    ax0, ay0 = max(0, int(math.floor(px0)) - 1), max(0, int(math.floor(py0)) - 1)
+    ax1, ay1 = min(W, int(math.ceil(px1)) + 2), min(H, int(math.ceil(py1)) + 2)
+    region = plane[ay0:ay1, ax0:ax1].astype(np.float32)
+    M = np.float32([[1.0 / step, 0, px0 - ax0], [0, 1.0 / step, py0 - ay0]])
+    return cv2.warpAffine(region, M, (w, h), flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
+                          borderMode=cv2.BORDER_REPLICATE)
