@@ -140,6 +140,80 @@ def leading_offset(camera: Camera, p: np.ndarray, M: np.ndarray, n: np.ndarray) 
     return f * 4.0 * np.einsum("kij,kj->ki", M, n[:, :2]) / denom[:, None]
 
 
+def candidate_normals(cameras: list[Camera], camera: np.ndarray, uv: np.ndarray, M_px: np.ndarray
+                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Both candidate disc normals of each detection's ellipse, world frame (:func:`circle_normals`).
+
+    Parameters
+    ----------
+    cameras : list of Camera
+        The rig's cameras.
+    camera : (k,) int
+        Index into ``cameras`` of each detection (others, e.g. -1, are skipped).
+    uv : (k, 2) float
+        Measured (distorted) centres, px.
+    M_px : (k, 2, 2) float
+        Second central moments of the ellipses, px^2 (:func:`ellipse_moments`); NaN where unknown.
+
+    Returns
+    -------
+    p : (k, 2)
+        Undistorted normalised centres (0 where skipped).
+    M : (k, 2, 2)
+        Moments in normalised image units, ``F^-1 M_px F^-1`` (0 where skipped).
+    lab : (k, 2, 3)
+        The two unit normals, world frame (``R^T n``); NaN where unknown or degenerate.
+    ok : (k,) bool
+        Whether both candidates are finite.
+    """
+    camera = np.asarray(camera, dtype=int)
+    uv = np.asarray(uv, dtype=np.float64).reshape(-1, 2)
+    k = len(uv)
+    M_px = np.asarray(M_px, dtype=np.float64).reshape(k, 2, 2)
+    ok = np.isfinite(M_px).all(axis=(1, 2))
+    p = np.zeros((k, 2))
+    M = np.zeros((k, 2, 2))
+    lab = np.full((k, 2, 3), np.nan)
+    for c, cam in enumerate(cameras):
+        sel = np.flatnonzero(ok & (camera == c))
+        if sel.size:
+            # normalised image units: p = K^-1 (u, v, 1) undistorted, M = F^-1 M_px F^-1
+            p[sel] = cam.normalised(uv[sel])
+            Fi = np.linalg.inv(cam.K)[:2, :2]
+            M[sel] = Fi @ M_px[sel] @ Fi.T
+            lab[sel] = circle_normals(p[sel], M[sel]) @ cam.R      # R^T n, row-wise
+    ok &= np.isfinite(lab).all(axis=(1, 2))
+    return p, M, lab, ok
+
+
+def choose_normals(lab: np.ndarray, t: np.ndarray, ok: np.ndarray, *,
+                   reference: np.ndarray | None = None) -> np.ndarray:
+    """Index (k,) of the candidate normal (of :func:`candidate_normals`) taken per detection.
+
+    Detections at one time (equal ``t``) share the disc's normal: each takes the candidate that
+    agrees best with the other detections' candidates at its time (summed over them of the
+    largest ``|cos|`` of the angle between normals; ``n`` and ``-n`` are the same disc). A
+    detection alone at its time takes the candidate nearest ``reference`` (k, 3), world frame
+    (default: the lab vertical).
+    """
+    ref = np.array([0.0, 0.0, 1.0]) if reference is None else np.asarray(reference, dtype=np.float64)
+    choice = np.argmax(np.abs(np.einsum("kad,...d->ka", np.nan_to_num(lab), ref)), axis=1)
+    sel = np.flatnonzero(ok)
+    _, group, count = np.unique(np.asarray(t, dtype=np.float64)[sel], return_inverse=True,
+                                return_counts=True)
+    order = np.argsort(group, kind="stable")
+    slot = np.empty(len(sel), dtype=int)              # position within its time's group
+    slot[order] = np.arange(len(sel)) - np.repeat(np.cumsum(count) - count, count)
+    L = np.zeros((len(count), max(count, default=0), 2, 3))
+    L[group, slot] = lab[sel]
+    best = np.abs(np.einsum("giad,gjbd->giajb", L, L)).max(axis=4)      # (G, m, 2, m)
+    mm = L.shape[1]
+    best[:, np.arange(mm), :, np.arange(mm)] = 0.0                       # not with itself
+    multi = count[group] >= 2
+    choice[sel[multi]] = np.argmax(best.sum(axis=3)[group, slot], axis=1)[multi]
+    return choice
+
+
 def perspective_offsets(cameras: list[Camera], camera: np.ndarray, t: np.ndarray, uv: np.ndarray,
                         major: np.ndarray, minor: np.ndarray, angle: np.ndarray) -> np.ndarray:
     """Perspective shift (k, 2), px, of each detection's centroid from the disc centre's image.
@@ -164,39 +238,13 @@ def perspective_offsets(cameras: list[Camera], camera: np.ndarray, t: np.ndarray
         ``delta`` to subtract from ``uv``; 0 where the ellipse is unknown or degenerate.
     """
     camera = np.asarray(camera, dtype=int)
-    uv = np.asarray(uv, dtype=np.float64).reshape(-1, 2)
-    k = len(uv)
     M_px = ellipse_moments(major, minor, angle)
-    ok = np.isfinite(M_px).all(axis=(1, 2)) & (np.asarray(minor, dtype=np.float64) > 0)
-    p = np.zeros((k, 2))
-    M = np.zeros((k, 2, 2))
-    lab = np.full((k, 2, 3), np.nan)            # candidate normals, world frame
-    for c, cam in enumerate(cameras):
-        sel = np.flatnonzero(ok & (camera == c))
-        if sel.size:
-            # normalised image units: p = K^-1 (u, v, 1) undistorted, M = F^-1 M_px F^-1
-            p[sel] = cam.normalised(uv[sel])
-            Fi = np.linalg.inv(cam.K)[:2, :2]
-            M[sel] = Fi @ M_px[sel] @ Fi.T
-            lab[sel] = circle_normals(p[sel], M[sel]) @ cam.R      # R^T n, row-wise
-    ok &= np.isfinite(lab).all(axis=(1, 2))
-    # the candidate agreeing best with the other cameras' candidates at the same time
-    # (|cos| of the angle between normals; n and -n are the same disc); alone: nearest vertical
-    choice = np.argmax(np.abs(lab[:, :, 2]), axis=1)
-    sel = np.flatnonzero(ok)
-    _, group, count = np.unique(np.asarray(t, dtype=np.float64)[sel], return_inverse=True,
-                                return_counts=True)
-    order = np.argsort(group, kind="stable")
-    slot = np.empty(len(sel), dtype=int)              # position within its time's group
-    slot[order] = np.arange(len(sel)) - np.repeat(np.cumsum(count) - count, count)
-    L = np.zeros((len(count), max(count, default=0), 2, 3))
-    L[group, slot] = lab[sel]
-    best = np.abs(np.einsum("giad,gjbd->giajb", L, L)).max(axis=4)      # (G, m, 2, m)
-    mm = L.shape[1]
-    best[:, np.arange(mm), :, np.arange(mm)] = 0.0                       # not with itself
-    multi = count[group] >= 2
-    choice[sel[multi]] = np.argmax(best.sum(axis=3)[group, slot], axis=1)[multi]
-    out = np.zeros((k, 2))
+    M_px[~(np.asarray(minor, dtype=np.float64) > 0)] = np.nan
+    p, M, lab, ok = candidate_normals(cameras, camera, uv, M_px)
+    # the candidate agreeing best with the other cameras' candidates at the same time; alone:
+    # nearest vertical
+    choice = choose_normals(lab, t, ok)
+    out = np.zeros((len(p), 2))
     for c, cam in enumerate(cameras):
         sel = np.flatnonzero(ok & (camera == c))
         if sel.size:
