@@ -45,6 +45,7 @@ def single_rig(
     resolution: tuple[int, int] = (1920, 1080),
     exposure: float | None = None,
     time_offset: float = 0.0,
+    height: float = _HEIGHT,
 ) -> Rig:
     """One sideline camera ``cam0`` 10 m from the flight's middle, seeing the whole flight.
 
@@ -58,16 +59,21 @@ def single_rig(
         Shutter time per frame, s (<= 1/fps); default ``min(0.002, 1/fps)``.
     time_offset : float
         Flight time of frame 0, s.
+    height : float
+        Camera height above the ground, m (default 3: it sees the reference throw's disc
+        nearly edge-on, 2-5 deg open; ~7 m sees it 20-30 deg open).
 
     Returns
     -------
     Rig
-        Camera at (7, 9.15, 3.0) m looking at (7, -0.85, 0.9) m with an 80 deg horizontal
-        field of view (range ~10 m; the disc is ~1/40 of the image width at 1920 px).
+        Camera at (7, 9.15, ``height``) m looking at (7, -0.85, 0.9) m with an 80 deg
+        horizontal field of view (range ~10 m; the disc is ~1/40 of the image width at 1920 px).
     """
+    if not 0.0 < float(height) < 100.0:
+        raise ValueError(f"height must be in (0, 100) m, got {height}")
     size = _resolution(resolution)
     cam = Camera.look_at(
-        "cam0", position=(7.0, _LINE_Y + 10.0, _HEIGHT), target=(7.0, _LINE_Y, 0.9),
+        "cam0", position=(7.0, _LINE_Y + 10.0, float(height)), target=(7.0, _LINE_Y, 0.9),
         hfov_deg=80.0, image_size=size, fps=fps, exposure=_exposure(exposure, fps),
         time_offset=time_offset,
     )
@@ -80,24 +86,29 @@ def stereo_rig(
     resolution: tuple[int, int] = (1920, 1080),
     exposure: float | None = None,
     time_offset: float = 0.0,
+    height: float = _HEIGHT,
 ) -> Rig:
     """Two sideline cameras ``cam0`` (near the thrower) and ``cam1`` (near the landing point).
 
     The cameras stand 14 m apart on the +y sideline ~8.9 m off the flight line, so their lines
     of sight to the middle of the flight meet at ~75 deg (good triangulation); each sees
-    the whole flight at 9-17 m range. Parameters as in :func:`single_rig`.
+    the whole flight at 9-17 m range. Parameters as in :func:`single_rig` (at the default
+    height 3 m the reference throw's disc is 5-15 deg open to them, at 7 m 20-35 deg).
 
     Returns
     -------
     Rig
-        ``cam0`` at (0, 8, 3.0) m and ``cam1`` at (14, 8, 3.0) m, 75 deg horizontal FOV.
+        ``cam0`` at (0, 8, ``height``) m and ``cam1`` at (14, 8, ``height``) m, 75 deg
+        horizontal FOV.
     """
+    if not 0.0 < float(height) < 100.0:
+        raise ValueError(f"height must be in (0, 100) m, got {height}")
     size = _resolution(resolution)
     exposure = _exposure(exposure, fps)
     cams = []
     for name, x, aim in (("cam0", 0.0, 4.5), ("cam1", 14.0, 9.5)):
         cams.append(Camera.look_at(
-            name, position=(x, 8.0, _HEIGHT), target=(aim, _LINE_Y, 0.9), hfov_deg=75.0,
+            name, position=(x, 8.0, float(height)), target=(aim, _LINE_Y, 0.9), hfov_deg=75.0,
             image_size=size, fps=fps, exposure=exposure, time_offset=time_offset,
         ))
     return Rig(tuple(cams))

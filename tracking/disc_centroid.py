@@ -57,13 +57,19 @@ def _plane_axes(n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return a, np.cross(n, a)
 
 
-def image_conics(camera: Camera, X: np.ndarray, n: np.ndarray, radius: float) -> np.ndarray:
-    """Pixel conics (k, 3, 3) of circles with centres ``X`` and normals ``n`` (k, 3), world m."""
+def circle_homography(camera: Camera, X: np.ndarray, n: np.ndarray, radius: float) -> np.ndarray:
+    """Homographies (k, 3, 3) from the unit circle's plane ``(x, y, 1)`` to undistorted pixels:
+    ``P = K [r a, r b, R X + t]`` for circles with centres ``X`` and normals ``n`` (k, 3), world m
+    (``a, b`` orthonormal in-plane axes)."""
     X, n = np.atleast_2d(X), np.atleast_2d(n)
     a, b = _plane_axes(n)
     H = np.stack([radius * a @ camera.R.T, radius * b @ camera.R.T, X @ camera.R.T + camera.t], axis=2)
-    P = camera.K @ H                                     # plane (x, y, 1) -> pixels
-    Pinv = np.linalg.inv(P)
+    return camera.K @ H
+
+
+def image_conics(camera: Camera, X: np.ndarray, n: np.ndarray, radius: float) -> np.ndarray:
+    """Pixel conics (k, 3, 3) of circles with centres ``X`` and normals ``n`` (k, 3), world m."""
+    Pinv = np.linalg.inv(circle_homography(camera, X, n, radius))
     return np.einsum("kji,jl,klm->kim", Pinv, np.diag([1.0, 1.0, -1.0]), Pinv)
 
 
@@ -196,8 +202,8 @@ def choose_normals(lab: np.ndarray, t: np.ndarray, ok: np.ndarray, *,
     detection alone at its time takes the candidate nearest ``reference`` (k, 3), world frame
     (default: the lab vertical).
     """
-    ref = np.array([0.0, 0.0, 1.0]) if reference is None else np.asarray(reference, dtype=np.float64)
-    choice = np.argmax(np.abs(np.einsum("kad,...d->ka", np.nan_to_num(lab), ref)), axis=1)
+    ref = np.broadcast_to([0.0, 0.0, 1.0] if reference is None else reference, (len(lab), 3))
+    choice = np.argmax(np.abs(np.einsum("kad,kd->ka", np.nan_to_num(lab), ref)), axis=1)
     sel = np.flatnonzero(ok)
     _, group, count = np.unique(np.asarray(t, dtype=np.float64)[sel], return_inverse=True,
                                 return_counts=True)

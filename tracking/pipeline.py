@@ -3,7 +3,8 @@
 Steps: per-camera streaming detection and gated association (:mod:`tracking.detect_video`),
 removal of the perspective shift of each detection's centroid (:mod:`tracking.disc_centroid`),
 pixel-measurement fusion with estimated noise and RTS smoothing (:mod:`tracking.smoother`),
-outputs written atomically (:mod:`tracking.outputs`).
+the disc's attitude from its ellipses (:mod:`tracking.attitude`), outputs written atomically
+(:mod:`tracking.outputs`).
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from .attitude import track_attitude
 from .detect_video import deblurred_axes, detect_video, direction_of
 from .disc_centroid import perspective_offsets
 from .rig import Rig, load_rig
@@ -172,7 +174,9 @@ def make_smoother(meas: list[Measurement], rig: Rig, *, shifts: np.ndarray | Non
 
 def smooth_measurements(meas: list[Measurement], rig: Rig, *,
                         size_systematic: float = SIZE_SYSTEMATIC) -> dict[str, Any]:
-    """3D recovery + noise estimation + RTS smoothing of 2D measurements (any cameras of the rig).
+    """3D recovery + noise estimation + RTS smoothing of 2D measurements (any cameras of the rig),
+    and the disc's attitude (``"attitude"``: :class:`tracking.attitude.AttitudeResult`, None
+    without ellipses).
 
     With one camera the positions' covariances (smoothed and raw) include
     :func:`size_scale_covariance` of a clip-common relative size error ``size_systematic``.
@@ -186,7 +190,10 @@ def smooth_measurements(meas: list[Measurement], rig: Rig, *,
         res.covs[:, :3, :3] += size_scale_covariance(res.states[:, :3], centre, size_systematic)
         res.raw_cov += size_scale_covariance(res.raw_positions, centre, size_systematic)
     reproj = reprojection_errors(list(rig.cameras), groups, res.states[:, :3], res.used)
-    return {"groups": groups, "result": res, "reprojection": reproj, "centroid_shifts": shifts}
+    att = track_attitude(meas, list(rig.cameras), rig.names, res.t, res.states, groups, res.used,
+                         radius=0.5 * _disc_diameter())
+    return {"groups": groups, "result": res, "reprojection": reproj, "centroid_shifts": shifts,
+            "attitude": att}
 
 
 def _summary_base(rig: Rig | None, info: dict[str, Any]) -> dict[str, Any]:
@@ -343,6 +350,7 @@ def track(videos: Sequence[str | os.PathLike] = (), *, rig: Rig | str | os.PathL
         "dropped_outliers": len(dropped),
         "dropped": dropped,
         "log_likelihood": res.loglik,
+        "attitude": None if sm["attitude"] is None else sm["attitude"].summary(rig.names),
     })
     # the track spans the first to the last time with a kept measurement (dropped leading or
     # trailing detections, e.g. another object before lock or the disc at rest after landing)
@@ -353,6 +361,11 @@ def track(videos: Sequence[str | os.PathLike] = (), *, rig: Rig | str | os.PathL
     tr = Track(t=res.t[sl], positions=res.states[sl, 0:3], velocities=res.states[sl, 3:6],
                cov=res.covs[sl, 0:3, 0:3], raw_t=res.raw_t, raw_positions=res.raw_positions,
                raw_cov=res.raw_cov, raw_correlation=raw_corr, summary=summary)
+    att = sm["attitude"]
+    if att is not None:
+        tr.attitude, tr.attitude_cov = att.angles[sl], att.cov[sl]
+        tr.raw_attitude_t, tr.raw_attitude, tr.raw_attitude_cov = att.raw_t, att.raw_angles, att.raw_cov
+        tr.raw_attitude_correlation, tr.raw_attitude_common = att.noise.correlation(), att.common
     reproj = reproj[sl]
     tr._reprojection = reproj  # per-sample RMS px, for the recording
     tr._groups, tr._raw_group, tr._used = groups, res.raw_group, res.used

@@ -11,9 +11,21 @@ from typing import Any
 
 import numpy as np
 
-TRACK_HEADER = ("t", "x", "y", "z", "sigma_x", "sigma_y", "sigma_z")
+#: ``track.csv``: time (s), smoothed position and its sigma (m), smoothed attitude and its sigma
+#: (rad; ``nan`` where the attitude is unknown).
+TRACK_HEADER = ("t", "x", "y", "z", "sigma_x", "sigma_y", "sigma_z",
+                "phi", "theta", "sigma_phi", "sigma_theta")
+#: The positions-only ``track.csv`` of earlier versions (still read).
+POSITION_HEADER = TRACK_HEADER[:7]
+#: ``measurements.csv``: one row per 2D detection; ``X..sigma_Z`` the raw 3D point and
+#: ``phi..common_theta`` the raw attitude of its time (:mod:`tracking.attitude`; rad,
+#: ``rho_phi_theta`` the correlation of its errors, ``common_*`` the held blur's share), empty
+#: where there is none.
 MEASUREMENT_HEADER = ("t", "camera", "frame", "u", "v", "major", "minor", "angle", "size",
-                      "X", "Y", "Z", "sigma_X", "sigma_Y", "sigma_Z", "used")
+                      "X", "Y", "Z", "sigma_X", "sigma_Y", "sigma_Z", "used",
+                      "phi", "theta", "sigma_phi", "sigma_theta", "rho_phi_theta",
+                      "common_phi", "common_theta")
+ATTITUDE_COLUMNS = MEASUREMENT_HEADER[16:]
 
 
 def _sigma(cov: np.ndarray) -> np.ndarray:
@@ -45,6 +57,19 @@ class Track:
         :meth:`tracking.smoother.NoiseModel.raw_correlation`); None: not known.
     summary : dict
         What ``track.json`` holds (frames read, detections, gaps, noise, reprojection error...).
+    attitude : (n, 2) array, optional
+        RTS-smoothed disc attitude ``(phi, theta)`` at ``t``, rad (the model's convention,
+        :mod:`tracking.attitude`); None: not measured.
+    attitude_cov : (n, 2, 2) array, optional
+        Its covariance, rad^2.
+    raw_attitude_t, raw_attitude, raw_attitude_cov : arrays
+        The raw (per-time) attitudes (m,), (m, 2) rad, (m, 2, 2) rad^2.
+    raw_attitude_correlation : dict, optional
+        Temporal correlation of the raw attitudes' errors, ``{"fraction", "tau_s"}`` as
+        ``raw_correlation``.
+    raw_attitude_common : (m, 2) array, optional
+        One camera: each raw attitude's change for one sigma of the held blur (rad), an error
+        common to the clip that ``raw_attitude_cov`` includes (:class:`tracking.attitude.AttitudeResult`).
     """
 
     t: np.ndarray
@@ -56,6 +81,13 @@ class Track:
     raw_cov: np.ndarray = field(default_factory=lambda: np.empty((0, 3, 3)))
     raw_correlation: dict[str, float] | None = None
     summary: dict[str, Any] = field(default_factory=dict)
+    attitude: np.ndarray | None = None
+    attitude_cov: np.ndarray | None = None
+    raw_attitude_t: np.ndarray = field(default_factory=lambda: np.empty(0))
+    raw_attitude: np.ndarray = field(default_factory=lambda: np.empty((0, 2)))
+    raw_attitude_cov: np.ndarray = field(default_factory=lambda: np.empty((0, 2, 2)))
+    raw_attitude_correlation: dict[str, float] | None = None
+    raw_attitude_common: np.ndarray | None = None
 
     def __len__(self) -> int:
         return len(self.t)
@@ -70,6 +102,19 @@ class Track:
         """1-sigma of the raw 3D points (m, 3), m."""
         return _sigma(self.raw_cov)
 
+    @property
+    def attitude_sigma(self) -> np.ndarray:
+        """1-sigma of the smoothed attitude (n, 2), rad (``nan`` without an attitude)."""
+        if self.attitude_cov is None:
+            return np.full((len(self), 2), np.nan)
+        return np.sqrt(np.einsum("kii->ki", self.attitude_cov))
+
+    @property
+    def raw_attitude_sigma(self) -> np.ndarray:
+        """1-sigma of the raw attitudes (m, 2), rad."""
+        return np.sqrt(np.einsum("kii->ki", self.raw_attitude_cov)) if len(self.raw_attitude_cov) \
+            else np.empty((0, 2))
+
     @classmethod
     def empty(cls, summary: dict) -> Track:
         """A track with no samples (the disc was not found, or only pixels were tracked)."""
@@ -77,8 +122,11 @@ class Track:
                    cov=np.empty((0, 3, 3)), summary=summary)
 
     def to_csv(self, path: str | os.PathLike) -> None:
-        """Write ``t,x,y,z,sigma_x,sigma_y,sigma_z`` (s, m)."""
-        data = np.column_stack([self.t, self.positions, self.sigma]) if len(self) else np.empty((0, 7))
+        """Write :data:`TRACK_HEADER`: ``t,x,y,z,sigma_x,sigma_y,sigma_z`` (s, m) and
+        ``phi,theta,sigma_phi,sigma_theta`` (rad, ``nan`` without an attitude)."""
+        att = self.attitude if self.attitude is not None else np.full((len(self), 2), np.nan)
+        data = (np.column_stack([self.t, self.positions, self.sigma, att, self.attitude_sigma])
+                if len(self) else np.empty((0, len(TRACK_HEADER))))
         np.savetxt(path, data, delimiter=",", header=",".join(TRACK_HEADER), comments="", fmt="%.9g")
 
     @classmethod
@@ -86,32 +134,44 @@ class Track:
                  ) -> Track:
         """Read ``track.csv`` (and optionally the raw points of ``measurements.csv``).
 
-        The CSV keeps only the diagonal of the covariance, so ``cov`` is diagonal; velocities
-        are central differences of the positions (the full values live in the Python object).
-        ``summary`` and ``raw_correlation`` come from ``track.json`` beside ``track_csv`` when it
-        is there (``raw_correlation`` only with the raw points).
+        The CSV keeps only the diagonal of the position covariance, so ``cov`` is diagonal (the
+        attitude's too); velocities are central differences of the positions (the full values
+        live in the Python object). A positions-only ``track.csv`` (:data:`POSITION_HEADER`)
+        reads without attitude. The raw attitudes come from ``measurements.csv`` with their
+        full 2 x 2 covariance. ``summary``, ``raw_correlation`` and ``raw_attitude_correlation``
+        come from ``track.json`` beside ``track_csv`` when it is there (the correlations only
+        with the raw points).
         """
         path = Path(track_csv)
         if not path.is_file():
             raise ValueError(f"track CSV {path} does not exist")
         with path.open() as fh:
             header = tuple(fh.readline().strip().split(","))
-        if header != TRACK_HEADER:
+        if header not in (TRACK_HEADER, POSITION_HEADER):
             raise ValueError(f"{path}: header must be {','.join(TRACK_HEADER)}, got {','.join(header)}")
-        data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2).reshape(-1, 7)
+        data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2).reshape(-1, len(header))
         t, pos, sig = data[:, 0], data[:, 1:4], data[:, 4:7]
         vel = np.gradient(pos, t, axis=0) if len(t) >= 2 else np.zeros_like(pos)
         cov = np.einsum("ki,ij->kij", sig**2, np.eye(3))
         tr = cls(t=t, positions=pos, velocities=vel, cov=cov)
+        if len(header) == len(TRACK_HEADER) and np.any(np.isfinite(data[:, 7:9])):
+            tr.attitude = data[:, 7:9].copy()
+            tr.attitude_cov = np.einsum("ki,ij->kij", data[:, 9:11] ** 2, np.eye(2))
         if measurements_csv is not None:
             rt, rp, rs = [], [], []
+            at: list[float] = []
+            av: list[list[float]] = []
             seen: set[float] = set()
             with Path(measurements_csv).open(newline="") as fh:
                 for row in csv.DictReader(fh):
-                    if row.get("X", "") in ("", None) or row.get("used", "1") == "0":
-                        continue
                     ti = float(row["t"])
-                    if ti in seen:
+                    if ti in seen or row.get("used", "1") == "0":
+                        continue
+                    if row.get("phi", "") not in ("", None):
+                        at.append(ti)
+                        av.append([float(row[k]) if row.get(k, "") not in ("", None) else np.nan
+                                   for k in ATTITUDE_COLUMNS])
+                    if row.get("X", "") in ("", None):
                         continue
                     seen.add(ti)
                     rt.append(ti)
@@ -122,6 +182,16 @@ class Track:
                 tr.raw_t = np.asarray(rt)[order]
                 tr.raw_positions = np.asarray(rp)[order]
                 tr.raw_cov = np.einsum("ki,ij->kij", np.asarray(rs)[order] ** 2, np.eye(3))
+            if at:
+                _, first = np.unique(at, return_index=True)
+                a = np.asarray(av)[first]
+                s_phi, s_theta, rho = a[:, 2], a[:, 3], a[:, 4]
+                tr.raw_attitude_t = np.asarray(at)[first]
+                tr.raw_attitude = a[:, 0:2]
+                off = rho * s_phi * s_theta
+                tr.raw_attitude_cov = np.stack([np.stack([s_phi**2, off], 1),
+                                                np.stack([off, s_theta**2], 1)], 1)
+                tr.raw_attitude_common = a[:, 5:7] if np.all(np.isfinite(a[:, 5:7])) else None
         summary_path = path.with_name("track.json")
         if summary_path.is_file():
             try:
@@ -132,4 +202,6 @@ class Track:
                 tr.summary = summary
                 if len(tr.raw_t):
                     tr.raw_correlation = summary.get("raw_correlation")
+                if len(tr.raw_attitude_t) and isinstance(summary.get("attitude"), dict):
+                    tr.raw_attitude_correlation = summary["attitude"].get("raw_correlation")
         return tr

@@ -1,0 +1,411 @@
+"""The disc's attitude (roll phi, pitch theta) from its ellipses, with an honest sigma.
+
+Each detection's ellipse is the image of the rim circle, so its shape says how the disc is
+tilted to that camera (:mod:`tracking.attitude_shape`): the direction of the ellipse's minor
+axis gives the plane through the line of sight that holds the normal, and its axis ratio how
+far the normal leans towards the camera, but not to which side (the two circles that cut the
+viewing cone, :func:`tracking.disc_centroid.circle_normals`). The attitude is estimated in
+three steps:
+
+1. **Start, with the two-fold ambiguity resolved.** Per detection the two candidate normals of
+   its ellipse (its moments less the prior blur); at a time seen by several cameras the
+   candidate that the other cameras' candidates agree with, alone the one nearer the *lift
+   direction* (perpendicular to the track's velocity in its vertical plane: a flat throw flies
+   at a small angle of attack and roll) (:func:`tracking.disc_centroid.choose_normals`).
+   The chosen normals at each time, averaged, start the smoother.
+2. **Smoothing over time** (:mod:`tracking.attitude_filter`): a Kalman/RTS smoother of
+   ``(phi, theta)`` with constant angular acceleration, every camera's shape vectors as
+   measurements, a correlated error per camera, and each camera's blur as a static state;
+   all noise from the innovation likelihood; relinearised about the smoothed attitude
+   ``ROUNDS`` times. Detections whose shape is more than the gate (p = ``GATE_P``) from the
+   smoothed prediction are dropped. Over time the flight's own motion carries the attitude
+   through moments where one camera sees the disc edge-on, so a branch once chosen is kept.
+3. **Raw attitudes** per time, for the fit: the weighted least-squares attitude of that time's
+   kept shapes (each with its total noise, white and correlated), Gauss-Newton from the
+   smoothed one (so on its branch), the camera blurs held at their smoothed values; covariance
+   ``(J^T W J + I / RAW_SIGMA_MAX^2)^-1``. Where the shapes do not fix the attitude (one camera
+   seeing the disc edge-on: ``J`` loses a direction) the variance along that direction is
+   ``RAW_SIGMA_MAX^2``, i.e. no information, never a confident wrong angle. Their errors are
+   correlated in time as :meth:`AttitudeNoise.correlation` says.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from scipy.stats import chi2
+
+from .attitude_filter import BLUR_PRIOR, AttitudeFilter, AttitudeNoise
+from .attitude_shape import (
+    ShapeModel,
+    disc_normal,
+    lift_direction,
+    measured_shape,
+    normal_angles,
+    shape_vector,
+)
+from .camera import Camera
+from .disc_centroid import candidate_normals, choose_normals, ellipse_moments
+
+#: Relinearisations of the smoother (the attitude moves by << its sigma after the second).
+ROUNDS = 3
+#: Outlier gate of a detection's shape against the smoothed prediction (chi-square, 2 dof).
+GATE_P = 1e-4
+#: Standard deviation given to a direction of the raw attitude that its shapes do not fix, rad.
+RAW_SIGMA_MAX = 1.0
+#: Gauss-Newton iterations of the raw attitudes.
+RAW_ITERATIONS = 6
+#: One camera: spread of the disc normal about the lift direction (a throw's angle of attack and
+#: roll, each), rad, which decides between an ellipse's two branches (:func:`mirror_angles`).
+LIFT_SIGMA = float(np.radians(15.0))
+#: A branch less probable than this is dropped rather than mixed in.
+MIN_BRANCH = 0.01
+
+
+@dataclass
+class AttitudeResult:
+    """The disc's attitude over a clip (lab frame; ``phi, theta`` in the model's convention, rad).
+
+    Attributes
+    ----------
+    t : (K,) array
+        Sample times, s (the position track's).
+    angles : (K, 2) array
+        RTS-smoothed ``(phi, theta)``, rad.
+    cov : (K, 2, 2) array
+        Their covariance, rad^2.
+    raw_t : (m,) array
+        Times of the raw (per-time) attitudes, s.
+    raw_angles : (m, 2) array
+        Raw ``(phi, theta)``, rad.
+    raw_cov : (m, 2, 2) array
+        Their covariance, rad^2.
+    raw_group : (m,) int array
+        Sample index of each raw attitude.
+    noise : AttitudeNoise
+        The estimated noise.
+    blur, blur_sigma : (C,) arrays
+        Each camera's smoothed blur ``b'`` and its std, px^2.
+    used : (J,) bool array
+        Whether each input detection was used (finite ellipse, not gated out).
+    loglik : float
+        Innovation log-likelihood of the last smoothing.
+    common : (m, 2) array or None
+        One camera: the change of each raw attitude (rad) for a one-sigma change of the held
+        blur, an error common to the clip that ``raw_cov`` (and ``cov``, likewise) includes as
+        ``common common^T``; None where the blurs were estimated.
+    """
+
+    t: np.ndarray
+    angles: np.ndarray
+    cov: np.ndarray
+    raw_t: np.ndarray
+    raw_angles: np.ndarray
+    raw_cov: np.ndarray
+    raw_group: np.ndarray
+    noise: AttitudeNoise
+    blur: np.ndarray
+    blur_sigma: np.ndarray
+    used: np.ndarray
+    loglik: float
+    common: np.ndarray | None = None
+
+    @property
+    def sigma(self) -> np.ndarray:
+        """1-sigma of the smoothed ``(phi, theta)`` (K, 2), rad."""
+        return np.sqrt(np.einsum("kii->ki", self.cov))
+
+    @property
+    def raw_sigma(self) -> np.ndarray:
+        """1-sigma of the raw attitudes (m, 2), rad."""
+        return np.sqrt(np.einsum("kii->ki", self.raw_cov))
+
+    def summary(self, names: list[str]) -> dict[str, Any]:
+        """What ``track.json`` holds about the attitude (camera ``names`` in rig order)."""
+        deg = np.degrees(self.raw_sigma) if len(self.raw_t) else np.empty((0, 2))
+        return {
+            "samples": int(len(self.t)), "raw_samples": int(len(self.raw_t)),
+            "detections_used": int(self.used.sum()), "detections_dropped": int((~self.used).sum()),
+            "noise": {"sigma_shape": dict(zip(names, map(float, self.noise.sigma), strict=True)),
+                      "anisotropy": self.noise.anisotropy, "fraction": self.noise.fraction,
+                      "tau_s": self.noise.tau, "q_rad2_s5": self.noise.q},
+            "blur_px2": {n: {"mean": float(b), "sigma": float(s)}
+                         for n, b, s in zip(names, self.blur, self.blur_sigma, strict=True)},
+            "raw_correlation": self.noise.correlation(),
+            "median_raw_sigma_deg": {"phi": float(np.median(deg[:, 0])) if len(deg) else None,
+                                     "theta": float(np.median(deg[:, 1])) if len(deg) else None},
+        }
+
+
+def _without_blur(M_px: np.ndarray, blur: float) -> np.ndarray:
+    """Moments less an isotropic ``blur`` (px^2), the minor one kept >= 1e-4 of the major."""
+    lam, V = np.linalg.eigh(np.where(np.isfinite(M_px), M_px, 0.0))
+    l1 = np.maximum(lam[:, 1] - blur, 1e-12)
+    l2 = np.clip(lam[:, 0] - blur, 1e-4 * l1, None)
+    out = np.einsum("kij,kj,klj->kil", V, np.stack([l2, l1], axis=1), V)
+    return np.where(np.isfinite(M_px), out, np.nan)
+
+
+def start_attitude(cameras: list[Camera], t: np.ndarray, k: np.ndarray, camera: np.ndarray,
+                   uv: np.ndarray, M_px: np.ndarray, velocity: np.ndarray) -> np.ndarray:
+    """Starting ``(phi, theta)`` (K, 2), rad, per sample from the chosen candidate normals.
+
+    ``k`` (J,) sample of each detection, ``camera`` its index, ``uv`` (J, 2) its centre (px),
+    ``M_px`` (J, 2, 2) its moments (px^2), ``velocity`` (K, 3) the track's, m/s. Samples without
+    a usable detection take the nearest sample's attitude.
+    """
+    _, _, lab, ok = candidate_normals(cameras, camera, uv, _without_blur(M_px, BLUR_PRIOR[0]))
+    choice = choose_normals(lab, t[k], ok, reference=lift_direction(velocity[k]))
+    n = lab[np.arange(len(k)), choice]
+    n = np.where(n[:, 2:3] < 0, -n, n)
+    acc = np.zeros((len(t), 3))
+    np.add.at(acc, k[ok], n[ok])
+    have = np.linalg.norm(acc, axis=1) > 0
+    if not have.any():
+        raise ValueError("no detection has a usable ellipse for the attitude")
+    phi, theta = normal_angles(acc[have] / np.linalg.norm(acc[have], axis=1, keepdims=True))
+    ts = t[have]
+    return np.column_stack([np.interp(t, ts, phi), np.interp(t, ts, theta)])
+
+
+def _basis(w: np.ndarray) -> np.ndarray:
+    """Columns ``r, t`` (k, 2, 2): the unit vector along ``w`` and its perpendicular."""
+    norm = np.linalg.norm(w, axis=1, keepdims=True)
+    r = np.where(norm > 1e-9, w / np.where(norm > 1e-9, norm, 1.0), [[1.0, 0.0]])
+    return np.stack([r, np.stack([-r[:, 1], r[:, 0]], axis=1)], axis=2)
+
+
+def _shape_cov(noise: AttitudeNoise, camera: np.ndarray, scale: np.ndarray, basis: np.ndarray
+               ) -> np.ndarray:
+    """Total (white + correlated) covariance (J, 2, 2) of each detection's shape vector."""
+    sig = np.asarray(noise.sigma)[camera] * scale
+    d = np.stack([sig**2, (noise.anisotropy * sig) ** 2], axis=1)
+    return np.einsum("kir,kr,kjr->kij", basis, d, basis)
+
+
+def estimate_attitude(cameras: list[Camera], t: np.ndarray, positions: np.ndarray,
+                      velocities: np.ndarray, k: np.ndarray, camera: np.ndarray, uv: np.ndarray,
+                      major: np.ndarray, minor: np.ndarray, angle: np.ndarray, *,
+                      radius: float) -> AttitudeResult:
+    """The disc's attitude over a clip from its detections' ellipses.
+
+    Parameters
+    ----------
+    cameras : list of Camera
+        The rig.
+    t : (K,) float
+        Sample times of the position track, s.
+    positions, velocities : (K, 3) float
+        The smoothed track at ``t`` (lab frame, m, m/s): where the disc is (the cone of each
+        ellipse) and where it flies (the lift direction of step 1).
+    k : (J,) int
+        Sample index of each detection.
+    camera : (J,) int
+        Camera index of each detection.
+    uv : (J, 2) float
+        Measured (distorted) centres, px.
+    major, minor, angle : (J,) float
+        Measured ellipse: full axes (px), minor-axis direction (degrees), as in
+        :class:`tracking.pipeline.Measurement` (blur removed); NaN where unknown (not used).
+    radius : float
+        Disc radius, m.
+
+    Returns
+    -------
+    AttitudeResult
+
+    Raises
+    ------
+    ValueError
+        No detection has a usable ellipse.
+    """
+    t = np.asarray(t, dtype=np.float64)
+    k, camera = np.asarray(k, dtype=int), np.asarray(camera, dtype=int)
+    major, minor, angle = (np.asarray(a, dtype=np.float64) for a in (major, minor, angle))
+    uv = np.asarray(uv, dtype=np.float64).reshape(-1, 2)
+    good = (np.isfinite(major) & np.isfinite(minor) & np.isfinite(angle) & (major > 0)
+            & (minor >= 0) & (camera >= 0) & np.all(np.isfinite(uv), axis=1))
+    order = np.flatnonzero(good)[np.argsort(k[good], kind="stable")]
+    if not order.size:
+        raise ValueError("no detection has a usable ellipse for the attitude")
+    kk, cc, uvs = k[order], camera[order], uv[order]
+    w = np.zeros((len(order), 2))
+    for c, cam in enumerate(cameras):
+        sel = np.flatnonzero(cc == c)
+        if sel.size:
+            T, tr = measured_shape(cam, uvs[sel], major[order][sel], minor[order][sel],
+                                   angle[order][sel])
+            w[sel] = shape_vector(T, tr)
+    scale = np.ones(len(order))
+    for c in range(len(cameras)):
+        sel = cc == c
+        if sel.any():
+            scale[sel] = np.median(major[order][sel]) / major[order][sel]
+    ref = start_attitude(cameras, t, kk, cc, uvs,
+                         ellipse_moments(major[order], minor[order], angle[order]), velocities)
+    model = ShapeModel(cameras, cc, positions[kk], radius)
+    start = np.zeros(6)
+    start[:2] = ref[0]
+    nc = len(cameras)
+    blur = np.full(nc, BLUR_PRIOR[0])
+    filt = AttitudeFilter(t, kk, cc, nc, scale, start, blur, blur_free=len(np.unique(cc)) >= 2)
+    dt = filt.frame_interval()
+    noise = AttitudeNoise(sigma=(0.01,) * nc, anisotropy=1.5, fraction=0.3, tau=2 * dt, q=100.0)
+    hinv = None
+    gate = chi2.ppf(1 - GATE_P, 2)
+    blur_sigma = np.full(nc, BLUR_PRIOR[1])
+    for _ in range(ROUNDS):
+        wp, Ja, Jb = model.jacobian(ref[kk], blur[cc])
+        basis = _basis(wp)
+        z = w - wp + np.einsum("kij,kj->ki", Ja, ref[kk]) + Jb * blur[cc][:, None]
+        filt.set_linearisation(z, Ja, Jb, basis)
+        noise, hinv = filt.estimate_noise(noise, hinv=hinv)
+        xs, Ps, ll = filt.smooth(noise)
+        ref = xs[:, :2].copy()
+        blur = xs[-1, 6 + 2 * nc:].copy()
+        if filt.blur_free:
+            blur_sigma = np.sqrt(np.diagonal(Ps[-1])[6 + 2 * nc:])
+        # gate: the shape's own noise and its blur's uncertainty
+        r = w - model.predict(ref[kk], blur[cc])
+        S = _shape_cov(noise, cc, scale, basis) + np.einsum("ki,kj->kij", Jb, Jb) \
+            * blur_sigma[cc, None, None] ** 2
+        d2 = np.einsum("ki,ki->k", r, np.linalg.solve(S, r[..., None])[..., 0])
+        filt.use = d2 <= gate
+    cov = Ps[:, :2, :2].copy()
+    groups, raw_angles, raw_cov, raw_dblur = _raw_attitudes(model, w, kk, cc, scale, filt.use, ref,
+                                                           blur, noise)
+    common = None
+    if not filt.blur_free:
+        # the held blur's prior uncertainty, one error common to the clip: its effect on each
+        # attitude (the linear model's, one sigma) is added to every covariance
+        filt.x0[6 + 2 * nc:] = blur + blur_sigma
+        held = filt.smooth(noise)[0][:, :2] - ref
+        cov += np.einsum("ki,kj->kij", held, held)
+        common = raw_dblur * blur_sigma[0]
+        raw_cov = raw_cov + np.einsum("ki,kj->kij", common, common)
+        # and the other branch (a single camera never tells which side the disc leans)
+        rays = positions - cameras[int(cc[0])].center
+        weight = _branch_weight(ref, velocities, rays)
+        ref, cov, _ = _with_mirror(ref, cov, rays, weight)
+        raw_angles, raw_cov, common = _with_mirror(raw_angles, raw_cov, rays[groups], weight, common)
+    used = np.zeros(len(k), dtype=bool)
+    used[order] = filt.use
+    return AttitudeResult(t=t.copy(), angles=ref, cov=cov, raw_t=t[groups], raw_angles=raw_angles,
+                          raw_cov=raw_cov, raw_group=groups, noise=noise, blur=blur,
+                          blur_sigma=blur_sigma, used=used, loglik=ll, common=common)
+
+
+def mirror_angles(angles: np.ndarray, rays: np.ndarray) -> np.ndarray:
+    """The other branch of a single camera's attitudes (k, 2), rad: each normal reflected
+    across the plane perpendicular to the line of sight ``rays`` (k, 3), lab frame.
+
+    An ellipse seen by one camera is the image of a disc leaning towards the camera as well as
+    of one leaning away by as much (the two candidates of
+    :func:`tracking.disc_centroid.circle_normals`, mirror images to leading order in the disc's
+    apparent size): they differ in the sign of the normal's component along the line of sight.
+    """
+    d = rays / np.linalg.norm(rays, axis=1, keepdims=True)
+    n = disc_normal(angles[:, 0], angles[:, 1])
+    m = n - 2.0 * np.einsum("ki,ki->k", n, d)[:, None] * d
+    return np.column_stack(normal_angles(m))
+
+
+def _branch_weight(angles: np.ndarray, velocities: np.ndarray, rays: np.ndarray) -> float:
+    """Probability of the chosen branch against its mirror from the flight's motion: the
+    normal's deviation ``delta_k`` from the lift direction, ``p ~ exp(-mean_k delta_k^2 / (2
+    LIFT_SIGMA^2))`` (a mean, not a sum: a throw's angle of attack and roll are one deviation
+    for the whole clip)."""
+    lift = lift_direction(velocities)
+    score = []
+    for a in (angles, mirror_angles(angles, rays)):
+        c = np.abs(np.einsum("ki,ki->k", disc_normal(a[:, 0], a[:, 1]), lift))
+        score.append(-0.5 * float(np.mean(np.arccos(np.clip(c, 0.0, 1.0)) ** 2)) / LIFT_SIGMA**2)
+    return float(1.0 / (1.0 + np.exp(np.clip(score[1] - score[0], -700.0, 700.0))))
+
+
+def _with_mirror(angles: np.ndarray, cov: np.ndarray, rays: np.ndarray, weight: float,
+                 common: np.ndarray | None = None
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """Mean and covariance of the two-branch mixture: ``weight`` on ``angles`` (k, 2) with ``cov``
+    (k, 2, 2), ``1 - weight`` on their mirror (:func:`mirror_angles`, covariance mapped by its
+    Jacobian). Where the branches are close (the disc seen nearly edge-on) this is the edge-on
+    attitude with a sigma as wide as their separation. A branch with a weight below
+    ``MIN_BRANCH`` is dropped (the other is taken as it is). ``common`` (k, 2), a direction of the
+    attitudes' error, is carried along (mapped where the mirror is taken outright)."""
+    b = mirror_angles(angles, rays)
+    h = 1e-6
+    Jm = np.stack([(mirror_angles(angles + [h, 0.0], rays) - b) / h,
+                   (mirror_angles(angles + [0.0, h], rays) - b) / h], axis=2)
+    if weight >= 1.0 - MIN_BRANCH:
+        return angles, cov, common
+    if weight <= MIN_BRANCH:
+        return (b, Jm @ cov @ np.transpose(Jm, (0, 2, 1)),
+                None if common is None else np.einsum("kij,kj->ki", Jm, common))
+    mean = weight * angles + (1.0 - weight) * b
+    da, db = angles - mean, b - mean
+    out = (weight * (cov + np.einsum("ki,kj->kij", da, da))
+           + (1.0 - weight) * (Jm @ cov @ np.transpose(Jm, (0, 2, 1)) + np.einsum("ki,kj->kij", db, db)))
+    return mean, 0.5 * (out + np.transpose(out, (0, 2, 1))), common
+
+
+def track_attitude(meas: list, cameras: list[Camera], names: list[str], t: np.ndarray,
+                   states: np.ndarray, groups: list, used: list[list[bool]], *,
+                   radius: float) -> AttitudeResult | None:
+    """:func:`estimate_attitude` of a position track's measurements (``tracking.track``'s step).
+
+    ``meas`` the 2D measurements (:class:`tracking.pipeline.Measurement`), ``cameras`` and
+    ``names`` the rig's, ``t`` (K,) and ``states`` (K, >= 6) the smoothed position track (m,
+    m/s), ``groups`` its observations per sample and ``used`` their kept flags: a detection the
+    position smoother dropped is not used here either. None if no kept detection has an ellipse.
+    """
+    index = {n: i for i, n in enumerate(names)}
+    sample = {(o.camera, round(o.t, 9)): (k, bool(u))
+              for k, (g, uk) in enumerate(zip(groups, used, strict=True))
+              for o, u in zip(g, uk, strict=True)}
+    rows = [(m, *sample.get((index.get(m.camera, -1), round(m.t, 9)), (-1, False))) for m in meas]
+    rows = [(m, k) for m, k, u in rows if u]
+    if not rows:
+        return None
+    ms = [m for m, _ in rows]
+    try:
+        return estimate_attitude(
+            cameras, t, states[:, 0:3], states[:, 3:6], np.array([k for _, k in rows]),
+            np.array([index[m.camera] for m in ms]), np.array([[m.u, m.v] for m in ms]),
+            np.array([m.major for m in ms]), np.array([m.minor for m in ms]),
+            np.array([m.angle for m in ms]), radius=radius)
+    except ValueError:
+        return None
+
+
+def _raw_attitudes(model: ShapeModel, w: np.ndarray, k: np.ndarray, camera: np.ndarray,
+                   scale: np.ndarray, use: np.ndarray, ref: np.ndarray, blur: np.ndarray,
+                   noise: AttitudeNoise) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Per-time weighted least-squares attitudes from the kept shapes (step 3 of the module doc).
+
+    Returns the sample indices (m,), attitudes (m, 2), covariances (m, 2, 2) and the attitudes'
+    derivative with respect to the blur (all cameras' together) (m, 2), rad / px^2, at the
+    solution: ``-(J^T W J)^-1 J^T W dw/db'``.
+    """
+    groups = np.unique(k[use])
+    a = ref[groups].copy()
+    pos = np.searchsorted(groups, k)
+    sel = np.flatnonzero(use)
+    sub = ShapeModel(model.cameras, model.camera[sel], model.X[sel], model.radius)
+    prior = np.eye(2) / RAW_SIGMA_MAX**2
+    for it in range(RAW_ITERATIONS + 1):
+        wp, Ja, Jb = sub.jacobian(a[pos[sel]], blur[camera[sel]])
+        if it == 0:
+            W = np.linalg.inv(_shape_cov(noise, camera[sel], scale[sel], _basis(wp)))
+        A = np.zeros((len(groups), 2, 2))
+        g = np.zeros((len(groups), 2))
+        np.add.at(A, pos[sel], np.einsum("kai,kab,kbj->kij", Ja, W, Ja))
+        np.add.at(g, pos[sel], np.einsum("kai,kab,kb->ki", Ja, W, w[sel] - wp))
+        cov = np.linalg.inv(A + prior)
+        if it == RAW_ITERATIONS:
+            break
+        a = a + np.einsum("kij,kj->ki", cov, g)
+    gb = np.zeros((len(groups), 2))
+    np.add.at(gb, pos[sel], np.einsum("kai,kab,kb->ki", Ja, W, Jb))
+    return groups, a, 0.5 * (cov + np.transpose(cov, (0, 2, 1))), -np.einsum("kij,kj->ki", cov, gb)

@@ -1,0 +1,226 @@
+"""Kalman/RTS smoothing of the disc's attitude from ellipse shapes, with its noise from the data.
+
+State (``n = 6 + 3 C`` for ``C`` cameras)::
+
+    a = (phi, theta, dphi, dtheta, ddphi, ddtheta)    attitude (rad), rates, accelerations
+    e = (e_{c,r}, e_{c,t}) per camera                    correlated shape error (below)
+    b' per camera                                        the camera's blur, px^2 (static)
+
+Motion: constant angular acceleration driven by white angular jerk of spectral density ``q``
+(rad^2/s^5), the position smoother's model in two axes (:func:`tracking.motion.transition_ca`).
+The blur ``b'`` (:mod:`tracking.attitude_shape`) is constant, with a prior N(``BLUR_PRIOR``)
+(or held, with one camera).
+
+Measurement of detection ``j`` (camera ``c``, time ``k``): its shape vector
+``w_j = h_j(a, b'_c) + s_j E_j e_c + v_j`` with ``h_j`` the shape predicted from the attitude,
+``E_j = [r_j t_j]`` the radial and tangential unit vectors of ``w`` (its size and its direction
+``2 psi``), ``s_j`` the detection's size scale (the camera's median major axis over this
+one's: boundary errors shrink with the ellipse's size), white noise
+``v_j ~ N(0, (1 - f) sigma_c^2 s_j^2 E_j diag(1, g^2) E_j^T)`` and the correlated error
+``e_c`` a first-order Gauss-Markov process of stationary covariance ``f sigma_c^2 diag(1, g^2)``
+and time constant ``tau`` (the background and the codec under the disc change slowly: on
+rendered footage the errors' lag-1 correlation is 0.2-0.8). ``sigma_c`` per camera, the
+anisotropy ``g`` (tangential over radial), ``f``, ``tau`` and ``q`` maximise the innovation
+likelihood (:func:`tracking.noise_search.minimise`, the position smoother's search).
+
+``h`` is nonlinear (and has two branches for one camera, :mod:`tracking.attitude`): it is
+linearised about a reference attitude, the filter and RTS smoother run on that linear model, and
+the reference is moved to the smoothed attitude and the whole repeated (an iterated extended
+Kalman smoother, i.e. Gauss-Newton on the track's posterior; :meth:`AttitudeFilter.relinearise`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import attitude_fast, noise_search
+from .motion import transition_ca
+from .noise_fit import GTOL, LL_TOL, tau_bounds
+
+#: Prior of each camera's blur ``b'`` (mean, standard deviation), px^2: an imaging chain's blur of
+#: 0.3-0.9 px standard deviation (rendered H.264 footage: 0.3-0.5 px^2). Only a single camera
+#: leans on it; with two the data fix it to a few hundredths.
+BLUR_PRIOR = (0.4, 0.4)
+#: Prior standard deviations of the starting attitude (rad), its rates (rad/s) and accelerations.
+START_SIGMA = (0.3, 3.0, 30.0)
+#: Bounds of the searched log parameters.
+LOG_SIGMA = (np.log(1e-5), np.log(1.0))
+LOG_ANISOTROPY = (np.log(0.2), np.log(5.0))
+LOGIT_FRACTION = (-9.0, float(np.log(49.0)))   # f in [1.2e-4, 0.98]
+LOG_Q = (np.log(1e-6), np.log(1e8))
+#: Longest correlation time of the shape errors, frame intervals (see the module docstring).
+TAU_MAX_FRAMES = 4.0
+
+
+@dataclass(frozen=True)
+class AttitudeNoise:
+    """Noise of the shape measurements and of the attitude's motion.
+
+    ``sigma`` per camera: total std of a shape-vector component along ``w`` (radial) at the
+    camera's median ellipse size (dimensionless); ``anisotropy`` tangential over radial;
+    ``fraction`` the correlated share of the variance, ``tau`` its time constant (s); ``q`` the
+    angular jerk's spectral density (rad^2/s^5).
+    """
+
+    sigma: tuple[float, ...]
+    anisotropy: float = 1.0
+    fraction: float = 0.3
+    tau: float = 0.02
+    q: float = 100.0
+
+    def correlation(self) -> dict[str, float]:
+        """``{"fraction": f, "tau_s": tau}``: the temporal correlation of the raw attitudes' errors
+        (each is a weighted fit of shapes whose errors share it; as
+        :meth:`tracking.smoother.NoiseModel.raw_correlation`)."""
+        return {"fraction": float(min(self.fraction, 1.0 - 1e-6)), "tau_s": float(self.tau)}
+
+
+class AttitudeFilter:
+    """Linearised Kalman filter and RTS smoother of the attitude over one clip.
+
+    Parameters
+    ----------
+    t : (K,) float
+        Sample times, s, increasing (the position track's).
+    k : (J,) int
+        Sample index of each detection, non-decreasing.
+    camera : (J,) int
+        Camera index of each detection.
+    n_cameras : int
+    scale : (J,) float
+        Size scale ``s_j`` of each detection.
+    start : (6,) float
+        Attitude, rates and accelerations at ``t[0]`` the filter starts from.
+    blur : (C,) float
+        The cameras' blurs ``b'`` the filter starts from, px^2.
+    blur_free : bool
+        Estimate the blurs (prior N(``blur``, ``BLUR_PRIOR[1]^2``)); False: hold them at ``blur``.
+        A single camera cannot tell its blur from how open the disc is (both change the minor
+        axis alone), so it holds it.
+    """
+
+    def __init__(self, t: np.ndarray, k: np.ndarray, camera: np.ndarray, n_cameras: int,
+                 scale: np.ndarray, start: np.ndarray, blur: np.ndarray, *, blur_free: bool) -> None:
+        self.t = np.asarray(t, dtype=np.float64)
+        self.k = np.asarray(k, dtype=int)
+        self.camera = np.asarray(camera, dtype=int)
+        self.nc = int(n_cameras)
+        self.scale = np.asarray(scale, dtype=np.float64)
+        self.n = 6 + 3 * self.nc
+        self.ib = 6 + 2 * self.camera               # first correlated-error state per detection
+        self.iblur = 6 + 2 * self.nc + self.camera   # blur state per detection
+        self.gstart = np.searchsorted(self.k, np.arange(len(self.t) + 1))
+        self.F6, self.Q6 = transition_ca(np.diff(self.t), axes=2)
+        self.x0 = np.zeros(self.n)
+        self.x0[:6] = start
+        self.x0[6 + 2 * self.nc:] = blur
+        self.blur_free = bool(blur_free)
+        self.use = np.ones(len(self.k), dtype=bool)
+
+    def frame_interval(self) -> float:
+        """Median interval between samples, s."""
+        return float(np.median(np.diff(self.t))) if len(self.t) > 1 else 0.01
+
+    # ------------------------------------------------------------------ linear model
+    def set_linearisation(self, z: np.ndarray, H_angles: np.ndarray, H_blur: np.ndarray,
+                          basis: np.ndarray) -> None:
+        """The affine measurement ``z_j = H_j x + noise`` about the current reference.
+
+        ``z`` (J, 2) is ``w_j - h_j(ref) + dh/d(angles) ref_angles + dh/db' ref_blur``;
+        ``H_angles`` (J, 2, 2) and ``H_blur`` (J, 2) the derivatives; ``basis`` (J, 2, 2) the
+        columns ``r_j, t_j`` of ``E_j``.
+        """
+        J = len(self.k)
+        H = np.zeros((J, 2, self.n))
+        H[:, :, 0:2] = H_angles
+        rows = np.arange(J)
+        H[rows, :, self.iblur] = H_blur
+        H[rows, :, self.ib] = self.scale[:, None] * basis[:, :, 0]
+        H[rows, :, self.ib + 1] = self.scale[:, None] * basis[:, :, 1]
+        self.z, self.H, self.basis = np.asarray(z, dtype=np.float64), H, basis
+
+    # ------------------------------------------------------------------ parameters
+    def pack(self, noise: AttitudeNoise) -> np.ndarray:
+        """Log parameters ``(log sigma_c..., log g, logit f, log tau, log q)``."""
+        f = min(max(noise.fraction, 1e-4), 0.98)
+        return np.array([*np.log(noise.sigma), np.log(noise.anisotropy), np.log(f / (1 - f)),
+                         np.log(noise.tau), np.log(noise.q)])
+
+    def unpack(self, theta: np.ndarray) -> AttitudeNoise:
+        theta = np.asarray(theta, dtype=np.float64)
+        c = self.nc
+        return AttitudeNoise(tuple(np.exp(theta[:c])), float(np.exp(theta[c])),
+                             float(1.0 / (1.0 + np.exp(-theta[c + 1]))), float(np.exp(theta[c + 2])),
+                             float(np.exp(theta[c + 3])))
+
+    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        c = self.nc
+        lo_tau, _ = tau_bounds(self)
+        dt = self.frame_interval()
+        hi_tau = float(np.log(min(max(float(self.t[-1] - self.t[0]), 2 * dt), TAU_MAX_FRAMES * dt)))
+        lo = np.array([LOG_SIGMA[0]] * c + [LOG_ANISOTROPY[0], LOGIT_FRACTION[0], lo_tau, LOG_Q[0]])
+        hi = np.array([LOG_SIGMA[1]] * c + [LOG_ANISOTROPY[1], LOGIT_FRACTION[1], hi_tau, LOG_Q[1]])
+        return lo, hi
+
+    # ------------------------------------------------------------------ filter
+    def _p0(self) -> np.ndarray:
+        """Start variances: attitude, rates, accelerations (:data:`START_SIGMA`), the blurs'
+        prior; those of the correlated errors are set by the pass from the noise."""
+        p0 = np.zeros(self.n)
+        p0[:6] = np.repeat(START_SIGMA, 2) ** 2
+        p0[6 + 2 * self.nc:] = BLUR_PRIOR[1] ** 2 if self.blur_free else 0.0
+        return p0
+
+    def forward(self, thetas: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Log-likelihoods (B,) and per-sample terms (B, K) of filter passes for rows of log
+        parameters ``thetas`` (B, p) (:func:`tracking.attitude_fast.forward_many`)."""
+        return attitude_fast.forward_many(
+            np.ascontiguousarray(np.atleast_2d(thetas), dtype=np.float64), self.t, self.F6, self.Q6,
+            self.gstart, self.use, self.camera, self.scale, self.z, self.H, self.basis, self.x0,
+            self._p0(), self.nc)
+
+    def smooth(self, noise: AttitudeNoise) -> tuple[np.ndarray, np.ndarray, float]:
+        """RTS-smoothed states (K, n), covariances (K, n, n) and the log-likelihood."""
+        theta = self.pack(noise)
+        K, n, nc = len(self.t), self.n, self.nc
+        Xs, Ps, terms = np.zeros((K, n)), np.zeros((K, n, n)), np.zeros(K)
+        ll = attitude_fast.forward(theta, self.t, self.F6, self.Q6, self.gstart, self.use,
+                                   self.camera, self.scale, self.z, self.H, self.basis, self.x0,
+                                   self._p0(), nc, terms, True, Xs, Ps)
+        # RTS (Rauch-Tung-Striebel) backwards over the states that vary (a held blur does not)
+        live = np.arange(n if self.blur_free else 6 + 2 * nc)
+        ie = np.arange(6, 6 + 2 * nc)
+        var_e = np.repeat(np.asarray(noise.sigma) ** 2, 2) * noise.fraction
+        var_e[1::2] *= noise.anisotropy**2
+        xs, Pss = Xs.copy(), Ps.copy()
+        F = np.eye(n)
+        for k in range(K - 2, -1, -1):
+            Q = np.zeros((n, n))
+            phi = float(np.exp(-(self.t[k + 1] - self.t[k]) / noise.tau))
+            F[:6, :6] = self.F6[k]
+            F[ie, ie] = phi
+            Q[:6, :6] = noise.q * self.Q6[k]
+            Q[ie, ie] = (1.0 - phi**2) * var_e
+            Fl, Pk = F[np.ix_(live, live)], Ps[k][np.ix_(live, live)]
+            Pp = Fl @ Pk @ Fl.T + Q[np.ix_(live, live)]
+            C = np.linalg.solve(Pp, Fl @ Pk).T                       # P_k F^T Pp^-1
+            xs[k, live] = Xs[k, live] + C @ (xs[k + 1, live] - Fl @ Xs[k, live])
+            Pl = Pk + C @ (Pss[k + 1][np.ix_(live, live)] - Pp) @ C.T
+            Pss[k][np.ix_(live, live)] = 0.5 * (Pl + Pl.T)
+        return xs, Pss, float(ll)
+
+    def estimate_noise(self, noise: AttitudeNoise, *, hinv: np.ndarray | None = None
+                       ) -> tuple[AttitudeNoise, np.ndarray | None]:
+        """Maximum-likelihood noise from ``noise`` (and an inverse-Hessian estimate)."""
+        lo, hi = self.bounds()
+
+        def nll(ths: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            ll, terms = self.forward(ths)
+            return -ll, -terms
+
+        res = noise_search.minimise(nll, np.clip(self.pack(noise), lo, hi), lo, hi, tol=LL_TOL,
+                                    gtol=GTOL, curvature="outer" if hinv is None else "fd",
+                                    hinv0=hinv)
+        return self.unpack(res.x), res.hinv
