@@ -60,6 +60,9 @@ def build_parser() -> Parser:
     p.add_argument("--errors", choices=ERROR_MODES, default=ERROR_MODES[0],
                    help="refit: re-estimate the measurement errors' covariance and correlation "
                         "from the fit's residuals (default); track: use the track's as given")
+    p.add_argument("--no-attitude", action="store_true",
+                   help="fit the positions only, not the disc's measured roll and pitch "
+                        "(phi, theta in the track; used by default where present)")
     p.add_argument("--seed", type=int, default=0, help="random seed (default %(default)s)")
     p.add_argument("--out", default="fit", metavar="DIR", help="output folder (default %(default)s)")
     p.add_argument("--overwrite", action="store_true", help="replace an existing output folder")
@@ -104,7 +107,7 @@ def _main(argv: list[str] | None) -> int:
                        coefficients=args.coefficients, walkers=args.walkers, steps=args.steps,
                        max_steps=args.max_steps, likelihood=args.likelihood, seed=args.seed,
                        priors=_priors(args), start=args.start, threads=args.threads,
-                       errors=args.errors,
+                       errors=args.errors, attitude=not args.no_attitude,
                        progress=not args.quiet, overwrite=args.overwrite)
     for w in caught:
         print(f"warning: {w.message}", file=sys.stderr)
@@ -118,6 +121,10 @@ def _main(argv: list[str] | None) -> int:
         print("error model refitted from the residuals: sigma x "
               + "/".join(f"{v:.2f}" for v in em["scales"])
               + f" of the track's, correlated fraction {em['fraction']:.2f}{tau}")
+    att = post.settings.get("attitude")
+    if att:
+        print(f"attitude fitted: {att['samples']} samples, median sigma phi "
+              f"{att['median_sigma_deg']['phi']:.2f} deg, theta {att['median_sigma_deg']['theta']:.2f} deg")
     print(f"acceptance {post.acceptance:.2f}, {post.chain.steps} steps, "
           f"converged: {str(post.converged).lower()}; wrote {args.out}")
     return 0

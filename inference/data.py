@@ -6,6 +6,7 @@ Positions are lab-frame metres (z up, ground z = 0), times seconds, sigmas metre
 from __future__ import annotations
 
 import csv
+import dataclasses
 import json
 import os
 from dataclasses import dataclass
@@ -14,11 +15,18 @@ from typing import Any
 
 import numpy as np
 
+from .attitude import AttitudeData, landing_time
 from .common_scale import CommonScale
 from .correlated import ErrorCorrelation
 
 TRACK_COLUMNS: tuple[str, ...] = ("t", "x", "y", "z", "sigma_x", "sigma_y", "sigma_z")
 MEASUREMENT_COLUMNS: tuple[str, ...] = ("t", "X", "Y", "Z", "sigma_X", "sigma_Y", "sigma_Z")
+#: The smoothed attitude in ``track.csv`` (rad; optional) and the raw one in ``attitude.csv``
+#: beside it (``tracking.Track.attitude_to_csv``; then ``common<i>_phi, common<i>_theta`` pairs).
+TRACK_ATTITUDE_COLUMNS: tuple[str, ...] = ("phi", "theta", "sigma_phi", "sigma_theta")
+RAW_ATTITUDE_COLUMNS: tuple[str, ...] = ("t", "phi", "theta", "sigma_phi", "sigma_theta",
+                                         "rho_phi_theta")
+ATTITUDE_CSV = "attitude.csv"
 
 
 def _as_series(t: Any, positions: Any, sigma: Any, cov: Any, what: str
@@ -86,6 +94,9 @@ class TrackData:
         the apparent size: ``track.json``'s ``size_systematic``), included in ``sigma``/``cov``
         and ``raw_sigma``/``raw_cov`` as each sample's share; the fit marginalises it as one
         error for the whole track (:mod:`inference.common_scale`). None: no such error.
+    attitude, raw_attitude : AttitudeData, optional
+        The disc's measured attitude (smoothed, and raw per time) while in flight
+        (:mod:`inference.attitude`); None: not measured.
     """
 
     t: np.ndarray
@@ -98,6 +109,8 @@ class TrackData:
     raw_cov: np.ndarray | None = None
     raw_correlation: ErrorCorrelation | None = None
     common_scale: CommonScale | None = None
+    attitude: AttitudeData | None = None
+    raw_attitude: AttitudeData | None = None
 
     def __post_init__(self) -> None:
         t, p, s, c = _as_series(self.t, self.positions, self.sigma, self.cov, "track")
@@ -118,6 +131,9 @@ class TrackData:
         object.__setattr__(self, "raw_correlation", as_correlation(self.raw_correlation))
         if self.common_scale is not None and not isinstance(self.common_scale, CommonScale):
             raise ValueError("common_scale must be a CommonScale or None")
+        for k in ("attitude", "raw_attitude"):
+            if getattr(self, k) is not None and not isinstance(getattr(self, k), AttitudeData):
+                raise ValueError(f"{k} must be an AttitudeData or None")
 
     def __len__(self) -> int:
         return int(self.t.shape[0])
@@ -137,6 +153,15 @@ class TrackData:
                                  "(--measurements M.csv) or use --likelihood smoothed")
             return self.raw_t, self.raw_positions, self.raw_sigma, self.raw_cov
         raise ValueError(f"unknown likelihood {which!r}; use 'raw' or 'smoothed'")
+
+    def attitude_series(self, which: str) -> AttitudeData | None:
+        """The attitude that goes with series ``which``: raw with ``"raw"`` (else None), the
+        smoothed one with ``"smoothed"``."""
+        return self.raw_attitude if which == "raw" else self.attitude
+
+    def without_attitude(self) -> TrackData:
+        """The same track without its attitudes."""
+        return dataclasses.replace(self, attitude=None, raw_attitude=None)
 
     def correlation(self, which: str) -> ErrorCorrelation | None:
         """Temporal error correlation of series ``which`` (only raw measurements carry one)."""
@@ -170,7 +195,8 @@ class TrackData:
             raw = {k: (None if v is None else np.asarray(v, dtype=np.float64)[first])
                    for k, v in raw.items()}
         return cls(t=t, positions=p, sigma=s, cov=getattr(track, "cov", None), raw_correlation=corr,
-                   common_scale=scale, **raw)
+                   common_scale=scale, attitude=AttitudeData.from_track(track, "smoothed"),
+                   raw_attitude=AttitudeData.from_track(track, "raw"), **raw)
 
     @classmethod
     def from_csv(cls, track_csv: str | os.PathLike, measurements_csv: str | os.PathLike | None = None
@@ -184,7 +210,10 @@ class TrackData:
         temporal error correlation is read from the ``raw_correlation`` entry of the
         ``track.json`` beside ``measurements.csv`` when there is one (independent otherwise), and
         the common scale error from its ``size_systematic`` (beside ``track.csv`` without
-        measurements).
+        measurements). The attitude: the smoothed one from ``track.csv``'s ``phi, theta,
+        sigma_phi, sigma_theta`` where filled, the raw one from the ``attitude.csv`` beside it
+        (with ``track.json``'s ``attitude.raw_correlation``), both only while in flight
+        (:func:`inference.attitude.landing_time`).
         """
         cols = _read_csv(track_csv, TRACK_COLUMNS)
         pos = np.column_stack([cols["x"], cols["y"], cols["z"]])
@@ -206,8 +235,52 @@ class TrackData:
             corr = summary.get("raw_correlation")
             raw["raw_correlation"] = as_correlation(corr) if corr else None
         order = np.argsort(cols["t"], kind="stable")
+        landed = landing_time(cols["t"], pos)
+        att = None
+        if _has_columns(track_csv, TRACK_ATTITUDE_COLUMNS):
+            a = _read_csv(track_csv, ("t", *TRACK_ATTITUDE_COLUMNS))
+            ok = np.all(np.isfinite(np.column_stack([a[c] for c in TRACK_ATTITUDE_COLUMNS])), axis=1)
+            if ok.any():
+                o = np.argsort(a["t"][ok], kind="stable")
+                sig_a = np.column_stack([a["sigma_phi"], a["sigma_theta"]])[ok][o]
+                att = AttitudeData(a["t"][ok][o], np.column_stack([a["phi"], a["theta"]])[ok][o],
+                                   np.einsum("ki,ij->kij", sig_a**2, np.eye(2))).before(landed)
+        raw_att = None
+        if Path(track_csv).with_name(ATTITUDE_CSV).is_file():
+            raw_att = _raw_attitude(Path(track_csv).with_name(ATTITUDE_CSV),
+                                    _read_summary(Path(track_csv).with_name("track.json")), landed)
         return cls(t=cols["t"][order], positions=pos[order], sigma=sig[order],
-                   common_scale=CommonScale.from_summary(summary), **raw)
+                   common_scale=CommonScale.from_summary(summary), attitude=att,
+                   raw_attitude=raw_att, **raw)
+
+
+def _raw_attitude(path: Path, summary: dict, landed: float) -> AttitudeData | None:
+    """The raw attitudes of ``attitude.csv`` with the correlation of ``track.json``'s
+    ``attitude.raw_correlation`` and its clip-common directions (``common<i>_*`` pairs);
+    samples from ``landed`` (s) on are dropped."""
+    with path.open(newline="") as fh:
+        header = [h.strip() for h in next(csv.reader(fh), [])]
+    pairs = [c[:-4] for c in header if c.startswith("common") and c.endswith("_phi")]
+    cols = RAW_ATTITUDE_COLUMNS + tuple(c for p in pairs for c in (f"{p}_phi", f"{p}_theta"))
+    m = _read_csv(path, cols)
+    arr = np.column_stack([m[c] for c in cols])
+    if not len(arr) or not np.all(np.isfinite(arr)):
+        raise ValueError(f"{path}: every raw attitude value must be a finite number")
+    sp, st, rho = arr[:, 3], arr[:, 4], arr[:, 5]
+    off = rho * sp * st
+    cov = np.stack([np.stack([sp**2, off], 1), np.stack([off, st**2], 1)], 1)
+    common = arr[:, 6:].reshape(len(arr), -1, 2).transpose(0, 2, 1) if pairs else None
+    entry = summary.get("attitude") if isinstance(summary.get("attitude"), dict) else {}
+    corr = entry.get("raw_correlation")
+    return AttitudeData(arr[:, 0], arr[:, 1:3], cov, as_correlation(corr) if corr else None,
+                        common).before(landed)
+
+
+def _has_columns(path: str | os.PathLike, columns: tuple[str, ...]) -> bool:
+    """Whether the CSV at ``path`` has every one of ``columns`` in its header."""
+    with Path(path).open(newline="") as fh:
+        header = {h.strip() for h in next(csv.reader(fh), [])}
+    return set(columns) <= header
 
 
 def as_correlation(value: Any) -> ErrorCorrelation | None:

@@ -86,8 +86,9 @@ def estimate_error_model(t: np.ndarray, u: np.ndarray, *, n_parameters: int = 0,
     ----------
     t : ndarray, shape (m,)
         Sample times, s, strictly increasing.
-    u : ndarray, shape (m, 3)
-        Residuals whitened by the stated per-sample covariance (dimensionless).
+    u : ndarray, shape (m, k)
+        Residuals whitened by the stated per-sample covariance (dimensionless; k = 3 for
+        positions, 2 for attitudes).
     n_parameters : int
         Parameters fitted to produce the residuals (degrees-of-freedom correction).
     start : ErrorCorrelation, optional
@@ -97,8 +98,8 @@ def estimate_error_model(t: np.ndarray, u: np.ndarray, *, n_parameters: int = 0,
     t = np.asarray(t, dtype=np.float64).reshape(-1)
     u = np.asarray(u, dtype=np.float64)
     m = t.shape[0]
-    if u.shape != (m, 3) or m < 10 or not np.all(np.isfinite(u)):
-        raise ValueError(f"need finite residuals of shape ({m}, 3) with m >= 10, got {u.shape}")
+    if u.ndim != 2 or u.shape[0] != m or m < 10 or not np.all(np.isfinite(u)):
+        raise ValueError(f"need finite residuals of shape ({m}, k) with m >= 10, got {u.shape}")
     m_eff = max(m - n_parameters / 3.0, 1.0)
     dt = np.diff(t)
     lo_tau = np.log(0.5 * float(np.median(dt)))
@@ -132,17 +133,25 @@ def refit_errors(logpost: LogPosterior, x: np.ndarray) -> tuple[LogPosterior, Er
     """The posterior with its error model re-estimated from the residuals at ``x``.
 
     Returns ``(new LogPosterior, ErrorModel)``; the model's ``sigma_u`` is relative to the
-    covariances ``logpost`` used. A marginalised common scale (:mod:`inference.common_scale`) is
-    not re-estimated: its conditional mean is out of the residuals it looks at, and it is kept.
+    covariances ``logpost`` used. An attitude term (:mod:`inference.attitude`) is re-estimated
+    the same way from its own residuals (its 2 x 2 ``sigma_u`` and correlation go into it). A
+    marginalised common scale (:mod:`inference.common_scale`) is not re-estimated: its
+    conditional mean is out of the residuals it looks at, and it is kept.
     """
     like = logpost.likelihood
-    pos, ok = logpost.predict(np.asarray(x, dtype=np.float64)[None, :])
+    pos, att, ok = like.model(*logpost.space.unpack(np.asarray(x, dtype=np.float64)[None, :]))
     if not ok[0]:
         raise ValueError("the flight at the optimum failed; cannot re-estimate the error model")
     u = like.sample_whitened(pos)[0]
     em = estimate_error_model(like.t, u, n_parameters=logpost.ndim, start=like.correlation)
-    new = LogPosterior(logpost.space, logpost.priors, like.with_errors(em.sigma_u, em.correlation))
-    return new, em
+    new_like = like.with_errors(em.sigma_u, em.correlation)
+    if like.attitude is not None and len(like.attitude.t) >= 10:
+        # the attitudes' errors likewise, on their own (inference.attitude)
+        term = like.attitude
+        ema = estimate_error_model(term.t, term.sample_whitened(att)[0], n_parameters=logpost.ndim,
+                                   start=term.correlation)
+        new_like = new_like.with_attitude(term.with_errors(ema.sigma_u, ema.correlation))
+    return LogPosterior(logpost.space, logpost.priors, new_like), em
 
 
 def error_model_summary(stated: TrackLikelihood, used: TrackLikelihood) -> dict:

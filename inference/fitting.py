@@ -23,6 +23,7 @@ from dynamics import (
 )
 from dynamics.state import DGAMMA, THETA
 
+from .attitude import AttitudeTerm
 from .data import TrackData
 from .error_model import error_model_summary, refit_errors
 from .initial import START_SPIN, START_THETA, footage_priors
@@ -60,6 +61,7 @@ def build_posterior(data: TrackData | Any, *, initial_state: Any = None, t0: flo
                     coefficients: Coefficients | str = "seed",
                     priors: dict[str, Prior] | str | os.PathLike | None = None,
                     likelihood: str | None = None, disc: Disc | None = None, ground: float = 0.0,
+                    attitude: bool = True,
                     ) -> tuple[LogPosterior, TrackData, str, np.ndarray | None]:
     """Assemble the :class:`LogPosterior` of a fit (see :func:`fit` for the parameters).
 
@@ -95,8 +97,11 @@ def build_posterior(data: TrackData | Any, *, initial_state: Any = None, t0: flo
     scale = data.common_scale
     if scale is not None:   # marginalised as one error of the whole track; the rest per sample
         s, c = scale.remove_from(y, s, c)
+    att = data.attitude_series(which) if attitude else None
+    att = None if att is None else att.since(t_start)
     like = TrackLikelihood(t, y, s, c, t0=t_start, disc=disc, ground=ground,
-                           correlation=data.correlation(which), scale=scale)
+                           correlation=data.correlation(which), scale=scale,
+                           attitude=None if att is None else AttitudeTerm(att))
     return LogPosterior(space, PriorSet(space.names, pri), like), data, which, centre
 
 
@@ -150,7 +155,7 @@ def fit(data: TrackData | Any, *, initial_state: InitialState | dict | np.ndarra
         likelihood: str | None = None, seed: int = 0, start: Coefficients | str | None = None,
         ball: float = 0.1, disc: Disc | None = None, ground: float = 0.0, moves: Any = None,
         straighten: bool = True, errors: str = "refit", threads: int | None = None,
-        progress: bool = True) -> Posterior:
+        progress: bool = True, attitude: bool = True) -> Posterior:
     """Sample the posterior of disc coefficients given a 3D track (no files written).
 
     Parameters
@@ -206,6 +211,9 @@ def fit(data: TrackData | Any, *, initial_state: InitialState | dict | np.ndarra
         On a busy machine 1 is faster for small ensembles (no parallel barrier waits).
     progress : bool
         tqdm progress bar on stderr.
+    attitude : bool
+        Fit the track's measured attitudes too (:mod:`inference.attitude`; the raw ones with the
+        ``raw`` likelihood), where it has them; False: positions only (``--no-attitude``).
 
     Returns
     -------
@@ -216,7 +224,7 @@ def fit(data: TrackData | Any, *, initial_state: InitialState | dict | np.ndarra
         raise ValueError(f"unknown errors mode {errors!r}; use one of {', '.join(ERROR_MODES)}")
     logpost, data, which, centre = build_posterior(
         data, initial_state=initial_state, t0=t0, free=free, coefficients=coefficients,
-        priors=priors, likelihood=likelihood, disc=disc, ground=ground)
+        priors=priors, likelihood=likelihood, disc=disc, ground=ground, attitude=attitude)
     if walkers < 2 * logpost.ndim:
         raise ValueError(f"walkers must be at least 2 * ndim = {2 * logpost.ndim}, got {walkers}")
     with numba_threads(threads):
@@ -266,6 +274,9 @@ def fit(data: TrackData | Any, *, initial_state: InitialState | dict | np.ndarra
                          {"fraction": logpost.likelihood.scale.fraction,
                           "centre_m": logpost.likelihood.scale.centre.tolist()}),
         "n_samples_fitted": int(logpost.likelihood.t.shape[0]),
+        # the measured attitudes (inference.attitude), with their refitted error model
+        "attitude": (None if logpost.likelihood.attitude is None else
+                     logpost.likelihood.attitude.summary(stated.attitude)),
         "priors": logpost.priors.to_dict(),
         "walkers": walkers,
         "steps": steps,

@@ -20,6 +20,10 @@ After the model disc lands (first downward crossing of ``z = ground``) it stays 
 point, so data samples later than the model's landing time are compared with the model's
 landing position. This matches a disc that lies where it fell, and keeps the likelihood
 continuous in ``theta`` (the flight reaches the landing point at the landing time).
+
+With an :class:`~inference.attitude.AttitudeTerm` the measured roll and pitch are a second,
+independent block of whitened residuals from the same simulated flights (``-2 ln L`` is the sum
+of both blocks' squares; :mod:`inference.attitude`).
 """
 
 from __future__ import annotations
@@ -32,6 +36,7 @@ import numpy as np
 from dynamics import BatchResult, Disc, simulate_batch
 from dynamics.state import THETA, THETA_LIMIT, Z
 
+from .attitude import AttitudeTerm, landed_attitude
 from .common_scale import CommonScale, ScaleMarginal
 from .correlated import ErrorCorrelation, TemporalWhitener
 
@@ -43,11 +48,14 @@ MODEL_RTOL = 1e-4
 MODEL_ATOL = 1e-5
 
 
-def positions_held_at_landing(res: BatchResult, *, first: int = 0) -> np.ndarray:
-    """Model positions (n, T - first, 3), m, from sample ``first`` on; samples after a flight's
-    landing are its landing point (a landed disc stays where it landed)."""
-    pos = res.states[:, first:, 0:3]
-    after = (np.arange(first, res.states.shape[1])[None, :] >= res.n_valid[:, None])
+def positions_held_at_landing(res: BatchResult, *, first: int = 0,
+                              index: np.ndarray | None = None) -> np.ndarray:
+    """Model positions (n, T - first, 3), m, from sample ``first`` on (or at the sample indices
+    ``index``); samples after a flight's landing are its landing point (a landed disc stays
+    where it landed)."""
+    idx = np.arange(first, res.states.shape[1]) if index is None else np.asarray(index)
+    pos = res.states[:, idx, 0:3]
+    after = idx[None, :] >= res.n_valid[:, None]
     return np.where(after[:, :, None], res.landing_state[:, None, 0:3], pos)
 
 
@@ -77,13 +85,15 @@ class TrackLikelihood:
     scale : CommonScale, optional
         A relative scale error about a point shared by every sample, marginalised; ``sigma`` /
         ``cov`` are then the other errors only (:meth:`CommonScale.remove_from`).
+    attitude : AttitudeTerm, optional
+        Measured attitudes compared with the same flights (times ``>= t0``).
     """
 
     def __init__(self, t: np.ndarray, positions: np.ndarray, sigma: np.ndarray,
                  cov: np.ndarray | None = None, *, t0: float, disc: Disc | None = None,
                  ground: float = 0.0, simulator: Callable[..., BatchResult] | None = None,
                  correlation: ErrorCorrelation | None = None,
-                 scale: CommonScale | None = None) -> None:
+                 scale: CommonScale | None = None, attitude: AttitudeTerm | None = None) -> None:
         self.simulator = (partial(simulate_batch, rtol=MODEL_RTOL, atol=MODEL_ATOL)
                           if simulator is None else simulator)
         self.t = np.asarray(t, dtype=np.float64)
@@ -99,6 +109,15 @@ class TrackLikelihood:
         # Simulate from t0; drop the t0 sample when it is not itself a data time.
         self.offset = 0 if self.t0 == self.t[0] else 1
         self.sim_times = self.t if self.offset == 0 else np.concatenate([[self.t0], self.t])
+        self.attitude = attitude
+        self._pos_index = self._att_index = None
+        if attitude is not None:
+            if attitude.t[0] < self.t0:
+                raise ValueError(f"the first attitude sample ({attitude.t[0]:g} s) is before the "
+                                 f"initial state time t0 = {self.t0:g} s")
+            self.sim_times = np.union1d(self.sim_times, attitude.t)
+            self._pos_index = np.searchsorted(self.sim_times, self.t)
+            self._att_index = np.searchsorted(self.sim_times, attitude.t)
         if self.cov is None:
             self._winv = None
         else:
@@ -126,12 +145,18 @@ class TrackLikelihood:
         sigma = np.sqrt(np.diagonal(cov, axis1=1, axis2=2))
         return TrackLikelihood(self.t, self.y, sigma, cov, t0=self.t0, disc=self.disc,
                                ground=self.ground, simulator=self.simulator, correlation=correlation,
-                               scale=self.scale)
+                               scale=self.scale, attitude=self.attitude)
+
+    def with_attitude(self, attitude: AttitudeTerm | None) -> TrackLikelihood:
+        """The same positions and errors with the attitude term ``attitude`` (None: without)."""
+        return TrackLikelihood(self.t, self.y, self.sigma, self.cov, t0=self.t0, disc=self.disc,
+                               ground=self.ground, simulator=self.simulator,
+                               correlation=self.correlation, scale=self.scale, attitude=attitude)
 
     @property
     def n_data(self) -> int:
-        """Number of scalar observations (3 per sample)."""
-        return 3 * self.t.shape[0]
+        """Number of scalar observations (3 per position sample, 2 per attitude)."""
+        return 3 * self.t.shape[0] + (0 if self.attitude is None else self.attitude.n_data)
 
     def predict(self, states: np.ndarray, coefs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Model positions at the data times, ``(positions (n, m, 3), ok (n,))``.
@@ -140,28 +165,40 @@ class TrackLikelihood:
         singularity, or stopped before the last data time without landing; their positions
         are ``nan``.
         """
+        pos, _, ok = self.model(states, coefs)
+        return pos, ok
+
+    def model(self, states: np.ndarray, coefs: np.ndarray
+              ) -> tuple[np.ndarray, np.ndarray | None, np.ndarray]:
+        """:meth:`predict` and the model attitudes at the attitude times: ``(positions (n, m, 3),
+        attitudes (n, m_att, 2) rad or None without an attitude term, ok (n,))``."""
         states = np.atleast_2d(states)
         coefs = np.atleast_2d(coefs)
         n, m = states.shape[0], self.t.shape[0]
         out = np.full((n, m, 3), np.nan)
+        att = None if self.attitude is None else np.full((n, len(self.attitude.t), 2), np.nan)
         usable = (np.all(np.isfinite(states), axis=1) & np.all(np.isfinite(coefs), axis=1)
                   & (states[:, Z] >= self.ground) & (np.abs(states[:, THETA]) < THETA_LIMIT))
         ok = np.zeros(n, dtype=bool)
         idx = np.flatnonzero(usable)
         if idx.size == 0:
-            return out, ok
+            return out, att, ok
         try:
             res = self.simulator(states[idx], self.sim_times, coefficients=coefs[idx],
                                  disc=self.disc, ground=self.ground)
         except (ValueError, RuntimeError, FloatingPointError, ZeroDivisionError):
-            return out, ok
-        pos = positions_held_at_landing(res, first=self.offset)
+            return out, att, ok
+        pos = positions_held_at_landing(res, first=self.offset, index=self._pos_index)
         good = (np.asarray(res.ok, dtype=bool)
                 & (res.landed | (res.n_valid >= self.sim_times.shape[0]))
                 & np.all(np.isfinite(pos), axis=(1, 2)))
         out[idx] = np.where(good[:, None, None], pos, np.nan)
+        if att is not None:
+            a = landed_attitude(res.states, res.n_valid, res.landing_state, self._att_index)
+            good &= np.all(np.isfinite(a), axis=(1, 2))
+            att[idx] = np.where(good[:, None, None], a, np.nan)
         ok[idx] = good
-        return out, ok
+        return out, att, ok
 
     def _per_sample(self, r: np.ndarray) -> np.ndarray:
         """``L_i^-1 r_i`` for residual-like arrays (n, m, 3)."""
@@ -187,18 +224,25 @@ class TrackLikelihood:
             u = u - k[:, None, None] * self._scale_dir
         return u
 
-    def whitened(self, model_positions: np.ndarray) -> np.ndarray:
+    def whitened(self, model_positions: np.ndarray,
+                 model_attitudes: np.ndarray | None = None) -> np.ndarray:
         """Whitened residuals flattened to (n, 3 m): ``L_i^-1 (y_i - m_i)``, then ``C^-1/2`` in time,
-        then the common scale's step (:class:`~inference.common_scale.ScaleMarginal`).
+        then the common scale's step (:class:`~inference.common_scale.ScaleMarginal`); with an
+        attitude term and ``model_attitudes`` (:meth:`model`) its whitened residuals follow
+        (n, 3 m + 2 m_att).
 
         Their sum of squares is ``-2 ln L``; with independent samples only the first step applies.
         """
         w = self._in_time(self._per_sample(self.y[None, :, :] - model_positions))
-        return w if self._marginal is None else self._marginal.whiten(w)
+        if self._marginal is not None:
+            w = self._marginal.whiten(w)
+        if self.attitude is not None and model_attitudes is not None:
+            w = np.concatenate([w, self.attitude.whitened(model_attitudes)], axis=1)
+        return w
 
     def log_like(self, states: np.ndarray, coefs: np.ndarray) -> np.ndarray:
         """ln L for each flight (n,); ``-inf`` (never nan) for failed flights."""
-        pos, ok = self.predict(states, coefs)
-        w = self.whitened(pos)
+        pos, att, ok = self.model(states, coefs)
+        w = self.whitened(pos, att)
         chi2 = np.sum(w * w, axis=1)
         return np.where(ok & np.isfinite(chi2), -0.5 * chi2, -np.inf)

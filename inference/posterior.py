@@ -69,7 +69,7 @@ class LogPosterior:
         constant inside flat-prior bounds.
         """
         theta = np.atleast_2d(np.asarray(theta, dtype=np.float64))
-        pos, ok = self.predict(theta)
-        w = self.likelihood.whitened(pos)
+        pos, att, ok = self.likelihood.model(*self.space.unpack(theta))
+        w = self.likelihood.whitened(pos, att)
         pr = ((theta - self.priors.mean) / self.priors.sigma)[:, self.priors.gauss]
         return np.concatenate([w, pr], axis=1), ok

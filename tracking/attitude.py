@@ -8,21 +8,23 @@ viewing cone, :func:`tracking.disc_centroid.circle_normals`). The attitude is es
 three steps:
 
 1. **Start, with the two-fold ambiguity resolved.** Per detection the two candidate normals of
-   its ellipse (its moments less the prior blur); at a time seen by several cameras the
+   its ellipse (its moments less the prior blur, :mod:`tracking.attitude_shape`); at a time
+   seen by several cameras the
    candidate that the other cameras' candidates agree with, alone the one nearer the *lift
    direction* (perpendicular to the track's velocity in its vertical plane: a flat throw flies
    at a small angle of attack and roll) (:func:`tracking.disc_centroid.choose_normals`).
    The chosen normals at each time, averaged, start the smoother.
 2. **Smoothing over time** (:mod:`tracking.attitude_filter`): a Kalman/RTS smoother of
    ``(phi, theta)`` with constant angular acceleration, every camera's shape vectors as
-   measurements, a correlated error per camera, and each camera's blur as a static state;
+   measurements, a correlated error per camera, and each camera's imaging parameters (blur
+   and squash) as static states;
    all noise from the innovation likelihood; relinearised about the smoothed attitude
    ``ROUNDS`` times. Detections whose shape is more than the gate (p = ``GATE_P``) from the
    smoothed prediction are dropped. Over time the flight's own motion carries the attitude
    through moments where one camera sees the disc edge-on, so a branch once chosen is kept.
 3. **Raw attitudes** per time, for the fit: the weighted least-squares attitude of that time's
    kept shapes (each with its total noise, white and correlated), Gauss-Newton from the
-   smoothed one (so on its branch), the camera blurs held at their smoothed values; covariance
+   smoothed one (so on its branch), the imaging parameters held at their smoothed values; covariance
    ``(J^T W J + I / RAW_SIGMA_MAX^2)^-1``. Where the shapes do not fix the attitude (one camera
    seeing the disc edge-on: ``J`` loses a direction) the variance along that direction is
    ``RAW_SIGMA_MAX^2``, i.e. no information, never a confident wrong angle. Their errors are
@@ -37,7 +39,7 @@ from typing import Any
 import numpy as np
 from scipy.stats import chi2
 
-from .attitude_filter import BLUR_PRIOR, AttitudeFilter, AttitudeNoise
+from .attitude_filter import IMAGING_PRIOR, AttitudeFilter, AttitudeNoise
 from .attitude_shape import (
     ShapeModel,
     disc_normal,
@@ -86,16 +88,18 @@ class AttitudeResult:
         Sample index of each raw attitude.
     noise : AttitudeNoise
         The estimated noise.
-    blur, blur_sigma : (C,) arrays
-        Each camera's smoothed blur ``b'`` and its std, px^2.
+    imaging, imaging_sigma : (C, 2) arrays
+        Each camera's imaging parameters ``(b' px^2, kappa)`` (:mod:`tracking.attitude_shape`)
+        and their std (the prior's where held).
     used : (J,) bool array
         Whether each input detection was used (finite ellipse, not gated out).
     loglik : float
         Innovation log-likelihood of the last smoothing.
-    common : (m, 2) array or None
-        One camera: the change of each raw attitude (rad) for a one-sigma change of the held
-        blur, an error common to the clip that ``raw_cov`` (and ``cov``, likewise) includes as
-        ``common common^T``; None where the blurs were estimated.
+    common : (m, 2, r) array or None
+        One camera: ``r`` error directions of the raw attitudes (rad) common to the whole clip
+        (one sigma of each held imaging parameter on each branch, weighted, and the spread
+        between the branches, :func:`_with_mirror`), which ``raw_cov`` (and ``cov``, likewise)
+        includes as ``sum_r c_r c_r^T``; None with two or more cameras.
     """
 
     t: np.ndarray
@@ -106,8 +110,8 @@ class AttitudeResult:
     raw_cov: np.ndarray
     raw_group: np.ndarray
     noise: AttitudeNoise
-    blur: np.ndarray
-    blur_sigma: np.ndarray
+    imaging: np.ndarray
+    imaging_sigma: np.ndarray
     used: np.ndarray
     loglik: float
     common: np.ndarray | None = None
@@ -131,32 +135,36 @@ class AttitudeResult:
             "noise": {"sigma_shape": dict(zip(names, map(float, self.noise.sigma), strict=True)),
                       "anisotropy": self.noise.anisotropy, "fraction": self.noise.fraction,
                       "tau_s": self.noise.tau, "q_rad2_s5": self.noise.q},
-            "blur_px2": {n: {"mean": float(b), "sigma": float(s)}
-                         for n, b, s in zip(names, self.blur, self.blur_sigma, strict=True)},
+            "imaging": {n: {"blur_px2": float(v[0]), "blur_sigma_px2": float(e[0]),
+                            "squash": float(v[1]), "squash_sigma": float(e[1])}
+                        for n, v, e in zip(names, self.imaging, self.imaging_sigma, strict=True)},
+            "held_imaging": self.common is not None,
             "raw_correlation": self.noise.correlation(),
             "median_raw_sigma_deg": {"phi": float(np.median(deg[:, 0])) if len(deg) else None,
                                      "theta": float(np.median(deg[:, 1])) if len(deg) else None},
         }
 
 
-def _without_blur(M_px: np.ndarray, blur: float) -> np.ndarray:
+def _without_blur(M_px: np.ndarray, blur: np.ndarray | float) -> np.ndarray:
     """Moments less an isotropic ``blur`` (px^2), the minor one kept >= 1e-4 of the major."""
     lam, V = np.linalg.eigh(np.where(np.isfinite(M_px), M_px, 0.0))
     l1 = np.maximum(lam[:, 1] - blur, 1e-12)
-    l2 = np.clip(lam[:, 0] - blur, 1e-4 * l1, None)
+    l2 = np.maximum(lam[:, 0] - blur, 1e-4 * l1)
     out = np.einsum("kij,kj,klj->kil", V, np.stack([l2, l1], axis=1), V)
     return np.where(np.isfinite(M_px), out, np.nan)
 
 
 def start_attitude(cameras: list[Camera], t: np.ndarray, k: np.ndarray, camera: np.ndarray,
-                   uv: np.ndarray, M_px: np.ndarray, velocity: np.ndarray) -> np.ndarray:
+                   uv: np.ndarray, M_px: np.ndarray, velocity: np.ndarray, *,
+                   blur: np.ndarray | float = IMAGING_PRIOR[0][0]) -> np.ndarray:
     """Starting ``(phi, theta)`` (K, 2), rad, per sample from the chosen candidate normals.
 
     ``k`` (J,) sample of each detection, ``camera`` its index, ``uv`` (J, 2) its centre (px),
-    ``M_px`` (J, 2, 2) its moments (px^2), ``velocity`` (K, 3) the track's, m/s. Samples without
-    a usable detection take the nearest sample's attitude.
+    ``M_px`` (J, 2, 2) its moments (px^2), ``velocity`` (K, 3) the track's, m/s; ``blur`` (px^2,
+    per detection or one) is taken off the moments first. Samples without a usable detection
+    take the nearest sample's attitude.
     """
-    _, _, lab, ok = candidate_normals(cameras, camera, uv, _without_blur(M_px, BLUR_PRIOR[0]))
+    _, _, lab, ok = candidate_normals(cameras, camera, uv, _without_blur(M_px, blur))
     choice = choose_normals(lab, t[k], ok, reference=lift_direction(velocity[k]))
     n = lab[np.arange(len(k)), choice]
     n = np.where(n[:, 2:3] < 0, -n, n)
@@ -243,58 +251,93 @@ def estimate_attitude(cameras: list[Camera], t: np.ndarray, positions: np.ndarra
         sel = cc == c
         if sel.any():
             scale[sel] = np.median(major[order][sel]) / major[order][sel]
-    ref = start_attitude(cameras, t, kk, cc, uvs,
-                         ellipse_moments(major[order], minor[order], angle[order]), velocities)
+    M_px = ellipse_moments(major[order], minor[order], angle[order])
+    ref = start_attitude(cameras, t, kk, cc, uvs, M_px, velocities)
     model = ShapeModel(cameras, cc, positions[kk], radius)
     start = np.zeros(6)
     start[:2] = ref[0]
     nc = len(cameras)
-    blur = np.full(nc, BLUR_PRIOR[0])
-    filt = AttitudeFilter(t, kk, cc, nc, scale, start, blur, blur_free=len(np.unique(cc)) >= 2)
+    imaging = np.tile([IMAGING_PRIOR[0][0], IMAGING_PRIOR[1][0]], (nc, 1))
+    filt = AttitudeFilter(t, kk, cc, nc, scale, start, imaging, free=len(np.unique(cc)) >= 2)
     dt = filt.frame_interval()
     noise = AttitudeNoise(sigma=(0.01,) * nc, anisotropy=1.5, fraction=0.3, tau=2 * dt, q=100.0)
     hinv = None
     gate = chi2.ppf(1 - GATE_P, 2)
-    blur_sigma = np.full(nc, BLUR_PRIOR[1])
+    imaging_sigma = np.tile([IMAGING_PRIOR[0][1], IMAGING_PRIOR[1][1]], (nc, 1))
     for _ in range(ROUNDS):
-        wp, Ja, Jb = model.jacobian(ref[kk], blur[cc])
-        basis = _basis(wp)
-        z = w - wp + np.einsum("kij,kj->ki", Ja, ref[kk]) + Jb * blur[cc][:, None]
-        filt.set_linearisation(z, Ja, Jb, basis)
+        basis, Ji = _linearise(filt, model, w, ref, imaging)
         noise, hinv = filt.estimate_noise(noise, hinv=hinv)
         xs, Ps, ll = filt.smooth(noise)
         ref = xs[:, :2].copy()
-        blur = xs[-1, 6 + 2 * nc:].copy()
-        if filt.blur_free:
-            blur_sigma = np.sqrt(np.diagonal(Ps[-1])[6 + 2 * nc:])
-        # gate: the shape's own noise and its blur's uncertainty
-        r = w - model.predict(ref[kk], blur[cc])
-        S = _shape_cov(noise, cc, scale, basis) + np.einsum("ki,kj->kij", Jb, Jb) \
-            * blur_sigma[cc, None, None] ** 2
+        imaging = filt.imaging(xs[-1]).copy()
+        if filt.free:
+            imaging_sigma = np.sqrt(filt.imaging(np.diagonal(Ps[-1])))
+        # gate: the shape's own noise and its imaging parameters' uncertainty
+        r = w - model.predict(ref[kk], imaging[cc])
+        JS = Ji * imaging_sigma[cc][:, None, :]
+        S = _shape_cov(noise, cc, scale, basis) + JS @ np.transpose(JS, (0, 2, 1))
         d2 = np.einsum("ki,ki->k", r, np.linalg.solve(S, r[..., None])[..., 0])
         filt.use = d2 <= gate
     cov = Ps[:, :2, :2].copy()
-    groups, raw_angles, raw_cov, raw_dblur = _raw_attitudes(model, w, kk, cc, scale, filt.use, ref,
-                                                           blur, noise)
+    groups, raw_angles, raw_cov = _raw_attitudes(model, w, kk, cc, scale, filt.use, ref, imaging,
+                                                 noise)
     common = None
-    if not filt.blur_free:
-        # the held blur's prior uncertainty, one error common to the clip: its effect on each
-        # attitude (the linear model's, one sigma) is added to every covariance
-        filt.x0[6 + 2 * nc:] = blur + blur_sigma
-        held = filt.smooth(noise)[0][:, :2] - ref
-        cov += np.einsum("ki,kj->kij", held, held)
-        common = raw_dblur * blur_sigma[0]
-        raw_cov = raw_cov + np.einsum("ki,kj->kij", common, common)
-        # and the other branch (a single camera never tells which side the disc leans)
+    if not filt.free:
+        # One camera. Its held imaging parameters' prior uncertainties are errors common to the
+        # clip, and so is which of the two branches is right (a single camera never tells which
+        # side the disc leans): all go into every covariance, and the raw attitudes keep their
+        # directions for the fit. Each parameter's effect is found by smoothing (and solving the
+        # raw attitudes) again with it one sigma either side: where the disc is seen nearly
+        # edge-on the openness follows the blur nonlinearly (as its square root).
+        held, raw_held = [], []
+        for i in range(2):
+            sm, raw = [], []
+            for sign in (1.0, -1.0):
+                im = imaging.copy()
+                im[:, i] += sign * imaging_sigma[:, i]
+                filt.x0[filt.istatic:] = im.T.reshape(-1)
+                # from the cones cut with this blur (an edge-on solution cannot leave edge-on
+                # by Gauss-Newton: there the shape's derivative in the openness is zero)
+                a = start_attitude(cameras, t, kk, cc, uvs, M_px, velocities, blur=im[cc, 0])
+                for _ in range(3):
+                    _linearise(filt, model, w, a, im)
+                    a = filt.smooth(noise)[0][:, :2]
+                sm.append(a - ref)
+                raw.append(_raw_attitudes(model, w, kk, cc, scale, filt.use, a, im, noise)[1]
+                           - raw_angles)
+            held.append(_one_sigma(*sm))
+            raw_held.append(_one_sigma(*raw))
+        filt.x0[filt.istatic:] = imaging.T.reshape(-1)
         rays = positions - cameras[int(cc[0])].center
         weight = _branch_weight(ref, velocities, rays)
-        ref, cov, _ = _with_mirror(ref, cov, rays, weight)
-        raw_angles, raw_cov, common = _with_mirror(raw_angles, raw_cov, rays[groups], weight, common)
+        ref, cov, _ = _with_mirror(ref, cov, np.stack(held, axis=2), rays, weight)
+        raw_angles, raw_cov, common = _with_mirror(raw_angles, raw_cov, np.stack(raw_held, axis=2),
+                                                   rays[groups], weight)
     used = np.zeros(len(k), dtype=bool)
     used[order] = filt.use
     return AttitudeResult(t=t.copy(), angles=ref, cov=cov, raw_t=t[groups], raw_angles=raw_angles,
-                          raw_cov=raw_cov, raw_group=groups, noise=noise, blur=blur,
-                          blur_sigma=blur_sigma, used=used, loglik=ll, common=common)
+                          raw_cov=raw_cov, raw_group=groups, noise=noise, imaging=imaging,
+                          imaging_sigma=imaging_sigma, used=used, loglik=ll, common=common)
+
+
+def _linearise(filt: AttitudeFilter, model: ShapeModel, w: np.ndarray, ref: np.ndarray,
+               imaging: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Set ``filt``'s affine measurements about attitudes ``ref`` (K, 2) and ``imaging`` (C, 2);
+    returns the detections' shape bases and imaging derivatives."""
+    kk, cc = filt.k, filt.camera
+    wp, Ja, Ji = model.jacobian(ref[kk], imaging[cc])
+    basis = _basis(wp)
+    z = w - wp + np.einsum("kij,kj->ki", Ja, ref[kk]) + np.einsum("kij,kj->ki", Ji, imaging[cc])
+    filt.set_linearisation(z, Ja, Ji, basis)
+    return basis, Ji
+
+
+def _one_sigma(plus: np.ndarray, minus: np.ndarray) -> np.ndarray:
+    """One sigma's effect (k, 2) of a parameter from the changes ``plus`` and ``minus`` (k, 2) it
+    makes one sigma either side: per sample the larger, signed as ``plus`` (where the response is
+    one-sided, e.g. an openness that cannot go below edge-on, the side that moves counts)."""
+    big = np.linalg.norm(plus, axis=1) >= np.linalg.norm(minus, axis=1)
+    return np.where(big[:, None], plus, -minus)
 
 
 def mirror_angles(angles: np.ndarray, rays: np.ndarray) -> np.ndarray:
@@ -325,29 +368,31 @@ def _branch_weight(angles: np.ndarray, velocities: np.ndarray, rays: np.ndarray)
     return float(1.0 / (1.0 + np.exp(np.clip(score[1] - score[0], -700.0, 700.0))))
 
 
-def _with_mirror(angles: np.ndarray, cov: np.ndarray, rays: np.ndarray, weight: float,
-                 common: np.ndarray | None = None
-                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
-    """Mean and covariance of the two-branch mixture: ``weight`` on ``angles`` (k, 2) with ``cov``
-    (k, 2, 2), ``1 - weight`` on their mirror (:func:`mirror_angles`, covariance mapped by its
-    Jacobian). Where the branches are close (the disc seen nearly edge-on) this is the edge-on
-    attitude with a sigma as wide as their separation. A branch with a weight below
-    ``MIN_BRANCH`` is dropped (the other is taken as it is). ``common`` (k, 2), a direction of the
-    attitudes' error, is carried along (mapped where the mirror is taken outright)."""
+def _with_mirror(angles: np.ndarray, cov: np.ndarray, held: np.ndarray, rays: np.ndarray,
+                 weight: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """One camera's attitudes as the two-branch mixture, with its held imaging parameters' errors.
+
+    ``weight`` on branch ``a`` (``angles`` (k, 2), covariance ``cov`` (k, 2, 2) and, per held
+    parameter, its one-sigma effect ``held`` (k, 2, p)), ``1 - weight`` on its mirror ``b``
+    (:func:`mirror_angles`; ``cov`` and ``held`` mapped by its Jacobian ``J``). Returns the mean
+    ``w a + (1 - w) b``, the covariance ``w cov + (1 - w) J cov J^T + sum_r c_r c_r^T`` and the
+    error directions ``c`` (k, 2, r) common to the clip: ``sqrt(w) held``, ``sqrt(1 - w) J
+    held`` and the branches' spread ``sqrt(w (1 - w)) (a - b)`` (those that are not zero). Where
+    the branches are close (the disc seen nearly edge-on) the mean is the edge-on attitude with
+    a sigma as wide as their separation. A branch with a weight below ``MIN_BRANCH`` is dropped
+    (the other is taken as it is).
+    """
     b = mirror_angles(angles, rays)
     h = 1e-6
     Jm = np.stack([(mirror_angles(angles + [h, 0.0], rays) - b) / h,
                    (mirror_angles(angles + [0.0, h], rays) - b) / h], axis=2)
-    if weight >= 1.0 - MIN_BRANCH:
-        return angles, cov, common
-    if weight <= MIN_BRANCH:
-        return (b, Jm @ cov @ np.transpose(Jm, (0, 2, 1)),
-                None if common is None else np.einsum("kij,kj->ki", Jm, common))
-    mean = weight * angles + (1.0 - weight) * b
-    da, db = angles - mean, b - mean
-    out = (weight * (cov + np.einsum("ki,kj->kij", da, da))
-           + (1.0 - weight) * (Jm @ cov @ np.transpose(Jm, (0, 2, 1)) + np.einsum("ki,kj->kij", db, db)))
-    return mean, 0.5 * (out + np.transpose(out, (0, 2, 1))), common
+    w = 1.0 if weight >= 1.0 - MIN_BRANCH else 0.0 if weight <= MIN_BRANCH else weight
+    mean = w * angles + (1.0 - w) * b
+    c = np.concatenate([np.sqrt(w) * held, np.sqrt(1.0 - w) * (Jm @ held),
+                        np.sqrt(w * (1.0 - w)) * (angles - b)[:, :, None]], axis=2)
+    c = c[:, :, np.any(c != 0.0, axis=(0, 1))]
+    out = w * cov + (1.0 - w) * (Jm @ cov @ np.transpose(Jm, (0, 2, 1))) + c @ np.transpose(c, (0, 2, 1))
+    return mean, 0.5 * (out + np.transpose(out, (0, 2, 1))), c
 
 
 def track_attitude(meas: list, cameras: list[Camera], names: list[str], t: np.ndarray,
@@ -380,13 +425,11 @@ def track_attitude(meas: list, cameras: list[Camera], names: list[str], t: np.nd
 
 
 def _raw_attitudes(model: ShapeModel, w: np.ndarray, k: np.ndarray, camera: np.ndarray,
-                   scale: np.ndarray, use: np.ndarray, ref: np.ndarray, blur: np.ndarray,
-                   noise: AttitudeNoise) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+                   scale: np.ndarray, use: np.ndarray, ref: np.ndarray, imaging: np.ndarray,
+                   noise: AttitudeNoise) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Per-time weighted least-squares attitudes from the kept shapes (step 3 of the module doc).
 
-    Returns the sample indices (m,), attitudes (m, 2), covariances (m, 2, 2) and the attitudes'
-    derivative with respect to the blur (all cameras' together) (m, 2), rad / px^2, at the
-    solution: ``-(J^T W J)^-1 J^T W dw/db'``.
+    Returns the sample indices (m,), attitudes (m, 2) and covariances (m, 2, 2).
     """
     groups = np.unique(k[use])
     a = ref[groups].copy()
@@ -395,7 +438,7 @@ def _raw_attitudes(model: ShapeModel, w: np.ndarray, k: np.ndarray, camera: np.n
     sub = ShapeModel(model.cameras, model.camera[sel], model.X[sel], model.radius)
     prior = np.eye(2) / RAW_SIGMA_MAX**2
     for it in range(RAW_ITERATIONS + 1):
-        wp, Ja, Jb = sub.jacobian(a[pos[sel]], blur[camera[sel]])
+        wp, Ja, _ = sub.jacobian(a[pos[sel]], imaging[camera[sel]])
         if it == 0:
             W = np.linalg.inv(_shape_cov(noise, camera[sel], scale[sel], _basis(wp)))
         A = np.zeros((len(groups), 2, 2))
@@ -405,7 +448,7 @@ def _raw_attitudes(model: ShapeModel, w: np.ndarray, k: np.ndarray, camera: np.n
         cov = np.linalg.inv(A + prior)
         if it == RAW_ITERATIONS:
             break
-        a = a + np.einsum("kij,kj->ki", cov, g)
-    gb = np.zeros((len(groups), 2))
-    np.add.at(gb, pos[sel], np.einsum("kai,kab,kb->ki", Ja, W, Jb))
-    return groups, a, 0.5 * (cov + np.transpose(cov, (0, 2, 1))), -np.einsum("kij,kj->ki", cov, gb)
+        # Gauss-Newton with the weak prior about the smoothed attitude, which keeps a direction
+        # the shapes do not fix where the smoother has it
+        a = a + np.einsum("kij,kj->ki", cov, g - (a - ref[groups]) / RAW_SIGMA_MAX**2)
+    return groups, a, 0.5 * (cov + np.transpose(cov, (0, 2, 1)))

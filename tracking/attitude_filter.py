@@ -1,18 +1,19 @@
 """Kalman/RTS smoothing of the disc's attitude from ellipse shapes, with its noise from the data.
 
-State (``n = 6 + 3 C`` for ``C`` cameras)::
+State (``n = 6 + 4 C`` for ``C`` cameras)::
 
     a = (phi, theta, dphi, dtheta, ddphi, ddtheta)    attitude (rad), rates, accelerations
     e = (e_{c,r}, e_{c,t}) per camera                    correlated shape error (below)
-    b' per camera                                        the camera's blur, px^2 (static)
+    b' per camera, then kappa per camera                 the imaging parameters (static)
 
 Motion: constant angular acceleration driven by white angular jerk of spectral density ``q``
 (rad^2/s^5), the position smoother's model in two axes (:func:`tracking.motion.transition_ca`).
-The blur ``b'`` (:mod:`tracking.attitude_shape`) is constant, with a prior N(``BLUR_PRIOR``)
-(or held, with one camera).
+Each camera's imaging parameters, its blur ``b'`` and squash ``kappa``
+(:mod:`tracking.attitude_shape`), are constant, with the priors :data:`IMAGING_PRIOR` (or
+held, with one camera).
 
 Measurement of detection ``j`` (camera ``c``, time ``k``): its shape vector
-``w_j = h_j(a, b'_c) + s_j E_j e_c + v_j`` with ``h_j`` the shape predicted from the attitude,
+``w_j = h_j(a, b'_c, kappa_c) + s_j E_j e_c + v_j`` with ``h_j`` the shape predicted from the attitude,
 ``E_j = [r_j t_j]`` the radial and tangential unit vectors of ``w`` (its size and its direction
 ``2 psi``), ``s_j`` the detection's size scale (the camera's median major axis over this
 one's: boundary errors shrink with the ellipse's size), white noise
@@ -39,10 +40,11 @@ from . import attitude_fast, noise_search
 from .motion import transition_ca
 from .noise_fit import GTOL, LL_TOL, tau_bounds
 
-#: Prior of each camera's blur ``b'`` (mean, standard deviation), px^2: an imaging chain's blur of
-#: 0.3-0.9 px standard deviation (rendered H.264 footage: 0.3-0.5 px^2). Only a single camera
-#: leans on it; with two the data fix it to a few hundredths.
-BLUR_PRIOR = (0.4, 0.4)
+#: Priors (mean, standard deviation) of each camera's imaging parameters: the blur ``b'`` (px^2;
+#: an imaging chain's blur of 0.3-0.9 px standard deviation, rendered H.264 footage 0.3-0.5) and
+#: the squash ``kappa`` (rendered footage 0.93-1.05). Only a single camera leans on them; with
+#: two the data fix them.
+IMAGING_PRIOR = ((0.4, 0.4), (1.0, 0.05))
 #: Prior standard deviations of the starting attitude (rad), its rates (rad/s) and accelerations.
 START_SIGMA = (0.3, 3.0, 30.0)
 #: Bounds of the searched log parameters.
@@ -93,30 +95,31 @@ class AttitudeFilter:
         Size scale ``s_j`` of each detection.
     start : (6,) float
         Attitude, rates and accelerations at ``t[0]`` the filter starts from.
-    blur : (C,) float
-        The cameras' blurs ``b'`` the filter starts from, px^2.
-    blur_free : bool
-        Estimate the blurs (prior N(``blur``, ``BLUR_PRIOR[1]^2``)); False: hold them at ``blur``.
-        A single camera cannot tell its blur from how open the disc is (both change the minor
-        axis alone), so it holds it.
+    imaging : (C, 2) float
+        The cameras' imaging parameters ``(b', kappa)`` the filter starts from.
+    free : bool
+        Estimate them (priors of width :data:`IMAGING_PRIOR`); False: hold them at ``imaging``.
+        A single camera cannot tell them from how open the disc is (all change the minor axis
+        alone), so it holds them.
     """
 
     def __init__(self, t: np.ndarray, k: np.ndarray, camera: np.ndarray, n_cameras: int,
-                 scale: np.ndarray, start: np.ndarray, blur: np.ndarray, *, blur_free: bool) -> None:
+                 scale: np.ndarray, start: np.ndarray, imaging: np.ndarray, *, free: bool) -> None:
         self.t = np.asarray(t, dtype=np.float64)
         self.k = np.asarray(k, dtype=int)
         self.camera = np.asarray(camera, dtype=int)
         self.nc = int(n_cameras)
         self.scale = np.asarray(scale, dtype=np.float64)
-        self.n = 6 + 3 * self.nc
+        self.n = 6 + 4 * self.nc
         self.ib = 6 + 2 * self.camera               # first correlated-error state per detection
-        self.iblur = 6 + 2 * self.nc + self.camera   # blur state per detection
+        self.istatic = 6 + 2 * self.nc              # the imaging parameters: b' ..., kappa ...
+        self.iblur = self.istatic + self.camera      # blur state per detection (squash: + nc)
         self.gstart = np.searchsorted(self.k, np.arange(len(self.t) + 1))
         self.F6, self.Q6 = transition_ca(np.diff(self.t), axes=2)
         self.x0 = np.zeros(self.n)
         self.x0[:6] = start
-        self.x0[6 + 2 * self.nc:] = blur
-        self.blur_free = bool(blur_free)
+        self.x0[self.istatic:] = np.asarray(imaging, dtype=np.float64).T.reshape(-1)
+        self.free = bool(free)
         self.use = np.ones(len(self.k), dtype=bool)
 
     def frame_interval(self) -> float:
@@ -124,19 +127,24 @@ class AttitudeFilter:
         return float(np.median(np.diff(self.t))) if len(self.t) > 1 else 0.01
 
     # ------------------------------------------------------------------ linear model
-    def set_linearisation(self, z: np.ndarray, H_angles: np.ndarray, H_blur: np.ndarray,
+    def imaging(self, x: np.ndarray) -> np.ndarray:
+        """The imaging parameters (C, 2) ``(b', kappa)`` of a state ``x`` (n,)."""
+        return x[self.istatic:].reshape(2, self.nc).T
+
+    def set_linearisation(self, z: np.ndarray, H_angles: np.ndarray, H_imaging: np.ndarray,
                           basis: np.ndarray) -> None:
         """The affine measurement ``z_j = H_j x + noise`` about the current reference.
 
-        ``z`` (J, 2) is ``w_j - h_j(ref) + dh/d(angles) ref_angles + dh/db' ref_blur``;
-        ``H_angles`` (J, 2, 2) and ``H_blur`` (J, 2) the derivatives; ``basis`` (J, 2, 2) the
-        columns ``r_j, t_j`` of ``E_j``.
+        ``z`` (J, 2) is ``w_j - h_j(ref) + dh/d(angles) ref_angles + dh/d(imaging) ref_imaging``;
+        ``H_angles`` (J, 2, 2) and ``H_imaging`` (J, 2, 2) the derivatives; ``basis`` (J, 2, 2)
+        the columns ``r_j, t_j`` of ``E_j``.
         """
         J = len(self.k)
         H = np.zeros((J, 2, self.n))
         H[:, :, 0:2] = H_angles
         rows = np.arange(J)
-        H[rows, :, self.iblur] = H_blur
+        H[rows, :, self.iblur] = H_imaging[:, :, 0]
+        H[rows, :, self.iblur + self.nc] = H_imaging[:, :, 1]
         H[rows, :, self.ib] = self.scale[:, None] * basis[:, :, 0]
         H[rows, :, self.ib + 1] = self.scale[:, None] * basis[:, :, 1]
         self.z, self.H, self.basis = np.asarray(z, dtype=np.float64), H, basis
@@ -166,11 +174,12 @@ class AttitudeFilter:
 
     # ------------------------------------------------------------------ filter
     def _p0(self) -> np.ndarray:
-        """Start variances: attitude, rates, accelerations (:data:`START_SIGMA`), the blurs'
-        prior; those of the correlated errors are set by the pass from the noise."""
+        """Start variances: attitude, rates, accelerations (:data:`START_SIGMA`), the imaging
+        parameters' priors (0 where held); those of the correlated errors are set by the pass."""
         p0 = np.zeros(self.n)
         p0[:6] = np.repeat(START_SIGMA, 2) ** 2
-        p0[6 + 2 * self.nc:] = BLUR_PRIOR[1] ** 2 if self.blur_free else 0.0
+        if self.free:
+            p0[self.istatic:] = np.repeat([IMAGING_PRIOR[0][1], IMAGING_PRIOR[1][1]], self.nc) ** 2
         return p0
 
     def forward(self, thetas: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -189,8 +198,8 @@ class AttitudeFilter:
         ll = attitude_fast.forward(theta, self.t, self.F6, self.Q6, self.gstart, self.use,
                                    self.camera, self.scale, self.z, self.H, self.basis, self.x0,
                                    self._p0(), nc, terms, True, Xs, Ps)
-        # RTS (Rauch-Tung-Striebel) backwards over the states that vary (a held blur does not)
-        live = np.arange(n if self.blur_free else 6 + 2 * nc)
+        # RTS (Rauch-Tung-Striebel) backwards over the states that vary (held imaging ones do not)
+        live = np.arange(n if self.free else self.istatic)
         ie = np.arange(6, 6 + 2 * nc)
         var_e = np.repeat(np.asarray(noise.sigma) ** 2, 2) * noise.fraction
         var_e[1::2] *= noise.anisotropy**2

@@ -23,17 +23,24 @@ carries no first-order information on which way, or how far, the disc is open.
 
 Predicted shape. The rim circle (centre ``X`` from the position track, normal ``n``, radius
 ``r``) images to an ellipse whose moments ``M_e`` follow exactly (pinhole perspective) from its
-dual conic (:func:`exact_shape`).
-The imaging chain (optics, pixel sampling, the codec) blurs the disc, adding a variance ``b``
-(px^2, isotropic; "blur" below) to every measured moment relative to the rim's, and the
-detector's weighting scales them all by ``k``: ``M = k M_e + b I``. So
+dual conic (:func:`exact_shape`); ``l1 >= l2`` its principal moments. The measured ellipse
+differs from it in two ways that each camera's two *imaging parameters* describe:
 
-    w = 2 T_e / (tr_e + 2 b'),    b' = b / k,
+* the imaging chain (optics, pixel sampling, the codec) blurs the disc, adding a variance
+  ``b`` (px^2, isotropic; the *blur*) to every measured moment;
+* the detector weights the disc (its rim band, which the threshold cuts more or less where it
+  is a few pixels wide, :mod:`tracking.detect`), which scales the moments by ``k`` (no effect on
+  the shape) and the minor one by ``kappa`` more (the *squash*; on rendered footage 0.93-1.05
+  where the disc is open).
 
-with one ``b'`` per camera (:mod:`tracking.attitude_filter` estimates it with the attitude;
-on rendered footage ~0.3-0.5 px^2). It matters where the disc is seen nearly edge-on: there the
-minor moment is ``b`` rather than the disc's own, and ignoring it makes a disc seen edge-on look
-several degrees open.
+So ``M ~ k (diag(l1, kappa l2) + b' I)`` in the ellipse's axes (``b' = b / k``) and
+
+    w = (l1 - kappa l2) / (l1 + kappa l2 + 2 b') (cos 2 psi, sin 2 psi),
+
+with one ``(b', kappa)`` per camera (:mod:`tracking.attitude_filter` estimates them with the
+attitude; on rendered footage ``b'`` ~0.3-0.5 px^2). The blur matters where the disc is seen
+nearly edge-on (there the minor moment is ``b`` rather than the disc's own, and ignoring it
+makes a disc seen edge-on look several degrees open), the squash where it is open.
 """
 
 from __future__ import annotations
@@ -114,9 +121,16 @@ def exact_shape(camera: Camera, X: np.ndarray, n: np.ndarray, radius: float
     return shape_from_moments(M)
 
 
-def shape_vector(T: np.ndarray, tr: np.ndarray, blur: np.ndarray | float = 0.0) -> np.ndarray:
-    """``w = 2 T / (tr + 2 blur)`` (k, 2): the ellipse's shape vector (see the module docstring)."""
-    return 2.0 * T / (tr + 2.0 * np.asarray(blur, dtype=np.float64))[..., None]
+def shape_vector(T: np.ndarray, tr: np.ndarray, blur: np.ndarray | float = 0.0,
+                 squash: np.ndarray | float = 1.0) -> np.ndarray:
+    """``w`` (k, 2) of moments with traceless part ``T`` (k, 2) and trace ``tr`` (k,), px^2, imaged
+    with ``blur`` (px^2) and ``squash`` (see the module docstring; defaults: as they are)."""
+    blur = np.asarray(blur, dtype=np.float64)
+    squash = np.asarray(squash, dtype=np.float64)
+    half = np.linalg.norm(T, axis=1)                                    # (l1 - l2) / 2
+    l1, l2 = 0.5 * tr + half, 0.5 * tr - half
+    u = np.divide(T, half[:, None], out=np.zeros_like(T), where=half[:, None] > 0)
+    return ((l1 - squash * l2) / (l1 + squash * l2 + 2.0 * blur))[:, None] * u
 
 
 class ShapeModel:
@@ -149,27 +163,36 @@ class ShapeModel:
                 T[sel], tr[sel] = exact_shape(cam, self.X[sel], n[sel], self.radius)
         return T, tr
 
-    def predict(self, angles: np.ndarray, blur: np.ndarray) -> np.ndarray:
-        """Shape vectors (k, 2) for attitudes (k, 2) and blur ``b'`` (k,) px^2."""
+    def predict(self, angles: np.ndarray, imaging: np.ndarray) -> np.ndarray:
+        """Shape vectors (k, 2) for attitudes (k, 2) and imaging parameters (k, 2) = (blur px^2,
+        squash)."""
         T, tr = self.exact(angles)
-        return shape_vector(T, tr, blur)
+        return shape_vector(T, tr, imaging[:, 0], imaging[:, 1])
 
-    def jacobian(self, angles: np.ndarray, blur: np.ndarray
+    def jacobian(self, angles: np.ndarray, imaging: np.ndarray
                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """``(w, dw/d(phi, theta) (k, 2, 2), dw/d blur (k, 2))`` at attitudes (k, 2) and blur (k,).
+        """``(w, dw/d(phi, theta) (k, 2, 2), dw/d(blur, squash) (k, 2, 2))`` at attitudes (k, 2)
+        and imaging parameters (k, 2).
 
-        The angle derivatives are central differences (step :data:`ANGLE_STEP`); the blur's is
-        ``-2 w / (tr_e + 2 b')``.
+        The angle derivatives are central differences (step :data:`ANGLE_STEP`); the imaging
+        ones analytic: with ``D = l1 + kappa l2 + 2 b'`` and ``u`` the unit direction of ``w``,
+        ``dw/db' = -2 w / D`` and ``dw/dkappa = -2 l2 (l1 + b') u / D^2``.
         """
         angles = np.asarray(angles, dtype=np.float64).reshape(-1, 2)
-        blur = np.asarray(blur, dtype=np.float64).reshape(-1)
+        imaging = np.asarray(imaging, dtype=np.float64).reshape(-1, 2)
         k = len(angles)
         h = ANGLE_STEP
         steps = np.array([[0.0, 0.0], [h, 0.0], [-h, 0.0], [0.0, h], [0.0, -h]])
         stacked = (angles[None] + steps[:, None]).reshape(-1, 2)
         big = ShapeModel(self.cameras, np.tile(self.camera, 5), np.tile(self.X, (5, 1)), self.radius)
         T, tr = big.exact(stacked)
-        w = shape_vector(T, tr, np.tile(blur, 5)).reshape(5, k, 2)
+        im = np.tile(imaging, (5, 1))
+        w = shape_vector(T, tr, im[:, 0], im[:, 1]).reshape(5, k, 2)
         J = np.stack([(w[1] - w[2]) / (2 * h), (w[3] - w[4]) / (2 * h)], axis=2)
-        dblur = -2.0 * w[0] / (tr[:k] + 2.0 * blur)[:, None]
-        return w[0], J, dblur
+        b, kappa = imaging[:, 0], imaging[:, 1]
+        half = np.linalg.norm(T[:k], axis=1)
+        l1, l2 = 0.5 * tr[:k] + half, 0.5 * tr[:k] - half
+        u = np.divide(T[:k], half[:, None], out=np.zeros((k, 2)), where=half[:, None] > 0)
+        D = l1 + kappa * l2 + 2.0 * b
+        dimg = np.stack([-2.0 * w[0] / D[:, None], (-2.0 * l2 * (l1 + b) / D**2)[:, None] * u], axis=2)
+        return w[0], J, dimg

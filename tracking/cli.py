@@ -35,6 +35,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--overwrite", action="store_true", help="replace an existing output folder")
     p.add_argument("--fit", action="store_true", help="fit the aerodynamic model to the track "
                    "(needs the inference package)")
+    p.add_argument("--no-attitude", action="store_true", help="with --fit: fit the positions "
+                   "only, not the measured attitude (phi, theta)")
     p.add_argument("--no-rrd", action="store_true", help="skip track.rrd")
     p.add_argument("--size-systematic", type=float, default=None, metavar="FRACTION",
                    help="single camera: relative error of the disc's apparent size common to the "
@@ -61,6 +63,8 @@ def _run(args: argparse.Namespace) -> int:
         rig = rig or ex / "rig.json"
         out = out or "track_example"
     extra = None
+    if args.no_attitude and not args.fit:
+        raise ValueError("--no-attitude goes with --fit (the track always measures the attitude)")
     if args.fit:
         try:
             from inference import run_fit
@@ -71,7 +75,7 @@ def _run(args: argparse.Namespace) -> int:
             # Footage mode: the fit goes into the same output folder (fit/) and the same
             # recording (track.rrd) as the track, before the folder is renamed into place.
             run_fit(track_result, out_dir=folder / "fit", recording=rec, seed=args.seed,
-                    progress=True)
+                    progress=True, attitude=not args.no_attitude)
     out = out or "track_out"
     tr = track(videos, rig=rig, out=out, progress=True, detections=args.detections, fps=args.fps,
                overwrite=args.overwrite, recording=not args.no_rrd, extra=extra,

@@ -1,9 +1,10 @@
 """Output folder of ``track`` (written atomically) and the external-detections reader.
 
 Files: ``track.csv`` (``t,x,y,z,sigma_x,sigma_y,sigma_z,phi,theta,sigma_phi,sigma_theta``),
-``measurements.csv`` (:data:`tracking.track_result.MEASUREMENT_HEADER`: each detection with the
-raw 3D point and the raw attitude of its time where one was recovered, empty otherwise;
-``used`` 0 for dropped outliers), ``track.json`` (summary) and ``track.rrd`` (rerun recording).
+``measurements.csv`` (``t,camera,frame,u,v,major,minor,angle,X,Y,Z,sigma_X,sigma_Y,sigma_Z,used``;
+the raw 3D point of that time where one was recovered, empty otherwise; ``used`` 0 for dropped
+outliers), ``attitude.csv`` (the raw attitudes, :meth:`tracking.Track.attitude_to_csv`),
+``track.json`` (summary) and ``track.rrd`` (rerun recording).
 """
 
 from __future__ import annotations
@@ -20,7 +21,7 @@ import numpy as np
 from dynamics.cliutil import atomic_output_dir
 
 from .rig import Rig
-from .track_result import ATTITUDE_COLUMNS, MEASUREMENT_HEADER
+from .track_result import ATTITUDE_CSV, MEASUREMENT_HEADER
 
 
 def check_target(out: str | os.PathLike, *, overwrite: bool) -> None:
@@ -51,22 +52,13 @@ def _fmt(x: float) -> str:
 
 
 def write_measurements(path: Path, meas: list, sm: dict | None, rig: Rig | None) -> None:
-    """One row per 2D measurement, with the raw 3D point and attitude of its time where recovered."""
+    """One row per 2D measurement, with the raw 3D point of its time where recovered."""
     raw: dict[int, tuple[np.ndarray, np.ndarray]] = {}
-    raw_att: dict[int, list[float]] = {}
     key_to_group: dict[tuple[float, str], tuple[int, bool]] = {}
-    none = [float("nan")] * len(ATTITUDE_COLUMNS)
     if sm is not None and rig is not None:
         res = sm["result"]
         for j, k in enumerate(res.raw_group):
             raw[int(k)] = (res.raw_positions[j], np.sqrt(np.diag(res.raw_cov[j])))
-        att = sm.get("attitude")
-        if att is not None:
-            sig = att.raw_sigma
-            common = att.common if att.common is not None else np.full((len(att.raw_t), 2), np.nan)
-            for j, k in enumerate(att.raw_group):
-                rho = att.raw_cov[j, 0, 1] / (sig[j, 0] * sig[j, 1])
-                raw_att[int(k)] = [*att.raw_angles[j], *sig[j], rho, *common[j]]
         for k, (g, used) in enumerate(zip(sm["groups"], res.used, strict=True)):
             for o, u in zip(g, used, strict=True):
                 key_to_group[(round(o.t, 9), rig[o.camera].name)] = (k, u)
@@ -79,7 +71,7 @@ def write_measurements(path: Path, meas: list, sm: dict | None, rig: Rig | None)
                 (np.full(3, np.nan), np.full(3, np.nan))
             w.writerow([_fmt(m.t), m.camera, m.frame, _fmt(m.u), _fmt(m.v), _fmt(m.major),
                         _fmt(m.minor), _fmt(m.angle), _fmt(m.size), *map(_fmt, X), *map(_fmt, s),
-                        int(bool(used)), *map(_fmt, raw_att.get(k, none))])
+                        int(bool(used))])
 
 
 def write_outputs(out: str | os.PathLike, track, meas: list, sm: dict | None, rig: Rig | None,
@@ -96,6 +88,8 @@ def write_outputs(out: str | os.PathLike, track, meas: list, sm: dict | None, ri
     with atomic_output_dir(out, overwrite=overwrite) as tmp:
         if len(track):
             track.to_csv(tmp / "track.csv")
+        if len(track.raw_attitude_t):
+            track.attitude_to_csv(tmp / ATTITUDE_CSV)
         if meas:
             write_measurements(tmp / "measurements.csv", meas, sm, rig)
         (tmp / "track.json").write_text(json.dumps(_jsonable(track.summary), indent=2) + "\n")

@@ -17,15 +17,14 @@ TRACK_HEADER = ("t", "x", "y", "z", "sigma_x", "sigma_y", "sigma_z",
                 "phi", "theta", "sigma_phi", "sigma_theta")
 #: The positions-only ``track.csv`` of earlier versions (still read).
 POSITION_HEADER = TRACK_HEADER[:7]
-#: ``measurements.csv``: one row per 2D detection; ``X..sigma_Z`` the raw 3D point and
-#: ``phi..common_theta`` the raw attitude of its time (:mod:`tracking.attitude`; rad,
-#: ``rho_phi_theta`` the correlation of its errors, ``common_*`` the held blur's share), empty
-#: where there is none.
 MEASUREMENT_HEADER = ("t", "camera", "frame", "u", "v", "major", "minor", "angle", "size",
-                      "X", "Y", "Z", "sigma_X", "sigma_Y", "sigma_Z", "used",
-                      "phi", "theta", "sigma_phi", "sigma_theta", "rho_phi_theta",
-                      "common_phi", "common_theta")
-ATTITUDE_COLUMNS = MEASUREMENT_HEADER[16:]
+                      "X", "Y", "Z", "sigma_X", "sigma_Y", "sigma_Z", "used")
+#: ``attitude.csv`` beside ``track.csv``: the raw attitudes (:mod:`tracking.attitude`), time (s),
+#: ``phi, theta`` and their sigmas (rad), the correlation of their errors; with one camera also
+#: ``common<i>_phi, common<i>_theta`` (i = 1, 2, ...): its error directions common to the clip
+#: (:attr:`tracking.attitude.AttitudeResult.common`, rad), which the sigmas include.
+ATTITUDE_CSV = "attitude.csv"
+ATTITUDE_HEADER = ("t", "phi", "theta", "sigma_phi", "sigma_theta", "rho_phi_theta")
 
 
 def _sigma(cov: np.ndarray) -> np.ndarray:
@@ -67,9 +66,9 @@ class Track:
     raw_attitude_correlation : dict, optional
         Temporal correlation of the raw attitudes' errors, ``{"fraction", "tau_s"}`` as
         ``raw_correlation``.
-    raw_attitude_common : (m, 2) array, optional
-        One camera: each raw attitude's change for one sigma of the held blur (rad), an error
-        common to the clip that ``raw_attitude_cov`` includes (:class:`tracking.attitude.AttitudeResult`).
+    raw_attitude_common : (m, 2, r) array, optional
+        One camera: ``r`` error directions of the raw attitudes common to the clip (rad,
+        :attr:`tracking.attitude.AttitudeResult.common`), which ``raw_attitude_cov`` includes.
     """
 
     t: np.ndarray
@@ -137,10 +136,10 @@ class Track:
         The CSV keeps only the diagonal of the position covariance, so ``cov`` is diagonal (the
         attitude's too); velocities are central differences of the positions (the full values
         live in the Python object). A positions-only ``track.csv`` (:data:`POSITION_HEADER`)
-        reads without attitude. The raw attitudes come from ``measurements.csv`` with their
-        full 2 x 2 covariance. ``summary``, ``raw_correlation`` and ``raw_attitude_correlation``
-        come from ``track.json`` beside ``track_csv`` when it is there (the correlations only
-        with the raw points).
+        reads without attitude. The raw attitudes come from the ``attitude.csv`` beside
+        ``track_csv`` with their full 2 x 2 covariance (:meth:`attitude_to_csv`). ``summary``,
+        ``raw_correlation`` and ``raw_attitude_correlation`` come from ``track.json`` beside
+        ``track_csv`` when it is there (``raw_correlation`` only with the raw points).
         """
         path = Path(track_csv)
         if not path.is_file():
@@ -159,19 +158,13 @@ class Track:
             tr.attitude_cov = np.einsum("ki,ij->kij", data[:, 9:11] ** 2, np.eye(2))
         if measurements_csv is not None:
             rt, rp, rs = [], [], []
-            at: list[float] = []
-            av: list[list[float]] = []
             seen: set[float] = set()
             with Path(measurements_csv).open(newline="") as fh:
                 for row in csv.DictReader(fh):
-                    ti = float(row["t"])
-                    if ti in seen or row.get("used", "1") == "0":
+                    if row.get("X", "") in ("", None) or row.get("used", "1") == "0":
                         continue
-                    if row.get("phi", "") not in ("", None):
-                        at.append(ti)
-                        av.append([float(row[k]) if row.get(k, "") not in ("", None) else np.nan
-                                   for k in ATTITUDE_COLUMNS])
-                    if row.get("X", "") in ("", None):
+                    ti = float(row["t"])
+                    if ti in seen:
                         continue
                     seen.add(ti)
                     rt.append(ti)
@@ -182,16 +175,8 @@ class Track:
                 tr.raw_t = np.asarray(rt)[order]
                 tr.raw_positions = np.asarray(rp)[order]
                 tr.raw_cov = np.einsum("ki,ij->kij", np.asarray(rs)[order] ** 2, np.eye(3))
-            if at:
-                _, first = np.unique(at, return_index=True)
-                a = np.asarray(av)[first]
-                s_phi, s_theta, rho = a[:, 2], a[:, 3], a[:, 4]
-                tr.raw_attitude_t = np.asarray(at)[first]
-                tr.raw_attitude = a[:, 0:2]
-                off = rho * s_phi * s_theta
-                tr.raw_attitude_cov = np.stack([np.stack([s_phi**2, off], 1),
-                                                np.stack([off, s_theta**2], 1)], 1)
-                tr.raw_attitude_common = a[:, 5:7] if np.all(np.isfinite(a[:, 5:7])) else None
+        if path.with_name(ATTITUDE_CSV).is_file():
+            tr._read_attitude_csv(path.with_name(ATTITUDE_CSV))
         summary_path = path.with_name("track.json")
         if summary_path.is_file():
             try:
@@ -205,3 +190,31 @@ class Track:
                 if len(tr.raw_attitude_t) and isinstance(summary.get("attitude"), dict):
                     tr.raw_attitude_correlation = summary["attitude"].get("raw_correlation")
         return tr
+
+    def attitude_to_csv(self, path: str | os.PathLike) -> None:
+        """Write the raw attitudes: :data:`ATTITUDE_HEADER` and, with one camera, the common
+        error directions ``common<i>_phi, common<i>_theta``."""
+        sig = self.raw_attitude_sigma
+        rho = self.raw_attitude_cov[:, 0, 1] / np.maximum(sig[:, 0] * sig[:, 1], 1e-300)
+        cols = [self.raw_attitude_t, self.raw_attitude, sig, rho]
+        header = list(ATTITUDE_HEADER)
+        if self.raw_attitude_common is not None:
+            cols.append(np.transpose(self.raw_attitude_common, (0, 2, 1)).reshape(len(sig), -1))
+            for i in range(self.raw_attitude_common.shape[2]):
+                header += [f"common{i + 1}_phi", f"common{i + 1}_theta"]
+        np.savetxt(path, np.column_stack(cols), delimiter=",", header=",".join(header),
+                   comments="", fmt="%.9g")
+
+    def _read_attitude_csv(self, path: Path) -> None:
+        """Read :meth:`attitude_to_csv`'s file into the raw attitude fields."""
+        with path.open() as fh:
+            header = tuple(fh.readline().strip().split(","))
+        if header[:len(ATTITUDE_HEADER)] != ATTITUDE_HEADER:
+            raise ValueError(f"{path}: header must start with {','.join(ATTITUDE_HEADER)}")
+        a = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2).reshape(-1, len(header))
+        sp, st, rho = a[:, 3], a[:, 4], a[:, 5]
+        off = rho * sp * st
+        self.raw_attitude_t, self.raw_attitude = a[:, 0], a[:, 1:3]
+        self.raw_attitude_cov = np.stack([np.stack([sp**2, off], 1), np.stack([off, st**2], 1)], 1)
+        if len(header) > len(ATTITUDE_HEADER):
+            self.raw_attitude_common = a[:, len(ATTITUDE_HEADER):].reshape(len(a), -1, 2).transpose(0, 2, 1)
