@@ -15,7 +15,9 @@ Entity tree
 ``world/truth``                     true trajectory: ``.../path`` line strip, ``.../disc``
                                     Transform3D + ellipsoid (``.../disc/marker`` spin mark)
 ``world/track/raw``                 raw 3D measurements
-``world/track/smoothed``            smoothed 3D track (with sigma)
+``world/track/smoothed``            smoothed 3D track (with sigma); ``.../disc`` the measured
+                                    attitude: Transform3D (disc plane -> lab) over ``time``,
+                                    ``.../disc/rim`` circle and ``.../disc/normal`` arrow
 ``world/cameras/<name>``            Transform3D + Pinhole; ``.../video`` AssetVideo +
                                     VideoFrameReference; ``.../video/detections`` 2D overlays
 ``plots/<name>``                    scalar time series (``plots/<quantity>/<trajectory>``)
@@ -75,6 +77,16 @@ def trajectory_line_path(entity: str) -> str:
 def disc_path(entity: str) -> str:
     """The disc body (Transform3D + flat ellipsoid) of a trajectory; ``TRUTH_DISC`` for truth."""
     return f"{entity}/disc"
+
+
+def disc_rim_path(entity: str) -> str:
+    """The disc's rim circle (child of :func:`disc_path`)."""
+    return f"{disc_path(entity)}/rim"
+
+
+def disc_normal_path(entity: str) -> str:
+    """The disc's normal arrow (child of :func:`disc_path`)."""
+    return f"{disc_path(entity)}/normal"
 
 
 def disc_marker_path(entity: str) -> str:

@@ -9,6 +9,7 @@ calibrated; a diagonal likelihood on the smoothed track is not (its samples are 
 documented in :mod:`inference.initial`.
 """
 
+from .attitude import AttitudeData, AttitudeTerm
 from .calibration import coverage_summary, covers
 from .common_scale import CommonScale, ScaleMarginal
 from .correlated import ErrorCorrelation, TemporalWhitener
@@ -44,6 +45,8 @@ from .synthetic import synthetic_track, true_positions
 
 __all__ = [
     "ANGLE_PRIORS",
+    "AttitudeData",
+    "AttitudeTerm",
     "ChainResult",
     "CommonScale",
     "RidgeTransform",

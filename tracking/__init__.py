@@ -1,16 +1,23 @@
 """Find the disc in video, recover 3D positions from calibrated cameras, and smooth them."""
 
+from .attitude import AttitudeResult, estimate_attitude, mirror_angles, track_attitude
+from .attitude_filter import AttitudeFilter, AttitudeNoise
+from .attitude_shape import ShapeModel, disc_normal, normal_angles
 from .camera import Camera
 from .detect import BackgroundModel, Blob, measure_blobs
 from .pipeline import DiscNotFoundError, Measurement, track
 from .rig import Rig, load_rig, save_rig
 from .rrlog import log_camera, log_rig, log_video, to_rerun_pixels
 from .smoother import NoiseModel, TrackSmoother
-from .track_result import MEASUREMENT_HEADER, TRACK_HEADER, Track
+from .track_result import ATTITUDE_HEADER, MEASUREMENT_HEADER, TRACK_HEADER, Track
 from .triangulate import Observation, triangulate_dlt
 from .video import Frame, VideoInfo, iter_frames, probe_video
 
 __all__ = [
+    "ATTITUDE_HEADER",
+    "AttitudeFilter",
+    "AttitudeNoise",
+    "AttitudeResult",
     "BackgroundModel",
     "Blob",
     "Camera",
@@ -21,19 +28,25 @@ __all__ = [
     "NoiseModel",
     "Observation",
     "Rig",
+    "ShapeModel",
     "TRACK_HEADER",
     "Track",
     "TrackSmoother",
     "VideoInfo",
+    "disc_normal",
+    "estimate_attitude",
     "iter_frames",
     "load_rig",
     "log_camera",
     "log_rig",
     "log_video",
     "measure_blobs",
+    "mirror_angles",
+    "normal_angles",
     "probe_video",
     "save_rig",
     "to_rerun_pixels",
     "track",
+    "track_attitude",
     "triangulate_dlt",
 ]

@@ -3,7 +3,9 @@
 * cameras (frusta) and their videos via :mod:`tracking.rrlog` (AssetVideo + frame references),
 * 2D detections over each image: centre points and the fitted ellipse as a closed line strip,
 * raw 3D points (radius = mean sigma) and the smoothed track as sigma ellipsoids, on ``time``,
-* scalar plots: RMS reprojection error (px) and smoothed sigma per axis (m) over time,
+* the measured attitude: the disc as a tilted circle with its normal, posed over ``time``,
+* scalar plots: RMS reprojection error (px), smoothed sigma per axis (m), and the attitude
+  ``phi``, ``theta`` with their sigma (deg) over time,
 * a blueprint: the 3D scene, one 2D view per camera, and the plots.
 """
 
@@ -26,6 +28,9 @@ from dynamics.recording import (
     camera_overlay_path,
     camera_video_path,
     close_recording,
+    disc_normal_path,
+    disc_path,
+    disc_rim_path,
     open_recording,
     plot_path,
 )
@@ -59,6 +64,43 @@ def _ellipse(u: float, v: float, major: float, minor: float, angle: float, n: in
 def _colors(rgb: list[int], n: int) -> np.ndarray:
     """One RGB colour repeated for ``n`` rows, uint8 (n, 3)."""
     return np.tile(np.asarray(rgb, dtype=np.uint8), (n, 1))
+
+
+def _log_attitude(rec: rr.RecordingStream, track) -> None:
+    """The smoothed attitude: a rim circle and normal arrow (static, disc-plane frame) under a
+    Transform3D over ``time`` (translation the position, rotation ``R^T``: plane -> lab), and the
+    angles with their sigma as plots (deg)."""
+    from scipy.spatial.transform import Rotation
+
+    from dynamics import Disc
+
+    from .attitude_shape import disc_normal
+
+    ok = np.all(np.isfinite(track.attitude), axis=1)
+    if not ok.any():
+        return
+    radius = Disc().radius
+    a = np.linspace(0.0, 2.0 * math.pi, 49)
+    rec.log(disc_rim_path(TRACK_SMOOTHED), rr.LineStrips3D(
+        [np.column_stack([radius * np.cos(a), radius * np.sin(a), np.zeros_like(a)])],
+        colors=[[40, 200, 255]], radii=[0.004]), static=True)
+    rec.log(disc_normal_path(TRACK_SMOOTHED), rr.Arrows3D(
+        vectors=[[0.0, 0.0, 2.0 * radius]], colors=[[40, 200, 255]], radii=[0.004]), static=True)
+    phi, theta = track.attitude[ok, 0], track.attitude[ok, 1]
+    n = disc_normal(phi, theta)
+    # plane axes: rows of R = B(theta) C(phi) (lab -> plane); their transpose maps plane -> lab
+    e1 = np.column_stack([np.cos(theta), np.sin(phi) * np.sin(theta), -np.sin(theta) * np.cos(phi)])
+    e2 = np.column_stack([np.zeros_like(phi), np.cos(phi), np.sin(phi)])
+    quats = Rotation.from_matrix(np.stack([e1, e2, n], axis=2)).as_quat()   # columns e1 e2 n
+    at = [rr.TimeColumn(TIME, duration=track.t[ok])]
+    rec.send_columns(disc_path(TRACK_SMOOTHED), indexes=at,
+                     columns=rr.Transform3D.columns(translation=track.positions[ok], quaternion=quats))
+    sig = np.degrees(track.attitude_sigma[ok])
+    for i, name in enumerate(("phi", "theta")):
+        rec.send_columns(plot_path("attitude", f"{name}_deg"), indexes=at,
+                         columns=rr.Scalars.columns(scalars=np.degrees(track.attitude[ok, i])))
+        rec.send_columns(plot_path("attitude", f"sigma_{name}_deg"), indexes=at,
+                         columns=rr.Scalars.columns(scalars=sig[:, i]))
 
 
 def write_recording(path: str | os.PathLike, track, meas: list, rig: Rig | None,
@@ -118,6 +160,8 @@ def write_recording(path: str | os.PathLike, track, meas: list, rig: Rig | None,
             for i, ax in enumerate("xyz"):
                 rec.send_columns(plot_path("track", f"sigma_{ax}_m"), indexes=[times],
                                  columns=rr.Scalars.columns(scalars=sig[:, i]))
+            if track.attitude is not None:
+                _log_attitude(rec, track)
             reproj = getattr(track, "_reprojection", None)
             if reproj is not None and np.any(np.isfinite(reproj)):
                 ok = np.isfinite(reproj)

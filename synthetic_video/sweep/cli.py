@@ -52,6 +52,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--duration", type=float, help="observation window, s (default 3)")
     p.add_argument("--walkers", type=int, help="emcee walkers per fit (default 32)")
     p.add_argument("--steps", type=int, help="emcee steps per fit (default 2000)")
+    p.add_argument("--attitude", action="store_true", default=None,
+                   help="fit the disc's measured roll and pitch too (video: the track's; direct: "
+                        "the truth with --attitude-sigma-deg noise), e.g. for free moment "
+                        "coefficients CM0,CMa,CRr,CRp")
+    p.add_argument("--attitude-sigma-deg", type=float, metavar="DEG",
+                   help="direct mode with --attitude: noise of each measured angle, deg (default 0.3)")
     p.add_argument("--target", nargs="+", metavar="P=V",
                    help="relative-sigma targets, e.g. CL0=0.05 (default 0.05 for every free parameter)")
     p.add_argument("--seed", type=int, help="master seed (default 0); each run derives its own")
@@ -79,7 +85,8 @@ def settings_from_args(args: argparse.Namespace) -> dict[str, Any]:
              "resolution": args.resolution, "exposure": args.exposure,
              "sensor_noise": args.sensor_noise, "replicas": args.replicas, "free": args.free,
              "coefficients": args.coefficients, "duration": args.duration, "walkers": args.walkers,
-             "steps": args.steps, "seed": args.seed, "target": args.target}
+             "steps": args.steps, "seed": args.seed, "target": args.target,
+             "attitude": args.attitude, "attitude_sigma_deg": args.attitude_sigma_deg}
     settings.update({k: v for k, v in flags.items() if v is not None})
     if args.throw:
         settings["throw"] = load_initial_state(args.throw).as_dict()

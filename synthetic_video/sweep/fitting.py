@@ -99,7 +99,7 @@ def _scalar(value: Any, reduce: Any = np.max) -> float:
 
 def fit_observation(obs: Observation, *, free: Sequence[str], coefficients: str,
                     initial_state: dict[str, float] | None, walkers: int, steps: int,
-                    seed: int) -> PosteriorSummary:
+                    seed: int, attitude: bool = False) -> PosteriorSummary:
     """Posterior of the free coefficients given one observation, via :func:`inference.fit`.
 
     Parameters
@@ -116,17 +116,26 @@ def fit_observation(obs: Observation, *, free: Sequence[str], coefficients: str,
         emcee ensemble size and fixed chain length.
     seed : int
         Sampler seed.
+    attitude : bool
+        Fit the measured attitude too (the track's, or the observation's ``attitude``).
     """
     fit, track_data = _inference_api()
     if obs.track is not None:
         data = obs.track
     else:
-        data = track_data(t=obs.t, positions=obs.positions, sigma=obs.sigma)
+        att = None
+        if obs.attitude is not None:
+            from inference import AttitudeData
+
+            att = AttitudeData(obs.t, obs.attitude, np.tile(np.eye(2) * obs.attitude_sigma**2,
+                                                            (len(obs.t), 1, 1)))
+        data = track_data(t=obs.t, positions=obs.positions, sigma=obs.sigma, attitude=att)
     with warnings.catch_warnings():
         # a fixed-length chain warns when not converged; the row records ``converged`` instead
         warnings.simplefilter("ignore", RuntimeWarning)
         post = fit(data, free=tuple(free), coefficients=coefficients, initial_state=initial_state,
-                   walkers=int(walkers), steps=int(steps), seed=int(seed), progress=False)
+                   walkers=int(walkers), steps=int(steps), seed=int(seed), progress=False,
+                   attitude=attitude)
     names = tuple(post.names)
     idx = [names.index(p) for p in free]
     mean = np.asarray(post.mean, dtype=np.float64)[idx]

@@ -42,7 +42,11 @@ RIG_KINDS = ("single", "stereo")
 SWEEP_FILE_KEYS = (
     "mode", "fps", "sigma_cm", "rig", "resolution", "exposure", "sensor_noise", "replicas",
     "free", "coefficients", "throw", "duration", "seed", "walkers", "steps", "target",
+    "attitude", "attitude_sigma_deg",
 )
+#: Direct mode's default accuracy of the measured attitude (deg per angle, with ``attitude``):
+#: the raw attitudes of rendered stereo footage at 120 fps (``docs/attitude.md``).
+ATTITUDE_SIGMA_DEG = 0.3
 
 
 @dataclass(frozen=True)
@@ -106,6 +110,12 @@ class SweepConfig:
         Master seed.
     walkers, steps : int
         emcee walkers and fixed chain length per run.
+    attitude : bool
+        Fit the disc's measured attitude (roll, pitch) too: in video mode the track's
+        (:mod:`tracking.attitude`), in direct mode the true attitude at the camera's timestamps
+        with Gaussian noise of ``attitude_sigma_deg`` per angle. False: positions only.
+    attitude_sigma_deg : float
+        Direct mode with ``attitude``: that noise, deg.
     """
 
     mode: str = "direct"
@@ -120,6 +130,8 @@ class SweepConfig:
     seed: int = 0
     walkers: int = 32
     steps: int = 2000
+    attitude: bool = False
+    attitude_sigma_deg: float = ATTITUDE_SIGMA_DEG
 
     def __post_init__(self) -> None:
         validate_config(self)
@@ -257,6 +269,11 @@ def validate_config(cfg: SweepConfig) -> None:
                          f"got {cfg.walkers}")
     if cfg.walkers % 2:
         raise ValueError(f"walkers must be even (emcee's stretch move), got {cfg.walkers}")
+    if not isinstance(cfg.attitude, bool):
+        raise ValueError(f"attitude must be true or false, got {cfg.attitude!r}")
+    if not (math.isfinite(cfg.attitude_sigma_deg) and cfg.attitude_sigma_deg > 0):
+        raise ValueError(f"attitude_sigma_deg must be a positive number of degrees, got "
+                         f"{cfg.attitude_sigma_deg!r}")
 
 
 def parse_targets(items: Mapping[str, Any] | Sequence[str] | None, free: Sequence[str]
@@ -368,8 +385,12 @@ def build_config(settings: Mapping[str, Any]) -> tuple[SweepConfig, dict[str, fl
         kw["free"] = tuple(canonical_name(str(p).strip()) for p in items if str(p).strip())
         if not kw["free"]:
             raise ValueError("no free parameters; give at least one (--free CL0,CLa,...)")
+    if "attitude" in s:
+        if not isinstance(s["attitude"], bool):
+            raise ValueError(f"attitude must be true or false, got {s['attitude']!r}")
+        kw["attitude"] = s["attitude"]
     for key, conv in (("replicas", int), ("seed", int), ("walkers", int), ("steps", int),
-                      ("duration", float), ("coefficients", str)):
+                      ("duration", float), ("coefficients", str), ("attitude_sigma_deg", float)):
         if key in s:
             try:
                 kw[key] = conv(s[key])

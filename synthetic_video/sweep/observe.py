@@ -49,6 +49,9 @@ class Observation:
         Mean reported per-axis sigma, m.
     t_render, t_track : float
         Wall time, s, spent rendering and tracking (0 in direct mode).
+    attitude : (n, 2) array, optional
+        Direct mode with ``attitude``: measured ``(phi, theta)`` at ``t``, rad, each with
+        standard deviation ``attitude_sigma`` (rad).
     """
 
     t: np.ndarray
@@ -61,6 +64,8 @@ class Observation:
     sigma_mean: float = float("nan")
     t_render: float = 0.0
     t_track: float = 0.0
+    attitude: np.ndarray | None = None
+    attitude_sigma: float = float("nan")
 
     @property
     def n_frames(self) -> int:
@@ -76,7 +81,8 @@ def camera_times(fps: float, duration: float) -> np.ndarray:
 
 def direct_observation(cfg: SweepConfig, *, fps: float, sigma_cm: float,
                        rng: np.random.Generator) -> Observation:
-    """Simulate the known throw at the camera's timestamps and add Gaussian noise.
+    """Simulate the known throw at the camera's timestamps and add Gaussian noise (to the
+    positions and, with ``cfg.attitude``, to the attitude ``phi, theta``).
 
     Parameters
     ----------
@@ -94,8 +100,13 @@ def direct_observation(cfg: SweepConfig, *, fps: float, sigma_cm: float,
     sigma = sigma_cm / 100.0
     truth = traj.positions.copy()
     noisy = truth + rng.normal(0.0, sigma, size=truth.shape)
+    att, att_sigma = None, float("nan")
+    if cfg.attitude:   # drawn after the positions: the position noise is as without attitude
+        att_sigma = float(np.radians(cfg.attitude_sigma_deg))
+        att = traj.states[:, 6:8] + rng.normal(0.0, att_sigma, size=(len(traj), 2))
     return Observation(t=traj.t.copy(), positions=noisy, sigma=np.full(truth.shape, sigma),
-                       truth=truth, landing_time=traj.landing_time, sigma_mean=sigma)
+                       truth=truth, landing_time=traj.landing_time, sigma_mean=sigma,
+                       attitude=att, attitude_sigma=att_sigma)
 
 
 def truth_positions(cfg: SweepConfig, times: np.ndarray) -> tuple[np.ndarray, float]:

@@ -101,7 +101,8 @@ def execute_run(spec: RunSpec) -> dict[str, Any]:
             t_fit = time.perf_counter()
             post = fit_observation(obs, free=cfg.free, coefficients=cfg.coefficients,
                                    initial_state=cfg.throw if known else None,
-                                   walkers=cfg.walkers, steps=cfg.steps, seed=fit_seed(spec))
+                                   walkers=cfg.walkers, steps=cfg.steps, seed=fit_seed(spec),
+                                   attitude=cfg.attitude)
             row["t_fit_s"] = time.perf_counter() - t_fit
             for j, p in enumerate(cfg.free):
                 tv = getattr(truth, p)

@@ -1,0 +1,160 @@
+"""The disc's attitude from its ellipses (``tracking.attitude``), against independent truths.
+
+Truths: the renderer's rim polygons (their area moments) for the shape model; the exact cones
+of :func:`tracking.disc_centroid.circle_normals` for the mirror branch; the dense Gaussian of all
+measurements stacked for the compiled filter's likelihood; and the render's ``truth.csv``
+(``phi, theta`` per frame) for the tracked attitude.
+"""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from dynamics import Disc
+from synthetic_video import single_rig, stereo_rig
+from synthetic_video.disc_image import pixel_truth
+from tracking.attitude import mirror_angles
+from tracking.attitude_fast import forward
+from tracking.attitude_filter import AttitudeFilter, AttitudeNoise
+from tracking.attitude_shape import ShapeModel, disc_normal, measured_shape, normal_angles, shape_vector
+from tracking.disc_centroid import circle_normals, ellipse_moments
+
+RADIUS = Disc().radius
+
+
+def _states(rng: np.random.Generator, k: int, *, tilt: float = 0.4) -> np.ndarray:
+    """k discs 5-14 m down the stereo rig's range, tilted up to ``tilt`` rad (phi, theta)."""
+    s = np.zeros((k, 12))
+    s[:, 0] = rng.uniform(1.0, 13.0, k)
+    s[:, 1] = rng.uniform(-1.5, 0.5, k)
+    s[:, 2] = rng.uniform(0.5, 2.0, k)
+    s[:, 6:8] = rng.uniform(-tilt, tilt, (k, 2))
+    return s
+
+
+def _truth_angles(folder: Path, times: np.ndarray) -> np.ndarray:
+    with (folder / "truth.csv").open(newline="") as fh:
+        truth = {round(float(r["t"]), 6): (float(r["phi"]), float(r["theta"])) for r in csv.DictReader(fh)}
+    return np.array([truth[round(float(t), 6)] for t in times])
+
+
+# ---------------------------------------------------------------- geometry
+
+
+def test_shape_model_matches_the_renderers_rim_polygons_open_and_edge_on() -> None:
+    """The predicted shape vector equals the one of the renderer's rim polygon (its exact area
+    moments), for open discs and for discs whose plane passes within 0.1 deg of the camera."""
+    rng = np.random.default_rng(5)
+    for cam in stereo_rig(resolution=(1280, 720)).cameras:
+        s = _states(rng, 20)
+        # edge-on: tilt the disc about the line of sight's perpendicular until its plane holds the camera
+        for j in range(5):
+            ray = s[j, 0:3] - cam.center
+            n = np.cross(ray, [0.0, 0.0, 1.0])
+            n = np.cross(n, ray)
+            n /= np.linalg.norm(n)
+            a = np.radians(0.02 * (j + 1))
+            n = n * np.cos(a) + np.sin(a) * ray / np.linalg.norm(ray)
+            s[j, 6], s[j, 7] = (float(v) for v in normal_angles(n))
+        truth = pixel_truth(cam, s, 2 * RADIUS)
+        T, tr = measured_shape(cam, np.column_stack([truth["u"], truth["v"]]), truth["major"],
+                               truth["minor"], truth["angle"])
+        w_poly = shape_vector(T, tr)
+        model = ShapeModel([cam], np.zeros(len(s), int), s[:, 0:3], RADIUS)
+        w = model.predict(s[:, 6:8], np.tile([0.0, 1.0], (len(s), 1)))
+        np.testing.assert_allclose(w, w_poly, atol=3e-6)   # the 96-gon is exact to ~1e-6
+        assert np.all(np.linalg.norm(w[:5], axis=1) > 1 - 1e-5)      # edge-on: nearly a segment
+        # blur and squash change the shape as their closed-form derivatives say
+        im = np.tile([0.3, 0.95], (len(s), 1))
+        w0, _, dimg = model.jacobian(s[:, 6:8], im)
+        for i, h in ((0, 1e-4), (1, 1e-5)):
+            step = im.copy()
+            step[:, i] += h
+            np.testing.assert_allclose((model.predict(s[:, 6:8], step) - w0) / h, dimg[:, :, i],
+                                       atol=1e-4)
+
+
+def test_mirror_branch_is_the_cones_other_circle() -> None:
+    """:func:`mirror_angles` of the true attitude is, to leading order in the disc's apparent size,
+    the other candidate normal of its exact image cone; the normal and angles round-trip."""
+    rng = np.random.default_rng(6)
+    cam = single_rig(resolution=(1920, 1080))[0]
+    s = _states(rng, 30)
+    n = disc_normal(s[:, 6], s[:, 7])
+    np.testing.assert_allclose(np.column_stack(normal_angles(n)), s[:, 6:8], atol=1e-12)
+    truth = pixel_truth(cam, s, 2 * RADIUS)
+    p = cam.normalised(np.column_stack([truth["u"], truth["v"]]))
+    Fi = np.linalg.inv(cam.K)[:2, :2]
+    M = Fi @ ellipse_moments(truth["major"], truth["minor"], truth["angle"]) @ Fi.T
+    cand = circle_normals(p, M) @ cam.R                                   # (k, 2, 3) world
+    other = np.where((np.abs(np.einsum("kad,kd->ka", cand, n)).argmax(1) == 0)[:, None], cand[:, 1],
+                     cand[:, 0])
+    m = disc_normal(*mirror_angles(s[:, 6:8], s[:, 0:3] - cam.center).T)
+    err = np.degrees(np.arccos(np.clip(np.abs(np.einsum("kd,kd->k", m, other)), 0, 1)))
+    assert err.max() < 1.0                      # apparent radius ~1 deg: the next order is ~r/Z
+    sep = np.degrees(np.arccos(np.clip(np.abs(np.einsum("kd,kd->k", m, n)), 0, 1)))
+    assert np.median(sep) > 10 * np.median(err)
+
+
+def test_compiled_filter_likelihood_is_the_dense_gaussian() -> None:
+    """The filter pass's log-likelihood equals the Gaussian log-density of all measurements
+    stacked, with their joint covariance built from the state-space model directly."""
+    rng = np.random.default_rng(7)
+    K, C = 7, 2
+    t = np.cumsum(rng.uniform(0.006, 0.012, K))
+    k = np.repeat(np.arange(K), C)[1:]                                   # one time has one camera
+    cam = np.tile(np.arange(C), K)[1:]
+    J = len(k)
+    scale = rng.uniform(0.7, 1.3, J)
+    f = AttitudeFilter(t, k, cam, C, scale, rng.normal(0, 0.2, 6), np.tile([0.4, 1.0], (C, 1)),
+                       free=True)
+    basis = np.array([[[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]] for a in rng.uniform(0, 6, J)])
+    f.set_linearisation(rng.normal(0, 0.05, (J, 2)), rng.normal(0, 1, (J, 2, 2)),
+                        rng.normal(0, 0.02, (J, 2, 2)), basis)
+    noise = AttitudeNoise(sigma=(0.01, 0.02), anisotropy=1.7, fraction=0.4, tau=0.015, q=50.0)
+    theta = f.pack(noise)
+    ll = forward(theta, f.t, f.F6, f.Q6, f.gstart, f.use, f.camera, f.scale, f.z, f.H, f.basis,
+                 f.x0, f._p0(), C, np.zeros(K), False, np.empty((1, 1)), np.empty((1, 1, 1)))
+    # dense: x_0 ~ N(x0, P0); x_k = F_k x_{k-1} + w_k; z_j = H_j x_{k_j} + v_j
+    n = f.n
+    var_e = np.repeat(np.asarray(noise.sigma) ** 2, 2) * noise.fraction
+    var_e[1::2] *= noise.anisotropy**2
+    P0 = np.diag(f._p0())
+    P0[6:6 + 2 * C, 6:6 + 2 * C] = np.diag(var_e)
+    Fs, Qs = [], []
+    for i in range(1, K):
+        F, Q = np.eye(n), np.zeros((n, n))
+        phi = np.exp(-(t[i] - t[i - 1]) / noise.tau)
+        F[:6, :6], Q[:6, :6] = f.F6[i - 1], noise.q * f.Q6[i - 1]
+        F[np.arange(6, 6 + 2 * C), np.arange(6, 6 + 2 * C)] = phi
+        Q[6:6 + 2 * C, 6:6 + 2 * C] = np.diag((1 - phi**2) * var_e)
+        Fs.append(F)
+        Qs.append(Q)
+    # stacked state (K n): mean and covariance
+    A = np.zeros((K * n, K * n))   # x = A (x_0, w_1, ..., w_{K-1})
+    for i in range(K):
+        M = np.eye(n)
+        for j in range(i, -1, -1):
+            A[i * n:(i + 1) * n, j * n:(j + 1) * n] = M
+            if j > 0:
+                M = M @ Fs[j - 1]
+    B = np.zeros((K * n, K * n))
+    B[:n, :n] = P0
+    for i in range(1, K):
+        B[i * n:(i + 1) * n, i * n:(i + 1) * n] = Qs[i - 1]
+    Sx = A @ B @ A.T
+    mx = A[:, :n] @ f.x0
+    Hs = np.zeros((2 * J, K * n))
+    R = np.zeros((2 * J, 2 * J))
+    for j in range(J):
+        Hs[2 * j:2 * j + 2, k[j] * n:(k[j] + 1) * n] = f.H[j]
+        v = (1 - noise.fraction) * (noise.sigma[cam[j]] * scale[j]) ** 2 * np.array([1, noise.anisotropy**2])
+        R[2 * j:2 * j + 2, 2 * j:2 * j + 2] = basis[j] @ np.diag(v) @ basis[j].T
+    S = Hs @ Sx @ Hs.T + R
+    r = f.z.reshape(-1) - Hs @ mx
+    dense = -0.5 * (r @ np.linalg.solve(S, r) + np.linalg.slogdet(S)[1] + len(r) * np.log(2 * np.pi))
+    assert ll == pytest.approx(dense, rel=1e-9, abs=1e-8)
