@@ -49,8 +49,9 @@ class AttitudeData:
         ``(phi, theta)``, rad.
     cov : (m, 2, 2) array
         Their covariance, rad^2 (including the ``common`` directions' share).
-    correlation : ErrorCorrelation, optional
-        Temporal correlation of the (per-sample whitened) errors.
+    correlation : ErrorCorrelation or a pair of them, optional
+        Temporal correlation of the (per-sample whitened) errors: one for both components, or
+        one per component (roll, then pitch given roll).
     common : (m, 2, r) array, optional
         ``r`` error directions common to the clip (one sigma each, rad).
     """
@@ -58,7 +59,7 @@ class AttitudeData:
     t: np.ndarray
     angles: np.ndarray
     cov: np.ndarray
-    correlation: ErrorCorrelation | None = None
+    correlation: ErrorCorrelation | tuple[ErrorCorrelation, ErrorCorrelation] | None = None
     common: np.ndarray | None = None
 
     def __post_init__(self) -> None:
@@ -171,8 +172,10 @@ class AttitudeTerm:
         self.cov = np.einsum("kij,klj->kil", L, L)
         self._winv = np.linalg.inv(L)
         self.correlation = data.correlation
-        self._temporal = (None if data.correlation is None or data.correlation.independent
-                          else TemporalWhitener(self.t, data.correlation))
+        # one temporal correlation for both whitened components, or one each
+        corr = data.correlation if isinstance(data.correlation, tuple) else (data.correlation,) * 2
+        self._temporal = [None if c is None or c.independent else TemporalWhitener(self.t, c)
+                          for c in corr]
         self._marginals: list[ScaleMarginal] = []
         if common is not None:
             for r in range(common.shape[2]):
@@ -190,9 +193,10 @@ class AttitudeTerm:
         return np.einsum("mij,nmj->nmi", self._winv, r)
 
     def _in_time(self, u: np.ndarray) -> np.ndarray:
-        """``C^-1/2`` in time of per-sample whitened ``u`` (n, m, 2), flattened to (n, 2 m)."""
-        if self._temporal is not None:
-            u = self._temporal.whiten(u)
+        """``C_j^-1/2`` in time of each component ``j`` of per-sample whitened ``u`` (n, m, 2),
+        flattened to (n, 2 m)."""
+        u = np.concatenate([u[..., j:j + 1] if tw is None else tw.whiten(u[..., j:j + 1])
+                            for j, tw in enumerate(self._temporal)], axis=-1)
         return u.reshape(u.shape[0], -1)
 
     def _steps(self, w: np.ndarray) -> np.ndarray:
@@ -215,10 +219,29 @@ class AttitudeTerm:
         their sum of squares is ``-2 ln L_att``."""
         return self._steps(self._in_time(self.sample_whitened(model_angles)))
 
-    def with_errors(self, sigma_u: np.ndarray, correlation: ErrorCorrelation) -> AttitudeTerm:
+    def refit(self, model_angles: np.ndarray, *, n_parameters: int) -> AttitudeTerm:
+        """The term with its errors re-estimated from the residuals of ``model_angles`` (m, 2):
+        each component of the per-sample whitened residuals gets its own scale and temporal
+        correlation (:func:`inference.error_model.estimate_error_model`). One component is
+        mostly roll, which comes from how open the ellipses are, the other mostly pitch, from
+        their direction: the first has slow errors (a few tenths of a degree over 0.1-0.3 s on
+        rendered footage), the second fast ones, so one correlation for both fits neither."""
+        from .error_model import estimate_error_model
+
+        u = self.sample_whitened(np.asarray(model_angles)[None])[0]
+        start = self.correlation if isinstance(self.correlation, tuple) else (self.correlation,) * 2
+        ems = [estimate_error_model(self.t, u[:, j:j + 1], n_parameters=n_parameters, start=start[j])
+               for j in range(2)]
+        return self.with_errors(np.diag([em.sigma_u[0, 0] for em in ems]),
+                                (ems[0].correlation, ems[1].correlation))
+
+    def with_errors(self, sigma_u: np.ndarray,
+                    correlation: ErrorCorrelation | tuple[ErrorCorrelation, ErrorCorrelation]
+                    ) -> AttitudeTerm:
         """The same data with covariances ``L_i sigma_u L_i^T`` of the other errors and
-        ``correlation`` (``sigma_u`` (2, 2) of the residuals whitened by the current ``L_i``;
-        :mod:`inference.error_model`); the common directions are kept."""
+        ``correlation`` (one, or one per whitened component; ``sigma_u`` (2, 2) of the residuals
+        whitened by the current ``L_i``; :mod:`inference.error_model`); the common directions are
+        kept."""
         L = np.linalg.cholesky(self.cov)
         cov = L @ np.asarray(sigma_u, dtype=np.float64)[None] @ np.transpose(L, (0, 2, 1))
         common = self.data.common if self._marginals else None
@@ -230,13 +253,14 @@ class AttitudeTerm:
         """What ``posterior.json`` records about the attitude term; with ``stated`` (the term as
         the track stated it) also ``sigma_u`` (as :func:`inference.error_model.error_model_summary`)
         and its ``scales``."""
-        corr = self.correlation
+        corr = self.correlation if isinstance(self.correlation, tuple) else (self.correlation,) * 2
         deg = np.degrees(np.sqrt(np.einsum("kii->ki", self.cov)))
         out: dict[str, Any] = {
             "samples": int(len(self.t)), "t_range_s": [float(self.t[0]), float(self.t[-1])],
             "median_sigma_deg": {"phi": float(np.median(deg[:, 0])), "theta": float(np.median(deg[:, 1]))},
-            "fraction": 0.0 if corr is None else corr.fraction,
-            "tau_s": None if corr is None or corr.independent else corr.tau,
+            # per whitened component (roll, then pitch given roll)
+            "correlation": [{"fraction": 0.0 if c is None else c.fraction,
+                             "tau_s": None if c is None or c.independent else c.tau} for c in corr],
             "common_directions": len(self._marginals)}
         if stated is not None:
             Li = stated._winv[0]

@@ -134,7 +134,7 @@ def refit_errors(logpost: LogPosterior, x: np.ndarray) -> tuple[LogPosterior, Er
 
     Returns ``(new LogPosterior, ErrorModel)``; the model's ``sigma_u`` is relative to the
     covariances ``logpost`` used. An attitude term (:mod:`inference.attitude`) is re-estimated
-    the same way from its own residuals (its 2 x 2 ``sigma_u`` and correlation go into it). A
+    from its own residuals (:meth:`inference.attitude.AttitudeTerm.refit`). A
     marginalised common scale (:mod:`inference.common_scale`) is not re-estimated: its
     conditional mean is out of the residuals it looks at, and it is kept.
     """
@@ -147,10 +147,7 @@ def refit_errors(logpost: LogPosterior, x: np.ndarray) -> tuple[LogPosterior, Er
     new_like = like.with_errors(em.sigma_u, em.correlation)
     if like.attitude is not None and len(like.attitude.t) >= 10:
         # the attitudes' errors likewise, on their own (inference.attitude)
-        term = like.attitude
-        ema = estimate_error_model(term.t, term.sample_whitened(att)[0], n_parameters=logpost.ndim,
-                                   start=term.correlation)
-        new_like = new_like.with_attitude(term.with_errors(ema.sigma_u, ema.correlation))
+        new_like = new_like.with_attitude(like.attitude.refit(att[0], n_parameters=logpost.ndim))
     return LogPosterior(logpost.space, logpost.priors, new_like), em
 
 

@@ -9,19 +9,25 @@ measurements stacked for the compiled filter's likelihood; and the render's ``tr
 from __future__ import annotations
 
 import csv
+import shutil
+import subprocess
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from dynamics import Disc
-from synthetic_video import single_rig, stereo_rig
+from dynamics import REFERENCE_THROW, Disc
+from dynamics.recording import TRACK_SMOOTHED, disc_normal_path, disc_path, disc_rim_path, plot_path
+from inference import TrackData
+from synthetic_video import render_throw, single_rig, stereo_rig
 from synthetic_video.disc_image import pixel_truth
+from tracking import Track, track
 from tracking.attitude import mirror_angles
 from tracking.attitude_fast import forward
 from tracking.attitude_filter import AttitudeFilter, AttitudeNoise
 from tracking.attitude_shape import ShapeModel, disc_normal, measured_shape, normal_angles, shape_vector
 from tracking.disc_centroid import circle_normals, ellipse_moments
+from tracking.track_result import ATTITUDE_CSV, TRACK_HEADER
 
 RADIUS = Disc().radius
 
@@ -158,3 +164,98 @@ def test_compiled_filter_likelihood_is_the_dense_gaussian() -> None:
     r = f.z.reshape(-1) - Hs @ mx
     dense = -0.5 * (r @ np.linalg.solve(S, r) + np.linalg.slogdet(S)[1] + len(r) * np.log(2 * np.pi))
     assert ll == pytest.approx(dense, rel=1e-9, abs=1e-8)
+
+
+# ---------------------------------------------------------------- rendered footage
+
+
+@pytest.fixture(scope="module")
+def open_stereo(tmp_path_factory):
+    """The stereo rig raised to 12 m (both cameras see the disc 22-54 deg open), 1080p, 120 fps,
+    0.4 s with sensor noise and blur; tracked into a folder (files and recording)."""
+    tmp = tmp_path_factory.mktemp("att_open")
+    clip = tmp / "clip"
+    render_throw(REFERENCE_THROW, stereo_rig(height=12.0), clip, duration=0.4, noise=2.0, blur=True,
+                 seed=3, write_rrd=False)
+    out = tmp / "track"
+    return clip, out, track(rig=clip / "rig.json", out=out)
+
+
+@pytest.fixture(scope="module")
+def edge_on_mono(tmp_path_factory):
+    """The standard single camera (3 m up: the disc is 1-5 deg open to it), 960x540, 0.5 s."""
+    tmp = tmp_path_factory.mktemp("att_mono")
+    clip = tmp / "clip"
+    render_throw(REFERENCE_THROW, single_rig(resolution=(960, 540)), clip, duration=0.5, noise=2.0,
+                 blur=True, seed=4, write_rrd=False)
+    return clip, track(rig=clip / "rig.json", recording=False)
+
+
+def test_open_stereo_attitude_is_accurate_and_honest(open_stereo):
+    """Seen 20-54 deg open by two 1080p cameras: RMS error of phi and theta well under 2 deg, and
+    the raw attitudes' normalised errors have a std in [0.7, 1.4] (the smoothed ones, correlated
+    in time, are not overconfident)."""
+    clip, _, tr = open_stereo
+    e = tr.attitude - _truth_angles(clip, tr.t)
+    er = tr.raw_attitude - _truth_angles(clip, tr.raw_attitude_t)
+    print("open stereo: RMS deg", np.degrees(np.sqrt(np.mean(e**2, 0))),
+          "raw", np.degrees(np.sqrt(np.mean(er**2, 0))), "raw z std", (er / tr.raw_attitude_sigma).std(0))
+    assert len(tr.raw_attitude_t) >= 0.95 * len(tr.t)
+    assert np.all(np.degrees(np.sqrt(np.mean(e**2, 0))) <= 1.0)
+    assert np.all(np.degrees(np.sqrt(np.mean(er**2, 0))) <= 2.0)
+    assert 0.7 <= float(np.std(er / tr.raw_attitude_sigma)) <= 1.4
+    assert float(np.sqrt(np.mean((e / tr.attitude_sigma) ** 2))) <= 2.0
+    # both cameras' imaging parameters are estimated (two cameras), within the rendered range
+    assert not tr.summary["attitude"]["held_imaging"] and tr.raw_attitude_common is None
+    for v in tr.summary["attitude"]["imaging"].values():
+        assert 0.0 < v["blur_px2"] < 1.0 and 0.85 < v["squash"] < 1.1
+
+
+def test_edge_on_single_camera_gives_a_wide_sigma_not_a_wrong_angle(edge_on_mono):
+    """One camera seeing the disc nearly edge-on cannot tell how far, or to which side, it leans:
+    the attitude's sigma is wide there and the truth stays inside it."""
+    clip, tr = edge_on_mono
+    e = tr.attitude - _truth_angles(clip, tr.t)
+    er = tr.raw_attitude - _truth_angles(clip, tr.raw_attitude_t)
+    z, zr = e / tr.attitude_sigma, er / tr.raw_attitude_sigma
+    print("edge-on mono: RMS deg", np.degrees(np.sqrt(np.mean(e**2, 0))), "sigma deg",
+          np.degrees(np.median(tr.attitude_sigma, 0)), "max |z|", np.abs(z).max(), np.abs(zr).max())
+    assert np.degrees(np.median(tr.attitude_sigma[:, 0])) >= 1.0           # wide
+    assert np.mean(np.abs(z) < 3) >= 0.99 and np.mean(np.abs(zr) < 3) >= 0.99
+    assert tr.summary["attitude"]["held_imaging"]
+    common = tr.raw_attitude_common
+    assert common is not None and common.shape[:2] == (len(tr.raw_attitude_t), 2)
+
+
+def test_attitude_files_read_back(open_stereo):
+    """track.csv holds the smoothed attitude, attitude.csv the raw one with its full covariance;
+    both read back through Track.from_csv and TrackData.from_csv."""
+    _, out, tr = open_stereo
+    with (out / "track.csv").open() as fh:
+        assert tuple(fh.readline().strip().split(",")) == TRACK_HEADER
+    back = Track.from_csv(out / "track.csv", out / "measurements.csv")
+    np.testing.assert_allclose(back.attitude, tr.attitude, rtol=1e-7, atol=1e-9)
+    np.testing.assert_allclose(back.attitude_sigma, tr.attitude_sigma, rtol=1e-7)
+    np.testing.assert_allclose(back.raw_attitude, tr.raw_attitude, rtol=1e-7, atol=1e-9)
+    np.testing.assert_allclose(back.raw_attitude_cov, tr.raw_attitude_cov, rtol=1e-6, atol=1e-14)
+    assert back.raw_attitude_correlation["tau_s"] == pytest.approx(tr.raw_attitude_correlation["tau_s"])
+    assert (out / ATTITUDE_CSV).is_file()
+    data = TrackData.from_csv(out / "track.csv", out / "measurements.csv")
+    assert data.raw_attitude is not None and len(data.raw_attitude) == len(tr.raw_attitude_t)
+    assert data.raw_attitude.correlation.fraction == pytest.approx(tr.raw_attitude_correlation["fraction"])
+
+
+def test_recording_shows_the_disc_and_its_normal(open_stereo):
+    _, out, _ = open_stereo
+    rerun = shutil.which("rerun")
+    assert rerun is not None
+    res = subprocess.run([rerun, "rrd", "verify", str(out / "track.rrd")], capture_output=True,
+                         text=True, timeout=120)
+    assert res.returncode == 0, res.stderr
+    printed = subprocess.run([rerun, "rrd", "print", str(out / "track.rrd")], capture_output=True,
+                             text=True, timeout=120).stdout
+    for entity in (disc_path(TRACK_SMOOTHED), disc_rim_path(TRACK_SMOOTHED),
+                   disc_normal_path(TRACK_SMOOTHED), plot_path("attitude", "phi_deg"),
+                   plot_path("attitude", "sigma_theta_deg")):
+        assert entity in printed, entity
+    assert "Arrows3D" in printed and "Transform3D" in printed
