@@ -134,7 +134,8 @@ class AttitudeResult:
             "detections_used": int(self.used.sum()), "detections_dropped": int((~self.used).sum()),
             "noise": {"sigma_shape": dict(zip(names, map(float, self.noise.sigma), strict=True)),
                       "anisotropy": self.noise.anisotropy, "fraction": self.noise.fraction,
-                      "tau_s": self.noise.tau, "q_rad2_s5": self.noise.q},
+                      "tau_s": self.noise.tau, "q_rad2_s5": self.noise.q,
+                      "q_squash_per_s": self.noise.q_squash},
             "imaging": {n: {"blur_px2": float(v[0]), "blur_sigma_px2": float(e[0]),
                             "squash": float(v[1]), "squash_sigma": float(e[1])}
                         for n, v, e in zip(names, self.imaging, self.imaging_sigma, strict=True)},
@@ -260,27 +261,33 @@ def estimate_attitude(cameras: list[Camera], t: np.ndarray, positions: np.ndarra
     imaging = np.tile([IMAGING_PRIOR[0][0], IMAGING_PRIOR[1][0]], (nc, 1))
     filt = AttitudeFilter(t, kk, cc, nc, scale, start, imaging, free=len(np.unique(cc)) >= 2)
     dt = filt.frame_interval()
-    noise = AttitudeNoise(sigma=(0.01,) * nc, anisotropy=1.5, fraction=0.3, tau=2 * dt, q=100.0)
+    noise = AttitudeNoise(sigma=(0.01,) * nc, anisotropy=1.5, fraction=0.3, tau=2 * dt, q=100.0,
+                          q_squash=1e-3 if filt.free else 0.0)
     hinv = None
     gate = chi2.ppf(1 - GATE_P, 2)
-    imaging_sigma = np.tile([IMAGING_PRIOR[0][1], IMAGING_PRIOR[1][1]], (nc, 1))
+    # imaging parameters (and their std) of every detection at its time
+    im_det = imaging[cc]
+    im_sd = np.tile([IMAGING_PRIOR[0][1], IMAGING_PRIOR[1][1]], (len(kk), 1))
     for _ in range(ROUNDS):
-        basis, Ji = _linearise(filt, model, w, ref, imaging)
+        basis, Ji = _linearise(filt, model, w, ref, im_det)
         noise, hinv = filt.estimate_noise(noise, hinv=hinv)
         xs, Ps, ll = filt.smooth(noise)
         ref = xs[:, :2].copy()
-        imaging = filt.imaging(xs[-1]).copy()
+        im_det = filt.imaging(xs)[kk, cc]
         if filt.free:
-            imaging_sigma = np.sqrt(filt.imaging(np.diagonal(Ps[-1])))
+            im_sd = np.sqrt(filt.imaging(np.diagonal(Ps, axis1=1, axis2=2)))[kk, cc]
         # gate: the shape's own noise and its imaging parameters' uncertainty
-        r = w - model.predict(ref[kk], imaging[cc])
-        JS = Ji * imaging_sigma[cc][:, None, :]
+        r = w - model.predict(ref[kk], im_det)
+        JS = Ji * im_sd[:, None, :]
         S = _shape_cov(noise, cc, scale, basis) + JS @ np.transpose(JS, (0, 2, 1))
         d2 = np.einsum("ki,ki->k", r, np.linalg.solve(S, r[..., None])[..., 0])
         filt.use = d2 <= gate
     cov = Ps[:, :2, :2].copy()
-    groups, raw_angles, raw_cov = _raw_attitudes(model, w, kk, cc, scale, filt.use, ref, imaging,
+    groups, raw_angles, raw_cov = _raw_attitudes(model, w, kk, cc, scale, filt.use, ref, im_det,
                                                  noise)
+    imaging = filt.imaging(xs[-1]).copy()
+    imaging_sigma = (np.sqrt(filt.imaging(np.diagonal(Ps[-1]))) if filt.free else
+                     np.tile([IMAGING_PRIOR[0][1], IMAGING_PRIOR[1][1]], (nc, 1)))
     common = None
     if not filt.free:
         # One camera. Its held imaging parameters' prior uncertainties are errors common to the
@@ -300,10 +307,10 @@ def estimate_attitude(cameras: list[Camera], t: np.ndarray, positions: np.ndarra
                 # by Gauss-Newton: there the shape's derivative in the openness is zero)
                 a = start_attitude(cameras, t, kk, cc, uvs, M_px, velocities, blur=im[cc, 0])
                 for _ in range(3):
-                    _linearise(filt, model, w, a, im)
+                    _linearise(filt, model, w, a, im[cc])
                     a = filt.smooth(noise)[0][:, :2]
                 sm.append(a - ref)
-                raw.append(_raw_attitudes(model, w, kk, cc, scale, filt.use, a, im, noise)[1]
+                raw.append(_raw_attitudes(model, w, kk, cc, scale, filt.use, a, im[cc], noise)[1]
                            - raw_angles)
             held.append(_one_sigma(*sm))
             raw_held.append(_one_sigma(*raw))
@@ -322,12 +329,12 @@ def estimate_attitude(cameras: list[Camera], t: np.ndarray, positions: np.ndarra
 
 def _linearise(filt: AttitudeFilter, model: ShapeModel, w: np.ndarray, ref: np.ndarray,
                imaging: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Set ``filt``'s affine measurements about attitudes ``ref`` (K, 2) and ``imaging`` (C, 2);
-    returns the detections' shape bases and imaging derivatives."""
-    kk, cc = filt.k, filt.camera
-    wp, Ja, Ji = model.jacobian(ref[kk], imaging[cc])
+    """Set ``filt``'s affine measurements about attitudes ``ref`` (K, 2) and the detections'
+    imaging parameters ``imaging`` (J, 2); returns their shape bases and imaging derivatives."""
+    kk = filt.k
+    wp, Ja, Ji = model.jacobian(ref[kk], imaging)
     basis = _basis(wp)
-    z = w - wp + np.einsum("kij,kj->ki", Ja, ref[kk]) + np.einsum("kij,kj->ki", Ji, imaging[cc])
+    z = w - wp + np.einsum("kij,kj->ki", Ja, ref[kk]) + np.einsum("kij,kj->ki", Ji, imaging)
     filt.set_linearisation(z, Ja, Ji, basis)
     return basis, Ji
 
@@ -427,7 +434,8 @@ def track_attitude(meas: list, cameras: list[Camera], names: list[str], t: np.nd
 def _raw_attitudes(model: ShapeModel, w: np.ndarray, k: np.ndarray, camera: np.ndarray,
                    scale: np.ndarray, use: np.ndarray, ref: np.ndarray, imaging: np.ndarray,
                    noise: AttitudeNoise) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Per-time weighted least-squares attitudes from the kept shapes (step 3 of the module doc).
+    """Per-time weighted least-squares attitudes from the kept shapes (step 3 of the module doc),
+    the detections' imaging parameters ``imaging`` (J, 2) held.
 
     Returns the sample indices (m,), attitudes (m, 2) and covariances (m, 2, 2).
     """
@@ -438,7 +446,7 @@ def _raw_attitudes(model: ShapeModel, w: np.ndarray, k: np.ndarray, camera: np.n
     sub = ShapeModel(model.cameras, model.camera[sel], model.X[sel], model.radius)
     prior = np.eye(2) / RAW_SIGMA_MAX**2
     for it in range(RAW_ITERATIONS + 1):
-        wp, Ja, _ = sub.jacobian(a[pos[sel]], imaging[camera[sel]])
+        wp, Ja, _ = sub.jacobian(a[pos[sel]], imaging[sel])
         if it == 0:
             W = np.linalg.inv(_shape_cov(noise, camera[sel], scale[sel], _basis(wp)))
         A = np.zeros((len(groups), 2, 2))

@@ -4,7 +4,9 @@ One pass runs the Kalman filter of that module's state-space model for one row o
 parameters ``(log sigma_c..., log g, logit f, log tau, log q)``:
 
 * predict ``x = F x``, ``P = F P F^T + Q``, ``F = blockdiag(F_ca(dt), phi I, I)``,
-  ``Q = blockdiag(q Q_ca(dt), (1 - phi^2) Sigma_e, 0)``, ``phi = exp(-dt / tau)``;
+  ``Q = blockdiag(q Q_ca(dt), (1 - phi^2) Sigma_e, 0, q_kappa dt I)``, ``phi = exp(-dt / tau)``
+  (the blurs constant, the squashes a random walk where a sixth parameter ``log q_kappa`` is
+  given);
 * update with every kept detection of the time stacked: ``S = H P H^T + R``, the innovation
   ``y = z - H x``, ``x += P H^T S^-1 y``, ``P -= P H^T S^-1 H P``;
 * the innovation log-likelihood ``-1/2 (y^T S^-1 y + log det S + m log 2 pi)`` from the
@@ -82,6 +84,8 @@ def forward(theta, t, F6, Q6, gstart, use, camera, scale, z, H, basis, x0, p0, n
     f = 1.0 / (1.0 + math.exp(-theta[nc + 1]))
     tau = math.exp(theta[nc + 2])
     q = math.exp(theta[nc + 3])
+    # the squashes' random walk (estimated imaging parameters only; absent: constant)
+    q_squash = math.exp(theta[nc + 4]) if theta.shape[0] > nc + 4 else 0.0
     var_e = np.empty(ne)
     var_w = np.empty(ne)
     for c in range(nc):
@@ -141,6 +145,8 @@ def forward(theta, t, F6, Q6, gstart, use, camera, scale, z, H, basis, x0, p0, n
                     P[i, j] += q * Q6[k - 1, i, j]
             for i in range(ne):
                 P[6 + i, 6 + i] += (1.0 - phi * phi) * var_e[i]
+            for c in range(nc):
+                P[6 + 3 * nc + c, 6 + 3 * nc + c] += q_squash * (t[k] - t[k - 1])
         m = 0
         for j in range(gstart[k], gstart[k + 1]):
             if use[j]:

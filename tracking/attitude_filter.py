@@ -9,8 +9,12 @@ State (``n = 6 + 4 C`` for ``C`` cameras)::
 Motion: constant angular acceleration driven by white angular jerk of spectral density ``q``
 (rad^2/s^5), the position smoother's model in two axes (:func:`tracking.motion.transition_ca`).
 Each camera's imaging parameters, its blur ``b'`` and squash ``kappa``
-(:mod:`tracking.attitude_shape`), are constant, with the priors :data:`IMAGING_PRIOR` (or
-held, with one camera).
+(:mod:`tracking.attitude_shape`), have the priors :data:`IMAGING_PRIOR`; the blur is constant,
+the squash a random walk of spectral density ``q_squash``: how the detector weights the disc's
+rim changes slowly with the background behind it and its pixel phase (on rendered footage by
++-5 % over 0.1-0.3 s), which would otherwise be a slow error of how open the disc looks, i.e.
+of its roll. With two or more cameras the ellipses' directions fix the attitude and the squash
+follows; a single camera holds both imaging parameters.
 
 Measurement of detection ``j`` (camera ``c``, time ``k``): its shape vector
 ``w_j = h_j(a, b'_c, kappa_c) + s_j E_j e_c + v_j`` with ``h_j`` the shape predicted from the attitude,
@@ -52,6 +56,7 @@ LOG_SIGMA = (np.log(1e-5), np.log(1.0))
 LOG_ANISOTROPY = (np.log(0.2), np.log(5.0))
 LOGIT_FRACTION = (-9.0, float(np.log(49.0)))   # f in [1.2e-4, 0.98]
 LOG_Q = (np.log(1e-6), np.log(1e8))
+LOG_Q_SQUASH = (np.log(1e-7), np.log(10.0))
 #: Longest correlation time of the shape errors, frame intervals (see the module docstring).
 TAU_MAX_FRAMES = 4.0
 
@@ -63,7 +68,8 @@ class AttitudeNoise:
     ``sigma`` per camera: total std of a shape-vector component along ``w`` (radial) at the
     camera's median ellipse size (dimensionless); ``anisotropy`` tangential over radial;
     ``fraction`` the correlated share of the variance, ``tau`` its time constant (s); ``q`` the
-    angular jerk's spectral density (rad^2/s^5).
+    angular jerk's spectral density (rad^2/s^5); ``q_squash`` the spectral density of the
+    squashes' random walk (1/s; estimated imaging parameters only).
     """
 
     sigma: tuple[float, ...]
@@ -71,6 +77,7 @@ class AttitudeNoise:
     fraction: float = 0.3
     tau: float = 0.02
     q: float = 100.0
+    q_squash: float = 1e-3
 
     def correlation(self) -> dict[str, float]:
         """``{"fraction": f, "tau_s": tau}``: the temporal correlation of the raw attitudes' errors
@@ -128,8 +135,10 @@ class AttitudeFilter:
 
     # ------------------------------------------------------------------ linear model
     def imaging(self, x: np.ndarray) -> np.ndarray:
-        """The imaging parameters (C, 2) ``(b', kappa)`` of a state ``x`` (n,)."""
-        return x[self.istatic:].reshape(2, self.nc).T
+        """The imaging parameters ``(b', kappa)`` (..., C, 2) of states ``x`` (..., n) (or of
+        their variances, from covariance diagonals)."""
+        x = np.asarray(x)
+        return np.swapaxes(x[..., self.istatic:].reshape(*x.shape[:-1], 2, self.nc), -1, -2)
 
     def set_linearisation(self, z: np.ndarray, H_angles: np.ndarray, H_imaging: np.ndarray,
                           basis: np.ndarray) -> None:
@@ -151,26 +160,31 @@ class AttitudeFilter:
 
     # ------------------------------------------------------------------ parameters
     def pack(self, noise: AttitudeNoise) -> np.ndarray:
-        """Log parameters ``(log sigma_c..., log g, logit f, log tau, log q)``."""
+        """Log parameters ``(log sigma_c..., log g, logit f, log tau, log q[, log q_squash])``
+        (the last with estimated imaging parameters)."""
         f = min(max(noise.fraction, 1e-4), 0.98)
-        return np.array([*np.log(noise.sigma), np.log(noise.anisotropy), np.log(f / (1 - f)),
-                         np.log(noise.tau), np.log(noise.q)])
+        out = [*np.log(noise.sigma), np.log(noise.anisotropy), np.log(f / (1 - f)),
+               np.log(noise.tau), np.log(noise.q)]
+        return np.array(out + ([np.log(noise.q_squash)] if self.free else []))
 
     def unpack(self, theta: np.ndarray) -> AttitudeNoise:
         theta = np.asarray(theta, dtype=np.float64)
         c = self.nc
         return AttitudeNoise(tuple(np.exp(theta[:c])), float(np.exp(theta[c])),
                              float(1.0 / (1.0 + np.exp(-theta[c + 1]))), float(np.exp(theta[c + 2])),
-                             float(np.exp(theta[c + 3])))
+                             float(np.exp(theta[c + 3])),
+                             float(np.exp(theta[c + 4])) if self.free else 0.0)
 
     def bounds(self) -> tuple[np.ndarray, np.ndarray]:
         c = self.nc
         lo_tau, _ = tau_bounds(self)
         dt = self.frame_interval()
         hi_tau = float(np.log(min(max(float(self.t[-1] - self.t[0]), 2 * dt), TAU_MAX_FRAMES * dt)))
-        lo = np.array([LOG_SIGMA[0]] * c + [LOG_ANISOTROPY[0], LOGIT_FRACTION[0], lo_tau, LOG_Q[0]])
-        hi = np.array([LOG_SIGMA[1]] * c + [LOG_ANISOTROPY[1], LOGIT_FRACTION[1], hi_tau, LOG_Q[1]])
-        return lo, hi
+        lo = [LOG_SIGMA[0]] * c + [LOG_ANISOTROPY[0], LOGIT_FRACTION[0], lo_tau, LOG_Q[0]]
+        hi = [LOG_SIGMA[1]] * c + [LOG_ANISOTROPY[1], LOGIT_FRACTION[1], hi_tau, LOG_Q[1]]
+        if self.free:
+            lo, hi = lo + [LOG_Q_SQUASH[0]], hi + [LOG_Q_SQUASH[1]]
+        return np.array(lo), np.array(hi)
 
     # ------------------------------------------------------------------ filter
     def _p0(self) -> np.ndarray:
@@ -212,6 +226,8 @@ class AttitudeFilter:
             F[ie, ie] = phi
             Q[:6, :6] = noise.q * self.Q6[k]
             Q[ie, ie] = (1.0 - phi**2) * var_e
+            isq = np.arange(self.istatic + nc, n)
+            Q[isq, isq] = noise.q_squash * (self.t[k + 1] - self.t[k])
             Fl, Pk = F[np.ix_(live, live)], Ps[k][np.ix_(live, live)]
             Pp = Fl @ Pk @ Fl.T + Q[np.ix_(live, live)]
             C = np.linalg.solve(Pp, Fl @ Pk).T                       # P_k F^T Pp^-1
