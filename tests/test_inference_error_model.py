@@ -55,7 +55,9 @@ def test_estimator_leaves_white_unit_noise_alone():
 def test_estimator_rejects_bad_residuals():
     t = np.arange(20) / 100.0
     with pytest.raises(ValueError, match="shape"):
-        estimate_error_model(t, np.zeros((20, 2)))
+        estimate_error_model(t, np.zeros((19, 3)))          # one row per time
+    with pytest.raises(ValueError, match="shape"):
+        estimate_error_model(t, np.zeros(20))
     bad = np.ones((20, 3))
     bad[3, 1] = np.nan
     with pytest.raises(ValueError, match="finite"):

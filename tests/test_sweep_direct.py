@@ -117,3 +117,26 @@ def test_outputs_summary_pngs_and_rrd(thesis_sweep):
                                                  for f in sorted(FPS, reverse=True)])
     with open(out / "runs.csv", newline="") as fh:
         assert len(list(csv.DictReader(fh))) == len(FPS)
+
+
+def test_direct_mode_with_attitude_constrains_the_moments():
+    """``attitude``: the moment coefficients, which positions at 2 cm constrain weakly, are
+    fitted to the attitude (0.3 deg) as well, and their posterior is narrower; the truth is
+    inside it."""
+    from synthetic_video.sweep import expand
+    from synthetic_video.sweep.runner import execute_run
+
+    free = ("CM0", "CRr")
+    rows = {}
+    for att in (False, True):
+        cfg = SweepConfig(fps=(30.0,), sigma_cm=(2.0,), free=free, walkers=8, steps=100, seed=5,
+                          duration=1.5, attitude=att)
+        assert SweepConfig(**{**cfg.__dict__}).to_json()["attitude"] is att
+        rows[att] = execute_run(expand(cfg)[0])
+        assert rows[att]["status"] == "ok", rows[att]["message"]
+    for p in free:
+        ratio = float(rows[False][f"{p}_std"]) / float(rows[True][f"{p}_std"])
+        print(f"{p}: sigma without / with attitude {ratio:.1f}")
+        assert ratio > 1.4
+        z = (float(rows[True][f"{p}_mean"]) - float(rows[True][f"{p}_true"])) / float(rows[True][f"{p}_std"])
+        assert abs(z) < 3.0

@@ -121,11 +121,13 @@ def test_compiled_filter_likelihood_is_the_dense_gaussian() -> None:
     basis = np.array([[[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]] for a in rng.uniform(0, 6, J)])
     f.set_linearisation(rng.normal(0, 0.05, (J, 2)), rng.normal(0, 1, (J, 2, 2)),
                         rng.normal(0, 0.02, (J, 2, 2)), basis)
-    noise = AttitudeNoise(sigma=(0.01, 0.02), anisotropy=1.7, fraction=0.4, tau=0.015, q=50.0)
+    noise = AttitudeNoise(sigma=(0.01, 0.02), anisotropy=1.7, fraction=0.4, tau=0.015, q=50.0,
+                          q_squash=0.02)
     theta = f.pack(noise)
     ll = forward(theta, f.t, f.F6, f.Q6, f.gstart, f.use, f.camera, f.scale, f.z, f.H, f.basis,
                  f.x0, f._p0(), C, np.zeros(K), False, np.empty((1, 1)), np.empty((1, 1, 1)))
-    # dense: x_0 ~ N(x0, P0); x_k = F_k x_{k-1} + w_k; z_j = H_j x_{k_j} + v_j
+    # dense: x_0 ~ N(x0, P0); x_k = F_k x_{k-1} + w_k; z_j = H_j x_{k_j} + v_j (the blurs constant,
+    # the squashes a random walk)
     n = f.n
     var_e = np.repeat(np.asarray(noise.sigma) ** 2, 2) * noise.fraction
     var_e[1::2] *= noise.anisotropy**2
@@ -138,6 +140,8 @@ def test_compiled_filter_likelihood_is_the_dense_gaussian() -> None:
         F[:6, :6], Q[:6, :6] = f.F6[i - 1], noise.q * f.Q6[i - 1]
         F[np.arange(6, 6 + 2 * C), np.arange(6, 6 + 2 * C)] = phi
         Q[6:6 + 2 * C, 6:6 + 2 * C] = np.diag((1 - phi**2) * var_e)
+        sq = np.arange(6 + 3 * C, n)                                      # the squashes' random walk
+        Q[sq, sq] = noise.q_squash * (t[i] - t[i - 1])
         Fs.append(F)
         Qs.append(Q)
     # stacked state (K n): mean and covariance

@@ -24,45 +24,25 @@ import math
 import numba as nb
 import numpy as np
 
+from .fast_filter import _chol, _chol_solve
+
 _LOG_2PI = math.log(2.0 * math.pi)
 
 
-@nb.njit(cache=True, error_model="numpy")
-def _cholesky(S, L):
-    """Lower Cholesky factor of ``S`` into ``L``; False if ``S`` is not positive definite."""
-    m = S.shape[0]
-    for i in range(m):
-        for j in range(i + 1):
-            s = S[i, j]
-            for k in range(j):
-                s -= L[i, k] * L[j, k]
-            if i == j:
-                if not s > 0.0:
-                    return False
-                L[i, i] = math.sqrt(s)
-            else:
-                L[i, j] = s / L[j, j]
-        for j in range(i + 1, m):
-            L[i, j] = 0.0
-    return True
-
-
-@nb.njit(cache=True, error_model="numpy")
-def _solve(L, b):
-    """``(L L^T)^-1 b`` for a vector ``b``."""
-    m = L.shape[0]
-    y = np.empty(m)
-    for i in range(m):
-        s = b[i]
-        for k in range(i):
-            s -= L[i, k] * y[k]
-        y[i] = s / L[i, i]
-    for i in range(m - 1, -1, -1):
-        s = y[i]
-        for k in range(i + 1, m):
-            s -= L[k, i] * y[k]
-        y[i] = s / L[i, i]
-    return y
+@nb.njit(cache=True, inline="always", error_model="numpy")
+def _left_multiply(F, phi, ne, A, out):
+    """``out = blockdiag(F, phi I_ne, I) A`` for the attitude state's transition (``F`` 6 x 6)."""
+    n = A.shape[0]
+    for i in range(6):
+        for j in range(n):
+            s = 0.0
+            for a in range(6):
+                s += F[i, a] * A[a, j]
+            out[i, j] = s
+    for i in range(6, n):
+        d = phi if i < 6 + ne else 1.0
+        for j in range(n):
+            out[i, j] = d * A[i, j]
 
 
 @nb.njit(cache=True, error_model="numpy")
@@ -121,25 +101,9 @@ def forward(theta, t, F6, Q6, gstart, use, camera, scale, z, H, basis, x0, p0, n
             x[:6] = xt
             for i in range(ne):
                 x[6 + i] *= phi
-            for i in range(6):              # T = F P (rows 0..5 mixed, the others scaled)
-                for j in range(n):
-                    s = 0.0
-                    for a in range(6):
-                        s += F[i, a] * P[a, j]
-                    T[i, j] = s
-            for i in range(6, n):
-                d = phi if i < 6 + ne else 1.0
-                for j in range(n):
-                    T[i, j] = d * P[i, j]
-            for i in range(n):              # P = T F^T
-                for j in range(6):
-                    s = 0.0
-                    for a in range(6):
-                        s += T[i, a] * F[j, a]
-                    P[i, j] = s
-                for j in range(6, n):
-                    d = phi if j < 6 + ne else 1.0
-                    P[i, j] = T[i, j] * d
+            # F P F^T = F (F P)^T for a symmetric P
+            _left_multiply(F, phi, ne, P, T)
+            _left_multiply(F, phi, ne, T.T.copy(), P)
             for i in range(6):
                 for j in range(6):
                     P[i, j] += q * Q6[k - 1, i, j]
@@ -183,7 +147,7 @@ def forward(theta, t, F6, Q6, gstart, use, camera, scale, z, H, basis, x0, p0, n
                         s += Hk[r, a] * PHt[a, cc]
                     S[r, cc] += s
             L = np.empty((m, m))
-            if not _cholesky(S, L):
+            if not _chol(S, m, L):
                 terms[k] = -np.inf
                 return -np.inf
             y = np.empty(m)
@@ -192,7 +156,8 @@ def forward(theta, t, F6, Q6, gstart, use, camera, scale, z, H, basis, x0, p0, n
                 for a in range(n):
                     s -= Hk[r, a] * x[a]
                 y[r] = s
-            u = _solve(L, y)
+            u = np.empty(m)
+            _chol_solve(L, m, y, u)
             logdet = 0.0
             quad = 0.0
             for r in range(m):
@@ -207,10 +172,11 @@ def forward(theta, t, F6, Q6, gstart, use, camera, scale, z, H, basis, x0, p0, n
                 x[i] += s
             # P -= PHt S^-1 PHt^T: G = S^-1 PHt^T, column by column
             col = np.empty(m)
+            gi = np.empty(m)
             for i in range(n):
                 for r in range(m):
                     col[r] = PHt[i, r]
-                gi = _solve(L, col)
+                _chol_solve(L, m, col, gi)
                 for r in range(m):
                     G[r, i] = gi[r]
             for i in range(n):
