@@ -59,6 +59,8 @@ LOG_Q = (np.log(1e-6), np.log(1e8))
 LOG_Q_SQUASH = (np.log(1e-7), np.log(10.0))
 #: Longest correlation time of the shape errors, frame intervals (see the module docstring).
 TAU_MAX_FRAMES = 4.0
+#: Quasi-Newton steps of one noise search (it converges in 10-20 on rendered clips).
+MAX_ITER = 30
 
 
 @dataclass(frozen=True)
@@ -213,27 +215,29 @@ class AttitudeFilter:
                                    self.camera, self.scale, self.z, self.H, self.basis, self.x0,
                                    self._p0(), nc, terms, True, Xs, Ps)
         # RTS (Rauch-Tung-Striebel) backwards over the states that vary (held imaging ones do not)
-        live = np.arange(n if self.free else self.istatic)
+        m = n if self.free else self.istatic
         ie = np.arange(6, 6 + 2 * nc)
+        isq = np.arange(self.istatic + nc, n) if self.free else np.arange(0)
         var_e = np.repeat(np.asarray(noise.sigma) ** 2, 2) * noise.fraction
         var_e[1::2] *= noise.anisotropy**2
         xs, Pss = Xs.copy(), Ps.copy()
-        F = np.eye(n)
+        F = np.eye(m)
+        Q = np.zeros((m, m))
         for k in range(K - 2, -1, -1):
-            Q = np.zeros((n, n))
-            phi = float(np.exp(-(self.t[k + 1] - self.t[k]) / noise.tau))
+            dt = self.t[k + 1] - self.t[k]
+            phi = float(np.exp(-dt / noise.tau))
             F[:6, :6] = self.F6[k]
             F[ie, ie] = phi
             Q[:6, :6] = noise.q * self.Q6[k]
             Q[ie, ie] = (1.0 - phi**2) * var_e
-            isq = np.arange(self.istatic + nc, n)
-            Q[isq, isq] = noise.q_squash * (self.t[k + 1] - self.t[k])
-            Fl, Pk = F[np.ix_(live, live)], Ps[k][np.ix_(live, live)]
-            Pp = Fl @ Pk @ Fl.T + Q[np.ix_(live, live)]
-            C = np.linalg.solve(Pp, Fl @ Pk).T                       # P_k F^T Pp^-1
-            xs[k, live] = Xs[k, live] + C @ (xs[k + 1, live] - Fl @ Xs[k, live])
-            Pl = Pk + C @ (Pss[k + 1][np.ix_(live, live)] - Pp) @ C.T
-            Pss[k][np.ix_(live, live)] = 0.5 * (Pl + Pl.T)
+            Q[isq, isq] = noise.q_squash * dt
+            Pk = Ps[k, :m, :m]
+            FP = F @ Pk
+            Pp = FP @ F.T + Q
+            C = np.linalg.solve(Pp, FP).T                            # P_k F^T Pp^-1
+            xs[k, :m] = Xs[k, :m] + C @ (xs[k + 1, :m] - F @ Xs[k, :m])
+            Pl = Pk + C @ (Pss[k + 1, :m, :m] - Pp) @ C.T
+            Pss[k, :m, :m] = 0.5 * (Pl + Pl.T)
         return xs, Pss, float(ll)
 
     def estimate_noise(self, noise: AttitudeNoise, *, hinv: np.ndarray | None = None
@@ -246,6 +250,5 @@ class AttitudeFilter:
             return -ll, -terms
 
         res = noise_search.minimise(nll, np.clip(self.pack(noise), lo, hi), lo, hi, tol=LL_TOL,
-                                    gtol=GTOL, curvature="outer" if hinv is None else "fd",
-                                    hinv0=hinv)
+                                    gtol=GTOL, curvature="outer", hinv0=hinv, max_iter=MAX_ITER)
         return self.unpack(res.x), res.hinv
