@@ -97,6 +97,9 @@ class TrackData:
     attitude, raw_attitude : AttitudeData, optional
         The disc's measured attitude (smoothed, and raw per time) while in flight
         (:mod:`inference.attitude`); None: not measured.
+    warnings : sequence of dict, optional
+        The track's warnings (``track.json``'s ``warnings``: ``{"code", "message", ...}``),
+        carried into the fit's outputs (:func:`inference.checks.track_warnings`).
     """
 
     t: np.ndarray
@@ -111,6 +114,7 @@ class TrackData:
     common_scale: CommonScale | None = None
     attitude: AttitudeData | None = None
     raw_attitude: AttitudeData | None = None
+    warnings: tuple[dict[str, Any], ...] = ()
 
     def __post_init__(self) -> None:
         t, p, s, c = _as_series(self.t, self.positions, self.sigma, self.cov, "track")
@@ -134,6 +138,7 @@ class TrackData:
         for k in ("attitude", "raw_attitude"):
             if getattr(self, k) is not None and not isinstance(getattr(self, k), AttitudeData):
                 raise ValueError(f"{k} must be an AttitudeData or None")
+        object.__setattr__(self, "warnings", as_warnings(self.warnings))
 
     def __len__(self) -> int:
         return int(self.t.shape[0])
@@ -194,8 +199,11 @@ class TrackData:
             _, first = np.unique(rt, return_index=True)
             raw = {k: (None if v is None else np.asarray(v, dtype=np.float64)[first])
                    for k, v in raw.items()}
+        summary = getattr(track, "summary", None)
+        found = summary.get("warnings", ()) if isinstance(summary, dict) else ()
         return cls(t=t, positions=p, sigma=s, cov=getattr(track, "cov", None), raw_correlation=corr,
-                   common_scale=scale, attitude=AttitudeData.from_track(track, "smoothed"),
+                   common_scale=scale, warnings=found,
+                   attitude=AttitudeData.from_track(track, "smoothed"),
                    raw_attitude=AttitudeData.from_track(track, "raw"), **raw)
 
     @classmethod
@@ -209,11 +217,11 @@ class TrackData:
         rows are de-duplicated by ``t`` and rows without a 3D point are dropped. The raw points'
         temporal error correlation is read from the ``raw_correlation`` entry of the
         ``track.json`` beside ``measurements.csv`` when there is one (independent otherwise), and
-        the common scale error from its ``size_systematic`` (beside ``track.csv`` without
-        measurements). The attitude: the smoothed one from ``track.csv``'s ``phi, theta,
-        sigma_phi, sigma_theta`` where filled, the raw one from the ``attitude.csv`` beside it
-        (with ``track.json``'s ``attitude.raw_correlation``), both only while in flight
-        (:func:`inference.attitude.landing_time`).
+        the common scale error from its ``size_systematic`` and the track's warnings from its
+        ``warnings`` (beside ``track.csv`` without measurements). The attitude: the smoothed
+        one from ``track.csv``'s ``phi, theta, sigma_phi, sigma_theta`` where filled, the raw one
+        from the ``attitude.csv`` beside it (with ``track.json``'s ``attitude.raw_correlation``),
+        both only while in flight (:func:`inference.attitude.landing_time`).
         """
         cols = _read_csv(track_csv, TRACK_COLUMNS)
         pos = np.column_stack([cols["x"], cols["y"], cols["z"]])
@@ -250,8 +258,8 @@ class TrackData:
             raw_att = _raw_attitude(Path(track_csv).with_name(ATTITUDE_CSV),
                                     _read_summary(Path(track_csv).with_name("track.json")), landed)
         return cls(t=cols["t"][order], positions=pos[order], sigma=sig[order],
-                   common_scale=CommonScale.from_summary(summary), attitude=att,
-                   raw_attitude=raw_att, **raw)
+                   common_scale=CommonScale.from_summary(summary),
+                   warnings=summary.get("warnings", ()), attitude=att, raw_attitude=raw_att, **raw)
 
 
 def _raw_attitude(path: Path, summary: dict, landed: float) -> AttitudeData | None:
@@ -292,6 +300,17 @@ def as_correlation(value: Any) -> ErrorCorrelation | None:
     except (KeyError, TypeError):
         raise ValueError(f"raw_correlation must be an ErrorCorrelation or a mapping with 'fraction' "
                          f"and 'tau_s', got {value!r}") from None
+
+
+def as_warnings(value: Any) -> tuple[dict[str, Any], ...]:
+    """A track's warnings as a tuple of dicts, each with a string ``code`` and ``message``."""
+    items = tuple(value or ())
+    for w in items:
+        if not (isinstance(w, dict) and isinstance(w.get("code"), str)
+                and isinstance(w.get("message"), str)):
+            raise ValueError(f"track warnings must be objects with a 'code' and a 'message' "
+                             f"string, got {w!r}")
+    return tuple(dict(w) for w in items)
 
 
 def _read_summary(path: Path) -> dict:

@@ -32,6 +32,13 @@ def _resolution(resolution: tuple[int, int]) -> tuple[int, int]:
     return w, h
 
 
+def _height(height: float) -> float:
+    h = float(height)
+    if not (np.isfinite(h) and 0.1 <= h <= 50.0):
+        raise ValueError(f"camera height must be in [0.1, 50] m, got {height}")
+    return h
+
+
 def _exposure(exposure: float | None, fps: float) -> float:
     fps = float(fps)
     if not fps > 0:
@@ -60,20 +67,19 @@ def single_rig(
     time_offset : float
         Flight time of frame 0, s.
     height : float
-        Camera height above the ground, m (default 3: it sees the reference throw's disc
-        nearly edge-on, 2-5 deg open; ~7 m sees it 20-30 deg open).
+        Camera height above the ground, m (default 3, on a stand: the disc is seen against
+        the grass; at ~1.2 m, a phone on a tripod, it crosses the horizon into the sky). At 3 m
+        the reference throw's disc is 1-5 deg open to it, at 7 m 16-25 deg, at 12 m 32-41 deg.
 
     Returns
     -------
     Rig
-        Camera at (7, 9.15, ``height``) m looking at (7, -0.85, 0.9) m with an 80 deg
-        horizontal field of view (range ~10 m; the disc is ~1/40 of the image width at 1920 px).
+        Camera at (7, 9.15, ``height``) m looking at (7, -0.85, 0.9) m with an 80 deg horizontal
+        field of view (range ~10 m; the disc is ~1/40 of the image width at 1920 px).
     """
-    if not 0.0 < float(height) < 100.0:
-        raise ValueError(f"height must be in (0, 100) m, got {height}")
     size = _resolution(resolution)
     cam = Camera.look_at(
-        "cam0", position=(7.0, _LINE_Y + 10.0, float(height)), target=(7.0, _LINE_Y, 0.9),
+        "cam0", position=(7.0, _LINE_Y + 10.0, _height(height)), target=(7.0, _LINE_Y, 0.9),
         hfov_deg=80.0, image_size=size, fps=fps, exposure=_exposure(exposure, fps),
         time_offset=time_offset,
     )
@@ -92,8 +98,9 @@ def stereo_rig(
 
     The cameras stand 14 m apart on the +y sideline ~8.9 m off the flight line, so their lines
     of sight to the middle of the flight meet at ~75 deg (good triangulation); each sees
-    the whole flight at 9-17 m range. Parameters as in :func:`single_rig` (at the default
-    height 3 m the reference throw's disc is 5-15 deg open to them, at 7 m 20-35 deg).
+    the whole flight at 9-17 m range. Parameters as in :func:`single_rig` (the reference
+    throw's disc is 12-17 deg open to cam0 and 5-7 deg to cam1 at the default height 3 m,
+    31-38 / 7-13 deg at 7 m, 45-54 / 22-30 deg at 12 m).
 
     Returns
     -------
@@ -101,14 +108,13 @@ def stereo_rig(
         ``cam0`` at (0, 8, ``height``) m and ``cam1`` at (14, 8, ``height``) m, 75 deg
         horizontal FOV.
     """
-    if not 0.0 < float(height) < 100.0:
-        raise ValueError(f"height must be in (0, 100) m, got {height}")
     size = _resolution(resolution)
     exposure = _exposure(exposure, fps)
+    z = _height(height)
     cams = []
     for name, x, aim in (("cam0", 0.0, 4.5), ("cam1", 14.0, 9.5)):
         cams.append(Camera.look_at(
-            name, position=(x, 8.0, float(height)), target=(aim, _LINE_Y, 0.9), hfov_deg=75.0,
+            name, position=(x, 8.0, z), target=(aim, _LINE_Y, 0.9), hfov_deg=75.0,
             image_size=size, fps=fps, exposure=exposure, time_offset=time_offset,
         ))
     return Rig(tuple(cams))
@@ -121,6 +127,7 @@ def standard_rig(
     resolution: tuple[int, int] = (1920, 1080),
     exposure: float | None = None,
     time_offset: float = 0.0,
+    height: float = _HEIGHT,
 ) -> Rig:
     """A standard rig by name: ``"single"`` (:func:`single_rig`) or ``"stereo"`` (:func:`stereo_rig`).
 
@@ -133,7 +140,8 @@ def standard_rig(
     if name not in builders:
         raise ValueError(f"unknown rig {name!r}; standard rigs are: {', '.join(RIG_NAMES)} "
                          "(or give a rig JSON file)")
-    return builders[name](fps=fps, resolution=resolution, exposure=exposure, time_offset=time_offset)
+    return builders[name](fps=fps, resolution=resolution, exposure=exposure, time_offset=time_offset,
+                          height=height)
 
 
 def rig_angle_deg(rig: Rig, point: np.ndarray | tuple[float, float, float]) -> float:

@@ -29,7 +29,7 @@ from .fast_filter import _chol, _chol_solve
 _LOG_2PI = math.log(2.0 * math.pi)
 
 
-@nb.njit(cache=True, inline="always", error_model="numpy")
+@nb.njit(cache=True, error_model="numpy")
 def _left_multiply(F, phi, ne, A, out):
     """``out = blockdiag(F, phi I_ne, I) A`` for the attitude state's transition (``F`` 6 x 6)."""
     n = A.shape[0]

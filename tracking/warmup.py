@@ -65,6 +65,23 @@ def _run(rig: Rig) -> None:
         pass
 
 
+def backend_kernels() -> tuple:
+    """The compiled (numba) kernels the smoother and the attitude's filter run: the warm-up
+    loads or compiles them."""
+    from . import attitude_fast, fast_batch, fast_filter, fast_points
+
+    return (fast_filter.forward, fast_batch.forward_many, fast_points.raw_points,
+            attitude_fast.forward, attitude_fast.forward_many)
+
+
+def announce_first_compile() -> bool:
+    """Print one line on stderr if the back end's kernels are not in numba's cache yet (the
+    first run of a fresh install compiles them); returns whether it did."""
+    from dynamics.jitcache import announce_compile
+
+    return announce_compile(backend_kernels(), "the tracker's filter kernels", seconds="30 s")
+
+
 def start_warmup(rig: Rig) -> threading.Thread | None:
     """Start loading the back end's compiled kernels for ``rig`` in a daemon thread.
 
