@@ -202,7 +202,8 @@ def forward_many(thetas, t, F6, Q6, gstart, use, camera, scale, z, H, basis, x0,
     terms = np.zeros((B, K))
     dummy_x = np.empty((1, 1))
     dummy_p = np.empty((1, 1, 1))
+    store = B < 0  # a run-time False (a literal would compile a second forward)
     for b in range(B):
         out[b] = forward(thetas[b], t, F6, Q6, gstart, use, camera, scale, z, H, basis, x0, p0, nc,
-                         terms[b], False, dummy_x, dummy_p)
+                         terms[b], store, dummy_x, dummy_p)
     return out, terms
