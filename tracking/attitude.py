@@ -51,8 +51,9 @@ from .attitude_shape import (
 from .camera import Camera
 from .disc_centroid import candidate_normals, choose_normals, ellipse_moments
 
-#: Relinearisations of the smoother (the attitude moves by << its sigma after the second); the
-#: noise is estimated in the first and the last.
+#: Relinearisations of the smoother, each with its noise estimated again (the attitude moves by
+#: << its sigma after the second; estimating the noise only in the first and last rounds left
+#: the roll 1.5x worse on 1 s clips).
 ROUNDS = 3
 #: Outlier gate of a detection's shape against the smoothed prediction (chi-square, 2 dof).
 GATE_P = 1e-4
@@ -269,10 +270,9 @@ def estimate_attitude(cameras: list[Camera], t: np.ndarray, positions: np.ndarra
     # imaging parameters (and their std) of every detection at its time
     im_det = imaging[cc]
     im_sd = np.tile([IMAGING_PRIOR[0][1], IMAGING_PRIOR[1][1]], (len(kk), 1))
-    for rnd in range(ROUNDS):
+    for _ in range(ROUNDS):
         basis, Ji = _linearise(filt, model, w, ref, im_det)
-        if rnd != 1:   # the noise: from the start's linearisation, then once more at the end
-            noise, hinv = filt.estimate_noise(noise, hinv=hinv)
+        noise, hinv = filt.estimate_noise(noise, hinv=hinv)
         xs, Ps, ll = filt.smooth(noise)
         ref = xs[:, :2].copy()
         im_det = filt.imaging(xs)[kk, cc]

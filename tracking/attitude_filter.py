@@ -59,8 +59,6 @@ LOG_Q = (np.log(1e-6), np.log(1e8))
 LOG_Q_SQUASH = (np.log(1e-7), np.log(10.0))
 #: Longest correlation time of the shape errors, frame intervals (see the module docstring).
 TAU_MAX_FRAMES = 4.0
-#: Quasi-Newton steps of one noise search (it converges in 10-20 on rendered clips).
-MAX_ITER = 30
 
 
 @dataclass(frozen=True)
@@ -250,5 +248,6 @@ class AttitudeFilter:
             return -ll, -terms
 
         res = noise_search.minimise(nll, np.clip(self.pack(noise), lo, hi), lo, hi, tol=LL_TOL,
-                                    gtol=GTOL, curvature="outer", hinv0=hinv, max_iter=MAX_ITER)
+                                    gtol=GTOL, curvature="outer" if hinv is None else "fd",
+                                    hinv0=hinv)
         return self.unpack(res.x), res.hinv

@@ -95,6 +95,11 @@ def _run(args: argparse.Namespace) -> int:
           f"median sigma {1000 * float(__import__('numpy').median(tr.sigma)):.1f} mm, "
           f"dropped {s['dropped_outliers']} outlier(s), {len(s['gaps'])} gap(s)"
           + (f"; fit in {Path(out) / 'fit'}" if args.fit else ""))
+    att = s.get("attitude")
+    if att and att["median_raw_sigma_deg"]["phi"] is not None:
+        print(f"attitude: {att['raw_samples']} raw samples, median sigma phi "
+              f"{att['median_raw_sigma_deg']['phi']:.2f} deg, theta "
+              f"{att['median_raw_sigma_deg']['theta']:.2f} deg (attitude.csv)")
     return 0
 
 
