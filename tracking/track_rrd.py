@@ -73,8 +73,7 @@ def _log_attitude(rec: rr.RecordingStream, track) -> None:
     from scipy.spatial.transform import Rotation
 
     from dynamics import Disc
-
-    from .attitude_shape import disc_normal
+    from dynamics.rrlog import body_to_lab_rotations
 
     ok = np.all(np.isfinite(track.attitude), axis=1)
     if not ok.any():
@@ -86,12 +85,9 @@ def _log_attitude(rec: rr.RecordingStream, track) -> None:
         colors=[[40, 200, 255]], radii=[0.004]), static=True)
     rec.log(disc_normal_path(TRACK_SMOOTHED), rr.Arrows3D(
         vectors=[[0.0, 0.0, 2.0 * radius]], colors=[[40, 200, 255]], radii=[0.004]), static=True)
-    phi, theta = track.attitude[ok, 0], track.attitude[ok, 1]
-    n = disc_normal(phi, theta)
-    # plane axes: rows of R = B(theta) C(phi) (lab -> plane); their transpose maps plane -> lab
-    e1 = np.column_stack([np.cos(theta), np.sin(phi) * np.sin(theta), -np.sin(theta) * np.cos(phi)])
-    e2 = np.column_stack([np.zeros_like(phi), np.cos(phi), np.sin(phi)])
-    quats = Rotation.from_matrix(np.stack([e1, e2, n], axis=2)).as_quat()   # columns e1 e2 n
+    states = np.zeros((int(ok.sum()), 12))
+    states[:, 6:8] = track.attitude[ok]              # phi, theta; no spin angle (gamma = 0)
+    quats = Rotation.from_matrix(body_to_lab_rotations(states)).as_quat()
     at = [rr.TimeColumn(TIME, duration=track.t[ok])]
     rec.send_columns(disc_path(TRACK_SMOOTHED), indexes=at,
                      columns=rr.Transform3D.columns(translation=track.positions[ok], quaternion=quats))
