@@ -459,6 +459,7 @@ def _raw_attitudes(model: ShapeModel, w: np.ndarray, k: np.ndarray, camera: np.n
         if it == RAW_ITERATIONS:
             break
         # Gauss-Newton with the weak prior about the smoothed attitude, which keeps a direction
-        # the shapes do not fix where the smoother has it
+        # the shapes do not fix where the smoother has it; angles of the disc's normal with n_z > 0
         a = a + np.einsum("kij,kj->ki", cov, g - (a - ref[groups]) / RAW_SIGMA_MAX**2)
+        a = np.column_stack(normal_angles(disc_normal(a[:, 0], a[:, 1])))
     return groups, a, 0.5 * (cov + np.transpose(cov, (0, 2, 1)))
