@@ -9,26 +9,29 @@ three steps:
 
 1. **Start, with the two-fold ambiguity resolved.** Per detection the two candidate normals of
    its ellipse (its moments less the prior blur, :mod:`tracking.attitude_shape`); at a time
-   seen by several cameras the
-   candidate that the other cameras' candidates agree with, alone the one nearer the *lift
-   direction* (perpendicular to the track's velocity in its vertical plane: a flat throw flies
-   at a small angle of attack and roll) (:func:`tracking.disc_centroid.choose_normals`).
-   The chosen normals at each time, averaged, start the smoother.
+   seen by several cameras the candidate that the other cameras' candidates agree with, alone
+   the one nearer the *lift direction* (perpendicular to the track's velocity in its vertical
+   plane: a flat throw flies at a small angle of attack and roll)
+   (:func:`tracking.disc_centroid.choose_normals`). The chosen normals at each time, averaged,
+   start the smoother.
 2. **Smoothing over time** (:mod:`tracking.attitude_filter`): a Kalman/RTS smoother of
    ``(phi, theta)`` with constant angular acceleration, every camera's shape vectors as
-   measurements, a correlated error per camera, and each camera's imaging parameters (blur
-   and squash) as static states;
-   all noise from the innovation likelihood; relinearised about the smoothed attitude
-   ``ROUNDS`` times. Detections whose shape is more than the gate (p = ``GATE_P``) from the
-   smoothed prediction are dropped. Over time the flight's own motion carries the attitude
-   through moments where one camera sees the disc edge-on, so a branch once chosen is kept.
+   measurements, a correlated error per camera, and each camera's imaging parameters (a
+   constant blur, a slowly drifting squash) as states; all noise from the innovation
+   likelihood; relinearised about the smoothed attitude ``ROUNDS`` times. Detections whose
+   shape is more than the gate (p = ``GATE_P``) from the smoothed prediction are dropped.
+   Over time the flight's own motion carries the attitude through moments where one camera
+   sees the disc edge-on, so a branch once chosen is kept.
 3. **Raw attitudes** per time, for the fit: the weighted least-squares attitude of that time's
    kept shapes (each with its total noise, white and correlated), Gauss-Newton from the
-   smoothed one (so on its branch), the imaging parameters held at their smoothed values; covariance
-   ``(J^T W J + I / RAW_SIGMA_MAX^2)^-1``. Where the shapes do not fix the attitude (one camera
+   smoothed one (so on its branch), the imaging parameters held at their smoothed values;
+   covariance ``(J^T W J + I / RAW_SIGMA_MAX^2)^-1``. Where the shapes do not fix the attitude (one camera
    seeing the disc edge-on: ``J`` loses a direction) the variance along that direction is
    ``RAW_SIGMA_MAX^2``, i.e. no information, never a confident wrong angle. Their errors are
    correlated in time as :meth:`AttitudeNoise.correlation` says.
+
+A single camera holds its imaging parameters and counts their uncertainty and its two branches
+as errors common to the clip (:func:`_with_mirror`; ``docs/attitude.md``).
 """
 
 from __future__ import annotations
