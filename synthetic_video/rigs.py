@@ -68,7 +68,8 @@ def single_rig(
         Flight time of frame 0, s.
     height : float
         Camera height above the ground, m (default 3, on a stand: the disc is seen against
-        the grass; at ~1.2 m, a phone on a tripod, it crosses the horizon into the sky).
+        the grass; at ~1.2 m, a phone on a tripod, it crosses the horizon into the sky). At 3 m
+        the reference throw's disc is 1-5 deg open to it, at 7 m 16-25 deg, at 12 m 32-41 deg.
 
     Returns
     -------
@@ -97,7 +98,9 @@ def stereo_rig(
 
     The cameras stand 14 m apart on the +y sideline ~8.9 m off the flight line, so their lines
     of sight to the middle of the flight meet at ~75 deg (good triangulation); each sees
-    the whole flight at 9-17 m range. Parameters as in :func:`single_rig`.
+    the whole flight at 9-17 m range. Parameters as in :func:`single_rig` (the reference
+    throw's disc is 12-17 deg open to cam0 and 5-7 deg to cam1 at the default height 3 m,
+    31-38 / 7-13 deg at 7 m, 45-54 / 22-30 deg at 12 m).
 
     Returns
     -------

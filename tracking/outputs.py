@@ -1,8 +1,9 @@
 """Output folder of ``track`` (written atomically) and the external-detections reader.
 
-Files: ``track.csv`` (``t,x,y,z,sigma_x,sigma_y,sigma_z``), ``measurements.csv``
-(``t,camera,frame,u,v,major,minor,angle,X,Y,Z,sigma_X,sigma_Y,sigma_Z,used``; the raw 3D point
-of that time where one was recovered, empty otherwise; ``used`` 0 for dropped outliers),
+Files: ``track.csv`` (``t,x,y,z,sigma_x,sigma_y,sigma_z,phi,theta,sigma_phi,sigma_theta``),
+``measurements.csv`` (``t,camera,frame,u,v,major,minor,angle,X,Y,Z,sigma_X,sigma_Y,sigma_Z,used``;
+the raw 3D point of that time where one was recovered, empty otherwise; ``used`` 0 for dropped
+outliers), ``attitude.csv`` (the raw attitudes, :meth:`tracking.Track.attitude_to_csv`),
 ``track.json`` (summary) and ``track.rrd`` (rerun recording).
 """
 
@@ -20,7 +21,7 @@ import numpy as np
 from dynamics.cliutil import atomic_output_dir
 
 from .rig import Rig
-from .track_result import MEASUREMENT_HEADER
+from .track_result import ATTITUDE_CSV, MEASUREMENT_HEADER
 
 
 def check_target(out: str | os.PathLike, *, overwrite: bool) -> None:
@@ -87,6 +88,8 @@ def write_outputs(out: str | os.PathLike, track, meas: list, sm: dict | None, ri
     with atomic_output_dir(out, overwrite=overwrite) as tmp:
         if len(track):
             track.to_csv(tmp / "track.csv")
+        if len(track.raw_attitude_t):
+            track.attitude_to_csv(tmp / ATTITUDE_CSV)
         if meas:
             write_measurements(tmp / "measurements.csv", meas, sm, rig)
         (tmp / "track.json").write_text(json.dumps(_jsonable(track.summary), indent=2) + "\n")
