@@ -9,8 +9,9 @@ CL0 CLa CD0 CDa contain the truth (calibrated: about 0.68 / 0.95).
 Slow (a render and a track per seed). Usage:
 ``python scripts/calibration_footage.py [--seeds 30] [--first-seed 0] [--steps N | --max-steps N]
 [--fps 120] [--resolution 1280x720] [--likelihood raw smoothed] [--keep DIR] [--out summary.json]
-[--check]``. CI (``.ci/run``) runs 10 seeds (0-4, 15-19) of ``--scene example`` in two processes and
-checks the merged result with ``--check`` (bands scaled to the number of seeds: :func:`check_bands`);
+[--check]``. CI (``.ci/run``) runs 12 seeds (0-5, 15-20) of ``--scene example`` in two processes and
+checks the merged result with ``--check`` (bands scaled to the number of seeds:
+:func:`inference.calibration.calibration_bands`);
 the full 30-seed study (the defaults) is run before a release and its result kept in
 ``docs/validation.md``.
 
@@ -35,7 +36,7 @@ import numpy as np
 
 from dynamics import LITERATURE, REFERENCE_THROW
 from inference import TrackData, fit
-from inference.calibration import coverage_summary, covers
+from inference.calibration import calibration_bands, coverage_summary, covers
 
 NAMES = ("CL0", "CLa", "CD0", "CDa")
 TRUTH = np.array([LITERATURE["seed"].as_dict()[n] for n in NAMES])
@@ -66,8 +67,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--merge", nargs="+", default=None, help="merge per-seed records of earlier runs")
     ap.add_argument("--check", action="store_true",
                     help="exit 1 unless every chain converged and the pooled 68 %% / 95 %% coverage "
-                         "and z RMS are inside their bands (check_bands; for 30 seeds 55-81 %% / "
-                         "89-100 %%; what CI runs)")
+                         "and z RMS are inside their bands "
+                         "(inference.calibration.calibration_bands; what CI runs)")
     args = ap.parse_args(argv)
     if args.merge:
         records = [r for f in args.merge for r in json.loads(Path(f).read_text())["records"]]
@@ -126,36 +127,11 @@ def main(argv: list[str] | None = None) -> int:
                   check=args.check)
 
 
-#: Nominal central-interval levels; ``--check`` accepts a pooled coverage within
-#: ``COVERAGE_SIGMAS`` binomial standard deviations of each (30 seeds x 4 parameters: 55-81 % and
-#: 89-100 %, the issue's 55-80 % / 88-99 %).
-LEVELS = {"68%": 0.6827, "95%": 0.9545}
-COVERAGE_SIGMAS = 3.0
-#: ``--check`` accepts a pooled RMS of the z-scores ``(mean - truth) / std`` within
-#: ``Z_RMS_SIGMAS / sqrt(2 n)`` of 1 (n: seeds x parameters; the RMS of n unit normals has a
-#: standard deviation of ~1 / sqrt(2 n)); looser than 3 sigma because the four z of one seed are
-#: correlated. Each z carries its full size where a coverage hit is one bit, so a few seeds test
-#: the stated widths as sharply as many seeds' coverage (a 30 % too narrow sigma moves the RMS of
-#: 40 z by ~3.5 of its sigma, the 68 % coverage of 80 intervals by ~2.5).
-Z_RMS_SIGMAS = 3.5
-
-
-def check_bands(n: int) -> dict[str, tuple[float, float]]:
-    """Accepted ranges of the pooled coverages and z RMS for ``n`` (seed, parameter) cases."""
-    bands = {}
-    for lvl, p in LEVELS.items():
-        half = COVERAGE_SIGMAS * np.sqrt(p * (1 - p) / n)
-        bands[lvl] = (max(0.0, p - half), min(1.0, p + half))
-    half = Z_RMS_SIGMAS / np.sqrt(2 * n)
-    bands["z_rms"] = (1 - half, 1 + half)
-    return bands
-
-
 def report(records: list[dict], likelihoods: list[str], head: dict, out: str | None, *,
            check: bool = False) -> int:
     """Print and (optionally) write the coverage of the per-seed records; with ``check``,
     return 1 when a chain did not converge, or a pooled coverage or the pooled z RMS is outside
-    :func:`check_bands`."""
+    :func:`inference.calibration.calibration_bands`."""
     failures: list[str] = []
     summary: dict[str, object] = dict(head)
     summary["records"] = records
@@ -179,12 +155,12 @@ def report(records: list[dict], likelihoods: list[str], head: dict, out: str | N
         if summary[which]["converged"] < len(rows):
             failures.append(f"[{which}] {len(rows) - summary[which]['converged']} chain(s) did "
                             "not converge")
-        bands = check_bands(z.size)
+        bands = calibration_bands(z.size)
         z_rms = float(np.sqrt(np.mean(z**2)))
         summary[which]["z_rms_pooled"] = z_rms
         summary[which]["bands"] = bands
         print(f"  pooled z rms {z_rms:.3f} (accepted {bands['z_rms'][0]:.2f}-{bands['z_rms'][1]:.2f})")
-        for lvl in LEVELS:
+        for lvl in cov:
             lo, hi = bands[lvl]
             got = cov[lvl]["all"]
             if not lo <= got <= hi:
