@@ -6,12 +6,14 @@ It lives in ``dynamics`` (the bottom layer) so every command can import it.
 * :func:`run_main` runs a command body and maps bad input to ``error: <one line>`` on stderr
   with exit status 2 — never a traceback.
 * :func:`atomic_output_dir` writes into a temporary folder beside the target and renames it
-  into place only when the body finished, so a failure leaves nothing half-written.
+  into place only when the body finished, so a failure leaves nothing half-written;
+  :func:`atomic_output_files` does the same for a set of files.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import shutil
 import sys
 import tempfile
@@ -86,3 +88,31 @@ def atomic_output_dir(out: str | Path, *, overwrite: bool = False) -> Iterator[P
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
+
+
+@contextmanager
+def atomic_output_files(*targets: str | Path) -> Iterator[list[Path]]:
+    """Yield a temporary path beside each target; on success each replaces its target.
+
+    On any exception the temporary files are removed and the targets are left as they were.
+    Existing targets are replaced (the caller decides whether that is allowed).
+    """
+    outs = [Path(t) for t in targets]
+    for out in outs:
+        if out.exists() and not out.is_file():
+            raise ValueError(f"output {out} exists and is not a file")
+        out.parent.mkdir(parents=True, exist_ok=True)
+    tmps = []
+    try:
+        for out in outs:
+            fd, name = tempfile.mkstemp(prefix=f".{out.name}.", suffix=".tmp", dir=out.parent)
+            os.close(fd)
+            tmps.append(Path(name))
+        yield tmps
+        for tmp, out in zip(tmps, outs, strict=True):
+            if tmp.exists():
+                tmp.chmod(0o644)  # mkstemp makes it private; the result is an ordinary file
+                os.replace(tmp, out)
+    finally:
+        for tmp in tmps:
+            tmp.unlink(missing_ok=True)

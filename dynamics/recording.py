@@ -9,6 +9,7 @@ Timelines
 ``time``  : duration, seconds of flight (everywhere). Never logged with another type.
 ``frame`` : sequence, the frame index within one camera's video.
 ``step``  : sequence, the emcee step index (posterior parameter traces).
+``offset``: duration, a candidate camera time offset, s (``calibrate.rrd``'s scan only).
 
 Entity tree
 -----------
@@ -20,6 +21,8 @@ Entity tree
                                     VideoFrameReference; ``.../video/detections`` 2D overlays
 ``plots/<name>``                    scalar time series (``plots/<quantity>/<trajectory>``)
 ``posterior/...``                   parameter traces and predictive paths
+``world/calibration/...``           surveyed points, boards seen in an intrinsics clip
+``plots/calibration/<name>/...``    calibration residuals, sharpness, time-offset scan
 """
 
 from __future__ import annotations
@@ -165,3 +168,33 @@ def sweep_plot_path(condition: str, parameter: str, what: str) -> str:
 def set_frame_interval(rec: rr.RecordingStream, fps: float) -> None:
     """Set the ``frame_interval`` timeline to ``1 / fps`` seconds (a duration)."""
     rec.set_time(FRAME_INTERVAL, duration=1.0 / float(fps))
+
+
+# --- calibration (added for tracking.calibrate; additive) -------------------------------------
+#: Duration timeline of the time-offset scan in ``calibrate.rrd``: a candidate ``time_offset``
+#: of a camera, s (it is no flight time, so it gets a timeline of its own).
+OFFSET = "offset"
+#: Surveyed field points (3D, world frame) used for camera poses.
+FIELD_POINTS = "world/calibration/points"
+#: Overlay names under :func:`camera_overlay_path`: detected board corners, the calibrated
+#: model's reprojection of them, clicked/refined surveyed points and their reprojection.
+BOARD_CORNERS = "board_corners"
+BOARD_REPROJECTED = "board_reprojected"
+POINTS_OBSERVED = "points"
+POINTS_REPROJECTED = "points_reprojected"
+CALIBRATION_PLOTS = "plots/calibration"
+
+
+def calibration_board_path(name: str) -> str:
+    """The board (3D, in front of camera ``name`` at the origin) at each used view of an intrinsics clip."""
+    return f"{WORLD}/calibration/boards/{name}"
+
+
+def calibration_plot_path(name: str, what: str) -> str:
+    """Scalar series of a calibration: ``plots/calibration/<camera>/<what>``."""
+    return f"{CALIBRATION_PLOTS}/{name}/{what}"
+
+
+def set_offset(rec: rr.RecordingStream, seconds: float) -> None:
+    """Set the ``offset`` timeline (a duration: candidate time offset, s)."""
+    rec.set_time(OFFSET, duration=float(seconds))

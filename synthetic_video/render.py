@@ -18,6 +18,9 @@ Outputs (one folder, written to a temporary sibling and renamed into place when 
     RotatedRect fitEllipse returns for the projected rim, so ``angle`` is the direction of the
     minor axis from +u towards +v in [0, 180) (major axis at ``angle - 90``) -- and
     ``visible`` (1 if the centre is in front of the camera and inside the image, else 0).
+``markers.csv``
+    With ``markers``: the surveyed field markers each camera sees and their true pixels
+    (:mod:`synthetic_video.markers`; a ``points.csv`` for ``calibrate pose``).
 ``render.rrd``
     Rerun recording: true 3D path and disc, camera frusta, videos, true 2D centres, plots,
     with a blueprint.
@@ -48,6 +51,7 @@ from tracking.rig import Rig, save_rig
 
 from .disc_image import DiscPainter, pixel_truth
 from .encode import VideoWriter
+from .markers import DEFAULT_MARKERS, FieldMarker, paint_markers, write_markers_csv
 from .scene import SensorNoise, Walkers, render_background
 from .timing import FlightSampler, n_frames, subframe_offsets
 
@@ -182,6 +186,7 @@ def render_throw(
     preset: str = "ultrafast",
     disc: Disc | None = None,
     write_rrd: bool = True,
+    markers: Any = None,
 ) -> RenderResult:
     """Film a simulated flight with every camera of ``rig``.
 
@@ -219,6 +224,9 @@ def render_throw(
         Disc (its ``diameter`` sets the drawn size) and environment for the simulation.
     write_rrd : bool
         Write ``render.rrd``.
+    markers : sequence of FieldMarker, or True, optional
+        Flat survey targets on the ground, painted into the scene, with ``markers.csv``
+        (``True``: :data:`synthetic_video.markers.DEFAULT_MARKERS`).
 
     Returns
     -------
@@ -231,6 +239,9 @@ def render_throw(
     """
     duration, noise, rolling_shutter = float(duration), float(noise), float(rolling_shutter)
     _validate(rig, duration, noise, distractors, rolling_shutter, crf)
+    markers = tuple(DEFAULT_MARKERS if markers is True else markers or ())
+    if not all(isinstance(m, FieldMarker) for m in markers):
+        raise ValueError("markers must be FieldMarker objects (or True for the default layout)")
     out = Path(out)
     _check_out(out, overwrite)
     disc_obj = disc if disc is not None else Disc()
@@ -258,7 +269,7 @@ def render_throw(
         result = _write_all(tmp, out, rig, plans, sampler, (coarse_t, coarse_p), disc_obj.diameter,
                             noise=noise,
                             seed=seed, progress=progress, distractors=int(distractors), crf=crf,
-                            preset=preset, write_rrd=write_rrd, timings=timings)
+                            preset=preset, write_rrd=write_rrd, timings=timings, markers=markers)
     for w in result.warnings:
         warnings.warn(w, stacklevel=2)
     return result
@@ -267,10 +278,12 @@ def render_throw(
 def _write_all(tmp: Path, out: Path, rig: Rig, plans: list[_Plan], sampler: FlightSampler,
                path: tuple[np.ndarray, np.ndarray], diameter: float, *, noise: float, seed: int,
                progress: bool, distractors: int, crf: int, preset: str, write_rrd: bool,
-               timings: dict[str, float]) -> RenderResult:
+               timings: dict[str, float], markers: tuple[FieldMarker, ...] = ()) -> RenderResult:
     cams = tuple(p.camera.with_(video=f"{p.camera.name}.mp4") for p in plans)
     out_rig = Rig(cams, base_dir=out.resolve())
     save_rig(out_rig, tmp / "rig.json")
+    if markers:
+        write_markers_csv(tmp / "markers.csv", cams, markers)
     truths = [pixel_truth(p.camera, p.states, diameter) for p in plans]
     with (tmp / "truth.csv").open("w", newline="") as fh:
         w = csv.writer(fh)
@@ -292,7 +305,8 @@ def _write_all(tmp: Path, out: Path, rig: Rig, plans: list[_Plan], sampler: Flig
               desc="render-throw") as bar:
         for ci, p in enumerate(plans):
             _render_camera(tmp / f"{p.camera.name}.mp4", p, diameter, noise=noise, seed=seed,
-                           index=ci, walkers=walkers, crf=crf, preset=preset, bar=bar, timings=timings)
+                           index=ci, walkers=walkers, crf=crf, preset=preset, bar=bar, timings=timings,
+                           markers=markers)
     rrd = None
     t0 = time.perf_counter()
     if write_rrd:
@@ -312,11 +326,12 @@ def _write_all(tmp: Path, out: Path, rig: Rig, plans: list[_Plan], sampler: Flig
 
 def _render_camera(path: Path, plan: _Plan, diameter: float, *, noise: float, seed: int, index: int,
                    walkers: Walkers | None, crf: int, preset: str, bar: Any,
-                   timings: dict[str, float]) -> None:
+                   timings: dict[str, float], markers: tuple[FieldMarker, ...] = ()) -> None:
     """Stream one camera's frames into ``path``: cached background, repaint only dirty boxes."""
     cam = plan.camera
     t0 = time.perf_counter()
     bg = render_background(cam, seed=seed)
+    paint_markers(bg, cam, markers)
     buf = bg.copy()
     scratch = np.empty_like(bg)
     sensor = SensorNoise(noise, cam.image_size, seed=seed * 1000 + index)

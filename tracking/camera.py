@@ -4,7 +4,10 @@ Conventions (OpenCV): world -> camera ``x_cam = R x_world + t``; camera axes x r
 z forward (optical axis); pixels ``u`` right, ``v`` down, origin at the top-left pixel's
 corner-centred grid as OpenCV uses it. World frame: z up, ground z = 0 (metres).
 Intrinsics ``K`` (3x3, pixels), distortion ``dist = (k1, k2, p1, p2, k3)``.
-Projection goes through :func:`cv2.projectPoints`.
+Projection goes through :func:`cv2.projectPoints`; its inverse (pixels -> rays) through
+:func:`cv2.undistortPoints` iterated to convergence (:data:`UNDISTORT_CRITERIA`: OpenCV's default
+stops after 5 iterations, which leaves errors of 0.2-3 px in the corners of an image with a phone
+lens' distortion, e.g. k1 = -0.3).
 """
 
 from __future__ import annotations
@@ -15,6 +18,10 @@ from typing import Any
 
 import cv2
 import numpy as np
+
+#: Termination of the iterative undistortion: at most 100 iterations, or the distorted point
+#: reproduced to 1e-9 px.
+UNDISTORT_CRITERIA = (cv2.TERM_CRITERIA_COUNT + cv2.TERM_CRITERIA_EPS, 100, 1e-9)
 
 
 def _matrix(value: Any, shape: tuple[int, ...], what: str) -> np.ndarray:
@@ -149,14 +156,15 @@ class Camera:
         pts = np.asarray(uv, dtype=np.float64).reshape(-1, 1, 2)
         if pts.shape[0] == 0:
             return np.empty((0, 2))
-        return cv2.undistortPoints(pts, self.K, self.dist, P=self.K).reshape(-1, 2)
+        return cv2.undistortPoints(pts, self.K, self.dist, P=self.K,
+                                   criteria=UNDISTORT_CRITERIA).reshape(-1, 2)
 
     def normalised(self, uv: Any) -> np.ndarray:
         """Distorted pixels (n, 2) -> undistorted normalised image coordinates ``(x/z, y/z)`` (n, 2)."""
         pts = np.asarray(uv, dtype=np.float64).reshape(-1, 1, 2)
         if pts.shape[0] == 0:
             return np.empty((0, 2))
-        return cv2.undistortPoints(pts, self.K, self.dist).reshape(-1, 2)
+        return cv2.undistortPoints(pts, self.K, self.dist, criteria=UNDISTORT_CRITERIA).reshape(-1, 2)
 
     def rays(self, uv: Any) -> np.ndarray:
         """Unit viewing rays (n, 3) in world coordinates through distorted pixels ``uv``."""

@@ -1,0 +1,350 @@
+"""Time offsets of unsynchronised cameras from the disc's own image tracks.
+
+A rig camera's ``time_offset`` is the flight time of its frame 0 (frame time ``time_offset +
+pts``). Only differences between cameras are observable from the footage: a reference camera
+keeps its offset and every other camera ``B`` gets the offset ``o_B`` that makes its track agree
+best with the reference ``A`` under the rig's geometry.
+
+Agreement is the epipolar constraint. With normalised (undistorted) image points ``x_A`` of a
+detection of A at flight time ``t`` and ``x_B(t)`` of B's track interpolated to the same time
+(frame time ``t - o_B``, a cubic spline through B's detections, not across gaps), and the
+essential matrix ``E = [t_AB]_x R_AB`` of the pair (``x_B = R_AB x_A + t_AB``), the Sampson
+distance
+
+    d = x_B^T E x_A / sqrt((E x_A)_1^2 + (E x_A)_2^2 + (E^T x_B)_1^2 + (E^T x_B)_2^2)
+
+is the distance of the pair from agreeing, in normalised units (times the focal length: px).
+The disc moves along the epipolar lines only where its motion lies in the plane through both
+camera centres; everywhere else a wrong offset shows as a distance.
+
+1. Coarse: every offset on a grid of 1/4 frame over ``±max_offset`` s around the rig's, cost
+   the mean of ``min(d_px^2, c^2)`` (``c = 3 px``) over the detections of A that have a partner
+   in B, among the offsets that pair at least half as many as the best-paired one (so an offset
+   that pairs only the disc at rest cannot win).
+2. Fine: minimise the mean ``d^2`` over a fixed set of A's detections -- those paired over the
+   whole bracket ±1 frame around the coarse optimum and within ``c`` there -- (Brent), then its
+   standard deviation ``s / sqrt(sum (dd/do)^2)``, ``s`` the RMS distance.
+3. With the poses' covariances (``calibrate pose`` reports them): the offset together with a
+   correction of the pair's relative pose, a priori within those covariances (maximum a
+   posteriori). This matters: along a flight roughly parallel to the baseline the offset's
+   signal is ~0.05 px per ms at 720p, while a pose 0.02 deg off moves the epipolar lines by
+   ~0.3 px -- 2-3 ms of offset if the pose is held fixed; the disc's track itself pins the
+   relative orientation well enough to bring that back to ~0.3 ms.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import cv2
+import numpy as np
+from scipy.interpolate import CubicSpline
+from scipy.optimize import least_squares, minimize_scalar
+
+from ..camera import Camera
+from ..rig import Rig
+
+#: Truncation of the coarse cost, px.
+COARSE_CAP_PX = 3.0
+#: Fewest paired detections an estimate accepts.
+MIN_PAIRS = 20
+
+
+@dataclass(frozen=True)
+class ImageTrack:
+    """One camera's detections: frame times (k,) s (``pts``, not flight time) and normalised points (k, 2)."""
+
+    camera: str
+    tau: np.ndarray
+    xy: np.ndarray
+
+    def segments(self, fps: float) -> list[tuple[CubicSpline, float, float]]:
+        """Cubic splines of x, y over runs without a gap of more than 1.5 frames."""
+        if len(self.tau) < 2:
+            return []
+        cut = np.flatnonzero(np.diff(self.tau) > 1.5 / fps) + 1
+        out = []
+        for idx in np.split(np.arange(len(self.tau)), cut):
+            if len(idx) >= 4:
+                out.append((CubicSpline(self.tau[idx], self.xy[idx], axis=0),
+                            float(self.tau[idx[0]]), float(self.tau[idx[-1]])))
+        return out
+
+
+def image_tracks(rig: Rig, measurements: Sequence[Any]) -> dict[str, ImageTrack]:
+    """Per-camera :class:`ImageTrack` from 2D measurements (``t`` flight time under ``rig``, ``u``, ``v``).
+
+    The frame time of a measurement is ``t - camera.time_offset``; repeated frames keep the first.
+    Centres with an ellipse (``major, minor, angle``) are moved to the image of the disc's centre
+    first (:func:`tracking.pipeline.centroid_shifts`: the perspective shift of the centroid,
+    hundredths of a pixel, but the same sign all through a clip, where the offset's own signal
+    is ~0.05 px per ms).
+    """
+    from ..pipeline import centroid_shifts
+
+    measurements = [m for m in measurements if m.camera in rig.names]
+    shifts = centroid_shifts(measurements, rig)
+    out = {}
+    for cam in rig:
+        rows = sorted((m.t - cam.time_offset, m.u - du, m.v - dv)
+                      for m, (du, dv) in zip(measurements, shifts, strict=True) if m.camera == cam.name)
+        if not rows:
+            continue
+        tau = np.array([r[0] for r in rows])
+        keep = np.concatenate([[True], np.diff(tau) > 1e-9])
+        uv = np.array([[r[1], r[2]] for r in rows])[keep]
+        out[cam.name] = ImageTrack(cam.name, tau[keep], cam.normalised(uv))
+    return out
+
+
+def essential(a: Camera, b: Camera) -> np.ndarray:
+    """Essential matrix ``E`` with ``x_B^T E x_A = 0`` for normalised points of one world point."""
+    R = b.R @ a.R.T
+    t = b.t - R @ a.t
+    tx = np.array([[0.0, -t[2], t[1]], [t[2], 0.0, -t[0]], [-t[1], t[0], 0.0]])
+    return tx @ R
+
+
+def sampson(E: np.ndarray, xa: np.ndarray, xb: np.ndarray) -> np.ndarray:
+    """Signed Sampson distances (n,) of normalised point pairs (n, 2), normalised units."""
+    ha = np.column_stack([xa, np.ones(len(xa))])
+    hb = np.column_stack([xb, np.ones(len(xb))])
+    ea = ha @ E.T  # E x_A
+    eb = hb @ E  # E^T x_B
+    num = np.sum(hb * ea, axis=1)
+    den = np.sqrt(ea[:, 0] ** 2 + ea[:, 1] ** 2 + eb[:, 0] ** 2 + eb[:, 1] ** 2)
+    return num / np.maximum(den, 1e-15)
+
+
+@dataclass(frozen=True)
+class PairOffset:
+    """Offset of camera ``camera`` against ``reference``.
+
+    Attributes
+    ----------
+    camera, reference : str
+    time_offset : float
+        The camera's new ``time_offset``, s (the reference's own is unchanged).
+    std : float
+        Its standard deviation, s (with pose covariances: the joint estimate's, which includes
+        the poses' uncertainty).
+    shift : float
+        Change from the rig's value, s.
+    pairs : int
+        Detection pairs used by the fine step.
+    rms_px : float
+        RMS Sampson distance at the optimum, px.
+    curve : (m, 2) ndarray
+        Coarse scan: offset (s) and cost (px^2) per grid point (nan where too few pairs).
+    epipolar : (n, 2) ndarray
+        At the optimum: flight time (s) of each paired detection of the reference and its
+        Sampson distance (px).
+    std_data : float
+        The offset's standard deviation were the poses exact, s.
+    pose_shift : (6,) ndarray or None
+        With pose covariances: the correction of the camera's ``(rvec, t)`` (rad, m) relative to
+        the reference that the disc's track supports (not applied to the rig).
+    """
+
+    camera: str
+    reference: str
+    time_offset: float
+    std: float
+    shift: float
+    pairs: int
+    rms_px: float
+    curve: np.ndarray = field(repr=False)
+    epipolar: np.ndarray = field(repr=False, default_factory=lambda: np.zeros((0, 2)))
+    std_data: float = float("nan")
+    pose_shift: np.ndarray | None = None
+
+
+def _pairs(a: ImageTrack, a_off: float, segs: list, b_off: float) -> tuple[np.ndarray, np.ndarray]:
+    """Indices of A's detections with a partner in B at the same flight time, and B's points there."""
+    tb = a.tau + a_off - b_off
+    idx, pts = [], []
+    for spline, lo, hi in segs:
+        k = np.flatnonzero((tb >= lo) & (tb <= hi))
+        if len(k):
+            idx.append(k)
+            pts.append(spline(tb[k]))
+    if not idx:
+        return np.zeros(0, dtype=int), np.zeros((0, 2))
+    return np.concatenate(idx), np.concatenate(pts)
+
+
+def estimate_offset(rig: Rig, tracks: dict[str, ImageTrack], camera: str, *, reference: str,
+                    max_offset: float = 2.0, pose_cov: dict[str, np.ndarray] | None = None
+                    ) -> PairOffset:
+    """Time offset of ``camera`` against ``reference`` (see the module docstring).
+
+    ``pose_cov`` maps camera names to the 6 x 6 covariance of their ``(rvec, t)`` (from
+    ``calibrate pose``); with it the offset is estimated together with a correction of the pair's
+    relative pose (:func:`_joint`), whose prior those covariances are.
+
+    Raises
+    ------
+    ValueError
+        A camera has no detections, or too few detections pair up at any offset.
+    """
+    for name in (camera, reference):
+        if name not in tracks:
+            raise ValueError(f"camera {name!r} has no disc detections; cannot estimate its time offset")
+    ca, cb = rig[reference], rig[camera]
+    a, b = tracks[reference], tracks[camera]
+    segs = b.segments(cb.fps)
+    if not segs:
+        raise ValueError(f"camera {camera!r}: too few consecutive detections (need runs of >= 4 frames)")
+    E = essential(ca, cb)
+    f = 0.5 * (cb.K[0, 0] + cb.K[1, 1])  # normalised -> px (camera B's focal length)
+    step = 0.25 / cb.fps
+    grid = cb.time_offset + np.arange(-max_offset, max_offset + step / 2, step)
+    cap2 = COARSE_CAP_PX**2
+    costs = np.full(len(grid), np.nan)
+    counts = np.zeros(len(grid), dtype=int)
+    for i, o in enumerate(grid):
+        k, xb = _pairs(a, ca.time_offset, segs, o)
+        counts[i] = len(k)
+        if len(k):
+            costs[i] = np.mean(np.minimum((f * sampson(E, a.xy[k], xb)) ** 2, cap2))
+    enough = counts >= max(MIN_PAIRS, 0.5 * counts.max())
+    if not enough.any():
+        raise ValueError(f"cameras {reference!r} and {camera!r}: fewer than {MIN_PAIRS} detections "
+                         f"overlap in time at any offset within ±{max_offset:g} s; check that both "
+                         "videos show the throw, or widen --max-offset")
+    costs[~enough] = np.nan
+    o0 = float(grid[int(np.nanargmin(costs))])
+    # the fine step: a fixed set of A's detections, paired over the whole bracket and agreeing
+    # within the cap at the coarse optimum, so the cost is smooth in the offset
+    frame = 1.0 / cb.fps
+    k0, xb0 = _pairs(a, ca.time_offset, segs, o0)
+    keep = k0[np.abs(f * sampson(E, a.xy[k0], xb0)) < COARSE_CAP_PX]
+    for o in (o0 - frame, o0 + frame):
+        k, _ = _pairs(a, ca.time_offset, segs, o)
+        keep = np.intersect1d(keep, k)
+    if len(keep) < MIN_PAIRS:
+        raise ValueError(f"cameras {reference!r} and {camera!r}: only {len(keep)} detections agree at "
+                         f"the best offset within ±{max_offset:g} s (need {MIN_PAIRS}); check the "
+                         "rig's poses")
+    sub = ImageTrack(reference, a.tau[keep], a.xy[keep])
+    o, r, slope = _fine(sub, ca.time_offset, segs, E, f, o0, frame)
+    ok = np.isfinite(r) & np.isfinite(slope)
+    rms = float(np.sqrt(np.mean(r[ok] ** 2)))
+    std_data = rms / math.sqrt(max(float(np.sum(slope[ok] ** 2)), 1e-30))
+    std = std_data
+    pose_shift = None
+    prior = _relative_pose_prior(pose_cov, reference, camera)
+    if prior is not None:
+        o, std, pose_shift, r = _joint(sub, ca, cb, segs, f, o, frame, sigma=rms, prior=prior)
+        ok = np.isfinite(r)
+        rms = float(np.sqrt(np.mean(r[ok] ** 2)))
+    return PairOffset(camera=camera, reference=reference, time_offset=o, std=std,
+                      shift=o - cb.time_offset, pairs=int(ok.sum()), rms_px=rms,
+                      curve=np.column_stack([grid, costs]),
+                      epipolar=np.column_stack([sub.tau[ok] + ca.time_offset, r[ok]]),
+                      std_data=std_data, pose_shift=pose_shift)
+
+
+def _relative_pose_prior(pose_cov: dict[str, np.ndarray] | None, reference: str, camera: str
+                         ) -> np.ndarray | None:
+    """Prior covariance (6, 6) of the correction to ``camera``'s ``(rvec, t)`` relative to the reference.
+
+    Both cameras' pose errors move the pair's epipolar geometry; carried as one correction of
+    ``camera``, its prior is the sum of the two covariances (to first order, for cameras of
+    similar pose accuracy). ``None`` without a covariance for either camera.
+    """
+    if not pose_cov:
+        return None
+    covs = [np.asarray(pose_cov[n], dtype=np.float64) for n in (reference, camera) if n in pose_cov]
+    return sum(covs) if covs else None
+
+
+def _joint(sub: ImageTrack, ca: Camera, cb: Camera, segs: list, f: float, o0: float, frame: float, *,
+           sigma: float, prior: np.ndarray) -> tuple[float, float, np.ndarray, np.ndarray]:
+    """Offset and a correction ``delta`` of camera B's ``(rvec, t)`` together (maximum a posteriori).
+
+    Minimises ``sum (d_i / sigma)^2 + delta^T P^-1 delta`` (Gauss-Newton, :func:`least_squares`):
+    the disc's track pins the pair's relative orientation as well, so a pose error no longer
+    shifts the offset unseen. Returns the offset, its posterior standard deviation (from the
+    Jacobian at the optimum: data and prior together), ``delta`` and the distances (px).
+    """
+    sigma = max(float(sigma), 1e-3)
+    L_inv = np.linalg.inv(np.linalg.cholesky(prior + 1e-18 * np.eye(6)))
+
+    def distances(p: np.ndarray) -> np.ndarray:
+        moved = cb.with_(R=cv2.Rodrigues(cb.rvec + p[1:4])[0], t=cb.t + p[4:7])
+        k, xb = _pairs(sub, ca.time_offset, segs, p[0])
+        r = np.full(len(sub.tau), np.nan)
+        r[k] = f * sampson(essential(ca, moved), sub.xy[k], xb)
+        return r
+
+    def residuals(p: np.ndarray) -> np.ndarray:
+        r = distances(p)
+        return np.concatenate([np.nan_to_num(r / sigma, nan=COARSE_CAP_PX / sigma), L_inv @ p[1:]])
+
+    scale = np.concatenate([[frame / 10], np.sqrt(np.diag(prior))])
+    fit = least_squares(residuals, np.concatenate([[o0], np.zeros(6)]), x_scale=scale,
+                        bounds=(np.concatenate([[o0 - frame], np.full(6, -np.inf)]),
+                                np.concatenate([[o0 + frame], np.full(6, np.inf)])))
+    J = fit.jac
+    cov = np.linalg.pinv(J.T @ J)
+    return float(fit.x[0]), float(math.sqrt(max(cov[0, 0], 0.0))), fit.x[1:], distances(fit.x)
+
+
+def _fine(sub: ImageTrack, a_off: float, segs: list, E: np.ndarray, f: float, o0: float,
+          frame: float) -> tuple[float, np.ndarray, np.ndarray]:
+    """Least-squares offset within ``o0 ± frame``; returns it, the distances (px) and their slopes (px/s)."""
+
+    def residuals(o: float) -> np.ndarray:
+        k, xb = _pairs(sub, a_off, segs, o)
+        r = np.full(len(sub.tau), np.nan)
+        r[k] = f * sampson(E, sub.xy[k], xb)
+        return r
+
+    best = minimize_scalar(lambda o: float(np.nanmean(residuals(o) ** 2)),
+                           bounds=(o0 - frame, o0 + frame), method="bounded", options={"xatol": 1e-7})
+    o = float(best.x)
+    h = 1e-5
+    return o, residuals(o), (residuals(o + h) - residuals(o - h)) / (2 * h)
+
+
+def estimate_time_offsets(rig: Rig, measurements: Sequence[Any], *, reference: str | None = None,
+                          max_offset: float = 2.0, pose_cov: dict[str, np.ndarray] | None = None
+                          ) -> tuple[Rig, list[PairOffset]]:
+    """Every camera's ``time_offset`` against ``reference`` (default: the rig's first camera).
+
+    Parameters
+    ----------
+    rig : Rig
+        Calibrated cameras (poses and intrinsics; their ``time_offset`` is the starting guess).
+    measurements : sequence
+        2D disc detections with ``t`` (flight time under ``rig``), ``camera``, ``u``, ``v`` (e.g.
+        :class:`tracking.Measurement`, or the rows of a ``measurements.csv``).
+    reference : str, optional
+        The camera whose offset is kept.
+    max_offset : float
+        Search half-width around each camera's current offset, s.
+    pose_cov : dict, optional
+        Covariance (6, 6) of each camera's ``(rvec, t)``, see :func:`estimate_offset`.
+
+    Returns
+    -------
+    (Rig, list of PairOffset)
+        The rig with new offsets, and one estimate per non-reference camera.
+    """
+    if len(rig) < 2:
+        raise ValueError("time offsets need a rig of at least two cameras")
+    reference = reference if reference is not None else rig.names[0]
+    if reference not in rig.names:
+        raise ValueError(f"reference camera {reference!r} is not in the rig ({', '.join(rig.names)})")
+    if not (math.isfinite(max_offset) and max_offset > 0):
+        raise ValueError(f"max_offset must be > 0 s, got {max_offset}")
+    tracks = image_tracks(rig, measurements)
+    results = [estimate_offset(rig, tracks, name, reference=reference, max_offset=max_offset,
+                               pose_cov=pose_cov) for name in rig.names if name != reference]
+    new = {r.camera: r.time_offset for r in results}
+    cams = tuple(c.with_(time_offset=new.get(c.name, c.time_offset)) for c in rig)
+    return Rig(cams, base_dir=rig.base_dir), results
