@@ -250,8 +250,8 @@ class Board:
         over the white gap a ChArUco marker leaves), and the distance between the 10 % and 90 %
         levels is the edge's width. The view's width is the larger of the medians over the
         edges between row and between column neighbours (motion blurs across one set only).
-        A sharp edge is ~1.2 px wide after 0.5 px of defocus; a Gaussian blur of sigma gives
-        2.56 sigma; motion of ``b`` px across an edge about ``0.8 b``.
+        A Gaussian blur of sigma gives 2.56 sigma (the renderer's default 0.8 px defocus:
+        ~2.5 px with the pixels' own width); motion of ``b`` px across an edge adds about ``0.8 b``.
         """
         cols = self.grid[0]
         pos = {int(i): p for i, p in zip(ids, uv, strict=True)}

@@ -52,8 +52,9 @@ def _parser() -> argparse.ArgumentParser:
     q.add_argument("--intrinsics", required=True, help="camera or rig file with the camera's K and dist")
     q.add_argument("--points", required=True, help="CSV camera,u,v,X,Y,Z (pixels; field metres, z up)")
     q.add_argument("--out", required=True, help="rig file: created, or the camera added / replaced")
-    q.add_argument("--camera", default=None, help="camera name (default: the intrinsics file's only "
-                   "camera)")
+    q.add_argument("--camera", default=None, help="camera name in the rig and in the points file; with "
+                   "an intrinsics file of one camera it names that camera (default: its name), with "
+                   "several it chooses one")
     q.add_argument("--video", default=None, help="this camera's throw video: sets fps and video in the "
                    "rig, and the clicked points are refined to the targets' centres in --frame")
     q.add_argument("--frame", type=int, default=0, help="frame of --video the points were clicked in")
@@ -136,14 +137,18 @@ def _pose(args: argparse.Namespace) -> int:
 
     intr = load_rig(args.intrinsics)
     name = args.camera
-    if name is None:
-        if len(intr) != 1:
-            raise ValueError(f"{args.intrinsics} holds cameras {', '.join(intr.names)}: choose one with "
-                             "--camera")
-        name = intr.names[0]
-    if name not in intr.names:
-        raise ValueError(f"camera {name!r} is not in {args.intrinsics} (it has {', '.join(intr.names)})")
-    cam = intr[name]
+    if len(intr) == 1:  # one camera's intrinsics: --camera names it in the rig (one phone model)
+        name = name or intr.names[0]
+        cam = intr[0].with_(name=name)
+        intr_name = intr.names[0]
+    else:
+        if name is None:
+            raise ValueError(f"{args.intrinsics} holds cameras {', '.join(intr.names)}: choose one "
+                             "with --camera")
+        if name not in intr.names:
+            raise ValueError(f"camera {name!r} is not in {args.intrinsics} (it has "
+                             f"{', '.join(intr.names)})")
+        cam, intr_name = intr[name], name
     points = read_points(args.points)
     if name not in points:
         raise ValueError(f"{args.points} has no rows for camera {name!r} (it has "
@@ -190,7 +195,7 @@ def _pose(args: argparse.Namespace) -> int:
     warns = entry["warnings"]
     report = files.load_report(out) if rig is not None else {}
     report.setdefault("pose", {})[name] = entry
-    intr_entry = files.load_report(args.intrinsics).get("intrinsics", {}).get(name)
+    intr_entry = files.load_report(args.intrinsics).get("intrinsics", {}).get(intr_name)
     if intr_entry is not None:
         report.setdefault("intrinsics", {})[name] = intr_entry
     report["warnings"] = files.collect_warnings(report)

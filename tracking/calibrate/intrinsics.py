@@ -11,8 +11,8 @@ Steps (:func:`calibrate_intrinsics`):
    from a first calibration on views spread over the clip.
 4. :func:`cv2.calibrateCameraExtended` (OpenCV's model ``k1 k2 p1 p2 k3``; ``k3`` fixed at 0
    unless ``k3=True``) or, with ``fisheye=True``, started from :func:`cv2.fisheye.calibrate`
-   (:mod:`tracking.calibrate.fisheye`, ``k3`` free); views whose RMS residual exceeds 3x the median are
-   dropped once and the calibration repeated.
+   (:mod:`tracking.calibrate.fisheye`, ``k3`` free); views whose RMS residual exceeds
+   ``max(3 x median, 0.5 px)`` are dropped once and the calibration repeated.
 5. Uncertainty: the covariance of ``fx fy cx cy k1 k2 p1 p2 k3`` from the Gauss-Newton normal
    matrix of all residuals (intrinsics and every view's pose), scaled by the residual variance
    (:mod:`tracking.calibrate.covariance`).
@@ -37,6 +37,8 @@ from .covariance import INTRINSIC_NAMES, intrinsic_covariance
 
 #: Fewest sharp board views a calibration accepts.
 MIN_VIEWS = 8
+#: A view is an outlier above 3x the median view RMS residual, and never below this, px.
+OUTLIER_FLOOR_PX = 0.5
 
 
 @dataclass
@@ -284,7 +286,7 @@ def calibrate_intrinsics(
         v.rvec, v.tvec = r.reshape(3), t.reshape(3)
     chosen = select_views(sharp, board, size, max_views=int(max_views))
     K, dist, rms, extra = _calibrate(chosen, board, size, k3=k3, fisheye=fisheye)
-    worst = 3.0 * float(np.median([v.rms_px for v in chosen]))
+    worst = max(3.0 * float(np.median([v.rms_px for v in chosen])), OUTLIER_FLOOR_PX)
     outliers = [v for v in chosen if v.rms_px > worst]
     if outliers and len(chosen) - len(outliers) >= MIN_VIEWS:
         chosen = [v for v in chosen if v.rms_px <= worst]

@@ -7,7 +7,7 @@ best with the reference ``A`` under the rig's geometry.
 
 Agreement is the epipolar constraint. With normalised (undistorted) image points ``x_A`` of a
 detection of A at flight time ``t`` and ``x_B(t)`` of B's track interpolated to the same time
-(frame time ``t - o_B``, a cubic spline through B's detections, not across gaps), and the
+(frame time ``t - o_B``, along B's track, not across gaps), and the
 essential matrix ``E = [t_AB]_x R_AB`` of the pair (``x_B = R_AB x_A + t_AB``), the Sampson
 distance
 
@@ -17,13 +17,14 @@ is the distance of the pair from agreeing, in normalised units (times the focal 
 The disc moves along the epipolar lines only where its motion lies in the plane through both
 camera centres; everywhere else a wrong offset shows as a distance.
 
-1. Coarse: every offset on a grid of 1/4 frame over ``±max_offset`` s around the rig's, cost
-   the mean of ``min(d_px^2, c^2)`` (``c = 3 px``) over the detections of A that have a partner
-   in B, among the offsets that pair at least half as many as the best-paired one (so an offset
-   that pairs only the disc at rest cannot win).
+1. Coarse: every offset on a grid of 1/4 frame over ``±max_offset`` s around the rig's (B's
+   track interpolated linearly), cost the mean of ``min(d_px^2, c^2)`` (``c = 3 px``) over the
+   detections of A that have a partner in B, among the offsets that pair at least half as many
+   as the best-paired one (so an offset that pairs only the disc at rest cannot win).
 2. Fine: minimise the mean ``d^2`` over a fixed set of A's detections -- those paired over the
-   whole bracket ±1 frame around the coarse optimum and within ``c`` there -- (Brent), then its
-   standard deviation ``s / sqrt(sum (dd/do)^2)``, ``s`` the RMS distance.
+   whole bracket ±1 frame around the coarse optimum and within ``c`` there -- against B's
+   smoothed track (Brent); its standard deviation is the larger of the linearised
+   ``s / sqrt(sum (dd/do)^2)`` (``s`` the RMS distance) and a parametric bootstrap's.
 3. With the poses' covariances (``calibrate pose`` reports them): the offset together with a
    correction of the pair's relative pose, a priori within those covariances (maximum a
    posteriori). This matters: along a flight roughly parallel to the baseline the offset's
@@ -43,6 +44,7 @@ import cv2
 import numpy as np
 from scipy.interpolate import CubicSpline
 from scipy.optimize import least_squares, minimize_scalar
+from scipy.signal import savgol_filter
 
 from ..camera import Camera
 from ..rig import Rig
@@ -51,6 +53,11 @@ from ..rig import Rig
 COARSE_CAP_PX = 3.0
 #: Fewest paired detections an estimate accepts.
 MIN_PAIRS = 20
+#: Savitzky-Golay window of the smoothed tracks, frames (odd).
+SMOOTH_FRAMES = 11
+#: Replicates of the parametric bootstrap of the offset's standard deviation, and its seed.
+BOOTSTRAP_RUNS = 16
+BOOTSTRAP_SEED = 20240
 
 
 @dataclass(frozen=True)
@@ -61,17 +68,41 @@ class ImageTrack:
     tau: np.ndarray
     xy: np.ndarray
 
-    def segments(self, fps: float) -> list[tuple[CubicSpline, float, float]]:
-        """Cubic splines of x, y over runs without a gap of more than 1.5 frames."""
-        if len(self.tau) < 2:
-            return []
+    def runs(self, fps: float) -> list[np.ndarray]:
+        """Index arrays of runs of >= 8 detections without a gap of more than 1.5 frames."""
         cut = np.flatnonzero(np.diff(self.tau) > 1.5 / fps) + 1
+        return [idx for idx in np.split(np.arange(len(self.tau)), cut) if len(idx) >= 8]
+
+    def linear(self, fps: float) -> list[tuple[Any, float, float]]:
+        """Piecewise-linear interpolants ``(xy(tau), lo, hi)`` of the runs (for the coarse scan)."""
+        def interp(idx: np.ndarray):
+            tau, xy = self.tau[idx], self.xy[idx]
+            return lambda t: np.column_stack([np.interp(t, tau, xy[:, 0]), np.interp(t, tau, xy[:, 1])])
+
+        return [(interp(idx), float(self.tau[idx[0]]), float(self.tau[idx[-1]])) for idx in self.runs(fps)]
+
+    def smooth(self, fps: float) -> list[tuple[Any, float, float]]:
+        """Smoothed tracks over the runs (for the fine step): a Savitzky-Golay filter (cubic,
+        :data:`SMOOTH_FRAMES` frames) of x, y, then a cubic spline through the filtered points.
+
+        Smoothed, not interpolated: an interpolant through noisy detections moves with the
+        noise as the offset slides between frames.
+        """
         out = []
-        for idx in np.split(np.arange(len(self.tau)), cut):
-            if len(idx) >= 4:
-                out.append((CubicSpline(self.tau[idx], self.xy[idx], axis=0),
-                            float(self.tau[idx[0]]), float(self.tau[idx[-1]])))
+        for idx in self.runs(fps):
+            win = min(SMOOTH_FRAMES, len(idx) - (1 - len(idx) % 2))
+            xy = savgol_filter(self.xy[idx], win, 3, axis=0) if win > 3 else self.xy[idx]
+            out.append((CubicSpline(self.tau[idx], xy, axis=0), float(self.tau[idx[0]]),
+                        float(self.tau[idx[-1]])))
         return out
+
+    def noise(self, fps: float) -> float:
+        """Detection noise per coordinate, normalised units: ``1.4826 MAD(second differences) / sqrt(6)``."""
+        d2 = [np.diff(self.xy[idx], n=2, axis=0).ravel() for idx in self.runs(fps)]
+        d2 = np.concatenate(d2) if d2 else np.zeros(0)
+        if not len(d2):
+            return float("nan")
+        return float(1.4826 * np.median(np.abs(d2 - np.median(d2))) / math.sqrt(6.0))
 
 
 def image_tracks(rig: Rig, measurements: Sequence[Any]) -> dict[str, ImageTrack]:
@@ -195,9 +226,9 @@ def estimate_offset(rig: Rig, tracks: dict[str, ImageTrack], camera: str, *, ref
             raise ValueError(f"camera {name!r} has no disc detections; cannot estimate its time offset")
     ca, cb = rig[reference], rig[camera]
     a, b = tracks[reference], tracks[camera]
-    segs = b.segments(cb.fps)
-    if not segs:
-        raise ValueError(f"camera {camera!r}: too few consecutive detections (need runs of >= 4 frames)")
+    lin = b.linear(cb.fps)
+    if not lin:
+        raise ValueError(f"camera {camera!r}: too few consecutive detections (need runs of >= 8 frames)")
     E = essential(ca, cb)
     f = 0.5 * (cb.K[0, 0] + cb.K[1, 1])  # normalised -> px (camera B's focal length)
     step = 0.25 / cb.fps
@@ -206,7 +237,7 @@ def estimate_offset(rig: Rig, tracks: dict[str, ImageTrack], camera: str, *, ref
     costs = np.full(len(grid), np.nan)
     counts = np.zeros(len(grid), dtype=int)
     for i, o in enumerate(grid):
-        k, xb = _pairs(a, ca.time_offset, segs, o)
+        k, xb = _pairs(a, ca.time_offset, lin, o)
         counts[i] = len(k)
         if len(k):
             costs[i] = np.mean(np.minimum((f * sampson(E, a.xy[k], xb)) ** 2, cap2))
@@ -220,25 +251,26 @@ def estimate_offset(rig: Rig, tracks: dict[str, ImageTrack], camera: str, *, ref
     # the fine step: a fixed set of A's detections, paired over the whole bracket and agreeing
     # within the cap at the coarse optimum, so the cost is smooth in the offset
     frame = 1.0 / cb.fps
-    k0, xb0 = _pairs(a, ca.time_offset, segs, o0)
+    k0, xb0 = _pairs(a, ca.time_offset, lin, o0)
     keep = k0[np.abs(f * sampson(E, a.xy[k0], xb0)) < COARSE_CAP_PX]
     for o in (o0 - frame, o0 + frame):
-        k, _ = _pairs(a, ca.time_offset, segs, o)
-        keep = np.intersect1d(keep, k)
+        keep = np.intersect1d(keep, _pairs(a, ca.time_offset, lin, o)[0])
     if len(keep) < MIN_PAIRS:
         raise ValueError(f"cameras {reference!r} and {camera!r}: only {len(keep)} detections agree at "
                          f"the best offset within ±{max_offset:g} s (need {MIN_PAIRS}); check the "
                          "rig's poses")
     sub = ImageTrack(reference, a.tau[keep], a.xy[keep])
+    segs = b.smooth(cb.fps)
     o, r, slope = _fine(sub, ca.time_offset, segs, E, f, o0, frame)
     ok = np.isfinite(r) & np.isfinite(slope)
     rms = float(np.sqrt(np.mean(r[ok] ** 2)))
-    std_data = rms / math.sqrt(max(float(np.sum(slope[ok] ** 2)), 1e-30))
-    std = std_data
-    pose_shift = None
+    std_lin = rms / math.sqrt(max(float(np.sum(slope[ok] ** 2)), 1e-30))
+    std_data = max(std_lin, _bootstrap_std(a, b, sub, keep, ca, cb, E, f, o))
+    std, pose_shift = std_data, None
     prior = _relative_pose_prior(pose_cov, reference, camera)
     if prior is not None:
-        o, std, pose_shift, r = _joint(sub, ca, cb, segs, f, o, frame, sigma=rms, prior=prior)
+        o, std_joint, pose_shift, r = _joint(sub, ca, cb, segs, f, o, frame, sigma=rms, prior=prior)
+        std = std_joint * std_data / std_lin  # the bootstrap's correction carried over
         ok = np.isfinite(r)
         rms = float(np.sqrt(np.mean(r[ok] ** 2)))
     return PairOffset(camera=camera, reference=reference, time_offset=o, std=std,
@@ -246,6 +278,43 @@ def estimate_offset(rig: Rig, tracks: dict[str, ImageTrack], camera: str, *, ref
                       curve=np.column_stack([grid, costs]),
                       epipolar=np.column_stack([sub.tau[ok] + ca.time_offset, r[ok]]),
                       std_data=std_data, pose_shift=pose_shift)
+
+
+def _bootstrap_std(a: ImageTrack, b: ImageTrack, sub: ImageTrack, keep: np.ndarray, ca: Camera,
+                   cb: Camera, E: np.ndarray, f: float, o: float) -> float:
+    """Parametric bootstrap of the fine estimate: its standard deviation, s.
+
+    Both tracks are replaced by their smoothing splines plus fresh Gaussian noise of each
+    camera's measured level (:meth:`ImageTrack.noise`) and the offset is estimated again
+    (:data:`BOOTSTRAP_RUNS` times). The linearised standard deviation misses that B's noise
+    reaches every pair through B's (smoothed) track, correlated along it: ~2x too small.
+    """
+    rng = np.random.default_rng(BOOTSTRAP_SEED)
+    smooth_a = _evaluate(a.smooth(ca.fps), sub.tau)
+    smooth_b = _evaluate(b.smooth(cb.fps), b.tau)
+    sa, sb = a.noise(ca.fps), b.noise(cb.fps)
+    if not (np.isfinite(sa) and np.isfinite(sb)):
+        return 0.0
+    fa = np.isfinite(smooth_a[:, 0])
+    fb = np.isfinite(smooth_b[:, 0])
+    out = []
+    for _ in range(BOOTSTRAP_RUNS):
+        xa = np.where(fa[:, None], smooth_a, sub.xy) + rng.normal(0.0, sa, sub.xy.shape)
+        xb = np.where(fb[:, None], smooth_b, b.xy) + rng.normal(0.0, sb, b.xy.shape)
+        segs = ImageTrack(b.camera, b.tau, xb).smooth(cb.fps)
+        out.append(_fine(ImageTrack(a.camera, sub.tau, xa), ca.time_offset, segs, E, f, o,
+                         1.0 / cb.fps)[0])
+    return float(np.std(out, ddof=1))
+
+
+def _evaluate(segs: list, tau: np.ndarray) -> np.ndarray:
+    """The splines of ``segs`` at ``tau`` (nan outside every segment)."""
+    out = np.full((len(tau), 2), np.nan)
+    for spline, lo, hi in segs:
+        k = (tau >= lo) & (tau <= hi)
+        if k.any():
+            out[k] = spline(tau[k])
+    return out
 
 
 def _relative_pose_prior(pose_cov: dict[str, np.ndarray] | None, reference: str, camera: str
