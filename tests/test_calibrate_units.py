@@ -183,17 +183,19 @@ def test_time_offset_is_recovered_with_an_honest_standard_deviation():
     assert 0.5 < float(np.sqrt(np.mean(np.square(z)))) < 1.6
 
 
-def test_a_pose_error_is_absorbed_by_the_joint_estimate():
+def test_a_pose_error_is_covered_by_the_stated_uncertainty():
     rig = stereo_rig(resolution=(1280, 720))
     meas = _tracks(rig, 0.0123, 0.1, 0)
     cov = np.diag([3e-4**2] * 3 + [3e-3**2] * 3)  # ~0.02 deg, 3 mm: what the markers give
+    # a pose 1 sigma off in the direction the offset is most sensitive to
     wrong = rig[1].with_(R=cv2.Rodrigues(rig[1].rvec + np.array([3e-4, 3e-4, -2e-4]))[0])
     off = Rig((rig[0], wrong))
-    _, (fixed,) = estimate_time_offsets(off, meas)
-    _, (joint,) = estimate_time_offsets(off, meas, pose_cov={"cam0": cov, "cam1": cov})
-    assert abs(fixed.time_offset - 0.0123) > 1.5e-3  # the fixed pose shifts it by milliseconds
-    assert abs(joint.time_offset - 0.0123) < 4 * joint.std
-    assert joint.std < 1e-3
+    _, (bare,) = estimate_time_offsets(off, meas)
+    _, (est,) = estimate_time_offsets(off, meas, pose_cov={"cam0": cov, "cam1": cov})
+    assert est.time_offset == bare.time_offset  # the covariances change the error bar only
+    assert abs(bare.time_offset - 0.0123) > 4 * bare.std  # the detections alone: overconfident
+    assert abs(est.time_offset - 0.0123) < 3 * est.std
+    assert est.std_poses > est.std_data
 
 
 def test_atomic_output_files_write_all_or_nothing(tmp_path):
@@ -208,3 +210,42 @@ def test_atomic_output_files_write_all_or_nothing(tmp_path):
         ta.write_text("new")
         tb.write_text("B")
     assert a.read_text() == "new" and b.read_text() == "B"
+
+
+def _synthetic_views(cam: Camera, board: Board, n: int, noise: float, seed: int):
+    """Board views of ``cam`` (projected corners plus noise) at random held poses."""
+    from tracking.calibrate import BoardView
+
+    rng = np.random.default_rng(seed)
+    views = []
+    while len(views) < n:
+        tilt = rng.uniform(0, 0.8) * np.array([math.cos(a := rng.uniform(0, 6.3)), math.sin(a), 0])
+        R = cv2.Rodrigues(tilt)[0]
+        t = np.array([rng.uniform(-0.25, 0.25), rng.uniform(-0.15, 0.15), rng.uniform(0.6, 1.0)])
+        uv = cam.project(board.corners @ R.T + t - R @ board.corners.mean(axis=0))
+        if np.all(np.isfinite(uv)) and np.all(cam.in_view(uv, margin=2)):
+            views.append(BoardView(frame=len(views), t=0.0, ids=np.arange(board.n_corners),
+                                   uv=uv + rng.normal(0, noise, uv.shape), edge_width=2.0))
+    return views
+
+
+def test_covariance_is_opencvs_and_the_fisheye_start_reaches_the_same_lens():
+    from tracking.calibrate.covariance import intrinsic_covariance
+    from tracking.calibrate.intrinsics import _calibrate
+
+    board = Board.parse("checkerboard:9x6:0.04")
+    cam = _camera((1280, 720))
+    views = _synthetic_views(cam, board, 20, 0.1, 0)
+    K, dist, rms, _ = _calibrate(views, board, cam.image_size, k3=False, fisheye=False)
+    fitted = cam.with_(K=K, dist=dist)
+    cov = intrinsic_covariance(fitted, board, views, free=[True] * 8 + [False])
+    obj = [board.corners.astype(np.float32)] * len(views)
+    img = [v.uv.astype(np.float32) for v in views]
+    std_cv = cv2.calibrateCameraExtended(obj, img, cam.image_size, None, None, flags=cv2.CALIB_FIX_K3)[5]
+    assert np.allclose(np.sqrt(np.diag(cov))[:8], std_cv.ravel()[:8], rtol=0.02)
+    z = (np.array([K[0, 0], K[0, 2], K[1, 2]]) - cam.K.ravel()[[0, 2, 5]]) / np.sqrt(np.diag(cov)[[0, 2, 3]])
+    assert np.all(np.abs(z) < 4)
+    assert rms == pytest.approx(0.1 * math.sqrt(2), rel=0.15)  # the corner noise, per point
+    # the fisheye start ends on the rig's model fitted to the same views (k3 free there)
+    Kf, distf, _, extra = _calibrate(views, board, cam.image_size, k3=False, fisheye=True)
+    assert abs(Kf[0, 0] / cam.K[0, 0] - 1) < 0.005 and extra["conversion_max_px"] < 5.0

@@ -248,8 +248,9 @@ class Board:
         Each pair of grid neighbours bounds an edge between a black and a white square; the
         image is sampled across that edge through the pair's midpoint (bilinear, 1/4 px steps,
         over the white gap a ChArUco marker leaves), and the distance between the 10 % and 90 %
-        levels is the edge's width. The view's width is the larger of the medians over the
-        edges between row and between column neighbours (motion blurs across one set only).
+        levels is the edge's width. The view's width is the larger of the 80th percentiles over
+        the edges between row and between column neighbours (a motion blurs the edges across it,
+        and a turning board only its far side).
         A Gaussian blur of sigma gives 2.56 sigma (the renderer's default 0.8 px defocus:
         ~2.5 px with the pixels' own width); motion of ``b`` px across an edge adds about ``0.8 b``.
         """
@@ -275,8 +276,8 @@ class Board:
                 width = _rise_width(prof, (steps[1] - steps[0]) * reach * gap)
                 if np.isfinite(width):
                     widths[axis].append(width)
-        meds = [float(np.median(w)) for w in widths if w]
-        return max(meds) if meds else float("nan")
+        high = [float(np.percentile(w, 80)) for w in widths if w]
+        return max(high) if high else float("nan")
 
     @cached_property
     def _detector(self) -> cv2.aruco.CharucoDetector:

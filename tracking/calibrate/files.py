@@ -165,15 +165,14 @@ def offset_summary(results, *, reference: str) -> dict[str, Any]:
     cams = {}
     warns = []
     for r in results:
-        cams[r.camera] = {"time_offset": r.time_offset, "std_s": r.std, "std_fixed_poses_s": r.std_data,
-                          "shift_s": r.shift, "pairs": r.pairs, "rms_px": r.rms_px,
-                          "pose_correction": None if r.pose_shift is None else
-                          {"rvec_rad": r.pose_shift[:3], "t_m": r.pose_shift[3:]},
-                          "scan": r.curve, "epipolar": r.epipolar}
+        cams[r.camera] = {"time_offset": r.time_offset, "std_s": r.std, "std_data_s": r.std_data,
+                          "std_poses_s": r.std_poses, "shift_s": r.shift, "pairs": r.pairs,
+                          "rms_px": r.rms_px, "scan": r.curve, "epipolar": r.epipolar}
         if r.std > MAX_OFFSET_STD:
+            why = ("the camera poses" if r.std_poses > r.std_data else "the detections: the disc "
+                   "moved mostly along the cameras' epipolar lines")
             warns.append(warning(
                 "calibrate_offset_uncertain", f"camera {r.camera}: the time offset is uncertain "
-                f"(std {1000 * r.std:.1f} ms): the disc moved mostly along the cameras' epipolar "
-                "lines; a throw across both views, or a clap/flash, pins it better",
-                camera=r.camera, std_s=r.std))
+                f"(std {1000 * r.std:.1f} ms), mostly from {why}; more surveyed points, or a throw "
+                "across both views, pin it better", camera=r.camera, std_s=r.std))
     return {"reference": reference, "cameras": cams, "warnings": warns}

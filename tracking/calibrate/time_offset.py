@@ -25,12 +25,12 @@ camera centres; everywhere else a wrong offset shows as a distance.
    whole bracket ±1 frame around the coarse optimum and within ``c`` there -- against B's
    smoothed track (Brent); its standard deviation is the larger of the linearised
    ``s / sqrt(sum (dd/do)^2)`` (``s`` the RMS distance) and a parametric bootstrap's.
-3. With the poses' covariances (``calibrate pose`` reports them): the offset together with a
-   correction of the pair's relative pose, a priori within those covariances (maximum a
-   posteriori). This matters: along a flight roughly parallel to the baseline the offset's
-   signal is ~0.05 px per ms at 720p, while a pose 0.02 deg off moves the epipolar lines by
-   ~0.3 px -- 2-3 ms of offset if the pose is held fixed; the disc's track itself pins the
-   relative orientation well enough to bring that back to ~0.3 ms.
+3. With the poses' covariances (``calibrate pose`` reports them) their effect joins the standard
+   deviation. It matters: along a flight roughly parallel to the baseline the offset's signal
+   is ~0.05 px per ms at 720p, and a rotation of 1e-4 rad (0.006 deg) of one camera can move
+   the offset by ~0.5 ms. (Estimating the poses' corrections together with the offset from the
+   disc's track was tried: on rendered 720p footage it was 3x less accurate than holding the
+   surveyed poses, with a stated uncertainty too small to cover it.)
 """
 
 from __future__ import annotations
@@ -43,7 +43,7 @@ from typing import Any
 import cv2
 import numpy as np
 from scipy.interpolate import CubicSpline
-from scipy.optimize import least_squares, minimize_scalar
+from scipy.optimize import minimize_scalar
 from scipy.signal import savgol_filter
 
 from ..camera import Camera
@@ -160,8 +160,7 @@ class PairOffset:
     time_offset : float
         The camera's new ``time_offset``, s (the reference's own is unchanged).
     std : float
-        Its standard deviation, s (with pose covariances: the joint estimate's, which includes
-        the poses' uncertainty).
+        Its standard deviation, s: ``std_data`` and ``std_poses`` in quadrature.
     shift : float
         Change from the rig's value, s.
     pairs : int
@@ -174,10 +173,9 @@ class PairOffset:
         At the optimum: flight time (s) of each paired detection of the reference and its
         Sampson distance (px).
     std_data : float
-        The offset's standard deviation were the poses exact, s.
-    pose_shift : (6,) ndarray or None
-        With pose covariances: the correction of the camera's ``(rvec, t)`` (rad, m) relative to
-        the reference that the disc's track supports (not applied to the rig).
+        The part from the detections' scatter, s.
+    std_poses : float
+        The part from the poses' uncertainty, s (``nan`` without pose covariances).
     """
 
     camera: str
@@ -190,7 +188,7 @@ class PairOffset:
     curve: np.ndarray = field(repr=False)
     epipolar: np.ndarray = field(repr=False, default_factory=lambda: np.zeros((0, 2)))
     std_data: float = float("nan")
-    pose_shift: np.ndarray | None = None
+    std_poses: float = float("nan")
 
 
 def _pairs(a: ImageTrack, a_off: float, segs: list, b_off: float) -> tuple[np.ndarray, np.ndarray]:
@@ -213,8 +211,8 @@ def estimate_offset(rig: Rig, tracks: dict[str, ImageTrack], camera: str, *, ref
     """Time offset of ``camera`` against ``reference`` (see the module docstring).
 
     ``pose_cov`` maps camera names to the 6 x 6 covariance of their ``(rvec, t)`` (from
-    ``calibrate pose``); with it the offset is estimated together with a correction of the pair's
-    relative pose (:func:`_joint`), whose prior those covariances are.
+    ``calibrate pose``); their effect on the offset joins its standard deviation
+    (:func:`_pose_std`).
 
     Raises
     ------
@@ -266,18 +264,49 @@ def estimate_offset(rig: Rig, tracks: dict[str, ImageTrack], camera: str, *, ref
     rms = float(np.sqrt(np.mean(r[ok] ** 2)))
     std_lin = rms / math.sqrt(max(float(np.sum(slope[ok] ** 2)), 1e-30))
     std_data = max(std_lin, _bootstrap_std(a, b, sub, keep, ca, cb, E, f, o))
-    std, pose_shift = std_data, None
-    prior = _relative_pose_prior(pose_cov, reference, camera)
-    if prior is not None:
-        o, std_joint, pose_shift, r = _joint(sub, ca, cb, segs, f, o, frame, sigma=rms, prior=prior)
-        std = std_joint * std_data / std_lin  # the bootstrap's correction carried over
-        ok = np.isfinite(r)
-        rms = float(np.sqrt(np.mean(r[ok] ** 2)))
+    std_poses = _pose_std(sub, ca, cb, segs, f, o, slope, pose_cov or {})
+    std = math.hypot(std_data, std_poses) if math.isfinite(std_poses) else std_data
     return PairOffset(camera=camera, reference=reference, time_offset=o, std=std,
                       shift=o - cb.time_offset, pairs=int(ok.sum()), rms_px=rms,
                       curve=np.column_stack([grid, costs]),
                       epipolar=np.column_stack([sub.tau[ok] + ca.time_offset, r[ok]]),
-                      std_data=std_data, pose_shift=pose_shift)
+                      std_data=std_data, std_poses=std_poses)
+
+
+def _pose_std(sub: ImageTrack, ca: Camera, cb: Camera, segs: list, f: float, o: float,
+              slope: np.ndarray, pose_cov: dict[str, np.ndarray]) -> float:
+    """The offset's standard deviation from the poses' uncertainty, s (``nan`` without covariances).
+
+    The offset minimises ``sum d_i^2``; a change ``delta`` of a camera's ``(rvec, t)`` moves it by
+    ``g . delta`` with ``g = -sum (dd_i/do)(dd_i/d delta) / sum (dd_i/do)^2`` (Gauss-Newton, the
+    derivatives by central differences), so ``var = sum_c g_c^T P_c g_c`` over the cameras
+    with a covariance ``P_c``.
+    """
+    covs = [(i, np.asarray(pose_cov[c.name], dtype=np.float64)) for i, c in enumerate((ca, cb))
+            if c.name in pose_cov]
+    if not covs:
+        return float("nan")
+    k, xb = _pairs(sub, ca.time_offset, segs, o)
+    ok = np.isfinite(slope[k])
+    k, xb, s = k[ok], xb[ok], slope[k][ok]
+
+    def dist(pair: tuple[Camera, Camera]) -> np.ndarray:
+        return f * sampson(essential(*pair), sub.xy[k], xb)
+
+    var = 0.0
+    for i, P in covs:
+        g = np.zeros(6)
+        for j in range(6):
+            h = 1e-6 if j < 3 else 1e-5
+            step = np.zeros(6)
+            step[j] = h
+            up = [ca, cb]
+            dn = [ca, cb]
+            up[i], dn[i] = _moved(up[i], step), _moved(dn[i], -step)
+            dd = (dist(tuple(up)) - dist(tuple(dn))) / (2 * h)
+            g[j] = -float(np.sum(s * dd)) / float(np.sum(s * s))
+        var += float(g @ P @ g)
+    return math.sqrt(max(var, 0.0))
 
 
 def _bootstrap_std(a: ImageTrack, b: ImageTrack, sub: ImageTrack, keep: np.ndarray, ca: Camera,
@@ -317,50 +346,9 @@ def _evaluate(segs: list, tau: np.ndarray) -> np.ndarray:
     return out
 
 
-def _relative_pose_prior(pose_cov: dict[str, np.ndarray] | None, reference: str, camera: str
-                         ) -> np.ndarray | None:
-    """Prior covariance (6, 6) of the correction to ``camera``'s ``(rvec, t)`` relative to the reference.
-
-    Both cameras' pose errors move the pair's epipolar geometry; carried as one correction of
-    ``camera``, its prior is the sum of the two covariances (to first order, for cameras of
-    similar pose accuracy). ``None`` without a covariance for either camera.
-    """
-    if not pose_cov:
-        return None
-    covs = [np.asarray(pose_cov[n], dtype=np.float64) for n in (reference, camera) if n in pose_cov]
-    return sum(covs) if covs else None
-
-
-def _joint(sub: ImageTrack, ca: Camera, cb: Camera, segs: list, f: float, o0: float, frame: float, *,
-           sigma: float, prior: np.ndarray) -> tuple[float, float, np.ndarray, np.ndarray]:
-    """Offset and a correction ``delta`` of camera B's ``(rvec, t)`` together (maximum a posteriori).
-
-    Minimises ``sum (d_i / sigma)^2 + delta^T P^-1 delta`` (Gauss-Newton, :func:`least_squares`):
-    the disc's track pins the pair's relative orientation as well, so a pose error no longer
-    shifts the offset unseen. Returns the offset, its posterior standard deviation (from the
-    Jacobian at the optimum: data and prior together), ``delta`` and the distances (px).
-    """
-    sigma = max(float(sigma), 1e-3)
-    L_inv = np.linalg.inv(np.linalg.cholesky(prior + 1e-18 * np.eye(6)))
-
-    def distances(p: np.ndarray) -> np.ndarray:
-        moved = cb.with_(R=cv2.Rodrigues(cb.rvec + p[1:4])[0], t=cb.t + p[4:7])
-        k, xb = _pairs(sub, ca.time_offset, segs, p[0])
-        r = np.full(len(sub.tau), np.nan)
-        r[k] = f * sampson(essential(ca, moved), sub.xy[k], xb)
-        return r
-
-    def residuals(p: np.ndarray) -> np.ndarray:
-        r = distances(p)
-        return np.concatenate([np.nan_to_num(r / sigma, nan=COARSE_CAP_PX / sigma), L_inv @ p[1:]])
-
-    scale = np.concatenate([[frame / 10], np.sqrt(np.diag(prior))])
-    fit = least_squares(residuals, np.concatenate([[o0], np.zeros(6)]), x_scale=scale,
-                        bounds=(np.concatenate([[o0 - frame], np.full(6, -np.inf)]),
-                                np.concatenate([[o0 + frame], np.full(6, np.inf)])))
-    J = fit.jac
-    cov = np.linalg.pinv(J.T @ J)
-    return float(fit.x[0]), float(math.sqrt(max(cov[0, 0], 0.0))), fit.x[1:], distances(fit.x)
+def _moved(camera: Camera, delta: np.ndarray) -> Camera:
+    """``camera`` with ``(rvec, t)`` changed by ``delta`` (6,), rad and m."""
+    return camera.with_(R=cv2.Rodrigues(camera.rvec + delta[:3])[0], t=camera.t + delta[3:])
 
 
 def _fine(sub: ImageTrack, a_off: float, segs: list, E: np.ndarray, f: float, o0: float,

@@ -1,0 +1,120 @@
+"""The ``calibrate`` command: bad input gives one line, exit 2, and nothing written.
+
+Cases of the issue: no board found, too few frames, collinear or fewer than 4 points, a camera
+missing from the rig or the points, a video whose size differs from the intrinsics; and the
+usual ones (bad board spec, existing output, one-camera rig for a time offset).
+"""
+
+from __future__ import annotations
+
+import csv
+
+import numpy as np
+import pytest
+
+from dynamics import REFERENCE_THROW
+from synthetic_video import render_throw, single_rig, stereo_rig
+from synthetic_video.board import render_board
+from tracking import Rig, save_rig
+from tracking.calibrate.cli import main
+
+SMALL = (320, 180)
+
+
+@pytest.fixture(scope="module")
+def files(tmp_path_factory):
+    """Tiny inputs: a throw video without a board, a board clip with one pose, rigs, points."""
+    root = tmp_path_factory.mktemp("cli")
+    throw = render_throw(REFERENCE_THROW, single_rig(resolution=SMALL), root / "throw", duration=0.05,
+                         write_rrd=False)
+    cam = stereo_rig(resolution=(640, 360))[0]
+    few = render_board(cam.with_(fps=5.0, exposure=0.0), root / "few", board="checkerboard:7x5:0.05",
+                       duration=1.0, hold=1.0, blur=False)
+    save_rig(Rig((cam,)), root / "cam.json")
+    save_rig(stereo_rig(resolution=(640, 360)), root / "two.json")
+    xyz = np.array([[0, 0, 0], [4, 0, 0], [8, -3, 0], [12, 1, 0], [6, -6, 0], [2, -4, 1]], dtype=float)
+    uv = cam.project(xyz)
+
+    def points(name, rows):
+        path = root / name
+        with path.open("w", newline="") as fh:
+            w = csv.writer(fh)
+            w.writerow(["camera", "u", "v", "X", "Y", "Z"])
+            w.writerows(rows)
+        return path
+
+    rows = [["cam0", *p, *x] for p, x in zip(uv, xyz, strict=True)]
+    line = np.column_stack([np.linspace(0, 12, 5), np.zeros(5), np.zeros(5)])
+    return {"root": root, "throw": throw.videos["cam0"], "few": few.video, "cam": root / "cam.json",
+            "two": root / "two.json", "good": points("good.csv", rows),
+            "three": points("three.csv", rows[:3]),
+            "collinear": points("line.csv", [["cam0", *p, *x] for p, x in zip(cam.project(line), line,
+                                                                               strict=True)]),
+            "other": points("other.csv", [["cam9", *r[1:]] for r in rows])}
+
+
+def _case(f, name):
+    out = f["root"] / "out" / "x.json"
+    return {
+        "no board": (["intrinsics", f["throw"], "--board", "checkerboard:9x6:0.04", "--out", out],
+                     "no checkerboard:9x6:0.04 board found"),
+        "too few frames": (["intrinsics", f["few"], "--board", "checkerboard:7x5:0.05", "--out", out],
+                           "sharp board view(s)"),
+        "bad board spec": (["intrinsics", f["few"], "--board", "checkerboard:9by6:0.04", "--out", out],
+                           "size must be COLSxROWS"),
+        "fewer than 4 points": (["pose", "--intrinsics", f["cam"], "--points", f["three"], "--out", out],
+                                "at least 4"),
+        "collinear points": (["pose", "--intrinsics", f["cam"], "--points", f["collinear"], "--out", out],
+                             "one line"),
+        "camera not in points": (["pose", "--intrinsics", f["cam"], "--points", f["other"], "--out", out],
+                                 "has no rows for camera 'cam0'"),
+        "camera not in intrinsics": (["pose", "--intrinsics", f["two"], "--camera", "cam7", "--points",
+                                      f["good"], "--out", out], "camera 'cam7' is not in"),
+        "video size differs": (["pose", "--intrinsics", f["cam"], "--points", f["good"], "--video",
+                                f["throw"], "--out", out], "is 320x180 but the intrinsics"),
+        "reference not in rig": (["time-offset", "--rig", f["two"], "--reference", "cam5", "--out", out],
+                                 "reference camera 'cam5' is not in"),
+        "one-camera rig": (["time-offset", "--rig", f["cam"], "--out", out], "has one camera"),
+        "missing video": (["intrinsics", f["root"] / "nope.mp4", "--board", "checkerboard:9x6:0.04",
+                           "--out", out], "does not exist"),
+    }[name]
+
+
+@pytest.mark.parametrize("name", ["no board", "too few frames", "bad board spec", "fewer than 4 points",
+                                  "collinear points", "camera not in points", "camera not in intrinsics",
+                                  "video size differs", "reference not in rig", "one-camera rig",
+                                  "missing video"])
+def test_bad_input_one_line_exit_2_nothing_written(files, capsys, name):
+    argv, message = _case(files, name)
+    before = sorted(p.name for p in files["root"].rglob("*"))
+    status = main([str(a) for a in argv] + ["--quiet"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert status == 2
+    assert len(err) == 1 and err[0].startswith("error: "), err
+    assert message in err[0]
+    assert sorted(p.name for p in files["root"].rglob("*")) == before
+
+
+def test_existing_camera_file_is_kept_without_overwrite(files, capsys):
+    status = main(["intrinsics", str(files["few"]), "--board", "checkerboard:7x5:0.05", "--out",
+                   str(files["cam"]), "--quiet"])
+    assert status == 2 and "--overwrite" in capsys.readouterr().err
+    assert "cam0" in files["cam"].read_text()
+
+
+def test_pose_adds_and_replaces_cameras_by_name(files, capsys, tmp_path):
+    rig = tmp_path / "rig.json"
+    for name in ("cam0", "left", "cam0"):
+        pts = files["good"]
+        if name == "left":  # the same clicks under another camera name
+            pts = tmp_path / "left.csv"
+            pts.write_text(files["good"].read_text().replace("cam0,", "left,"))
+        assert main(["pose", "--intrinsics", str(files["cam"]), "--camera", name, "--points", str(pts),
+                     "--out", str(rig), "--no-rrd", "--quiet"]) == 0
+    from tracking import load_rig
+
+    got = load_rig(rig)
+    assert got.names == ["cam0", "left"]
+    truth = stereo_rig(resolution=(640, 360))[0]
+    assert np.allclose(got["left"].R, truth.R, atol=1e-6) and np.allclose(got["cam0"].t, truth.t, atol=1e-6)
+    assert "no --video" in capsys.readouterr().err  # fps from the intrinsics: said so
