@@ -1,16 +1,24 @@
 """End to end: render -> calibrate -> track -> fit, against the same footage tracked with the true rig.
 
-For each seed two identical phones (the lens of ``scripts/calibrate_accuracy.py``'s ``lens``,
-``k1 k2 p1 p2`` drawn per seed) stand where the standard stereo rig's cameras do, the second
-started a random 4-200 ms after the first. They film the reference throw (``seed``
-coefficients, 2.5 s at 120 fps, survey markers on the field, libx264 ``preset="slow"``) and one
-of them a board clip (10 s at 10 fps). The ``calibrate`` command then builds the rig -- intrinsics
-from the board clip, each pose from marker clicks (the true pixels plus 1.5 px of Gaussian error,
-refined in the throw video), the time offset from the disc's tracks -- and ``track`` + ``fit``
-(footage mode, raw likelihood, to emcee convergence as ``fit-throw`` does) run twice: on the
-calibrated rig and on the true one. Printed: the coverage of the 68 % / 95 % intervals of
-CL0 CLa CD0 CDa and the RMS of the z-scores for each rig, and the per-seed calibration errors
-against their stated uncertainties.
+For each seed two identical cameras (the lens of ``scripts/calibrate_accuracy.py``'s ``lens``,
+``k1 k2 p1 p2`` drawn per seed) stand where the standard stereo rig's cameras do. They film the
+reference throw (``seed`` coefficients, 2.5 s at 120 fps, survey markers on the field, libx264
+``preset="slow"``) and one of them a board clip (10 s at 10 fps). The ``calibrate`` command then
+builds the rig -- intrinsics from the board clip, each pose from marker clicks (the true pixels
+plus 1.5 px of Gaussian error, refined in the throw video) -- and ``track`` + ``fit`` (footage
+mode, to emcee convergence as ``fit-throw`` does) run twice: on the calibrated rig and on the
+true one.
+
+Two variants:
+
+* synchronised cameras (default): frames taken together, the raw likelihood (the calibrated one).
+* ``--unsynchronised``: the second camera started a random 4-200 ms after the first and
+  ``calibrate time-offset`` finds it. The tracker makes raw 3D points only from simultaneous
+  frames, so neither rig gives any and both fits use the smoothed likelihood (overconfident on
+  its own: the comparison between the rigs is what this variant measures).
+
+Printed: the coverage of the 68 % / 95 % intervals of CL0 CLa CD0 CDa and the RMS of the
+z-scores for each rig, and the per-seed calibration errors against their stated uncertainties.
 
 Slow (~10 minutes per seed on the 2-core machine). Usage:
 ``python scripts/calibrate_end_to_end.py [--seeds 10] [--first-seed 0] [--resolution 1280x720]
@@ -48,8 +56,10 @@ NAMES = ("CL0", "CLa", "CD0", "CDa")
 TRUTH = np.array([LITERATURE["seed"].as_dict()[n] for n in NAMES])
 
 
-def calibrated_rig(folder: Path, throw: Path, board: Path, seed: int) -> tuple[Path, float]:
-    """Run ``calibrate`` intrinsics, pose (both cameras) and time-offset; returns the rig and the time."""
+def calibrated_rig(folder: Path, throw: Path, board: Path, seed: int, *, offset: bool
+                   ) -> tuple[Path, float]:
+    """Run ``calibrate`` intrinsics, pose (both cameras) and, with ``offset``, time-offset; returns
+    the rig and the time taken."""
     t0 = time.perf_counter()
     cam = folder / "phone.json"
     assert calibrate(["intrinsics", str(board), "--board", "checkerboard:9x6:0.04", "--out", str(cam),
@@ -67,15 +77,16 @@ def calibrated_rig(folder: Path, throw: Path, board: Path, seed: int) -> tuple[P
         assert calibrate(["pose", "--intrinsics", str(cam), "--camera", name, "--points", str(points),
                           "--video", str(throw / f"{name}.mp4"), "--out", str(rig), "--quiet",
                           "--no-rrd"]) == 0
-    assert calibrate(["time-offset", "--rig", str(rig), "--quiet", "--no-rrd"]) == 0
+    if offset:
+        assert calibrate(["time-offset", "--rig", str(rig), "--quiet", "--no-rrd"]) == 0
     return rig, time.perf_counter() - t0
 
 
-def fit_record(rig_path: Path, out: Path, seed: int, max_steps: int) -> dict:
+def fit_record(rig_path: Path, out: Path, seed: int, max_steps: int, likelihood: str) -> dict:
     tr = track(rig=rig_path, out=out, overwrite=True, recording=False)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
-        post = fit(TrackData.from_track(tr), likelihood="raw", seed=seed, max_steps=max_steps,
+        post = fit(TrackData.from_track(tr), likelihood=likelihood, seed=seed, max_steps=max_steps,
                    progress=False)
     return {"hits": {lvl: v.tolist() for lvl, v in
                      zip(("68", "95"), covers(post.samples[:, :4], TRUTH), strict=True)},
@@ -98,9 +109,10 @@ def errors(truth_rig, rig_path: Path) -> dict:
                          "rot_std_deg": pose["std_rotation_deg"],
                          "centre_err_m": float(np.linalg.norm(rig[cam.name].center - cam.center)),
                          "centre_std_m": float(np.linalg.norm(pose["std_centre_m"]))}
-    off = report["time_offset"]["cameras"]["cam1"]
-    out["offset_err_ms"] = 1e3 * (rig["cam1"].time_offset - truth_rig["cam1"].time_offset)
-    out["offset_std_ms"] = 1e3 * off["std_s"]
+    if "time_offset" in report:
+        off = report["time_offset"]["cameras"]["cam1"]
+        out["offset_err_ms"] = 1e3 * (rig["cam1"].time_offset - truth_rig["cam1"].time_offset)
+        out["offset_std_ms"] = 1e3 * off["std_s"]
     return out
 
 
@@ -113,6 +125,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--keep", default=None)
     ap.add_argument("--out", default=None)
     ap.add_argument("--merge", nargs="+", default=None)
+    ap.add_argument("--unsynchronised", action="store_true",
+                    help="random start offset, calibrate time-offset, smoothed likelihood")
     args = ap.parse_args(argv)
     if args.merge:
         records = [r for f in args.merge for r in json.loads(Path(f).read_text())["records"]]
@@ -123,17 +137,21 @@ def main(argv: list[str] | None = None) -> int:
     try:
         for seed in range(args.first_seed, args.first_seed + args.seeds):
             t0 = time.perf_counter()
-            offset = float(np.random.default_rng([seed, 17]).uniform(0.004, 0.2))
+            offset = float(np.random.default_rng([seed, 17]).uniform(0.004, 0.2)) \
+                if args.unsynchronised else 0.0
+            likelihood = "smoothed" if args.unsynchronised else "raw"
             truth = field_rig(size, seed, offset)
             folder = root / f"seed_{seed}"
             throw = render_throw(REFERENCE_THROW, truth, folder / "throw", duration=2.5, markers=True,
                                  seed=seed, overwrite=True, write_rrd=False, preset="slow")
             board = render_board(lens(size, seed), folder / "board", duration=10.0, seed=seed,
                                  overwrite=True)
-            rig, t_cal = calibrated_rig(folder, throw.out, board.video, seed)
-            rec = {"seed": seed, "calibration": errors(throw.rig, rig), "calibrate_s": t_cal,
-                   "calibrated": fit_record(rig, folder / "track_cal", seed, args.max_steps),
-                   "true": fit_record(throw.out / "rig.json", folder / "track_true", seed, args.max_steps),
+            rig, t_cal = calibrated_rig(folder, throw.out, board.video, seed, offset=args.unsynchronised)
+            rec = {"seed": seed, "likelihood": likelihood, "calibration": errors(throw.rig, rig),
+                   "calibrate_s": t_cal,
+                   "calibrated": fit_record(rig, folder / "track_cal", seed, args.max_steps, likelihood),
+                   "true": fit_record(throw.out / "rig.json", folder / "track_true", seed, args.max_steps,
+                                      likelihood),
                    "seconds": time.perf_counter() - t0}
             records.append(rec)
             if args.out:
@@ -168,7 +186,7 @@ def summarise(records: list[dict], out: str | None) -> int:
     print("  paired |z| calibrated - true: " + "  ".join(
         f"{n} {m:+.2f} +- {s:.2f}" for n, m, s in zip(NAMES, dz.mean(0), sem, strict=True)))
     cal = [r["calibration"] for r in records]
-    for key in ("focal_err_pct", "offset_err_ms"):
+    for key in [k for k in ("focal_err_pct", "offset_err_ms") if k in cal[0]]:
         zs = [c[key] / c[key.replace("err", "std")] for c in cal]
         print(f"  {key}: max |err| {max(abs(c[key]) for c in cal):.3f}, "
               f"z rms {np.sqrt(np.mean(np.square(zs))):.2f}")
