@@ -12,8 +12,9 @@
   refined (:func:`tracking.calibrate.refine_points`) and solved with the true intrinsics and
   with the calibrated ones: rotation (deg) and camera-centre (m) errors.
 * **time offset**: the reference throw, 2.5 s at 120 fps, camera 1 started a random offset
-  later; the offset from the disc's tracks with the true rig and with the calibrated one (pose
-  covariances: the joint estimate), against the truth (ms).
+  later; the offset from the disc's tracks with the true rig, and with the poses solved from
+  the markers (true or calibrated intrinsics; their covariances in the stated uncertainty),
+  against the truth (ms).
 
 Slow (renders at 1280x720 and 1920x1080). Usage:
 ``python scripts/calibrate_accuracy.py [--seeds 5] [--resolutions 1280x720 1920x1080]
@@ -135,12 +136,13 @@ def pose_offset_run(size, seed, root: Path, calibrated: dict | None, parts) -> d
         meas, _ = detect_all([truth.video_path(c) for c in zero], zero)
         _, (est,) = estimate_time_offsets(zero, meas)
         out["offset_true_rig"] = {"err_ms": 1e3 * (est.time_offset - offset), "std_ms": 1e3 * est.std}
-        if calibrated:
-            crig = Rig(tuple(posed[("calibrated", n)] for n in truth.names), base_dir=folder)
-            for label, cov in (("fixed", None), ("joint", {n: covs[("calibrated", n)] for n in truth.names})):
-                _, (est,) = estimate_time_offsets(crig, meas, pose_cov=cov)
-                out[f"offset_calibrated_{label}"] = {"err_ms": 1e3 * (est.time_offset - offset),
-                                                     "std_ms": 1e3 * est.std}
+        for which in ("true", "calibrated") if calibrated else ("true",):
+            posed_rig = Rig(tuple(posed[(which, n)] for n in truth.names), base_dir=folder)
+            _, (est,) = estimate_time_offsets(posed_rig, meas,
+                                              pose_cov={n: covs[(which, n)] for n in truth.names})
+            out[f"offset_{which}_intrinsics_posed"] = {
+                "err_ms": 1e3 * (est.time_offset - offset), "std_ms": 1e3 * est.std,
+                "std_data_ms": 1e3 * est.std_data, "std_poses_ms": 1e3 * est.std_poses}
     return out
 
 
@@ -203,7 +205,7 @@ def summarise(records: list[dict]) -> None:
                 print(f"{res} pose ({which} intrinsics, {len(poses)} cameras): max rotation err "
                       f"{max(p['rot_err_deg'] for p in poses):.3f} deg, max centre err "
                       f"{100 * max(p['centre_err_m'] for p in poses):.2f} cm")
-        for key in ("offset_true_rig", "offset_calibrated_fixed", "offset_calibrated_joint"):
+        for key in ("offset_true_rig", "offset_true_intrinsics_posed", "offset_calibrated_intrinsics_posed"):
             offs = [r[key] for r in field if key in r]
             if offs:
                 print(f"{res} {key}: max |err| {max(abs(o['err_ms']) for o in offs):.3f} ms, "

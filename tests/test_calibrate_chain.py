@@ -118,8 +118,11 @@ def test_time_offset_matches_the_truth(calibrated):
     est = report["time_offset"]["cameras"]["cam1"]
     assert rig["cam0"].time_offset == 0.0
     err = rig["cam1"].time_offset - OFFSET
-    assert abs(err) < 2e-3  # 1/4 frame at 120 fps, on a 640x360 render of 1.5 s
-    assert abs(err) < 4 * est["std_s"]
+    # at 640x360 only 4-5 targets refine and the poses are ~0.06 deg uncertain, which the
+    # offset's standard deviation carries (~2 ms; at 1280x720 it is ~0.8 ms)
+    assert est["std_poses_s"] > est["std_data_s"] > 0
+    assert est["std_s"] < 0.5 / 120
+    assert abs(err) < 3.5 * est["std_s"]
 
 
 def test_recordings_hold_the_calibration(calibrated):
@@ -150,3 +153,11 @@ def test_track_with_the_calibrated_rig_follows_the_flight(scene, calibrated, tmp
     assert flying.sum() > 100
     assert err < 0.05, err
     assert math.isfinite(float(np.median(tr.sigma)))
+    # the same offset again from that run's measurements.csv (made with this rig) instead of videos
+    synced = tmp_path / "synced.json"
+    assert main(["time-offset", "--rig", str(calibrated["rig"]), "--detections",
+                 str(tmp_path / "track" / "measurements.csv"), "--out", str(synced), "--quiet"]) == 0
+    again = load_rig(synced)
+    assert again["cam1"].time_offset == pytest.approx(load_rig(calibrated["rig"])["cam1"].time_offset,
+                                                      abs=2e-4)
+    assert again.video_path(again["cam0"]).is_file()  # videos re-anchored at the new file

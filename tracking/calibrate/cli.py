@@ -91,13 +91,26 @@ def _bar(args: argparse.Namespace, total: int | None, desc: str):
     return tqdm(total=total, desc=desc, unit="frame", file=sys.stderr, disable=args.quiet, leave=False)
 
 
+def _write(out: Path, rig, report: dict, *, no_rrd: bool, record) -> None:
+    """Write the rig file, its report and (``record(path)``) its recording, all or nothing."""
+    from ..rig import save_rig
+    from . import files
+
+    targets = [out, files.report_path(out)] + ([] if no_rrd else [files.recording_path(out)])
+    with atomic_output_files(*targets) as tmp:
+        save_rig(rig, tmp[0])
+        files.write_json(tmp[1], report)
+        if not no_rrd:
+            record(tmp[2])
+
+
 def _print_warnings(warns: list[dict]) -> None:
     for w in warns:
         print(f"warning: {w['message']}", file=sys.stderr)
 
 
 def _intrinsics(args: argparse.Namespace) -> int:
-    from ..rig import Rig, save_rig
+    from ..rig import Rig
     from ..video import probe_video
     from . import files, rrlog
     from .boards import Board
@@ -114,12 +127,8 @@ def _intrinsics(args: argparse.Namespace) -> int:
     entry = files.intrinsics_summary(res)
     report = {"intrinsics": {res.camera.name: entry}}
     report["warnings"] = warns = files.collect_warnings(report)
-    targets = [out, files.report_path(out)] + ([] if args.no_rrd else [files.recording_path(out)])
-    with atomic_output_files(*targets) as tmp:
-        save_rig(Rig((res.camera,)), tmp[0])
-        files.write_json(tmp[1], report)
-        if not args.no_rrd:
-            rrlog.write_intrinsics_recording(tmp[2], res, Path(args.video).resolve())
+    _write(out, Rig((res.camera,)), report, no_rrd=args.no_rrd,
+           record=lambda path: rrlog.write_intrinsics_recording(path, res, Path(args.video).resolve()))
     _print_warnings(warns)
     s = res.std
     print(f"wrote {out}: {res.camera.name} {info.width}x{info.height}, fx {res.camera.K[0, 0]:.1f} "
@@ -130,7 +139,7 @@ def _intrinsics(args: argparse.Namespace) -> int:
 
 
 def _pose(args: argparse.Namespace) -> int:
-    from ..rig import Rig, load_rig, save_rig
+    from ..rig import Rig, load_rig
     from ..video import iter_frames, probe_video
     from . import files, rrlog
     from .pose import PointSet, read_points, refine_points, solve_pose
@@ -156,6 +165,8 @@ def _pose(args: argparse.Namespace) -> int:
     pts = points[name]
     out = Path(args.out)
     rig = load_rig(out) if out.exists() else None
+    if rig is not None and name in rig.names:
+        cam = cam.with_(time_offset=rig[name].time_offset)  # a pose does not change the clock
     video_rel = frame_time = None
     dropped: list[int] = []
     if args.video is not None:
@@ -179,10 +190,13 @@ def _pose(args: argparse.Namespace) -> int:
         if not args.no_refine:
             uv, ok = refine_points(frame.image, pts.uv, search=args.search)
             dropped = [ln for ln, k in zip(pts.lines, ok, strict=True) if not k]
+            if ok.sum() < 4 <= len(ok):
+                raise ValueError(f"camera {name!r}: no target corner found near {len(dropped)} of the "
+                                 f"{len(ok)} clicked points (lines {', '.join(map(str, dropped))} of "
+                                 f"{args.points}), leaving fewer than 4; click closer to the targets' "
+                                 "centres, or use --no-refine")
             pts = PointSet(name, uv[ok], pts.xyz[ok], tuple(ln for ln, k in zip(pts.lines, ok, strict=True)
                                                               if k))
-    if rig is not None and name in rig.names:
-        cam = cam.with_(time_offset=rig[name].time_offset)  # a pose does not change the clock
     pose = solve_pose(cam, pts)
     cams = [c for c in rig] if rig is not None else []
     cams = [pose.camera if c.name == name else c for c in cams] + \
@@ -199,12 +213,8 @@ def _pose(args: argparse.Namespace) -> int:
     if intr_entry is not None:
         report.setdefault("intrinsics", {})[name] = intr_entry
     report["warnings"] = files.collect_warnings(report)
-    targets = [out, files.report_path(out)] + ([] if args.no_rrd else [files.recording_path(out)])
-    with atomic_output_files(*targets) as tmp:
-        save_rig(new_rig, tmp[0])
-        files.write_json(tmp[1], report)
-        if not args.no_rrd:
-            rrlog.write_rig_recording(tmp[2], new_rig, files.jsonable(report))
+    _write(out, new_rig, report, no_rrd=args.no_rrd,
+           record=lambda path: rrlog.write_rig_recording(path, new_rig, files.jsonable(report)))
     _print_warnings(warns)
     c = pose.camera.center
     print(f"wrote {out}: {name} at ({c[0]:.3f}, {c[1]:.3f}, {c[2]:.3f}) m +- "
@@ -216,7 +226,7 @@ def _pose(args: argparse.Namespace) -> int:
 def _time_offset(args: argparse.Namespace) -> int:
     from ..outputs import read_detections
     from ..pipeline import detect_all, resolve_inputs
-    from ..rig import load_rig, save_rig
+    from ..rig import Rig, load_rig
     from . import files, rrlog
     from .time_offset import estimate_time_offsets
 
@@ -243,18 +253,12 @@ def _time_offset(args: argparse.Namespace) -> int:
     warns = entry["warnings"]
     report["time_offset"] = entry
     report["warnings"] = files.collect_warnings(report)
-    new_rig = type(new_rig)(new_rig.cameras, base_dir=out.resolve().parent)
-    if out.resolve() != Path(args.rig).resolve():
-        # videos are relative to the rig file: re-anchor them at the new file's folder
-        cams = [c.with_(video=os.path.relpath(rig.video_path(c), out.resolve().parent))
-                if c.video is not None else c for c in new_rig]
-        new_rig = type(new_rig)(tuple(cams), base_dir=out.resolve().parent)
-    targets = [out, files.report_path(out)] + ([] if args.no_rrd else [files.recording_path(out)])
-    with atomic_output_files(*targets) as tmp:
-        save_rig(new_rig, tmp[0])
-        files.write_json(tmp[1], report)
-        if not args.no_rrd:
-            rrlog.write_rig_recording(tmp[2], new_rig, files.jsonable(report))
+    # videos are relative to the rig file: re-anchored at the written file's folder
+    folder = out.resolve().parent
+    new_rig = Rig(tuple(c.with_(video=os.path.relpath(rig.video_path(c), folder)) if c.video else c
+                        for c in new_rig), base_dir=folder)
+    _write(out, new_rig, report, no_rrd=args.no_rrd,
+           record=lambda path: rrlog.write_rig_recording(path, new_rig, files.jsonable(report)))
     _print_warnings(warns)
     print(f"wrote {out}: " + "; ".join(
         f"{r.camera} time_offset {r.time_offset:+.5f} s +- {1000 * r.std:.2f} ms (shift "

@@ -171,7 +171,7 @@ def _calibrate(views: list[BoardView], board: Board, size: tuple[int, int], *, k
     return np.asarray(K, dtype=np.float64), dist, math.sqrt(sq / max(n, 1)), extra
 
 
-def _features(view: BoardView, board: Board, size: tuple[int, int]) -> np.ndarray:
+def _features(view: BoardView, size: tuple[int, int]) -> np.ndarray:
     """Where the view is (centre u/W, v/H), how it is tilted (normal x, y), how big (log size)."""
     w, h = size
     c = view.uv.mean(axis=0)
@@ -181,12 +181,11 @@ def _features(view: BoardView, board: Board, size: tuple[int, int]) -> np.ndarra
     return np.array([c[0] / w, c[1] / h, normal[0], normal[1], 0.5 * math.log(max(spread, 1e-3))])
 
 
-def select_views(views: list[BoardView], board: Board, size: tuple[int, int], *, max_views: int
-                 ) -> list[BoardView]:
+def select_views(views: list[BoardView], size: tuple[int, int], *, max_views: int) -> list[BoardView]:
     """Up to ``max_views`` views by farthest-point sampling of :func:`_features` (poses needed)."""
     if len(views) <= max_views:
         return list(views)
-    feats = np.array([_features(v, board, size) for v in views])
+    feats = np.array([_features(v, size) for v in views])
     chosen = [int(np.argmax([len(v.ids) for v in views]))]
     dist = np.linalg.norm(feats - feats[chosen[0]], axis=1)
     while len(chosen) < max_views:
@@ -284,7 +283,7 @@ def calibrate_intrinsics(
     for v in sharp:
         ok, r, t = cv2.solvePnP(board.corners[v.ids], v.uv, first.K, first.dist)
         v.rvec, v.tvec = r.reshape(3), t.reshape(3)
-    chosen = select_views(sharp, board, size, max_views=int(max_views))
+    chosen = select_views(sharp, size, max_views=int(max_views))
     K, dist, rms, extra = _calibrate(chosen, board, size, k3=k3, fisheye=fisheye)
     worst = max(3.0 * float(np.median([v.rms_px for v in chosen])), OUTLIER_FLOOR_PX)
     outliers = [v for v in chosen if v.rms_px > worst]

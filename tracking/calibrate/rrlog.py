@@ -17,6 +17,7 @@ import os
 from pathlib import Path
 from typing import Any
 
+import cv2
 import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
@@ -112,8 +113,6 @@ def write_intrinsics_recording(path: str | os.PathLike, result, video: Path) -> 
                  np.array([v.edge_width for v in detected]))
         _scalars(rec, calibration_plot_path(name, "view_rms_px"), np.array([v.t for v in used]),
                  np.array([v.rms_px for v in used]))
-        import cv2
-
         x0, y0, x1, y1 = result.board.squares_extent
         outline = np.array([[x0, y0, 0], [x1, y0, 0], [x1, y1, 0], [x0, y1, 0], [x0, y0, 0]])
         strips, corners = [], []
