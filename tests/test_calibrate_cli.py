@@ -118,3 +118,48 @@ def test_pose_adds_and_replaces_cameras_by_name(files, capsys, tmp_path):
     truth = stereo_rig(resolution=(640, 360))[0]
     assert np.allclose(got["left"].R, truth.R, atol=1e-6) and np.allclose(got["cam0"].t, truth.t, atol=1e-6)
     assert "no --video" in capsys.readouterr().err  # fps from the intrinsics: said so
+
+
+def test_pose_from_a_charuco_board_lying_on_the_ground(tmp_path, capsys):
+    """A board 0.72 x 0.6 m at a known spot, seen from 2.5 m: the pose from its corners alone."""
+    import cv2
+
+    from synthetic_video.encode import VideoWriter
+    from synthetic_video.planar import SampleRays, box_of, render_plane
+    from tracking import Camera, load_rig
+    from tracking.calibrate import Board, rotation_error_deg
+
+    cam = Camera.look_at("cam0", position=(-0.6, 1.0, 1.9), target=(0.8, -0.5, 0.0), hfov_deg=55,
+                         image_size=(1280, 720), dist=[-0.05, 0.02, 0, 0, 0], fps=30.0)
+    board = Board.parse("charuco:6x5:0.12:0.09:DICT_4X4_50")
+    origin, yaw = np.array([0.5, -0.3, 0.0]), 20.0
+    img, board_to_px = board.image(pixels_per_square=64)
+    c, s = np.cos(np.radians(yaw)), np.sin(np.radians(yaw))
+    to_board = np.array([[c, s], [s, -c]])  # rows: the board's x and y axes in the field
+    A = np.column_stack([board_to_px[:, :2] @ to_board, board_to_px[:, :2] @ (-to_board @ origin[:2])
+                         + board_to_px[:, 2]])
+    frame = np.full((720, 1280, 3), 100.0, dtype=np.float32)
+    ext = np.array(board.squares_extent) + [-0.12, -0.12, 0.12, 0.12]  # with the white margin
+    corners = np.array([[x, y] for x in ext[[0, 2]] for y in ext[[1, 3]]]) @ to_board + origin[:2]
+    box = box_of(cam.project(np.column_stack([corners, np.zeros(4)])), cam.image_size, pad=4)
+    pre, cov = render_plane(SampleRays(cam, supersample=3, box=box), box, [(cam.R, cam.t)],
+                            (25 + 200 * (img.astype(np.float32) / 255))[..., None].repeat(3, 2), A)
+    x0, y0, x1, y1 = box
+    frame[y0:y1, x0:x1] = pre + (1 - cov)[..., None] * frame[y0:y1, x0:x1]
+    frame = cv2.GaussianBlur(frame, (0, 0), 0.7)
+    with VideoWriter(tmp_path / "v.mp4", (1280, 720), 30.0, crf=12) as w:
+        w.write(np.clip(frame + 0.5, 0, 255).astype(np.uint8))
+    bare = tmp_path / "cam.json"
+    save_rig(Rig((cam.with_(R=np.eye(3), t=np.zeros(3)),)), bare)
+    rig = tmp_path / "rig.json"
+    at = ",".join(f"{v:g}" for v in (*origin, yaw))
+    assert main(["pose", "--intrinsics", str(bare), "--board", board.spec, "--board-at", at,
+                 "--video", str(tmp_path / "v.mp4"), "--out", str(rig), "--quiet"]) == 0, \
+        capsys.readouterr().err
+    got = load_rig(rig)["cam0"]
+    assert rotation_error_deg(got.R, cam.R) < 0.1
+    assert np.linalg.norm(got.center - cam.center) < 0.01
+    # a checkerboard is refused: its origin is ambiguous under a half turn
+    assert main(["pose", "--intrinsics", str(bare), "--board", "checkerboard:9x6:0.04", "--board-at", at,
+                 "--video", str(tmp_path / "v.mp4"), "--out", str(tmp_path / "x.json"), "--quiet"]) == 2
+    assert "ChArUco" in capsys.readouterr().err

@@ -20,6 +20,8 @@ import os
 import sys
 from pathlib import Path
 
+import numpy as np
+
 from dynamics.cliutil import Parser, atomic_output_files, run_main
 
 
@@ -50,7 +52,12 @@ def _parser() -> argparse.ArgumentParser:
     _add_common(i)
     q = sub.add_parser("pose", help="a camera's pose in the field from >= 4 surveyed points")
     q.add_argument("--intrinsics", required=True, help="camera or rig file with the camera's K and dist")
-    q.add_argument("--points", required=True, help="CSV camera,u,v,X,Y,Z (pixels; field metres, z up)")
+    q.add_argument("--points", default=None, help="CSV camera,u,v,X,Y,Z (pixels; field metres, z up)")
+    q.add_argument("--board", default=None, help="a ChArUco board lying face up on the ground, seen in "
+                   "--frame of --video: its corners join the points (spec as for intrinsics)")
+    q.add_argument("--board-at", default=None, metavar="X,Y,Z[,YAW]",
+                   help="field position (m) of the board's origin corner and the direction of its x "
+                   "axis from the field's x towards y (deg, default 0)")
     q.add_argument("--out", required=True, help="rig file: created, or the camera added / replaced")
     q.add_argument("--camera", default=None, help="camera name in the rig and in the points file; with "
                    "an intrinsics file of one camera it names that camera (default: its name), with "
@@ -142,7 +149,7 @@ def _pose(args: argparse.Namespace) -> int:
     from ..rig import Rig, load_rig
     from ..video import iter_frames, probe_video
     from . import files, rrlog
-    from .pose import PointSet, read_points, refine_points, solve_pose
+    from .pose import PointSet, board_on_ground, read_points, refine_points, solve_pose
 
     intr = load_rig(args.intrinsics)
     name = args.camera
@@ -158,16 +165,22 @@ def _pose(args: argparse.Namespace) -> int:
             raise ValueError(f"camera {name!r} is not in {args.intrinsics} (it has "
                              f"{', '.join(intr.names)})")
         cam, intr_name = intr[name], name
-    points = read_points(args.points)
-    if name not in points:
-        raise ValueError(f"{args.points} has no rows for camera {name!r} (it has "
-                         f"{', '.join(sorted(points))})")
-    pts = points[name]
+    if args.points is None and args.board is None:
+        raise ValueError("give --points (clicked surveyed points) and/or --board with --board-at")
+    ground = _ground_board(args) if args.board is not None else None
+    if args.points is not None:
+        points = read_points(args.points)
+        if name not in points:
+            raise ValueError(f"{args.points} has no rows for camera {name!r} (it has "
+                             f"{', '.join(sorted(points))})")
+        pts = points[name]
+    else:
+        pts = PointSet(name, np.zeros((0, 2)), np.zeros((0, 3)))
     out = Path(args.out)
     rig = load_rig(out) if out.exists() else None
     if rig is not None and name in rig.names:
         cam = cam.with_(time_offset=rig[name].time_offset)  # a pose does not change the clock
-    video_rel = frame_time = None
+    video_rel = frame_time = frame = None
     dropped: list[int] = []
     if args.video is not None:
         info = probe_video(args.video)
@@ -177,7 +190,6 @@ def _pose(args: argparse.Namespace) -> int:
                              "filmed in the same video mode")
         if info.fps == info.fps and info.fps > 0:
             cam = cam.with_(fps=info.fps, exposure=min(cam.exposure, 1.0 / info.fps))
-        frame = None
         for fr in iter_frames(args.video):
             if fr.index == args.frame:
                 frame = fr
@@ -187,7 +199,7 @@ def _pose(args: argparse.Namespace) -> int:
         frame_time = cam.time_offset + frame.t
         video_rel = os.path.relpath(Path(args.video).resolve(), out.resolve().parent)
         cam = cam.with_(video=video_rel)
-        if not args.no_refine:
+        if not args.no_refine and len(pts.uv):
             uv, ok = refine_points(frame.image, pts.uv, search=args.search)
             dropped = [ln for ln, k in zip(pts.lines, ok, strict=True) if not k]
             if ok.sum() < 4 <= len(ok):
@@ -197,6 +209,15 @@ def _pose(args: argparse.Namespace) -> int:
                                  "centres, or use --no-refine")
             pts = PointSet(name, uv[ok], pts.xyz[ok], tuple(ln for ln, k in zip(pts.lines, ok, strict=True)
                                                               if k))
+    if ground is not None:
+        if frame is None:
+            raise ValueError("--board needs --video (the frame the board lies in)")
+        found = ground[0].detect(frame.image)
+        if found is None:
+            raise ValueError(f"no {ground[0].spec} board found in frame {args.frame} of {args.video}")
+        on = board_on_ground(ground[0], *found, camera=name, origin=ground[1], yaw_deg=ground[2])
+        pts = PointSet(name, np.vstack([pts.uv, on.uv]), np.vstack([pts.xyz, on.xyz]),
+                       pts.lines + (0,) * len(on.uv))
     pose = solve_pose(cam, pts)
     cams = [c for c in rig] if rig is not None else []
     cams = [pose.camera if c.name == name else c for c in cams] + \
@@ -221,6 +242,23 @@ def _pose(args: argparse.Namespace) -> int:
           f"{1000 * max(pose.std_centre_m):.0f} mm, {pose.std_rotation_deg:.3f} deg; "
           f"{len(pts.xyz)} points, RMS {pose.rms_px:.2f} px")
     return 0
+
+
+def _ground_board(args: argparse.Namespace):
+    """``(Board, origin (3,), yaw deg)`` of ``--board`` / ``--board-at``."""
+    from .boards import Board
+
+    board = Board.parse(args.board)
+    if board.kind != "charuco":
+        raise ValueError("a board on the ground must be a ChArUco board: a checkerboard's corners "
+                         "read the same after a half turn, so its origin is ambiguous")
+    try:
+        vals = [float(v) for v in (args.board_at or "").split(",")]
+    except ValueError:
+        vals = []
+    if len(vals) not in (3, 4) or not all(np.isfinite(vals)):
+        raise ValueError(f"--board-at must be X,Y,Z or X,Y,Z,YAW (m, m, m, deg), got {args.board_at!r}")
+    return board, np.array(vals[:3]), vals[3] if len(vals) == 4 else 0.0
 
 
 def _time_offset(args: argparse.Namespace) -> int:

@@ -75,6 +75,20 @@ def read_points(path: str | os.PathLike) -> dict[str, PointSet]:
                           tuple(n for n, _ in r)) for cam, r in rows.items()}
 
 
+def board_on_ground(board: Any, ids: np.ndarray, uv: np.ndarray, *, camera: str, origin: Any,
+                    yaw_deg: float = 0.0) -> PointSet:
+    """Detected corners of a board lying face up on the ground as surveyed points.
+
+    The board's origin (its frame's ``(0, 0)``, see :mod:`tracking.calibrate.boards`) is at
+    ``origin`` (field, m) and its x axis points ``yaw_deg`` from the field's x towards y; face up,
+    its z axis (into the print) points down, so its y axis is ``(sin yaw, -cos yaw, 0)``.
+    """
+    c, s = np.cos(np.radians(yaw_deg)), np.sin(np.radians(yaw_deg))
+    axes = np.array([[c, s, 0.0], [s, -c, 0.0]])
+    xyz = np.asarray(origin, dtype=np.float64).reshape(1, 3) + board.corners[ids, :2] @ axes
+    return PointSet(camera, np.asarray(uv, dtype=np.float64), xyz)
+
+
 def check_points(points: PointSet) -> None:
     """Refuse fewer than 4 points, repeated points, or points on one line (in the field or image)."""
     n = len(points.xyz)
