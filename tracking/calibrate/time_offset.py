@@ -263,7 +263,7 @@ def estimate_offset(rig: Rig, tracks: dict[str, ImageTrack], camera: str, *, ref
     ok = np.isfinite(r) & np.isfinite(slope)
     rms = float(np.sqrt(np.mean(r[ok] ** 2)))
     std_lin = rms / math.sqrt(max(float(np.sum(slope[ok] ** 2)), 1e-30))
-    std_data = max(std_lin, _bootstrap_std(a, b, sub, keep, ca, cb, E, f, o))
+    std_data = max(std_lin, _bootstrap_std(a, b, sub, ca, cb, E, f, o))
     std_poses = _pose_std(sub, ca, cb, segs, f, o, slope, pose_cov or {})
     std = math.hypot(std_data, std_poses) if math.isfinite(std_poses) else std_data
     return PairOffset(camera=camera, reference=reference, time_offset=o, std=std,
@@ -309,14 +309,15 @@ def _pose_std(sub: ImageTrack, ca: Camera, cb: Camera, segs: list, f: float, o: 
     return math.sqrt(max(var, 0.0))
 
 
-def _bootstrap_std(a: ImageTrack, b: ImageTrack, sub: ImageTrack, keep: np.ndarray, ca: Camera,
-                   cb: Camera, E: np.ndarray, f: float, o: float) -> float:
+def _bootstrap_std(a: ImageTrack, b: ImageTrack, sub: ImageTrack, ca: Camera, cb: Camera,
+                   E: np.ndarray, f: float, o: float) -> float:
     """Parametric bootstrap of the fine estimate: its standard deviation, s.
 
-    Both tracks are replaced by their smoothing splines plus fresh Gaussian noise of each
-    camera's measured level (:meth:`ImageTrack.noise`) and the offset is estimated again
+    Both tracks are replaced by their smoothed tracks plus fresh Gaussian noise of each camera's
+    measured level (:meth:`ImageTrack.noise`) and the offset is estimated again
     (:data:`BOOTSTRAP_RUNS` times). The linearised standard deviation misses that B's noise
-    reaches every pair through B's (smoothed) track, correlated along it: ~2x too small.
+    reaches the pairs through B's smoothed track, correlated along it (~2x too small). On
+    synthetic tracks the bootstrap is still ~25 % small (z-score RMS 1.3 over 20 noise seeds).
     """
     rng = np.random.default_rng(BOOTSTRAP_SEED)
     smooth_a = _evaluate(a.smooth(ca.fps), sub.tau)
