@@ -7,7 +7,7 @@ Examples
     render-throw --out footage                       # stereo rig, reference throw, 3 s at 120 fps
     render-throw --out f --rig single --fps 240 --resolution 1280x720 --noise 3
     render-throw --out f --rig myrig.json --throw x=0,z=1.2,vx=12,theta=-0.2,dgamma=60
-    render-throw --out f --markers --distortion -0.1,0.04,0,0,0   # survey targets, a lens
+    render-throw --out f --markers --distortion=-0.1,0.04,0,0,0   # survey targets, a lens
     render-throw --out boards --board checkerboard:9x6:0.04 --fps 30 --duration 8
                                                     # a board clip per camera (calibrate's input)
 """

@@ -163,3 +163,28 @@ def test_pose_from_a_charuco_board_lying_on_the_ground(tmp_path, capsys):
     assert main(["pose", "--intrinsics", str(bare), "--board", "checkerboard:9x6:0.04", "--board-at", at,
                  "--video", str(tmp_path / "v.mp4"), "--out", str(tmp_path / "x.json"), "--quiet"]) == 2
     assert "ChArUco" in capsys.readouterr().err
+
+
+def test_render_throw_writes_board_clips_and_markers(tmp_path, capsys):
+    from synthetic_video.cli import main as render
+
+    assert render(["--out", str(tmp_path / "b"), "--board", "checkerboard:7x5:0.05", "--rig", "stereo",
+                   "--resolution", "320x180", "--fps", "5", "--duration", "0.4",
+                   "--distortion=-0.1,0.02,0,0,0", "--quiet"]) == 0
+    for name in ("cam0", "cam1"):
+        cam = load_rig_file(tmp_path / "b" / name / "camera.json")
+        assert cam.dist[0] == -0.1 and (tmp_path / "b" / name / "board.mp4").is_file()
+    assert render(["--out", str(tmp_path / "m"), "--markers", "--rig", "single", "--resolution",
+                   "320x180", "--duration", "0.02", "--quiet"]) == 0
+    with (tmp_path / "m" / "markers.csv").open() as fh:
+        rows = list(csv.DictReader(fh))
+    assert len(rows) >= 6 and {r["camera"] for r in rows} == {"cam0"}
+    assert render(["--out", str(tmp_path / "x"), "--board", "checkerboard:7x5:0.05", "--markers",
+                   "--quiet"]) == 2
+    assert "do not apply" in capsys.readouterr().err
+
+
+def load_rig_file(path):
+    from tracking import load_rig
+
+    return load_rig(path)[0]
