@@ -193,8 +193,3 @@ def calibration_board_path(name: str) -> str:
 def calibration_plot_path(name: str, what: str) -> str:
     """Scalar series of a calibration: ``plots/calibration/<camera>/<what>``."""
     return f"{CALIBRATION_PLOTS}/{name}/{what}"
-
-
-def set_offset(rec: rr.RecordingStream, seconds: float) -> None:
-    """Set the ``offset`` timeline (a duration: candidate time offset, s)."""
-    rec.set_time(OFFSET, duration=float(seconds))
