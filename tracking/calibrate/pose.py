@@ -4,12 +4,16 @@ Field frame: x downrange, y to the left, z up, ground z = 0, metres (the world f
 ``points.csv`` has one row per point and camera: ``camera,u,v,X,Y,Z`` -- the point's pixel in that
 camera's image (distorted, OpenCV convention: pixel centres at integers, u right, v down) and
 its surveyed field coordinates, m. Cones' tips, line corners or flat targets all do; with a frame
-of the video the clicked pixels can be refined to the nearest corner (:func:`refine_points`).
+of the video the clicked pixels can be refined to the nearest saddle corner
+(:func:`refine_points`). A ChArUco board lying on the ground gives such points too
+(:func:`board_on_ground`).
 
-:func:`solve_pose` runs :func:`cv2.solvePnP` (SQPnP; for coplanar points also IPPE, the better
-of the two) then Levenberg-Marquardt refinement (:func:`cv2.solvePnPRefineLM`); the pose's
-covariance is ``sigma^2 (J^T J)^-1`` over the 6 pose parameters, with ``sigma`` the larger of the
-residuals' RMS and ``min_sigma_px`` (with four points the residuals alone say little).
+:func:`solve_pose` runs :func:`cv2.solvePnPGeneric` (SQPnP; for coplanar points also IPPE, with
+six or more also EPnP), refines every candidate by Levenberg-Marquardt
+(:func:`cv2.solvePnPRefineLM`) and keeps the one with the smallest residual that puts every
+point in front of the camera; the pose's covariance is ``sigma^2 (J^T J)^-1`` over the 6 pose
+parameters, with ``sigma`` the larger of the residuals' RMS (``2n - 6`` degrees of freedom) and
+``min_sigma_px`` (with four points the residuals alone say little).
 """
 
 from __future__ import annotations
