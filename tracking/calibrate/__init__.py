@@ -4,7 +4,15 @@ time offsets of unsynchronised cameras from the disc's tracks (the ``calibrate``
 from .boards import Board
 from .covariance import INTRINSIC_NAMES, field_std, image_grid, intrinsic_covariance, undistortion_field
 from .intrinsics import BoardView, IntrinsicsResult, calibrate_intrinsics, detect_views
-from .pose import PointSet, PoseResult, read_points, refine_points, rotation_error_deg, solve_pose
+from .pose import (
+    PointSet,
+    PoseResult,
+    board_on_ground,
+    read_points,
+    refine_points,
+    rotation_error_deg,
+    solve_pose,
+)
 from .time_offset import ImageTrack, PairOffset, estimate_offset, estimate_time_offsets, image_tracks
 
 __all__ = [
@@ -16,6 +24,7 @@ __all__ = [
     "PairOffset",
     "PointSet",
     "PoseResult",
+    "board_on_ground",
     "calibrate_intrinsics",
     "detect_views",
     "estimate_offset",
