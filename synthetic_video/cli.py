@@ -9,6 +9,9 @@ Examples
     render-throw --out f --rig myrig.json --throw x=0,z=1.2,vx=12,theta=-0.2,dgamma=60
     render-throw --out f --scene field --resolution 1280x720 --camera-height 1.2
     render-throw --out f --scene field --lighting night --bitrate 8000 --people 3
+    render-throw --out f --markers --distortion=-0.1,0.04,0,0,0   # survey targets, a lens
+    render-throw --out boards --board checkerboard:9x6:0.04 --fps 30 --duration 8
+                                                    # a board clip per camera (calibrate's input)
 """
 
 from __future__ import annotations
@@ -61,6 +64,13 @@ def _parser() -> argparse.ArgumentParser:
                    help="cap each video's bitrate, kbit/s, as a phone does (default: no cap)")
     p.add_argument("--camera-height", type=float, default=None,
                    help="standard rig: camera height, m (default 3; ~1.2 puts the horizon behind the flight)")
+    p.add_argument("--markers", action="store_true",
+                   help="flat survey targets on the ground, with their truth in markers.csv")
+    p.add_argument("--distortion", default=None, metavar="K1,K2,P1,P2,K3",
+                   help="lens distortion of every camera of a standard rig (OpenCV coefficients)")
+    p.add_argument("--board", default=None, metavar="SPEC",
+                   help="instead of a throw: a clip per camera of this calibration board waved in "
+                   "front of it (OUT/<camera>/board.mp4 with its truth), e.g. checkerboard:9x6:0.04")
     p.add_argument("--seed", type=int, default=0, help="seed of texture, distractors, noise")
     f = p.add_argument_group("field scene (with --scene field; defaults: docs/scenes.md)")
     f.add_argument("--scene", choices=SCENES, default="clean",
@@ -96,6 +106,16 @@ def _resolution(text: str) -> tuple[int, int]:
     return size
 
 
+def _distortion(text: str) -> list[float]:
+    try:
+        values = [float(v) for v in text.split(",")]
+    except ValueError:
+        values = []
+    if len(values) != 5 or not all(math.isfinite(v) for v in values):
+        raise ValueError(f"--distortion must be five numbers k1,k2,p1,p2,k3, got {text!r}")
+    return values
+
+
 def _build_rig(args: argparse.Namespace) -> Rig:
     if args.fps is not None and not (math.isfinite(args.fps) and args.fps > 0):
         raise ValueError(f"--fps must be > 0 frames/s, got {args.fps:g}")
@@ -105,13 +125,18 @@ def _build_rig(args: argparse.Namespace) -> Rig:
         size = _resolution(args.resolution) if args.resolution is not None else (1920, 1080)
         fps = 120.0 if args.fps is None else args.fps
         height = {} if args.camera_height is None else {"height": args.camera_height}
-        return standard_rig(args.rig, fps=fps, resolution=size, exposure=args.exposure, **height)
+        rig = standard_rig(args.rig, fps=fps, resolution=size, exposure=args.exposure, **height)
+        if args.distortion is not None:
+            rig = Rig(tuple(c.with_(dist=_distortion(args.distortion)) for c in rig))
+        return rig
     path = Path(args.rig)
     if not path.suffix == ".json" and not path.exists():
         standard_rig(args.rig)  # raises: unknown rig name, listing the known ones
-    if args.resolution is not None or args.camera_height is not None:
-        raise ValueError("--resolution and --camera-height apply to standard rigs only "
-                         "(a rig file fixes K, image_size and the pose)")
+    given = [o for o, v in (("--resolution", args.resolution), ("--camera-height", args.camera_height),
+                            ("--distortion", args.distortion)) if v is not None]
+    if given:
+        raise ValueError(f"{', '.join(given)} apply to standard rigs only "
+                         "(a rig file fixes K, dist, image_size and the pose)")
     rig = load_rig(path)
     cams = []
     for cam in rig:
@@ -153,6 +178,10 @@ def _field(args: argparse.Namespace) -> FieldScene | None:
 def _run(args: argparse.Namespace) -> int:
     rig = _build_rig(args)
     look = _field(args)
+    if args.board is not None:
+        if look is not None or args.markers:
+            raise ValueError("--board films a board clip: --scene field and --markers apply to throws")
+        return _run_board(args, rig)
     throw = REFERENCE_THROW if args.throw is None else parse_throw(args.throw)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
@@ -161,13 +190,33 @@ def _run(args: argparse.Namespace) -> int:
             noise=args.noise, blur=not args.no_blur, seed=args.seed, overwrite=args.overwrite,
             progress=not args.quiet, distractors=args.distractors,
             rolling_shutter=args.rolling_shutter, crf=args.crf, preset=args.preset,
-            scene=args.scene, field=look, bitrate=args.bitrate,
+            scene=args.scene, field=look, bitrate=args.bitrate, markers=args.markers or None,
         )
     for w in caught:
         print(f"warning: {w.message}", file=sys.stderr)
     frames = ", ".join(f"{k} {v} frames ({result.visible_frames[k]} with the disc)"
                        for k, v in result.n_frames.items())
     print(f"wrote {result.out}: {frames}", file=sys.stderr)
+    return 0
+
+
+def _run_board(args: argparse.Namespace, rig: Rig) -> int:
+    """``--board``: one board clip per camera, OUT/<camera>/ (see synthetic_video.board)."""
+    from dynamics.cliutil import atomic_output_dir
+
+    from .board import render_board
+
+    if args.markers or args.throw is not None:
+        raise ValueError("--board renders a calibration clip: --markers and --throw do not apply")
+    with atomic_output_dir(args.out, overwrite=args.overwrite) as tmp:
+        for cam in rig:
+            res = render_board(cam, tmp / cam.name, board=args.board, duration=args.duration,
+                               noise=args.noise, blur=not args.no_blur,
+                               seed=args.seed + rig.names.index(cam.name), crf=args.crf,
+                               preset=args.preset, progress=not args.quiet)
+            print(f"{cam.name}: {len(res.blur_px)} frames, board whole in {int(res.in_view.sum())}",
+                  file=sys.stderr)
+    print(f"wrote {args.out}: a board clip per camera ({', '.join(rig.names)})", file=sys.stderr)
     return 0
 
 

@@ -26,6 +26,9 @@ Outputs (one folder, written to a temporary sibling and renamed into place when 
     capture, 1 = nominal). The clean scene has no thrower, occluder, jitter or gain:
     ``0, 0, 0, 0, 1``. In the field scene rows before release (``t < 0``) carry the held
     disc's state (:mod:`synthetic_video.thrower`).
+``markers.csv``
+    With ``markers``: the surveyed field markers each camera sees and their true pixels
+    (:mod:`synthetic_video.markers`; a ``points.csv`` for ``calibrate pose``).
 ``render.rrd``
     Rerun recording: true 3D path and disc, camera frusta, videos, true 2D centres, plots,
     with a blueprint.
@@ -64,6 +67,7 @@ from .disc_image import DiscPainter, pixel_truth
 from .encode import VideoWriter
 from .field import FieldScene
 from .field_render import render_field_camera
+from .markers import DEFAULT_MARKERS, FieldMarker, paint_markers, write_markers_csv
 from .scene import SensorNoise, Walkers, render_background
 from .thrower import HeldFlight, Thrower
 from .timing import FlightSampler, n_frames, subframe_offsets
@@ -217,6 +221,7 @@ def render_throw(
     scene: str = "clean",
     field: FieldScene | None = None,
     bitrate: float | None = None,
+    markers: Any = None,
 ) -> RenderResult:
     """Film a simulated flight with every camera of ``rig``.
 
@@ -261,6 +266,9 @@ def render_throw(
         With its thrower the clip is ``field.hold + duration`` s long, from ``-hold`` s.
     bitrate : float, optional
         Cap on each video's bitrate, kbit/s (a phone's encoder; default: no cap).
+    markers : sequence of FieldMarker, or True, optional
+        Flat survey targets on the ground, painted into the scene, with ``markers.csv``
+        (``True``: :data:`synthetic_video.markers.DEFAULT_MARKERS`).
 
     Returns
     -------
@@ -273,6 +281,11 @@ def render_throw(
     """
     duration, noise, rolling_shutter = float(duration), float(noise), float(rolling_shutter)
     _validate(rig, duration, noise, distractors, rolling_shutter, crf, scene, field, bitrate)
+    markers = tuple(DEFAULT_MARKERS if markers is True else markers or ())
+    if not all(isinstance(m, FieldMarker) for m in markers):
+        raise ValueError("markers must be FieldMarker objects (or True for the default layout)")
+    if markers and scene != "clean":
+        raise ValueError("markers are painted into the clean scene only: pass scene='clean' with them")
     out = Path(out)
     _check_out(out, overwrite)
     disc_obj = disc if disc is not None else Disc()
@@ -311,7 +324,7 @@ def render_throw(
                             seed=seed, progress=progress, distractors=int(distractors), crf=crf,
                             preset=preset, write_rrd=write_rrd, timings=timings,
                             field_scene=field_scene, thrower=thrower, hold=hold, bitrate=bitrate,
-                            rolling_shutter=rolling_shutter)
+                            rolling_shutter=rolling_shutter, markers=markers)
     for w in result.warnings:
         warnings.warn(w, stacklevel=2)
     return result
@@ -321,10 +334,13 @@ def _write_all(tmp: Path, out: Path, rig: Rig, plans: list[_Plan], sampler: Any,
                path: tuple[np.ndarray, np.ndarray], diameter: float, *, noise: float, seed: int,
                progress: bool, distractors: int, crf: int, preset: str, write_rrd: bool,
                timings: dict[str, float], field_scene: FieldScene | None, thrower: Thrower | None,
-               hold: float, bitrate: float | None, rolling_shutter: float) -> RenderResult:
+               hold: float, bitrate: float | None, rolling_shutter: float,
+               markers: tuple[FieldMarker, ...] = ()) -> RenderResult:
     cams = tuple(p.camera.with_(video=f"{p.camera.name}.mp4") for p in plans)
     out_rig = Rig(cams, base_dir=out.resolve())
     save_rig(out_rig, tmp / "rig.json")
+    if markers:
+        write_markers_csv(tmp / "markers.csv", cams, markers)
     truths = [pixel_truth(p.camera, p.states, diameter) for p in plans]
     extras = []  # per camera: held, occluded, jitter (nf, 2), gain
     for ci, (p, tr) in enumerate(zip(plans, truths, strict=True)):
@@ -349,7 +365,8 @@ def _write_all(tmp: Path, out: Path, rig: Rig, plans: list[_Plan], sampler: Any,
             video = tmp / f"{p.camera.name}.mp4"
             if field_scene is None:
                 _render_camera(video, p, diameter, noise=noise, seed=seed, index=ci, walkers=walkers,
-                               crf=crf, preset=preset, bitrate=bitrate, bar=bar, timings=timings)
+                               crf=crf, preset=preset, bitrate=bitrate, bar=bar, timings=timings,
+                               markers=markers)
             else:
                 extras[ci][1] = render_field_camera(
                     video, p, diameter, scene=field_scene, thrower=thrower,
@@ -407,11 +424,12 @@ def _people(field_scene: FieldScene, seed: int) -> list[Walkers]:
 
 def _render_camera(path: Path, plan: _Plan, diameter: float, *, noise: float, seed: int, index: int,
                    walkers: Walkers | None, crf: int, preset: str, bitrate: float | None, bar: Any,
-                   timings: dict[str, float]) -> None:
+                   timings: dict[str, float], markers: tuple[FieldMarker, ...] = ()) -> None:
     """Stream one camera's frames into ``path``: cached background, repaint only dirty boxes."""
     cam = plan.camera
     t0 = time.perf_counter()
     bg = render_background(cam, seed=seed)
+    paint_markers(bg, cam, markers)
     buf = bg.copy()
     scratch = np.empty_like(bg)
     sensor = SensorNoise(noise, cam.image_size, seed=seed * 1000 + index)
