@@ -179,9 +179,7 @@ def _run(args: argparse.Namespace) -> int:
     rig = _build_rig(args)
     look = _field(args)
     if args.board is not None:
-        if look is not None or args.markers:
-            raise ValueError("--board films a board clip: --scene field and --markers apply to throws")
-        return _run_board(args, rig)
+        return _run_board(args, rig, field=look is not None)
     throw = REFERENCE_THROW if args.throw is None else parse_throw(args.throw)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
@@ -200,14 +198,15 @@ def _run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _run_board(args: argparse.Namespace, rig: Rig) -> int:
+def _run_board(args: argparse.Namespace, rig: Rig, *, field: bool) -> int:
     """``--board``: one board clip per camera, OUT/<camera>/ (see synthetic_video.board)."""
     from dynamics.cliutil import atomic_output_dir
 
     from .board import render_board
 
-    if args.markers or args.throw is not None:
-        raise ValueError("--board renders a calibration clip: --markers and --throw do not apply")
+    if args.markers or args.throw is not None or field:
+        raise ValueError("--board renders a calibration clip: --markers, --throw and --scene field "
+                         "do not apply")
     with atomic_output_dir(args.out, overwrite=args.overwrite) as tmp:
         for cam in rig:
             res = render_board(cam, tmp / cam.name, board=args.board, duration=args.duration,

@@ -182,6 +182,9 @@ def test_render_throw_writes_board_clips_and_markers(tmp_path, capsys):
     assert render(["--out", str(tmp_path / "x"), "--board", "checkerboard:7x5:0.05", "--markers",
                    "--quiet"]) == 2
     assert "do not apply" in capsys.readouterr().err
+    assert render(["--out", str(tmp_path / "y"), "--markers", "--scene", "field", "--quiet"]) == 2
+    assert "clean scene only" in capsys.readouterr().err
+    assert not (tmp_path / "y").exists()
 
 
 def load_rig_file(path):
