@@ -186,11 +186,11 @@ def make_smoother(meas: list[Measurement], rig: Rig, *, shifts: np.ndarray | Non
 
 
 def smooth_measurements(meas: list[Measurement], rig: Rig, *,
-                        size_systematic: float = SIZE_SYSTEMATIC, rig_error: float = 0.0
-                        ) -> dict[str, Any]:
+                        size_systematic: float = SIZE_SYSTEMATIC, rig_error: float = 0.0,
+                        attitude: bool = True) -> dict[str, Any]:
     """3D recovery + noise estimation + RTS smoothing of 2D measurements (any cameras of the rig),
     and the disc's attitude (``"attitude"``: :class:`tracking.attitude.AttitudeResult`, None
-    without ellipses).
+    without ellipses or with ``attitude=False``).
 
     With one camera the positions' covariances (smoothed and raw) include
     :func:`size_scale_covariance` of a clip-common relative size error ``size_systematic``.
@@ -209,7 +209,7 @@ def smooth_measurements(meas: list[Measurement], rig: Rig, *,
         res.raw_cov += size_scale_covariance(res.raw_positions, centre, size_systematic)
     reproj = reprojection_errors(list(rig.cameras), groups, res.states[:, :3], res.used)
     att = track_attitude(meas, list(rig.cameras), rig.names, res.t, res.states, groups, res.used,
-                         radius=0.5 * _disc_diameter())
+                         radius=0.5 * _disc_diameter()) if attitude else None
     return {"groups": groups, "result": res, "reprojection": reproj, "centroid_shifts": shifts,
             "warnings": warnings, "consistency": consistency, "attitude": att}
 

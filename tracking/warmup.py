@@ -1,4 +1,4 @@
-"""Load the compiled back end in the background while the front end reads video.
+"""Load (or, on a fresh install, compile) the back end while the front end reads video.
 
 The first call of each numba kernel in a process loads it from numba's on-disk cache (about
 0.3 s for the smoother's kernels, much of it llvmlite linking). :func:`start_warmup` runs the
@@ -6,26 +6,37 @@ back end once on a small synthetic track seen by the rig's own cameras, in a dae
 those loads overlap the decoding and detection of the videos; :func:`tracking.track` joins it
 before smoothing. Its result is discarded and any failure is ignored: a kernel it did not reach
 loads on its first real use, as it would without the warm-up. It runs once per process.
+
+When the kernels are not cached yet (the first run of a fresh install: ~35 s of compiling,
+which holds the interpreter's lock and so would not overlap the detection in a thread), the
+thread first has two worker processes compile them, the smoother's and the attitude's kernels
+side by side (``python -m tracking.warmup RIG.json smoother|attitude``), each writing numba's
+cache; it then loads them as above. On two cores the compile and the detection run in parallel.
 """
 
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
+import tempfile
 import threading
+from pathlib import Path
 
 import numpy as np
 
-from .rig import Rig
+from .rig import Rig, load_rig, save_rig
 
 N_SAMPLES = 16
 DT = 0.01  # s
+PARTS = ("smoother", "attitude")  # kernel groups compiled by the worker processes
+WORKER_TIMEOUT = 600.0  # s: a worker still compiling then is abandoned (the thread compiles)
 _started = False
 
 
-def _synthetic_measurements(rig: Rig) -> list:
-    """Noisy 2D measurements of a short straight path in front of the cameras (all in view)."""
-    from .pipeline import Measurement, _disc_diameter
-
-    # the point closest to every camera's central ray (least squares), or 8 m along the ray
+def _path_frame(rig: Rig) -> tuple[np.ndarray, np.ndarray]:
+    """Centre (m) and unit direction of the synthetic path: the point closest to every camera's
+    central ray (least squares; one camera: 8 m along its ray), moving sideways to the rays."""
     A, b = np.zeros((3, 3)), np.zeros(3)
     rays = []
     for cam in rig:
@@ -39,11 +50,27 @@ def _synthetic_measurements(rig: Rig) -> list:
         centre = np.linalg.solve(A, b)
     side = np.cross(rays[0], [0.0, 0.0, 1.0])
     side /= max(np.linalg.norm(side), 1e-12)
+    return centre, side
+
+
+def _path_point(rig: Rig, k: int, *, centre: np.ndarray | None = None,
+                side: np.ndarray | None = None) -> np.ndarray:
+    """Sample ``k`` of the synthetic path: 0.1 m steps across the cameras' common view (m)."""
+    if centre is None or side is None:
+        centre, side = _path_frame(rig)
+    return centre + (k - N_SAMPLES / 2) * 0.1 * side
+
+
+def _synthetic_measurements(rig: Rig) -> list:
+    """Noisy 2D measurements of a short straight path in front of the cameras (all in view)."""
+    from .pipeline import Measurement, _disc_diameter
+
+    centre, side = _path_frame(rig)
     rng = np.random.default_rng(0)
     diameter = _disc_diameter()
     meas = []
     for k in range(N_SAMPLES):
-        X = centre + (k - N_SAMPLES / 2) * 0.1 * side
+        X = _path_point(rig, k, centre=centre, side=side)
         for cam in rig:
             uv = cam.project(X)[0] + rng.normal(0.0, 0.3, 2)
             depth = float(cam.to_camera(X)[0, 2])
@@ -54,15 +81,52 @@ def _synthetic_measurements(rig: Rig) -> list:
     return meas
 
 
-def _run(rig: Rig) -> None:
+def _run(rig: Rig, part: str = "all") -> None:
+    """Run the back end on the synthetic track: ``smoother`` (3D recovery, noise fit, RTS
+    smoother), ``attitude`` (the attitude's filter on the synthetic path) or ``all``."""
     try:
-        from .pipeline import smooth_measurements
+        from .pipeline import _disc_diameter, smooth_measurements
 
         meas = _synthetic_measurements(rig)
-        if all(np.isfinite([m.u, m.v, m.major]).all() for m in meas):
-            smooth_measurements(meas, rig)
+        if not all(np.isfinite([m.u, m.v, m.major]).all() for m in meas):
+            return
+        if part == "attitude":
+            from .attitude import estimate_attitude
+
+            names = rig.names
+            t = np.array(sorted({m.t - rig[m.camera].time_offset for m in meas}))
+            X = np.array([_path_point(rig, k) for k in range(N_SAMPLES)])
+            V = np.gradient(X, DT, axis=0)
+            estimate_attitude(list(rig.cameras), t, X, V, np.array([m.frame for m in meas]),
+                              np.array([names.index(m.camera) for m in meas]),
+                              np.array([[m.u, m.v] for m in meas]), np.array([m.major for m in meas]),
+                              np.array([m.minor for m in meas]), np.array([m.angle for m in meas]),
+                              radius=0.5 * _disc_diameter())
+        else:
+            smooth_measurements(meas, rig, attitude=part == "all")
     except Exception:  # noqa: BLE001 - a warm-up only; the real call reports real errors
         pass
+
+
+def _compile_in_workers(rig: Rig) -> None:
+    """Compile the kernel groups :data:`PARTS` in parallel worker processes (numba caches them
+    beside the source, where this process then loads them). Failures are ignored."""
+    root = str(Path(__file__).resolve().parents[1])
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([root, os.environ.get("PYTHONPATH", "")])}
+    with tempfile.TemporaryDirectory(prefix="disctrack-warmup-") as tmp:
+        path = Path(tmp) / "rig.json"
+        save_rig(rig, path)
+        try:
+            procs = [subprocess.Popen([sys.executable, "-m", "tracking.warmup", str(path), part],
+                                      env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+                     for part in PARTS]
+        except OSError:
+            return
+        for p in procs:
+            try:
+                p.wait(timeout=WORKER_TIMEOUT)
+            except subprocess.TimeoutExpired:
+                p.kill()
 
 
 def backend_kernels() -> tuple:
@@ -92,6 +156,17 @@ def start_warmup(rig: Rig) -> threading.Thread | None:
     if _started:
         return None
     _started = True
-    th = threading.Thread(target=_run, args=(rig,), name="disctrack-warmup", daemon=True)
+    from dynamics.jitcache import is_cached
+
+    def work() -> None:
+        if not is_cached(backend_kernels()):
+            _compile_in_workers(rig)
+        _run(rig)
+
+    th = threading.Thread(target=work, name="disctrack-warmup", daemon=True)
     th.start()
     return th
+
+
+if __name__ == "__main__":  # a worker of _compile_in_workers: RIG.json PART
+    _run(load_rig(sys.argv[1]), sys.argv[2])
