@@ -22,7 +22,7 @@ from dynamics import REFERENCE_THROW
 from synthetic_video import render_throw, stereo_rig
 from synthetic_video.board import render_board
 from synthetic_video.rrd import rrd_contents
-from tracking import Rig, load_rig, track
+from tracking import Rig, load_rig, save_rig, track
 from tracking.calibrate import rotation_error_deg, undistortion_field
 from tracking.calibrate.cli import main
 from tracking.calibrate.covariance import image_grid
@@ -161,3 +161,97 @@ def test_track_with_the_calibrated_rig_follows_the_flight(scene, calibrated, tmp
     assert again["cam1"].time_offset == pytest.approx(load_rig(calibrated["rig"])["cam1"].time_offset,
                                                       abs=2e-4)
     assert again.video_path(again["cam0"]).is_file()  # videos re-anchored at the new file
+
+
+# ---- the calibration's stated error carried into the track's sigma (rig_error_px) -----------
+
+def _volume_shift_px(got, true, xyz) -> float:
+    """RMS per image coordinate of the image shift between two cameras over points ``xyz``."""
+    d = got.project(xyz) - true.project(xyz)
+    return float(np.sqrt(np.nanmean(d**2)))
+
+
+@pytest.fixture(scope="module")
+def stated(scene, calibrated):
+    """Poses from clicks 1.5 px off the targets, used as clicked (``--no-refine``): each pose is
+    off by about its stated std. cam1's clock is set to the truth so that the pose's (and the
+    lens') stated error is the only rig error. Returns the rig with ``rig_error_px``, the same
+    rig without it, and the detections of a track of it."""
+    root = scene["root"]
+    rng = np.random.default_rng(21)
+    with (scene["throw"].out / "markers.csv").open() as fh:
+        rows = list(csv.DictReader(fh))
+    points = root / "clicks.csv"
+    with points.open("w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["camera", "u", "v", "X", "Y", "Z"])
+        for r in rows:
+            w.writerow([r["camera"], float(r["u"]) + rng.normal(0, 1.5), float(r["v"]) + rng.normal(0, 1.5),
+                        r["X"], r["Y"], r["Z"]])
+    rig_path = root / "stated.json"
+    base = load_rig(calibrated["rig"])
+    save_rig(Rig(tuple(c.with_(time_offset=OFFSET if c.name == "cam1" else 0.0) for c in base)), rig_path)
+    for name in ("cam0", "cam1"):
+        assert main(["pose", "--intrinsics", str(calibrated["cam"]), "--camera", name, "--points",
+                     str(points), "--video", str(scene["throw"].videos[name]), "--no-refine",
+                     "--out", str(rig_path), "--no-rrd", "--quiet"]) == 0
+    rig = load_rig(rig_path)
+    plain = root / "plain.json"
+    save_rig(Rig(tuple(c.with_(rig_error_px=0.0) for c in rig), base_dir=rig.base_dir), plain)
+    without = track(rig=plain, out=root / "plain_track", recording=False)
+    return {"rig": rig, "path": rig_path, "plain": plain, "without": without,
+            "detections": root / "plain_track" / "measurements.csv"}
+
+
+def _z_rms(scene, tr) -> float:
+    """RMS of the smoothed track's normalised errors (truth - estimate) / sigma, axes pooled."""
+    with (scene["throw"].out / "truth.csv").open() as fh:
+        rows = [r for r in csv.DictReader(fh) if r["camera"] == "cam0"]
+    t = np.array([float(r["t"]) for r in rows])
+    xyz = np.array([[float(r[k]) for k in "xyz"] for r in rows])
+    flying = tr.t < 1.4
+    truth = np.column_stack([np.interp(tr.t[flying], t, xyz[:, i]) for i in range(3)])
+    return float(np.sqrt(np.mean(((truth - tr.positions[flying]) / tr.sigma[flying]) ** 2)))
+
+
+def test_pose_states_its_projection_error(scene, stated):
+    """``rig_error_px`` is filled, with its parts in the report, and is the size of what the
+    pose (and lens) errors actually do to the image over the volume above the markers."""
+    from tracking.calibrate.pose import seen_volume
+
+    report = json.loads(stated["path"].with_name("stated.calibrate.json").read_text())["pose"]
+    stated_px, actual_px = [], []
+    for true in scene["truth"]:
+        got = stated["rig"][true.name]
+        parts = report[true.name]["rig_error_px"]
+        assert got.rig_error_px == pytest.approx(parts["total_px"])
+        assert parts["pose_px"] > 0 and parts["intrinsics_px"] > 0  # the intrinsics came from a board
+        assert parts["total_px"] == pytest.approx(math.hypot(parts["pose_px"], parts["intrinsics_px"]))
+        vol = seen_volume(np.array(report[true.name]["xyz"]))
+        stated_px.append(got.rig_error_px)
+        actual_px.append(_volume_shift_px(got, true, vol))  # the calibrated camera against the truth
+    ratio = math.sqrt(np.mean(np.square(actual_px)) / np.mean(np.square(stated_px)))
+    print(f"stated {stated_px} px, actual {actual_px} px, ratio {ratio:.2f}")
+    assert 0.25 < ratio < 4.0, (stated_px, actual_px)
+
+
+def test_track_carries_the_stated_error(scene, stated, tmp_path):
+    """The track of the rig with ``rig_error_px`` includes it (and says so) and is not
+    overconfident against the truth; the field acts exactly as ``--rig-error`` of its RMS, and
+    a rig without it tracks as before (no stated rig error)."""
+    rig, det = stated["rig"], stated["detections"]
+    tr = track(detections=det, rig=stated["path"], recording=False)
+    block = tr.summary["rig_error"]
+    rms = math.sqrt(np.mean([c.rig_error_px**2 for c in rig]))
+    assert block["stated_from"] == "rig"
+    assert block["stated_px"] == pytest.approx(rms) == pytest.approx(rig.stated_rig_error)
+    assert block["sigma_px"] >= rms * (1 - 1e-9)
+    assert _z_rms(scene, tr) <= 1.5
+    as_option = track(detections=det, rig=stated["plain"], rig_error=rms, recording=False)
+    assert np.array_equal(as_option.positions, tr.positions)
+    assert np.array_equal(as_option.cov, tr.cov)
+    assert as_option.summary["rig_error"]["stated_from"] == "option"
+    without = stated["without"]
+    assert without.summary["rig_error"] is None or without.summary["rig_error"]["stated_from"] is None
+    print(f"z RMS with the stated rig error {_z_rms(scene, tr):.2f}, without {_z_rms(scene, without):.2f}; "
+          f"stated {[round(c.rig_error_px, 3) for c in rig]} px, sigma_rig {block['sigma_px']:.3f} px")

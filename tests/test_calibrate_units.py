@@ -6,7 +6,8 @@
 * the sharpness measure matches the analytic 10-90 % width of a Gaussian-blurred edge,
 * the saddle refinement finds a tilted ground target's centre from a clumsy click,
 * the pose solver recovers an exact pose, and its stated covariance matches the scatter of
-  poses over repeated pixel noise,
+  poses over repeated pixel noise, and so does its propagation to the image of the volume above
+  the points (``rig_error_px``); that field survives the rig file's round trip,
 * the time offset of two cameras filming one simulated flight is recovered, its stated standard
   deviation matches the scatter over noise seeds, and a pose error is absorbed by the joint
   estimate with the poses' covariance.
@@ -25,7 +26,7 @@ from dynamics.cliutil import atomic_output_files
 from synthetic_video import stereo_rig
 from synthetic_video.board import render_board
 from synthetic_video.markers import paint_markers
-from tracking import Camera, Rig
+from tracking import Camera, Rig, load_rig, save_rig
 from tracking.calibrate import (
     Board,
     PointSet,
@@ -34,7 +35,7 @@ from tracking.calibrate import (
     rotation_error_deg,
     solve_pose,
 )
-from tracking.calibrate.pose import check_points
+from tracking.calibrate.pose import check_points, projection_std_px, seen_volume
 from tracking.video import iter_frames
 
 LENS = [-0.28, 0.09, 0.0012, -0.0008, 0.0]  # a wide phone lens
@@ -133,6 +134,45 @@ def test_pose_is_exact_and_its_covariance_matches_the_scatter():
         stated.append(res.std_centre_m)
     ratio = np.std(errs, axis=0) / np.sqrt(np.mean(np.square(stated), axis=0))
     assert np.all((ratio > 0.75) & (ratio < 1.3)), ratio
+
+
+def test_projection_std_matches_the_scatter_of_the_image_over_the_volume():
+    """The pose covariance propagated to the image of points over the surveyed points' span at
+    heights 0-3 m against the actual image shifts of 150 poses solved from noisy pixels."""
+    cam = stereo_rig(resolution=(1280, 720))[0].with_(dist=[-0.1, 0.04, 0, 0, 0])
+    bare = cam.with_(R=np.eye(3), t=np.zeros(3))
+    pts = _field_points(cam)
+    vol = seen_volume(pts.xyz)
+    assert vol[:, 2].min() == 0.0 and vol[:, 2].max() == 3.0
+    uv = cam.project(vol)
+    seen = np.isfinite(uv).all(axis=1) & cam.in_view(np.nan_to_num(uv, nan=-1.0))
+    assert seen.sum() > 20
+    rng = np.random.default_rng(2)
+    shifts, stated = [], []
+    for _ in range(150):
+        noisy = PointSet(cam.name, pts.uv + rng.normal(0, 0.5, pts.uv.shape), pts.xyz)
+        res = solve_pose(bare, noisy, min_sigma_px=0.0)
+        shifts.append(res.camera.project(vol[seen]) - uv[seen])
+        stated.append(projection_std_px(res.camera, res.covariance, vol))
+    ratio = math.sqrt(np.mean(np.square(shifts)) / np.mean(np.square(stated)))
+    assert 0.8 < ratio < 1.25, ratio
+
+
+def test_rig_error_px_round_trip(tmp_path):
+    """``rig_error_px`` is read and written by the rig file; absent it is 0 and not written (the
+    file of a rig without it is unchanged); bad values are refused."""
+    cam = _camera()
+    entry = cam.to_dict()
+    assert "rig_error_px" not in entry and Camera.from_dict(entry).rig_error_px == 0.0
+    rig = Rig((cam.with_(rig_error_px=0.8), cam.with_(name="cam1", t=[1.0, 0, 0], rig_error_px=0.6)))
+    save_rig(rig, tmp_path / "rig.json")
+    back = load_rig(tmp_path / "rig.json")
+    assert [c.rig_error_px for c in back] == [0.8, 0.6]
+    assert back.stated_rig_error == pytest.approx(math.sqrt((0.8**2 + 0.6**2) / 2))
+    assert Rig((cam,)).stated_rig_error == 0.0
+    for bad in (-0.1, float("nan"), "big"):
+        with pytest.raises(ValueError, match="rig_error_px"):
+            Camera.from_dict({**entry, "rig_error_px": bad})
 
 
 @pytest.mark.parametrize("case,message", [

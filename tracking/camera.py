@@ -62,6 +62,10 @@ class Camera:
         Flight time of frame 0, s (frame k is at ``time_offset + k / fps``).
     video : str or None
         Video file, relative to the rig file.
+    rig_error_px : float
+        The calibration's stated 1-sigma error of this camera's projection, px per image
+        coordinate (``calibrate pose`` fills it: docs/calibrate.md); ``track`` includes it in
+        sigma as a rig error floor. 0 (the rig file's field absent): nothing stated.
     """
 
     name: str
@@ -74,6 +78,7 @@ class Camera:
     exposure: float = 0.0
     time_offset: float = 0.0
     video: str | None = None
+    rig_error_px: float = 0.0
 
     def __post_init__(self) -> None:
         if not isinstance(self.name, str) or not self.name:
@@ -108,6 +113,13 @@ class Camera:
             raise ValueError(f"{where}: exposure must be in [0, 1/fps] s, got {self.exposure}")
         object.__setattr__(self, "exposure", exposure)
         object.__setattr__(self, "time_offset", float(self.time_offset))
+        try:
+            rig_error = float(self.rig_error_px)
+        except (TypeError, ValueError):
+            rig_error = float("nan")
+        if not math.isfinite(rig_error) or rig_error < 0:
+            raise ValueError(f"{where}: rig_error_px must be a pixel error >= 0, got {self.rig_error_px}")
+        object.__setattr__(self, "rig_error_px", rig_error)
 
     # ---- geometry -------------------------------------------------------------------------
     @property
@@ -234,6 +246,8 @@ class Camera:
         }
         if self.video is not None:
             d["video"] = self.video
+        if self.rig_error_px > 0:  # absent = 0: rigs without a stated error are written as before
+            d["rig_error_px"] = self.rig_error_px
         return d
 
     @classmethod
@@ -245,7 +259,7 @@ class Camera:
         missing = [k for k in required if k not in d]
         if missing:
             raise ValueError(f"camera {name!r}: missing field(s) {', '.join(missing)}")
-        known = set(required) | {"exposure", "time_offset", "video"}
+        known = set(required) | {"exposure", "time_offset", "video", "rig_error_px"}
         unknown = sorted(set(d) - known)
         if unknown:
             raise ValueError(f"camera {name!r}: unknown field(s) {', '.join(unknown)}")
@@ -253,4 +267,5 @@ class Camera:
             name=d["name"], image_size=tuple(d["image_size"]), K=d["K"], dist=d["dist"],
             R=d["R"], t=d["t"], fps=d["fps"], exposure=d.get("exposure", 0.0),
             time_offset=d.get("time_offset", 0.0), video=d.get("video"),
+            rig_error_px=d.get("rig_error_px", 0.0),
         )

@@ -49,7 +49,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--rig-error", type=float, default=None, metavar="PX",
                    help="two or more cameras: the rig's calibration error (px per camera "
                    "coordinate, e.g. its reprojection RMS) that sigma includes at least (default: "
-                   "only what the cameras' disagreement shows)")
+                   "the RMS of the rig's rig_error_px, which calibrate pose writes, and what the "
+                   "cameras' disagreement shows)")
     return p
 
 

@@ -266,7 +266,9 @@ def track(videos: Sequence[str | os.PathLike] = (), *, rig: Rig | str | os.PathL
         Two or more cameras: a rig error (px, each camera coordinate) that sigma includes at
         least, e.g. the calibration's reprojection RMS; the data can show only the part of a
         rig error that crosses the epipolar lines (see ``docs/rig_errors.md``). Default 0: the
-        rig error the data show, if any.
+        rig error the data show, if any. A rig whose cameras state their calibration's error
+        (``rig_error_px``, written by ``calibrate pose``) raises it to their RMS
+        (:attr:`Rig.stated_rig_error`); ``track.json``'s ``rig_error`` says which was used.
     disc_px : (float, float), optional
         The disc's plausible full major axis in the videos, px (instead of the rig's range
         of 2-150 m, or the image-based one without a rig).
@@ -341,7 +343,10 @@ def track(videos: Sequence[str | os.PathLike] = (), *, rig: Rig | str | os.PathL
                                   recording=recording)
         return tr
 
-    sm = smooth_measurements(meas, rig, size_systematic=size_systematic, rig_error=rig_error)
+    # the least rig error in sigma: the option's, or the one the rig's calibration states
+    from_rig = min(rig.stated_rig_error, SIGMA_RIG_RANGE[1]) if len(rig) >= 2 else 0.0
+    floor = max(rig_error, from_rig)
+    sm = smooth_measurements(meas, rig, size_systematic=size_systematic, rig_error=floor)
     summary["warnings"] = summary["warnings"] + sm["warnings"]  # rig sanity, detection, track
     summary["consistency"] = sm["consistency"]
     res, groups, reproj = sm["result"], sm["groups"], sm["reprojection"]
@@ -394,7 +399,13 @@ def track(videos: Sequence[str | os.PathLike] = (), *, rig: Rig | str | os.PathL
         # stated), in every sigma; correlated over tau_s (the fit's raw_correlation holds it
         # approximately, as its correlated share)
         "rig_error": {"sigma_px": res.noise.sigma_rig, "tau_s": res.noise.tau_rig,
-                      "stated_px": rig_error,
+                      "stated_px": floor,
+                      # where stated_px came from: "option" (--rig-error / rig_error), "rig"
+                      # (the RMS over cameras of the rig file's rig_error_px), or None
+                      "stated_from": None if floor == 0 else "option" if rig_error >= from_rig
+                      else "rig",
+                      "option_px": rig_error,
+                      "rig_px": {c.name: c.rig_error_px for c in rig}, "rig_rms_px": from_rig,
                       "model": "each camera coordinate's image of the disc is displaced by a "
                                "Gauss-Markov error of std sigma_px and correlation time tau_s, "
                                "independent between cameras and coordinates (tracking.noise_fit)"}

@@ -8,6 +8,9 @@
       "fps": 120.0, "exposure": 0.002, "time_offset": 0.0, "video": "cam0.mp4"}]}
 
 ``video`` is relative to the rig file; ``exposure``, ``time_offset`` and ``video`` optional.
+``rig_error_px`` (optional, default 0) is the calibration's stated 1-sigma error of the
+camera's projection, px per image coordinate (written by ``calibrate pose``); ``track`` takes
+:func:`stated_rig_error` of it as the least rig error in sigma.
 
 :func:`check_rig` looks for rigs that cannot be right before anything is tracked.
 """
@@ -77,6 +80,17 @@ class Rig:
             return None
         p = Path(cam.video)
         return p if p.is_absolute() or self.base_dir is None else self.base_dir / p
+
+    @property
+    def stated_rig_error(self) -> float:
+        """The rig error its cameras' calibrations state, px per camera coordinate: the RMS of
+        every camera's ``rig_error_px`` (0 where absent).
+
+        The tracker's rig error model has one ``sigma_rig`` for every camera coordinate; the
+        RMS over the cameras keeps the sum of their variances, which is what a triangulated
+        point's error adds up (for cameras that see it alike).
+        """
+        return float(np.sqrt(np.mean([c.rig_error_px**2 for c in self.cameras])))
 
     def to_dict(self) -> dict[str, Any]:
         return {"cameras": [c.to_dict() for c in self.cameras]}

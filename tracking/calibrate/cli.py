@@ -18,6 +18,7 @@ from __future__ import annotations
 import argparse
 import os
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -219,6 +220,9 @@ def _pose(args: argparse.Namespace) -> int:
         pts = PointSet(name, np.vstack([pts.uv, on.uv]), np.vstack([pts.xyz, on.xyz]),
                        pts.lines + (0,) * len(on.uv))
     pose = solve_pose(cam, pts)
+    intr_entry = files.load_report(args.intrinsics).get("intrinsics", {}).get(intr_name)
+    stated = files.stated_error(pose, intr_entry)
+    pose = replace(pose, camera=pose.camera.with_(rig_error_px=stated["total_px"]))
     cams = [c for c in rig] if rig is not None else []
     cams = [pose.camera if c.name == name else c for c in cams] + \
         ([pose.camera] if name not in [c.name for c in cams] else [])
@@ -227,10 +231,10 @@ def _pose(args: argparse.Namespace) -> int:
                                dropped=dropped, video=video_rel,
                                frame=args.frame if args.video is not None else None,
                                frame_time=frame_time)
+    entry["rig_error_px"] = stated
     warns = entry["warnings"]
     report = files.load_report(out) if rig is not None else {}
     report.setdefault("pose", {})[name] = entry
-    intr_entry = files.load_report(args.intrinsics).get("intrinsics", {}).get(intr_name)
     if intr_entry is not None:
         report.setdefault("intrinsics", {})[name] = intr_entry
     report["warnings"] = files.collect_warnings(report)
@@ -240,7 +244,8 @@ def _pose(args: argparse.Namespace) -> int:
     c = pose.camera.center
     print(f"wrote {out}: {name} at ({c[0]:.3f}, {c[1]:.3f}, {c[2]:.3f}) m +- "
           f"{1000 * max(pose.std_centre_m):.0f} mm, {pose.std_rotation_deg:.3f} deg; "
-          f"{len(pts.xyz)} points, RMS {pose.rms_px:.2f} px")
+          f"{len(pts.xyz)} points, RMS {pose.rms_px:.2f} px; rig_error_px {stated['total_px']:.2f} "
+          f"(pose {stated['pose_px']:.2f}, intrinsics {stated['intrinsics_px']:.2f})")
     return 0
 
 

@@ -20,6 +20,7 @@ import numpy as np
 from ..camera import Camera
 from ..report import warning
 from .covariance import field_std, image_grid
+from .pose import HEIGHT_M, projection_std_px, seen_volume
 
 #: Coverage of the image below which a board clip is flagged.
 MIN_COVERAGE = 0.6
@@ -148,6 +149,27 @@ def pose_summary(pose, *, refined: bool, dropped: list[int], video: str | None, 
             "no video; give the throw video to set both", camera=pose.camera.name))
     entry["warnings"] = warns
     return entry
+
+
+def stated_error(pose, intrinsics: dict[str, Any] | None) -> dict[str, Any]:
+    """The calibration's stated 1-sigma error of a posed camera's projection, px per image
+    coordinate: the camera's ``rig_error_px`` and its parts (the report's ``rig_error_px``).
+
+    ``pose_px``: the pose covariance propagated to the image of points over the volume above
+    the surveyed points (their x-y span, heights 0 to :data:`HEIGHT_M`;
+    :func:`projection_std_px`). ``intrinsics_px``: the intrinsics' ``mapping_std_px`` RMS (a
+    length over the image, so / sqrt 2 per coordinate), where the intrinsics came from
+    ``calibrate intrinsics`` (``intrinsics``: their report entry; 0 otherwise). ``total_px`` is
+    the two in quadrature.
+    """
+    vol = seen_volume(pose.points.xyz)
+    pose_px = projection_std_px(pose.camera, pose.covariance, vol)
+    mapping = (intrinsics or {}).get("mapping_std_px", {}).get("rms")
+    intr_px = float(mapping) / math.sqrt(2.0) if mapping is not None else 0.0
+    return {"total_px": math.hypot(pose_px, intr_px), "pose_px": pose_px, "intrinsics_px": intr_px,
+            "intrinsics_from": "mapping_std_px" if mapping is not None else None,
+            "volume_m": {"x": [vol[:, 0].min(), vol[:, 0].max()], "y": [vol[:, 1].min(), vol[:, 1].max()],
+                         "z": [0.0, HEIGHT_M]}}
 
 
 def pose_covariances(report: dict[str, Any]) -> dict[str, np.ndarray]:

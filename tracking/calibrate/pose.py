@@ -32,6 +32,8 @@ from ..camera import Camera
 
 POINT_COLUMNS = ("camera", "u", "v", "X", "Y", "Z")
 MIN_POINTS = 4
+#: Height of the volume above the surveyed points over which a pose's error is stated, m.
+HEIGHT_M = 3.0
 
 
 @dataclass(frozen=True)
@@ -278,6 +280,39 @@ def solve_pose(camera: Camera, points: PointSet, *, min_sigma_px: float = 0.1) -
     return PoseResult(camera=posed, residuals=res, rms_px=rms, covariance=cov,
                       std_rotation_deg=float(np.degrees(math.sqrt(max(np.trace(cov[:3, :3]), 0.0)))),
                       std_centre_m=std_c, points=points)
+
+
+def seen_volume(xyz: Any, *, height_m: float = HEIGHT_M, n: int = 7) -> np.ndarray:
+    """Points (k, 3) spread over the volume above the surveyed points, field frame, m.
+
+    A grid of ``n x n`` over the surveyed points' x-y bounding box at heights
+    ``0 .. height_m`` (4 levels): where a disc flies in front of a camera posed on them.
+    """
+    xyz = np.asarray(xyz, dtype=np.float64).reshape(-1, 3)
+    lo, hi = xyz.min(axis=0), xyz.max(axis=0)
+    gx, gy, gz = np.meshgrid(np.linspace(lo[0], hi[0], n), np.linspace(lo[1], hi[1], n),
+                             np.linspace(0.0, float(height_m), 4), indexing="ij")
+    return np.column_stack([gx.ravel(), gy.ravel(), gz.ravel()])
+
+
+def projection_std_px(camera: Camera, cov: Any, xyz: Any) -> float:
+    """The pose covariance's effect on the camera's image of points ``xyz`` (k, 3), field m:
+    RMS over the points in front of the camera and inside its image, and over u and v, of the
+    first-order std ``sqrt(diag(J cov J^T))``, px per image coordinate.
+
+    ``J`` is :func:`cv2.projectPoints`' Jacobian of ``(u, v)`` with respect to ``(rvec, t)``;
+    ``cov`` (6, 6) the pose's covariance (:attr:`PoseResult.covariance`). Points the camera does
+    not see are left out (all are used if it sees none).
+    """
+    pts = np.ascontiguousarray(np.asarray(xyz, dtype=np.float64).reshape(-1, 3))
+    uv = camera.project(pts)
+    seen = np.isfinite(uv).all(axis=1) & camera.in_view(np.nan_to_num(uv, nan=-1.0))
+    if seen.any():
+        pts = pts[seen]
+    _, jac = cv2.projectPoints(pts, camera.rvec, camera.t, camera.K, camera.dist)
+    J = np.asarray(jac, dtype=np.float64)[:, :6]
+    var = np.einsum("ni,ij,nj->n", J, np.asarray(cov, dtype=np.float64), J)
+    return float(np.sqrt(np.mean(np.maximum(var, 0.0))))
 
 
 def _centre(p: np.ndarray) -> np.ndarray:
