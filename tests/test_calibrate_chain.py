@@ -112,10 +112,24 @@ def test_poses_match_the_truth(scene, calibrated):
         assert got.fps == pytest.approx(cam.fps)
 
 
-def test_time_offset_matches_the_truth(calibrated):
+def test_time_offset_matches_the_truth(scene, calibrated):
     rig = load_rig(calibrated["rig"])
     report = json.loads(calibrated["rig"].with_name("rig.calibrate.json").read_text())
     est = report["time_offset"]["cameras"]["cam1"]
+    # its std enters cam1's stated projection error through the disc's image speed (truth: the
+    # rendered centre's pixels, median over consecutive frames)
+    stated = est["rig_error_px"]
+    with (scene["throw"].out / "truth.csv").open() as fh:
+        rows = [r for r in csv.DictReader(fh) if r["camera"] == "cam1" and r["u"] not in ("", "nan")]
+    tuv = np.array([[float(r[k]) for k in ("t", "u", "v")] for r in rows])
+    inside = scene["truth"]["cam1"].in_view(tuv[:, 1:])
+    speed = np.hypot(*np.diff(tuv[:, 1:], axis=0).T) / np.diff(tuv[:, 0])
+    speed = float(np.median(speed[inside[1:] & inside[:-1]]))
+    assert stated["image_speed_px_s"] == pytest.approx(speed, rel=0.1)
+    assert stated["time_px"] == pytest.approx(stated["image_speed_px_s"] * est["std_s"] / math.sqrt(2))
+    assert stated["before_px"] == pytest.approx(report["pose"]["cam1"]["rig_error_px"]["total_px"])
+    assert rig["cam1"].rig_error_px == pytest.approx(math.hypot(stated["before_px"], stated["time_px"]))
+    assert rig["cam0"].rig_error_px == pytest.approx(report["pose"]["cam0"]["rig_error_px"]["total_px"])
     assert rig["cam0"].time_offset == 0.0
     err = rig["cam1"].time_offset - OFFSET
     # at 640x360 only 4-5 targets refine and the poses are ~0.06 deg uncertain, which the

@@ -293,6 +293,12 @@ def _time_offset(args: argparse.Namespace) -> int:
                                              pose_cov=files.pose_covariances(report))
     reference = args.reference or rig.names[0]
     entry = files.offset_summary(results, reference=reference)
+    # each camera's stated projection error gets its clock's share (the disc's image speed x std)
+    stated = {r.camera: files.offset_error(meas, r, new_rig[r.camera], report) for r in results}
+    for name, e in stated.items():
+        entry["cameras"][name]["rig_error_px"] = e
+    new_rig = Rig(tuple(c.with_(rig_error_px=stated[c.name]["total_px"]) if c.name in stated else c
+                        for c in new_rig), base_dir=new_rig.base_dir)
     warns = entry["warnings"]
     report["time_offset"] = entry
     report["warnings"] = files.collect_warnings(report)
@@ -305,7 +311,8 @@ def _time_offset(args: argparse.Namespace) -> int:
     _print_warnings(warns)
     print(f"wrote {out}: " + "; ".join(
         f"{r.camera} time_offset {r.time_offset:+.5f} s +- {1000 * r.std:.2f} ms (shift "
-        f"{1000 * r.shift:+.2f} ms, {r.pairs} pairs, {r.rms_px:.2f} px RMS)" for r in results))
+        f"{1000 * r.shift:+.2f} ms, {r.pairs} pairs, {r.rms_px:.2f} px RMS), rig_error_px "
+        f"{stated[r.camera]['total_px']:.2f}" for r in results))
     return 0
 
 

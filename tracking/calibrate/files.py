@@ -172,6 +172,39 @@ def stated_error(pose, intrinsics: dict[str, Any] | None) -> dict[str, Any]:
                          "z": [0.0, HEIGHT_M]}}
 
 
+def image_speed_px_s(meas, camera: str) -> float:
+    """The disc's typical image speed in ``camera``, px/s: the median over consecutive
+    detections (at most 2.5 frame intervals apart) of ``|d(u, v)| / dt`` (0 with fewer than
+    two). The median keeps a stray detection's jump out."""
+    pts = sorted((m.t, m.u, m.v) for m in meas if m.camera == camera)
+    if len(pts) < 2:
+        return 0.0
+    a = np.asarray(pts, dtype=np.float64)
+    dt = np.diff(a[:, 0])
+    ok = dt > 0
+    if not ok.any():
+        return 0.0
+    ok &= dt <= 2.5 * np.median(dt[ok])
+    return float(np.median(np.hypot(*np.diff(a[:, 1:], axis=0)[ok].T) / dt[ok]))
+
+
+def offset_error(meas, result, camera: Camera, report: dict[str, Any]) -> dict[str, Any]:
+    """A camera's ``rig_error_px`` with its time offset's std added (the report's
+    ``time_offset.cameras.<camera>.rig_error_px``).
+
+    ``time_px``: the offset's std times the disc's image speed in that camera
+    (:func:`image_speed_px_s`), / sqrt 2 per coordinate; ``before_px``: the pose step's
+    ``total_px`` from the report (the camera's own ``rig_error_px`` where the report has no pose
+    of it); ``total_px``: the two in quadrature.
+    """
+    speed = image_speed_px_s(meas, result.camera)
+    time_px = speed * float(result.std) / math.sqrt(2.0)
+    pose = report.get("pose", {}).get(result.camera, {}).get("rig_error_px")
+    before = float(pose["total_px"]) if pose is not None else camera.rig_error_px
+    return {"total_px": math.hypot(before, time_px), "before_px": before, "time_px": time_px,
+            "image_speed_px_s": speed, "before_from": "pose" if pose is not None else "rig"}
+
+
 def pose_covariances(report: dict[str, Any]) -> dict[str, np.ndarray]:
     """The ``(rvec, t)`` covariance (6, 6) of every camera posed in a report."""
     out = {}
