@@ -32,9 +32,10 @@ import numpy as np
 from dynamics import REFERENCE_THROW
 from synthetic_video import render_throw, stereo_rig
 from synthetic_video.board import render_board
+from synthetic_video.markers import write_clicks
 from tracking import Rig, load_rig, save_rig, track
+from tracking.calibrate import seen_volume
 from tracking.calibrate.cli import main as calibrate
-from tracking.calibrate.pose import seen_volume
 
 SIZE = (640, 360)
 OFFSET = 0.0123
@@ -76,16 +77,8 @@ def figures(tr, truth) -> tuple[float, float]:
 
 def case(sc: dict, folder: Path, seed: int, click_px: float, *, flow: bool) -> dict:
     folder.mkdir(parents=True, exist_ok=True)
-    rng = np.random.default_rng(seed)
-    with (sc["throw"].out / "markers.csv").open() as fh:
-        rows = list(csv.DictReader(fh))
     points = folder / "clicks.csv"
-    with points.open("w", newline="") as fh:
-        w = csv.writer(fh)
-        w.writerow(["camera", "u", "v", "X", "Y", "Z"])
-        for r in rows:
-            w.writerow([r["camera"], float(r["u"]) + rng.normal(0, click_px),
-                        float(r["v"]) + rng.normal(0, click_px), r["X"], r["Y"], r["Z"]])
+    write_clicks(sc["throw"].out / "markers.csv", points, click_px=click_px, seed=seed)
     path = folder / "rig.json"
     if not flow:  # the true clocks: the pose's (and lens') stated error is the only rig error
         save_rig(Rig(tuple(c.with_(R=np.eye(3), t=np.zeros(3)) for c in sc["rig"])), path)

@@ -136,3 +136,19 @@ def write_markers_csv(path: str | os.PathLike, cameras: Sequence[Camera],
         w.writerow(MARKER_COLUMNS)
         for cam in cameras:
             w.writerows(marker_rows(cam, markers))
+
+
+def write_clicks(markers_csv: str | os.PathLike, path: str | os.PathLike, *, click_px: float,
+                 seed: int) -> None:
+    """A user's clicks of the markers: ``markers_csv``'s true pixels plus Gaussian error of
+    ``click_px`` px per coordinate (``numpy`` generator seeded by ``seed``), written as a
+    ``points.csv`` for ``calibrate pose`` (``camera,u,v,X,Y,Z``)."""
+    rng = np.random.default_rng(seed)
+    with open(markers_csv, newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    with open(path, "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(MARKER_COLUMNS[:6])
+        for r in rows:
+            w.writerow([r["camera"], float(r["u"]) + rng.normal(0, click_px),
+                        float(r["v"]) + rng.normal(0, click_px), r["X"], r["Y"], r["Z"]])

@@ -21,9 +21,10 @@ import pytest
 from dynamics import REFERENCE_THROW
 from synthetic_video import render_throw, stereo_rig
 from synthetic_video.board import render_board
+from synthetic_video.markers import write_clicks
 from synthetic_video.rrd import rrd_contents
 from tracking import Rig, load_rig, save_rig, track
-from tracking.calibrate import rotation_error_deg, undistortion_field
+from tracking.calibrate import rotation_error_deg, seen_volume, undistortion_field
 from tracking.calibrate.cli import main
 from tracking.calibrate.covariance import image_grid
 
@@ -59,16 +60,8 @@ def calibrated(scene):
     cam = root / "phone.json"
     assert main(["intrinsics", str(scene["board"].video), "--board", "checkerboard:9x6:0.04",
                  "--out", str(cam), "--quiet"]) == 0
-    rng = np.random.default_rng(0)
-    with (scene["throw"].out / "markers.csv").open() as fh:
-        rows = list(csv.DictReader(fh))
-    points = root / "points.csv"
-    with points.open("w", newline="") as fh:  # a user's clicks: 1.5 px off the targets' centres
-        w = csv.writer(fh)
-        w.writerow(["camera", "u", "v", "X", "Y", "Z"])
-        for r in rows:
-            w.writerow([r["camera"], float(r["u"]) + rng.normal(0, 1.5), float(r["v"]) + rng.normal(0, 1.5),
-                        r["X"], r["Y"], r["Z"]])
+    points = root / "points.csv"  # a user's clicks: 1.5 px off the targets' centres
+    write_clicks(scene["throw"].out / "markers.csv", points, click_px=1.5, seed=0)
     rig = root / "rig.json"
     for name in ("cam0", "cam1"):
         assert main(["pose", "--intrinsics", str(cam), "--camera", name, "--points", str(points),
@@ -192,16 +185,8 @@ def stated(scene, calibrated):
     lens') stated error is the only rig error. Returns the rig with ``rig_error_px``, the same
     rig without it, and the detections of a track of it."""
     root = scene["root"]
-    rng = np.random.default_rng(21)
-    with (scene["throw"].out / "markers.csv").open() as fh:
-        rows = list(csv.DictReader(fh))
     points = root / "clicks.csv"
-    with points.open("w", newline="") as fh:
-        w = csv.writer(fh)
-        w.writerow(["camera", "u", "v", "X", "Y", "Z"])
-        for r in rows:
-            w.writerow([r["camera"], float(r["u"]) + rng.normal(0, 1.5), float(r["v"]) + rng.normal(0, 1.5),
-                        r["X"], r["Y"], r["Z"]])
+    write_clicks(scene["throw"].out / "markers.csv", points, click_px=1.5, seed=21)
     rig_path = root / "stated.json"
     base = load_rig(calibrated["rig"])
     save_rig(Rig(tuple(c.with_(time_offset=OFFSET if c.name == "cam1" else 0.0) for c in base)), rig_path)
@@ -231,8 +216,6 @@ def _z_rms(scene, tr) -> float:
 def test_pose_states_its_projection_error(scene, stated):
     """``rig_error_px`` is filled, with its parts in the report, and is the size of what the
     pose (and lens) errors actually do to the image over the volume above the markers."""
-    from tracking.calibrate.pose import seen_volume
-
     report = json.loads(stated["path"].with_name("stated.calibrate.json").read_text())["pose"]
     stated_px, actual_px = [], []
     for true in scene["truth"]:

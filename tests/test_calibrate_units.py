@@ -31,11 +31,13 @@ from tracking.calibrate import (
     Board,
     PointSet,
     estimate_time_offsets,
+    projection_std_px,
     refine_points,
     rotation_error_deg,
+    seen_volume,
     solve_pose,
 )
-from tracking.calibrate.pose import check_points, projection_std_px, seen_volume
+from tracking.calibrate.pose import check_points
 from tracking.video import iter_frames
 
 LENS = [-0.28, 0.09, 0.0012, -0.0008, 0.0]  # a wide phone lens

@@ -8,9 +8,11 @@ from .pose import (
     PointSet,
     PoseResult,
     board_on_ground,
+    projection_std_px,
     read_points,
     refine_points,
     rotation_error_deg,
+    seen_volume,
     solve_pose,
 )
 from .time_offset import ImageTrack, PairOffset, estimate_offset, estimate_time_offsets, image_tracks
@@ -33,9 +35,11 @@ __all__ = [
     "image_grid",
     "image_tracks",
     "intrinsic_covariance",
+    "projection_std_px",
     "read_points",
     "refine_points",
     "rotation_error_deg",
+    "seen_volume",
     "solve_pose",
     "undistortion_field",
 ]
