@@ -195,13 +195,15 @@ def offset_error(meas, result, camera: Camera, report: dict[str, Any]) -> dict[s
     ``time_px``: the offset's std times the disc's image speed in that camera
     (:func:`image_speed_px_s`), / sqrt 2 per coordinate; ``before_px``: the pose step's
     ``total_px`` from the report (the camera's own ``rig_error_px`` where the report has no pose
-    of it); ``total_px``: the two in quadrature.
+    of it); ``total_px``: the two in quadrature (``before_px`` alone where the offset's std is
+    not finite; ``time_px`` is then null).
     """
     speed = image_speed_px_s(meas, result.camera)
     time_px = speed * float(result.std) / math.sqrt(2.0)
     pose = report.get("pose", {}).get(result.camera, {}).get("rig_error_px")
     before = float(pose["total_px"]) if pose is not None else camera.rig_error_px
-    return {"total_px": math.hypot(before, time_px), "before_px": before, "time_px": time_px,
+    total = math.hypot(before, time_px) if math.isfinite(time_px) else before
+    return {"total_px": total, "before_px": before, "time_px": time_px,
             "image_speed_px_s": speed, "before_from": "pose" if pose is not None else "rig"}
 
 
