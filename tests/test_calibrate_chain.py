@@ -5,7 +5,10 @@ Two identical phones (one lens model, so one board clip calibrates both) film a 
 ``calibrate`` command gets their intrinsics from the board clip, each pose from clicked marker
 pixels (the truth plus 1.5 px of error, refined in the throw video), and the time offset from
 the disc's tracks; every figure is checked against the renderer's truth, then ``track`` runs on
-the calibrated rig and its 3D track is checked against the true flight.
+the calibrated rig and its 3D track is checked against the true flight. Poses from clicks used
+as clicked (off by about their stated std) state their error in the rig (``rig_error_px``):
+its size is checked against what the pose and lens errors do to the image, and ``track``'s
+sigma with it against the true flight.
 """
 
 from __future__ import annotations
@@ -182,8 +185,9 @@ def _volume_shift_px(got, true, xyz) -> float:
 def stated(scene, calibrated):
     """Poses from clicks 1.5 px off the targets, used as clicked (``--no-refine``): each pose is
     off by about its stated std. cam1's clock is set to the truth so that the pose's (and the
-    lens') stated error is the only rig error. Returns the rig with ``rig_error_px``, the same
-    rig without it, and the detections of a track of it."""
+    lens') stated error is the only rig error. Returns the rig with ``rig_error_px`` (and its
+    file), the same rig without it (``plain``), the track of the videos with that one
+    (``without``) and its detections."""
     root = scene["root"]
     points = root / "clicks.csv"
     write_clicks(scene["throw"].out / "markers.csv", points, click_px=1.5, seed=21)
