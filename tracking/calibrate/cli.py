@@ -11,6 +11,9 @@ Examples::
 
 Each step writes its rig file (``cam0.json``, ``rig.json``), a report ``NAME.calibrate.json``
 (residuals, uncertainties, frames used) and a recording ``NAME.calibrate.rrd`` beside it.
+``pose`` and ``time-offset`` state each camera's projection error in the rig (``rig_error_px``,
+px per image coordinate: the pose's, the lens mapping's and the clock's uncertainty), which
+``track`` includes in sigma.
 """
 
 from __future__ import annotations
