@@ -11,6 +11,9 @@ Examples::
 
 Each step writes its rig file (``cam0.json``, ``rig.json``), a report ``NAME.calibrate.json``
 (residuals, uncertainties, frames used) and a recording ``NAME.calibrate.rrd`` beside it.
+``pose`` and ``time-offset`` state each camera's projection error in the rig (``rig_error_px``,
+px per image coordinate: the pose's, the lens mapping's and the clock's uncertainty), which
+``track`` includes in sigma.
 """
 
 from __future__ import annotations
@@ -18,6 +21,7 @@ from __future__ import annotations
 import argparse
 import os
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -219,6 +223,9 @@ def _pose(args: argparse.Namespace) -> int:
         pts = PointSet(name, np.vstack([pts.uv, on.uv]), np.vstack([pts.xyz, on.xyz]),
                        pts.lines + (0,) * len(on.uv))
     pose = solve_pose(cam, pts)
+    intr_entry = files.load_report(args.intrinsics).get("intrinsics", {}).get(intr_name)
+    stated = files.stated_error(pose, intr_entry)
+    pose = replace(pose, camera=pose.camera.with_(rig_error_px=stated["total_px"]))
     cams = [c for c in rig] if rig is not None else []
     cams = [pose.camera if c.name == name else c for c in cams] + \
         ([pose.camera] if name not in [c.name for c in cams] else [])
@@ -227,10 +234,10 @@ def _pose(args: argparse.Namespace) -> int:
                                dropped=dropped, video=video_rel,
                                frame=args.frame if args.video is not None else None,
                                frame_time=frame_time)
+    entry["rig_error_px"] = stated
     warns = entry["warnings"]
     report = files.load_report(out) if rig is not None else {}
     report.setdefault("pose", {})[name] = entry
-    intr_entry = files.load_report(args.intrinsics).get("intrinsics", {}).get(intr_name)
     if intr_entry is not None:
         report.setdefault("intrinsics", {})[name] = intr_entry
     report["warnings"] = files.collect_warnings(report)
@@ -240,7 +247,8 @@ def _pose(args: argparse.Namespace) -> int:
     c = pose.camera.center
     print(f"wrote {out}: {name} at ({c[0]:.3f}, {c[1]:.3f}, {c[2]:.3f}) m +- "
           f"{1000 * max(pose.std_centre_m):.0f} mm, {pose.std_rotation_deg:.3f} deg; "
-          f"{len(pts.xyz)} points, RMS {pose.rms_px:.2f} px")
+          f"{len(pts.xyz)} points, RMS {pose.rms_px:.2f} px; rig_error_px {stated['total_px']:.2f} "
+          f"(pose {stated['pose_px']:.2f}, intrinsics {stated['intrinsics_px']:.2f})")
     return 0
 
 
@@ -288,6 +296,12 @@ def _time_offset(args: argparse.Namespace) -> int:
                                              pose_cov=files.pose_covariances(report))
     reference = args.reference or rig.names[0]
     entry = files.offset_summary(results, reference=reference)
+    # each camera's stated projection error gets its clock's share (the disc's image speed x std)
+    stated = {r.camera: files.offset_error(meas, r, new_rig[r.camera], report) for r in results}
+    for name, e in stated.items():
+        entry["cameras"][name]["rig_error_px"] = e
+    new_rig = Rig(tuple(c.with_(rig_error_px=stated[c.name]["total_px"]) if c.name in stated else c
+                        for c in new_rig), base_dir=new_rig.base_dir)
     warns = entry["warnings"]
     report["time_offset"] = entry
     report["warnings"] = files.collect_warnings(report)
@@ -300,7 +314,8 @@ def _time_offset(args: argparse.Namespace) -> int:
     _print_warnings(warns)
     print(f"wrote {out}: " + "; ".join(
         f"{r.camera} time_offset {r.time_offset:+.5f} s +- {1000 * r.std:.2f} ms (shift "
-        f"{1000 * r.shift:+.2f} ms, {r.pairs} pairs, {r.rms_px:.2f} px RMS)" for r in results))
+        f"{1000 * r.shift:+.2f} ms, {r.pairs} pairs, {r.rms_px:.2f} px RMS), rig_error_px "
+        f"{stated[r.camera]['total_px']:.2f}" for r in results))
     return 0
 
 

@@ -20,6 +20,7 @@ import numpy as np
 from ..camera import Camera
 from ..report import warning
 from .covariance import field_std, image_grid
+from .pose import HEIGHT_M, projection_std_px, seen_volume
 
 #: Coverage of the image below which a board clip is flagged.
 MIN_COVERAGE = 0.6
@@ -148,6 +149,62 @@ def pose_summary(pose, *, refined: bool, dropped: list[int], video: str | None, 
             "no video; give the throw video to set both", camera=pose.camera.name))
     entry["warnings"] = warns
     return entry
+
+
+def stated_error(pose, intrinsics: dict[str, Any] | None) -> dict[str, Any]:
+    """The calibration's stated 1-sigma error of a posed camera's projection, px per image
+    coordinate: the camera's ``rig_error_px`` and its parts (the report's ``rig_error_px``).
+
+    ``pose_px``: the pose covariance propagated to the image of points over the volume above
+    the surveyed points (their x-y span, heights 0 to :data:`HEIGHT_M`;
+    :func:`projection_std_px`). ``intrinsics_px``: the intrinsics' ``mapping_std_px`` RMS (a
+    length over the image, so / sqrt 2 per coordinate), where the intrinsics came from
+    ``calibrate intrinsics`` (``intrinsics``: their report entry; 0 otherwise). ``total_px`` is
+    the two in quadrature.
+    """
+    vol = seen_volume(pose.points.xyz)
+    pose_px = projection_std_px(pose.camera, pose.covariance, vol)
+    mapping = (intrinsics or {}).get("mapping_std_px", {}).get("rms")
+    intr_px = float(mapping) / math.sqrt(2.0) if mapping is not None else 0.0
+    return {"total_px": math.hypot(pose_px, intr_px), "pose_px": pose_px, "intrinsics_px": intr_px,
+            "intrinsics_from": "mapping_std_px" if mapping is not None else None,
+            "volume_m": {"x": [vol[:, 0].min(), vol[:, 0].max()], "y": [vol[:, 1].min(), vol[:, 1].max()],
+                         "z": [0.0, HEIGHT_M]}}
+
+
+def image_speed_px_s(meas, camera: str) -> float:
+    """The disc's typical image speed in ``camera``, px/s: the median over consecutive
+    detections (at most 2.5 frame intervals apart) of ``|d(u, v)| / dt`` (0 with fewer than
+    two). The median keeps a stray detection's jump out."""
+    pts = sorted((m.t, m.u, m.v) for m in meas if m.camera == camera)
+    if len(pts) < 2:
+        return 0.0
+    a = np.asarray(pts, dtype=np.float64)
+    dt = np.diff(a[:, 0])
+    ok = dt > 0
+    if not ok.any():
+        return 0.0
+    ok &= dt <= 2.5 * np.median(dt[ok])
+    return float(np.median(np.hypot(*np.diff(a[:, 1:], axis=0)[ok].T) / dt[ok]))
+
+
+def offset_error(meas, result, camera: Camera, report: dict[str, Any]) -> dict[str, Any]:
+    """A camera's ``rig_error_px`` with its time offset's std added (the report's
+    ``time_offset.cameras.<camera>.rig_error_px``).
+
+    ``time_px``: the offset's std times the disc's image speed in that camera
+    (:func:`image_speed_px_s`), / sqrt 2 per coordinate; ``before_px``: the pose step's
+    ``total_px`` from the report (the camera's own ``rig_error_px`` where the report has no pose
+    of it); ``total_px``: the two in quadrature (``before_px`` alone where the offset's std is
+    not finite; ``time_px`` is then null).
+    """
+    speed = image_speed_px_s(meas, result.camera)
+    time_px = speed * float(result.std) / math.sqrt(2.0)
+    pose = report.get("pose", {}).get(result.camera, {}).get("rig_error_px")
+    before = float(pose["total_px"]) if pose is not None else camera.rig_error_px
+    total = math.hypot(before, time_px) if math.isfinite(time_px) else before
+    return {"total_px": total, "before_px": before, "time_px": time_px,
+            "image_speed_px_s": speed, "before_from": "pose" if pose is not None else "rig"}
 
 
 def pose_covariances(report: dict[str, Any]) -> dict[str, np.ndarray]:
