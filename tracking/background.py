@@ -99,9 +99,11 @@ def coarse(img: np.ndarray, factor: int) -> np.ndarray:
     return img
 
 
-def _robust_noise(a: np.ndarray, b: np.ndarray) -> float:
-    """Robust sigma (1.4826 MAD) of ``a - b`` on every second pixel, DN (at least 1)."""
-    d = np.abs(a[::2, ::2].astype(np.int16) - b[::2, ::2].astype(np.int16))
+def _robust_noise(samples: list[np.ndarray], mid: int) -> float:
+    """Robust sigma (1.4826 MAD) of sample ``mid`` minus the samples' per-pixel median, on
+    every fourth pixel of every fourth row, DN (at least 1)."""
+    grid = [x[::4, ::4] for x in samples]
+    d = np.abs(grid[mid].astype(np.int16) - median_image(grid).astype(np.int16))
     return max(1.0, 1.4826 * float(np.median(d)))
 
 
@@ -135,47 +137,101 @@ def _band(med: np.ndarray, lo: np.ndarray, hi: np.ndarray, t: float
     return lower, upper
 
 
-def _outside_band(img: np.ndarray, med: np.ndarray, lo: np.ndarray, hi: np.ndarray, t: float,
-                  gain: float = 1.0) -> np.ndarray:
-    """Bool mask of float arrays: ``img`` outside ``gain`` times the band of :func:`_band`."""
+def _outside_band(img: np.ndarray, bg: np.ndarray, t: float | np.ndarray, gain: float = 1.0
+                  ) -> np.ndarray:
+    """Bool mask of float arrays: ``img`` outside ``gain`` times the band of :func:`_band` of
+    ``bg[..., (median, lo, hi)]``."""
+    med, lo, hi = bg[..., 0], bg[..., 1], bg[..., 2]
     lower = np.minimum(med - t, lo - 0.5 * t)
     upper = np.maximum(med + t, hi + 0.5 * t)
     return (img < gain * lower) | (img > gain * upper)
 
 
-def _channels(vals: list[np.ndarray], vary: float, t_low: float, factor: int
-              ) -> tuple[_Channels, _Band]:
-    """A plane's median and envelope from the samples' order statistics ``vals``, and the
-    band of the plane down-sampled by ``factor`` for the coarse threshold ``t_low``.
+def _envelope(vals: list[np.ndarray], vary: float, reach: int, *, open_noise: bool
+              ) -> _Channels:
+    """A plane's median and envelope from the samples' order statistics ``vals``.
 
-    Where the samples vary by more than ``vary`` DN over 2x2 pixels or more (a swaying
-    branch, an edge the camera's shake moves; noise varies a pixel here and there) the
-    envelope is widened to its neighbours' within :data:`SWAY_PX` px: the samples catch part
-    of a slow sway, not all of it.
+    Where the samples vary by more than ``vary`` DN (over 2x2 pixels or more when
+    ``open_noise``: noise varies a pixel here and there; a swaying branch or an edge the
+    camera's shake moves, a band of them) the envelope is widened to its neighbours' within
+    ``reach`` px: the samples catch part of a slow sway, not all of it.
     """
     n = len(vals)
     q = n // 3  # lower tercile order statistic (0 for fewer than 3 samples: the minimum)
     med, lo, hi = vals[(n - 1) // 2], vals[q], vals[n - 1 - q]
     varying = cv2.compare(cv2.subtract(hi, lo), int(round(vary)), cv2.CMP_GT)
-    # a sway or a shaken edge varies over a band of pixels; noise, here and there: opened away
-    varying = cv2.morphologyEx(varying, cv2.MORPH_OPEN, np.ones((2, 2), np.uint8))
+    if open_noise:
+        varying = cv2.morphologyEx(varying, cv2.MORPH_OPEN, np.ones((2, 2), np.uint8))
     if cv2.countNonZero(varying):
-        k = np.ones((2 * SWAY_PX + 1, 2 * SWAY_PX + 1), np.uint8)
+        k = np.ones((2 * reach + 1, 2 * reach + 1), np.uint8)
         near = cv2.dilate(varying, k) > 0
         lo, hi = lo.copy(), hi.copy()
         lo[near] = cv2.erode(lo, k)[near]
         hi[near] = cv2.dilate(hi, k)[near]
-    cm = coarse(med, factor)
-    return _Channels(med, lo, hi), _Band(cm, *_band(cm, coarse(lo, factor), coarse(hi, factor), t_low))
+    return _Channels(med, lo, hi)
+
+
+TILE = 64  # px: the full-resolution planes are computed in tiles of this size, when needed
+TILE_MARGIN = 6  # px of neighbours a tile's computation reads (the envelope's widening: 4)
+
+
+class _LazyPlanes:
+    """Full-resolution median and widened envelope of one plane, interleaved as
+    ``planes[..., (median, lo, hi)]`` (uint8), and the median's gradient magnitude (DN / px,
+    float32, optional), computed tile by tile where a patch needs them.
+
+    Every value equals that of the same computation over the whole plane: a tile is computed
+    with :data:`TILE_MARGIN` px of neighbours (the widening reaches 4; OpenCV's morphology
+    ignores pixels beyond the image, as it does at the plane's own border).
+    """
+
+    def __init__(self, samples: list[np.ndarray], vary: float, *, gradient: bool = False) -> None:
+        self.samples, self.vary = samples, vary
+        h, w = samples[0].shape
+        self.planes = np.empty((h, w, 3), np.uint8)
+        self.grad = np.empty((h, w), np.float32) if gradient else None
+        self._done = np.zeros((-(-h // TILE), -(-w // TILE)), bool)
+
+    def ensure(self, x0: int, y0: int, x1: int, y1: int) -> None:
+        """Compute the tiles that cover pixels ``[x0, x1) x [y0, y1)`` (clipped) and are not
+        yet computed."""
+        h, w = self.planes.shape[:2]
+        tx0, ty0 = max(0, x0 // TILE), max(0, y0 // TILE)
+        tx1, ty1 = min(self._done.shape[1], -(-x1 // TILE)), min(self._done.shape[0], -(-y1 // TILE))
+        if tx1 <= tx0 or ty1 <= ty0:
+            return
+        todo = ~self._done[ty0:ty1, tx0:tx1]
+        if not todo.any():
+            return
+        rows, cols = np.nonzero(todo)  # one rectangle over the missing tiles
+        ty0, ty1 = ty0 + int(rows.min()), ty0 + int(rows.max()) + 1
+        tx0, tx1 = tx0 + int(cols.min()), tx0 + int(cols.max()) + 1
+        X0, Y0, X1, Y1 = tx0 * TILE, ty0 * TILE, min(w, tx1 * TILE), min(h, ty1 * TILE)
+        m = TILE_MARGIN
+        a0, b0, a1, b1 = max(0, X0 - m), max(0, Y0 - m), min(w, X1 + m), min(h, Y1 + m)
+        ch = _envelope(sorted_images([s[b0:b1, a0:a1] for s in self.samples]), self.vary,
+                       SWAY_PX, open_noise=True)
+        inner = (slice(Y0 - b0, Y1 - b0), slice(X0 - a0, X1 - a0))
+        self.planes[Y0:Y1, X0:X1] = cv2.merge([ch.median, ch.lo, ch.hi])[inner]
+        if self.grad is not None:
+            gx, gy = _gradients(ch.median.astype(np.float32))
+            self.grad[Y0:Y1, X0:X1] = cv2.magnitude(gx, gy)[inner]
+        self._done[ty0:ty1, tx0:tx1] = True
 
 
 class BackgroundModel:
     """Colour background of a fixed camera from sample frames spread over time.
 
+    The coarse image's model (whole-frame search, registration) is built at once from the
+    down-sampled samples; the full-resolution planes are computed only where a patch is
+    looked at (:class:`_LazyPlanes`), so a model costs little more than the samples' coarse
+    images however large the frame.
+
     Parameters
     ----------
     samples : sequence of (h, w) uint8 arrays
-        Luma of frames spread over time (an odd number >= 3 is best).
+        Luma of frames spread over time (an odd number >= 3 is best). Kept, not copied: they
+        must not change while the model is used.
     chroma : sequence of (2, ceil(h/2), ceil(w/2)) uint8 arrays, optional
         The same frames' 4:2:0 chroma planes (:attr:`tracking.video.Frame.chroma`); without
         them the model is luma only.
@@ -185,7 +241,7 @@ class BackgroundModel:
     Attributes
     ----------
     image : (h, w) uint8
-        Per-pixel median luma.
+        Per-pixel median luma (computed on first access).
     noise, chroma_noise : float
         Robust noise of a frame against the median, DN (luma; chroma or nan).
     """
@@ -194,60 +250,72 @@ class BackgroundModel:
                  low_scale: int = LOW_SCALE) -> None:
         if not samples:
             raise ValueError("BackgroundModel needs at least one sample frame")
-        if low_scale < 1 or low_scale & (low_scale - 1):
-            raise ValueError(f"low_scale must be a power of 2, got {low_scale}")
+        if low_scale < 2 or low_scale & (low_scale - 1):
+            raise ValueError(f"low_scale must be a power of 2 (>= 2), got {low_scale}")
+        samples = [np.asarray(x) for x in samples]
+        if any(x.dtype != np.uint8 or x.shape != samples[0].shape or x.ndim != 2 for x in samples):
+            raise ValueError("BackgroundModel needs uint8 images of one size")
         self.low_scale = s = int(low_scale)
         mid = len(samples) // 2
-        y = sorted_images(samples)
-        self.image = y[(len(y) - 1) // 2]
-        self.noise = _robust_noise(samples[mid], self.image)
+        self.noise = _robust_noise(samples, mid)
         self.thr_y = threshold_for(self.noise)
         # down-sampling averages noise: the coarse threshold is lower, with a floor
         self.low_thr_y = max(8.0, self.thr_y / max(1.0, s / 2))
-        self.y, self._low_y = _channels(y, max(2.0, self.thr_y / 4), self.low_thr_y, s)
+        self.y = _LazyPlanes(samples, max(2.0, self.thr_y / 4), gradient=True)
+        self._low_y = _coarse_band([coarse(x, s) for x in samples], self.low_thr_y)
         self.low = self._low_y.median
-        self.c: tuple[_Channels, _Channels] | None = None
+        self.c: tuple[_LazyPlanes, _LazyPlanes] | None = None
         self._low_c: tuple[_Band, _Band] | None = None
         self.chroma_noise = float("nan")
         self.thr_c = self.low_thr_c = math.inf
         if chroma is not None:
             if len(chroma) != len(samples):
                 raise ValueError("BackgroundModel needs one chroma sample per luma sample")
-            planes = [sorted_images([c[k] for c in chroma]) for k in range(2)]
-            self.chroma_noise = max(_robust_noise(chroma[mid][k], v[(len(v) - 1) // 2])
-                                    for k, v in enumerate(planes))
+            planes = [[np.asarray(c[k]) for c in chroma] for k in range(2)]
+            self.chroma_noise = max(_robust_noise(p, mid) for p in planes)
             self.thr_c = threshold_for(self.chroma_noise, floor=8.0)
             self.low_thr_c = max(6.0, self.thr_c / max(1.0, s / 2))
-            both = [_channels(v, max(2.0, self.thr_c / 4), self.low_thr_c, s // 2) for v in planes]
-            self.c = (both[0][0], both[1][0])
-            self._low_c = (both[0][1], both[1][1])
-        self._bounds_gain: float | None = None
-        self._bounds_y: tuple[np.ndarray, np.ndarray] | None = None
-        # Lucas-Kanade registration: the smoothed coarse luma and its gradients (DN / px)
+            vary = max(2.0, self.thr_c / 4)
+            self.c = tuple(_LazyPlanes(p, vary) for p in planes)
+            self._low_c = tuple(_coarse_band([coarse(x, s // 2) for x in p], self.low_thr_c)
+                                for p in planes)
+            self._low_c_bands = cv2.merge([b for band in self._low_c for b in (band.lower, band.upper)])
+        self._bounds_key: tuple[float, bool] | None = None
+        self._bounds: tuple[np.ndarray, np.ndarray] | None = None
+        # Lucas-Kanade registration: the smoothed coarse luma and its gradients (DN / px), at
+        # the coarse scale and (a first, cheap look) at twice it
         self._low_f = self.low.astype(np.float32)
-        smooth = _smooth(self.low)
-        self._lk = (smooth, *_gradients(smooth))
-        # the median's gradient (DN / px): a registered frame is off by up to
-        # REGISTRATION_ERROR_PX, which moves an edge's value by that much times its gradient
-        gx, gy = _gradients(self.image.astype(np.float32))
-        self.y_grad = cv2.magnitude(gx, gy)
+        self._lk = _lk_points(self.low)
+        self._lk2 = _lk_points(half(self.low))
+        # a registered frame is off by up to REGISTRATION_ERROR_PX, which moves an edge's value
+        # by that much times its gradient (DN / px): the coarse band widened by that
         lgx, lgy = _gradients(self._low_f)
-        self._low_grad = cv2.magnitude(lgx, lgy) * (REGISTRATION_ERROR_PX / self.low_scale)
-        # the sums run over the best-textured tenth of the pixels (away from the border)
-        mag = self._lk[1] ** 2 + self._lk[2] ** 2
-        mag[:3], mag[-3:], mag[:, :3], mag[:, -3:] = 0.0, 0.0, 0.0, 0.0
-        n = max(200, mag.size // 10)
-        idx = np.argpartition(mag.ravel(), -n)[-n:]
-        ys, xs = np.unravel_index(idx, mag.shape)
-        self._lk_points = (ys, xs, *(img[ys, xs] for img in self._lk))
+        slack = cv2.magnitude(lgx, lgy) * (REGISTRATION_ERROR_PX / self.low_scale)
+        slack = np.clip(np.round(slack), 0, 255).astype(np.uint8)
+        self._low_y_registered = (cv2.subtract(self._low_y.lower, slack),
+                                  cv2.add(self._low_y.upper, slack))
 
     @property
     def shape(self) -> tuple[int, int]:
-        return self.image.shape[:2]
+        return self.y.planes.shape[:2]
+
+    @property
+    def image(self) -> np.ndarray:
+        """Per-pixel median luma, (h, w) uint8 (the whole plane computed)."""
+        h, w = self.shape
+        self.y.ensure(0, 0, w, h)
+        return np.ascontiguousarray(self.y.planes[..., 0])
 
     @property
     def has_colour(self) -> bool:
         return self.c is not None
+
+    def ensure(self, x0: int, y0: int, x1: int, y1: int) -> None:
+        """Compute the full-resolution planes over luma pixels ``[x0, x1) x [y0, y1)``."""
+        self.y.ensure(x0, y0, x1, y1)
+        if self.c is not None:
+            for p in self.c:
+                p.ensure(x0 // 2, y0 // 2, -(-x1 // 2), -(-y1 // 2))
 
     def compare(self, image: np.ndarray, chroma: np.ndarray | None = None, *,
                 register: bool = True) -> Foreground:
@@ -262,9 +330,9 @@ class BackgroundModel:
         register : bool
             Estimate the frame's gain and shift (else both are the identity).
         """
-        if image.shape != self.image.shape:
+        if image.shape != self.shape:
             raise ValueError(f"frame is {image.shape[1]}x{image.shape[0]} but the background is "
-                             f"{self.image.shape[1]}x{self.image.shape[0]}")
+                             f"{self.shape[1]}x{self.shape[0]}")
         low = coarse(image, self.low_scale)
         gain, shift = 1.0, (0.0, 0.0)
         if register:
@@ -287,48 +355,93 @@ class BackgroundModel:
                ) -> tuple[float, float]:
         """Translation (du, dv) of the frame against the background, full-resolution px.
 
-        Lucas-Kanade on the coarse luma, both smoothed (:func:`_smooth`): ``f(x) = g b(x - d)``,
-        linearised, ``r = f - g b(x - d) ~ -g grad b . delta``, solved by least squares over
-        the best-textured tenth of the pixels away from anything that moves, iterated on the
-        resampled background. Accurate to ~0.05 px on rendered and real frames shifted by
-        known amounts.
+        Lucas-Kanade (:func:`_lucas_kanade`) first at twice the coarse scale (a quarter of its
+        pixels): a frame that moved by less than half the dead band there is taken as still
+        (a fixed camera's frames cost no more); else refined on the coarse image from that
+        estimate. Accurate to ~0.05 px on rendered and real frames shifted by known amounts.
         """
-        f = _smooth(low)
-        d = np.zeros(2)
-        ys, xs, b, gx, gy = self._lk_points
-        fp = f[ys, xs]
-        # leave out what moves: points off the background by more than a threshold
-        still = np.abs(fp - gain * b) < self.low_thr_y
-        for _ in range(LK_ITERATIONS):
-            r = fp - gain * b
-            ok = still & (np.abs(r) < self.low_thr_y)
-            # float64 sums in numpy's own (pairwise, single-threaded) order: a threaded BLAS
-            # dot product's rounding depends on the threads it gets, and the dead band is sharp
-            a, c, rv = (x[ok].astype(np.float64) for x in (gx, gy, r))
-            saa, sac, scc = float(np.sum(a * a)), float(np.sum(a * c)), float(np.sum(c * c))
-            A = gain * gain * np.array([[saa, sac], [sac, scc]])
-            if not A[0, 0] > 0 or np.linalg.det(A) < 1e-6 * A[0, 0] * A[1, 1]:
-                return (0.0, 0.0)  # no texture to register on
-            step = -np.linalg.solve(A, gain * np.array([np.sum(a * rv), np.sum(c * rv)]))
-            d += step
-            if np.hypot(*d) * self.low_scale < deadband:
-                return (0.0, 0.0)
-            if np.hypot(*step) < 0.005:
-                break
-            # the background and its gradients at the points, moved: b(x - d)
-            b, gx, gy = (_at(img, xs - d[0], ys - d[1]) for img in self._lk)
-        full = d * self.low_scale
-        return float(full[0]), float(full[1])
+        s = self.low_scale
+        d2 = _lucas_kanade(_smooth(half(low)), self._lk2, gain, self.low_thr_y,
+                           np.zeros(2), 2 * s, 0.5 * deadband)
+        if d2 is None or np.hypot(*d2) * 2 * s < 0.5 * deadband:
+            return (0.0, 0.0)
+        d = _lucas_kanade(_smooth(low), self._lk, gain, self.low_thr_y, np.zeros(2), s, deadband)
+        if d is None or np.hypot(*d) * s < deadband:
+            return (0.0, 0.0)
+        return float(d[0] * s), float(d[1] * s)
 
-    def low_bounds(self, gain: float) -> tuple[np.ndarray, np.ndarray]:
-        """Coarse luma background band scaled by the frame's gain (uint8, saturated)."""
-        if self._bounds_gain != gain:
-            lo, hi = self._low_y.lower, self._low_y.upper
+    def low_bounds(self, gain: float, *, registered: bool = False
+                   ) -> tuple[np.ndarray, np.ndarray]:
+        """Coarse luma background band scaled by the frame's gain (uint8, saturated); for a
+        registered frame widened by the registration's error times the local gradient."""
+        key = (gain, registered)
+        if self._bounds_key != key:
+            lo, hi = self._low_y_registered if registered else (self._low_y.lower, self._low_y.upper)
             if gain != 1.0:
                 lo, hi = cv2.convertScaleAbs(lo, alpha=gain), cv2.convertScaleAbs(hi, alpha=gain)
-            self._bounds_y = (lo, hi)
-            self._bounds_gain = gain
-        return self._bounds_y
+            self._bounds = (lo, hi)
+            self._bounds_key = key
+        return self._bounds
+
+
+def _coarse_band(samples: list[np.ndarray], t: float) -> _Band:
+    """The coarse image's median and band (:func:`_band`, threshold ``t``) from the samples'
+    coarse images; where they vary beyond noise (down-sampling leaves a quarter of it or
+    less) the envelope is widened to the neighbouring coarse pixels'."""
+    ch = _envelope(sorted_images(samples), max(2.0, t / 4), 1, open_noise=False)
+    return _Band(ch.median, *_band(ch.median, ch.lo, ch.hi, t))
+
+
+def _lk_points(low: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Registration points of a (coarse) background luma: its best-textured tenth of pixels
+    (at least 200, away from the border), as ``(ys, xs, b, gx, gy, images)``: their positions,
+    the smoothed luma and its gradients there, and the three images (for resampling)."""
+    smooth = _smooth(low)
+    imgs = (smooth, *_gradients(smooth))
+    mag = imgs[1] ** 2 + imgs[2] ** 2
+    mag[:3], mag[-3:], mag[:, :3], mag[:, -3:] = 0.0, 0.0, 0.0, 0.0
+    n = min(mag.size, max(200, mag.size // 10))
+    idx = np.argpartition(mag.ravel(), -n)[-n:]
+    ys, xs = np.unravel_index(idx, mag.shape)
+    return (ys, xs, *(img[ys, xs] for img in imgs), imgs)
+
+
+def _lucas_kanade(f: np.ndarray, points: tuple[np.ndarray, ...], gain: float, thr: float,
+                  d: np.ndarray, scale: int, deadband: float) -> np.ndarray | None:
+    """Shift ``d`` (px of this image, ``scale`` full px each) of the smoothed frame ``f``
+    against the background at ``points`` (:func:`_lk_points`), from the start ``d``.
+
+    ``f(x) = g b(x - d)``, linearised, ``r = f - g b(x - d) ~ -g grad b . delta``, solved by
+    least squares over the points away from anything that moves (off by more than ``thr``),
+    iterated on the resampled background (:data:`LK_ITERATIONS`; stopped once the shift is
+    inside ``deadband`` full px or a step under 0.005 px). None without texture.
+    """
+    ys, xs, b, gx, gy, imgs = points
+    d = np.array(d, dtype=float)
+    if d.any():
+        b, gx, gy = (_at(img, xs - d[0], ys - d[1]) for img in imgs)
+    fp = f[ys, xs]
+    # leave out what moves: points off the background by more than a threshold, and their
+    # neighbours within the smoothing's reach (the smoothed edge of a blob is off by less)
+    off = cv2.compare(cv2.absdiff(f, gain * imgs[0]), thr, cv2.CMP_GE)
+    still = cv2.dilate(off, np.ones((5, 5), np.uint8))[ys, xs] == 0
+    for _ in range(LK_ITERATIONS):
+        r = fp - gain * b
+        ok = still & (np.abs(r) < thr)
+        # float64 sums in numpy's own (pairwise, single-threaded) order: a threaded BLAS
+        # dot product's rounding depends on the threads it gets, and the dead band is sharp
+        a, c, rv = (x[ok].astype(np.float64) for x in (gx, gy, r))
+        saa, sac, scc = float(np.sum(a * a)), float(np.sum(a * c)), float(np.sum(c * c))
+        A = gain * gain * np.array([[saa, sac], [sac, scc]])
+        if not A[0, 0] > 0 or np.linalg.det(A) < 1e-6 * A[0, 0] * A[1, 1]:
+            return None  # no texture to register on
+        step = -np.linalg.solve(A, gain * np.array([np.sum(a * rv), np.sum(c * rv)]))
+        d += step
+        if np.hypot(*d) * scale < deadband or np.hypot(*step) < 0.005:
+            break
+        # the background and its gradients at the points, moved: b(x - d)
+        b, gx, gy = (_at(img, xs - d[0], ys - d[1]) for img in imgs)
+    return d
 
 
 def _smooth(low: np.ndarray) -> np.ndarray:
@@ -385,24 +498,23 @@ class Foreground:
     def coarse_mask(self) -> np.ndarray:
         """Foreground of the coarse image, (h / s, w / s) uint8 0/1: any channel outside its
         envelope by more than its coarse threshold (luma after gain; the background moved by
-        the frame's shift when registered). Frame pixel coordinates."""
+        the frame's shift when registered, its luma band widened by the registration's error
+        times the local gradient). Frame pixel coordinates."""
         if self._mask is not None:
             return self._mask
         bg = self.bg
         s = bg.low_scale
-        lo_t, hi_t = (self._moved(b, s) for b in bg.low_bounds(self.gain))
-        if self.registered:  # its registration's error moves edges: widen the band there
-            slack = self._moved(bg._low_grad, s)
-            lo_t = np.clip(lo_t - slack, 0, 255).astype(np.uint8)
-            hi_t = np.clip(hi_t + slack, 0, 255).astype(np.uint8)
+        lo_t, hi_t = bg.low_bounds(self.gain, registered=self.registered)
+        if self.registered:
+            lo_t, hi_t = cv2.split(self._moved(cv2.merge([lo_t, hi_t]), s))
         mask = _outside(self.low, lo_t, hi_t)
         if self.chroma is not None and bg._low_c is not None:
-            for k, ch in enumerate(bg._low_c):
-                clo, chi = ch.lower, ch.upper
+            bands = self._moved(bg._low_c_bands, s)
+            for k in range(2):
                 plane = coarse(self.chroma[k], s // 2)
                 h, w = min(plane.shape[0], mask.shape[0]), min(plane.shape[1], mask.shape[1])
-                clo, chi = (self._moved(b, s)[:h, :w] for b in (clo, chi))
-                mask[:h, :w] |= _outside(plane[:h, :w], clo, chi)
+                mask[:h, :w] |= _outside(plane[:h, :w], bands[:h, :w, 2 * k],
+                                         bands[:h, :w, 2 * k + 1])
         self._mask = mask
         return mask
 
@@ -422,49 +534,55 @@ class Foreground:
         where a few false pixels are harmless).
         """
         bg = self.bg
-        planes = self._planes(box)
-        img, med, lo, hi = planes[0]
+        img, ybg, cfr, cbg = self._planes(box)
+        med = ybg[..., 0]
         g = self.gain
         diff_y = img - g * med
         t = sensitivity * bg.thr_y
         if self.registered:  # its registration's error moves edges: widen the band there
-            t = t + REGISTRATION_ERROR_PX * _sample(bg.y_grad, *box, self.shift[0], self.shift[1], 1)
-        luma = _outside_band(img, med, lo, hi, t, g)
-        if len(planes) == 1:
+            t = t + REGISTRATION_ERROR_PX * _sample(bg.y.grad, *box, self.shift[0], self.shift[1], 1)
+        luma = _outside_band(img, ybg, t, g)
+        if cfr is None:
             m = luma.astype(np.uint8)
             return Patch(diff_y[..., None], m, m, img[..., None])
-        chans, values = [diff_y], [img]
         colour = luma.copy()
         # a shadow: darker by a factor r in SHADOW_RATIO, the background's colour scaled by r
         # (in gamma-encoded YCbCr a shade scales luma and the chroma's offset from neutral)
         ratio = img / np.maximum(g * med, 1.0)
         shadow = (ratio > SHADOW_RATIO[0]) & (ratio < SHADOW_RATIO[1])
         tc = sensitivity * bg.thr_c
-        for plane, cmed, clo, chi in planes[1:]:
-            chans.append(plane - cmed)
-            values.append(plane)
-            colour |= _outside_band(plane, cmed, clo, chi, tc)
+        diff = np.empty(img.shape + (3,), np.float32)
+        diff[..., 0] = diff_y
+        for k, cb in enumerate(cbg):
+            plane, cmed = cfr[..., k], cb[..., 0]
+            diff[..., k + 1] = plane - cmed
+            colour |= _outside_band(plane, cb, tc)
             shadow &= np.abs(plane - 128.0 - ratio * (cmed - 128.0)) < 0.5 * tc
         luma &= ~shadow
         colour &= ~shadow
-        return Patch(np.stack(chans, axis=-1), luma.astype(np.uint8), colour.astype(np.uint8),
-                     np.stack(values, axis=-1))
+        return Patch(diff, luma.astype(np.uint8), colour.astype(np.uint8),
+                     np.dstack([img, cfr]))
 
-    def _planes(self, box: tuple[int, int, int, int]) -> list[tuple[np.ndarray, ...]]:
-        """Per channel: the frame, the background's median and envelope at the box's pixels
-        (float32; the background moved by the frame's shift, chroma up-sampled), cached for
-        the frame (a box is looked at again with other thresholds)."""
+    def _planes(self, box: tuple[int, int, int, int]
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, tuple[np.ndarray, ...]]:
+        """The frame's luma (h, w), the background's luma ``(median, lo, hi)`` (h, w, 3), the
+        frame's chroma (h, w, 2) and the background's per chroma plane (h, w, 3) at the box's
+        pixels (float32; the background moved by the frame's shift, chroma up-sampled; None
+        and () without colour), cached for the frame (a box is looked at again with other
+        thresholds)."""
         if box in self._cache:
             return self._cache[box]
         x0, y0, x1, y1 = box
         bg = self.bg
         du, dv = self.shift
-        out = [(self.image[y0:y1, x0:x1].astype(np.float32),
-                *(_sample(a, x0, y0, x1, y1, du, dv, 1) for a in (bg.y.median, bg.y.lo, bg.y.hi)))]
+        # the background's pixels the box reads (moved by the shift; bilinear, chroma sited)
+        m = int(math.ceil(max(abs(du), abs(dv)))) + 6
+        bg.ensure(x0 - m, y0 - m, x1 + m, y1 + m)
+        out = (self.image[y0:y1, x0:x1].astype(np.float32),
+               _sample(bg.y.planes, x0, y0, x1, y1, du, dv, 1), None, ())
         if self.chroma is not None and bg.c is not None:
-            for k, ch in enumerate(bg.c):
-                out.append((_sample(self.chroma[k], x0, y0, x1, y1, 0.0, 0.0, 2),
-                            *(_sample(a, x0, y0, x1, y1, du, dv, 2) for a in (ch.median, ch.lo, ch.hi))))
+            out = (*out[:2], _sample(np.moveaxis(self.chroma, 0, -1), x0, y0, x1, y1, 0.0, 0.0, 2),
+                   tuple(_sample(p.planes, x0, y0, x1, y1, du, dv, 2) for p in bg.c))
         self._cache[box] = out
         return out
 
@@ -494,9 +612,9 @@ class Patch:
 
 def _sample(plane: np.ndarray, x0: int, y0: int, x1: int, y1: int, du: float, dv: float,
             step: int) -> np.ndarray:
-    """``plane`` (full resolution for ``step`` 1, 4:2:0 chroma for 2) at the full-resolution
-    pixels ``(x, y)`` of the box moved by ``-(du, dv)``, i.e. at ``(x - du, y - dv)``, as
-    float32 (bilinear, in float: no rounding)."""
+    """``plane`` ((H, W) or (H, W, C), C <= 4; full resolution for ``step`` 1, 4:2:0 chroma for
+    2) at the full-resolution pixels ``(x, y)`` of the box moved by ``-(du, dv)``, i.e. at
+    ``(x - du, y - dv)``, as float32 (bilinear, in float: no rounding)."""
     w, h = x1 - x0, y1 - y0
     if step == 1 and du == 0.0 and dv == 0.0:
         return plane[y0:y1, x0:x1].astype(np.float32)
