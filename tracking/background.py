@@ -43,7 +43,9 @@ import numpy as np
 LOW_SCALE = 4  # coarse image = luma / 4 (chroma / 2) per axis
 GAIN_DEADBAND = 0.01  # |gain - 1| below this: no gain correction
 SHIFT_DEADBAND_PX = 0.1  # full-resolution px; below this: no registration
-LK_ITERATIONS = 3
+LK_ITERATIONS = 2
+LK_SHARE = 30  # one registration point per this many coarse pixels (the best-textured)
+OUTLIER_FACTOR = 3.0  # thresholds off the background that make a registration point an outlier
 REGISTRATION_ERROR_PX = 0.3  # px: the shift's error on shaking footage (rendered shake)
 SWAY_PX = 2  # px a varying pixel's envelope is widened to its neighbours'
 SHADOW_RATIO = (0.4, 0.92)  # luma / background luma of a shadow (with the background's chroma)
@@ -135,16 +137,6 @@ def _band(med: np.ndarray, lo: np.ndarray, hi: np.ndarray, t: float
     lower = cv2.min(cv2.subtract(med, full(t)), cv2.subtract(lo, full(t / 2)))
     upper = cv2.max(cv2.add(med, full(t)), cv2.add(hi, full(t / 2)))
     return lower, upper
-
-
-def _outside_band(img: np.ndarray, bg: np.ndarray, t: float | np.ndarray, gain: float = 1.0
-                  ) -> np.ndarray:
-    """Bool mask of float arrays: ``img`` outside ``gain`` times the band of :func:`_band` of
-    ``bg[..., (median, lo, hi)]``."""
-    med, lo, hi = bg[..., 0], bg[..., 1], bg[..., 2]
-    lower = np.minimum(med - t, lo - 0.5 * t)
-    upper = np.maximum(med + t, hi + 0.5 * t)
-    return (img < gain * lower) | (img > gain * upper)
 
 
 def _envelope(vals: list[np.ndarray], vary: float, reach: int, *, open_noise: bool
@@ -262,7 +254,7 @@ class BackgroundModel:
         # down-sampling averages noise: the coarse threshold is lower, with a floor
         self.low_thr_y = max(8.0, self.thr_y / max(1.0, s / 2))
         self.y = _LazyPlanes(samples, max(2.0, self.thr_y / 4), gradient=True)
-        self._low_y = _coarse_band([coarse(x, s) for x in samples], self.low_thr_y)
+        self._low_y, spread = _coarse_band([coarse(x, s) for x in samples], self.low_thr_y)
         self.low = self._low_y.median
         self.c: tuple[_LazyPlanes, _LazyPlanes] | None = None
         self._low_c: tuple[_Band, _Band] | None = None
@@ -277,7 +269,7 @@ class BackgroundModel:
             self.low_thr_c = max(6.0, self.thr_c / max(1.0, s / 2))
             vary = max(2.0, self.thr_c / 4)
             self.c = tuple(_LazyPlanes(p, vary) for p in planes)
-            self._low_c = tuple(_coarse_band([coarse(x, s // 2) for x in p], self.low_thr_c)
+            self._low_c = tuple(_coarse_band([coarse(x, s // 2) for x in p], self.low_thr_c)[0]
                                 for p in planes)
             self._low_c_bands = cv2.merge([b for band in self._low_c for b in (band.lower, band.upper)])
         self._bounds_key: tuple[float, bool] | None = None
@@ -285,8 +277,8 @@ class BackgroundModel:
         # Lucas-Kanade registration: the smoothed coarse luma and its gradients (DN / px), at
         # the coarse scale and (a first, cheap look) at twice it
         self._low_f = self.low.astype(np.float32)
-        self._lk = _lk_points(self.low)
-        self._lk2 = _lk_points(half(self.low))
+        self._lk = _lk_points(self.low, spread)
+        self._lk2 = _lk_points(half(self.low), half(spread))
         # a registered frame is off by up to REGISTRATION_ERROR_PX, which moves an edge's value
         # by that much times its gradient (DN / px): the coarse band widened by that
         lgx, lgy = _gradients(self._low_f)
@@ -355,17 +347,19 @@ class BackgroundModel:
                ) -> tuple[float, float]:
         """Translation (du, dv) of the frame against the background, full-resolution px.
 
-        Lucas-Kanade (:func:`_lucas_kanade`) first at twice the coarse scale (a quarter of its
-        pixels): a frame that moved by less than half the dead band there is taken as still
-        (a fixed camera's frames cost no more); else refined on the coarse image from that
-        estimate. Accurate to ~0.05 px on rendered and real frames shifted by known amounts.
+        Lucas-Kanade (:func:`_lucas_kanade`): one step at twice the coarse scale (a quarter
+        of its pixels) first: a frame that moved by less than half the dead band there is
+        taken as still (a fixed camera's frames cost little more); else refined on the
+        coarse image from that estimate (:data:`LK_ITERATIONS` steps). Accurate to ~0.05 px
+        on rendered frames of a shaking camera; swaying trees and people in view add
+        ~0.1-0.4 px along the sway.
         """
         s = self.low_scale
         d2 = _lucas_kanade(_smooth(half(low)), self._lk2, gain, self.low_thr_y,
-                           np.zeros(2), 2 * s, 0.5 * deadband)
+                           np.zeros(2), 2 * s, 0.0, iterations=1)
         if d2 is None or np.hypot(*d2) * 2 * s < 0.5 * deadband:
             return (0.0, 0.0)
-        d = _lucas_kanade(_smooth(low), self._lk, gain, self.low_thr_y, np.zeros(2), s, deadband)
+        d = _lucas_kanade(_smooth(low), self._lk, gain, self.low_thr_y, 2.0 * d2, s, deadband)
         if d is None or np.hypot(*d) * s < deadband:
             return (0.0, 0.0)
         return float(d[0] * s), float(d[1] * s)
@@ -384,53 +378,83 @@ class BackgroundModel:
         return self._bounds
 
 
-def _coarse_band(samples: list[np.ndarray], t: float) -> _Band:
+def _coarse_band(samples: list[np.ndarray], t: float) -> tuple[_Band, np.ndarray]:
     """The coarse image's median and band (:func:`_band`, threshold ``t``) from the samples'
-    coarse images; where they vary beyond noise (down-sampling leaves a quarter of it or
-    less) the envelope is widened to the neighbouring coarse pixels'."""
-    ch = _envelope(sorted_images(samples), max(2.0, t / 4), 1, open_noise=False)
-    return _Band(ch.median, *_band(ch.median, ch.lo, ch.hi, t))
+    coarse images (where they vary beyond noise, which down-sampling leaves at a quarter or
+    less, the envelope is widened to the neighbouring coarse pixels'), and the samples' own
+    spread (tercile range before widening, uint8)."""
+    vals = sorted_images(samples)
+    q = len(vals) // 3
+    ch = _envelope(vals, max(2.0, t / 4), 1, open_noise=False)
+    return _Band(ch.median, *_band(ch.median, ch.lo, ch.hi, t)), cv2.subtract(vals[-1 - q], vals[q])
 
 
-def _lk_points(low: np.ndarray) -> tuple[np.ndarray, ...]:
+def _lk_points(low: np.ndarray, spread: np.ndarray) -> tuple[np.ndarray, ...]:
     """Registration points of a (coarse) background luma: its best-textured tenth of pixels
-    (at least 200, away from the border), as ``(ys, xs, b, gx, gy, images)``: their positions,
-    the smoothed luma and its gradients there, and the three images (for resampling)."""
+    (at least 200, away from the border) among those that move with the camera, as
+    ``(ys, xs, b, gx, gy, images)``: their positions, the smoothed luma and its gradients
+    there, and the three images (for resampling).
+
+    A pixel moved by the camera's shake varies over the samples by its gradient times the
+    shake (``spread ~ |grad b| a``), the same ``a`` everywhere; a swaying branch or a person
+    varies more. Pixels whose ``spread / |grad b|`` exceeds twice its median over the
+    best-textured third (plus the noise's share, 2 DN) are left out: registered on swaying
+    trees a frame follows their sway.
+    """
     smooth = _smooth(low)
-    imgs = (smooth, *_gradients(smooth))
-    mag = imgs[1] ** 2 + imgs[2] ** 2
+    gx, gy = _gradients(smooth)
+    mag = gx**2 + gy**2
     mag[:3], mag[-3:], mag[:, :3], mag[:, -3:] = 0.0, 0.0, 0.0, 0.0
-    n = min(mag.size, max(200, mag.size // 10))
-    idx = np.argpartition(mag.ravel(), -n)[-n:]
+    grad = np.sqrt(mag)
+    ratio = spread.astype(np.float32) / np.maximum(grad, 1e-3)
+    textured = grad >= np.quantile(grad, 2 / 3)
+    limit = 2.0 * float(np.median(ratio[textured])) + 2.0 / np.maximum(grad, 1e-3)
+    mag[ratio > limit] = 0.0
+    n = min(mag.size, max(600, mag.size // LK_SHARE))
+    idx = np.sort(np.argpartition(mag.ravel(), -n)[-n:])
     ys, xs = np.unravel_index(idx, mag.shape)
-    return (ys, xs, *(img[ys, xs] for img in imgs), imgs)
+    stack = cv2.merge([smooth, gx, gy])
+    return _LKPoints(idx, xs.astype(np.float32)[None], ys.astype(np.float32)[None],
+                     np.ascontiguousarray(stack.reshape(-1, 3)[idx].T), stack)
 
 
-def _lucas_kanade(f: np.ndarray, points: tuple[np.ndarray, ...], gain: float, thr: float,
-                  d: np.ndarray, scale: int, deadband: float) -> np.ndarray | None:
+@dataclass(frozen=True)
+class _LKPoints:
+    """Registration points (:func:`_lk_points`): positions (flat indices, and the float32
+    (1, n) maps of ``x`` and ``y``), the smoothed background luma and its gradients there
+    ``(3, n)``, and as an image (h, w, 3) for resampling at moved positions."""
+
+    flat: np.ndarray
+    mx: np.ndarray
+    my: np.ndarray
+    values: np.ndarray
+    image: np.ndarray
+
+
+def _lucas_kanade(f: np.ndarray, pts: _LKPoints, gain: float, thr: float, d: np.ndarray,
+                  scale: int, deadband: float, iterations: int = LK_ITERATIONS) -> np.ndarray | None:
     """Shift ``d`` (px of this image, ``scale`` full px each) of the smoothed frame ``f``
-    against the background at ``points`` (:func:`_lk_points`), from the start ``d``.
+    against the background at the points ``pts``, from the start ``d``.
 
     ``f(x) = g b(x - d)``, linearised, ``r = f - g b(x - d) ~ -g grad b . delta``, solved by
-    least squares over the points away from anything that moves (off by more than ``thr``),
-    iterated on the resampled background (:data:`LK_ITERATIONS`; stopped once the shift is
-    inside ``deadband`` full px or a step under 0.005 px). None without texture.
+    least squares over the points away from anything that moves, iterated on the resampled
+    background (at most ``iterations`` steps; stopped once the shift is inside ``deadband``
+    full px or a step is under 0.005 px). None without texture.
     """
-    ys, xs, b, gx, gy, imgs = points
     d = np.array(d, dtype=float)
-    if d.any():
-        b, gx, gy = (_at(img, xs - d[0], ys - d[1]) for img in imgs)
-    fp = f[ys, xs]
-    # leave out what moves: points off the background by more than a threshold, and their
-    # neighbours within the smoothing's reach (the smoothed edge of a blob is off by less)
-    off = cv2.compare(cv2.absdiff(f, gain * imgs[0]), thr, cv2.CMP_GE)
-    still = cv2.dilate(off, np.ones((5, 5), np.uint8))[ys, xs] == 0
-    for _ in range(LK_ITERATIONS):
-        r = fp - gain * b
+    values = pts.values if not d.any() else _moved_values(pts, d)
+    fp = f.ravel()[pts.flat]
+    # leave out what moves: points beside anything far off the background (the smoothed edge
+    # of a blob is off by less; the camera's shift moves an edge by less), and at each step
+    # the points still off by more than a threshold once the shift is applied
+    off = cv2.compare(cv2.absdiff(f, gain * pts.image[..., 0]), OUTLIER_FACTOR * thr, cv2.CMP_GE)
+    still = cv2.dilate(off, np.ones((5, 5), np.uint8)).ravel()[pts.flat] == 0
+    for _ in range(iterations):
+        r = fp - gain * values[0]
         ok = still & (np.abs(r) < thr)
         # float64 sums in numpy's own (pairwise, single-threaded) order: a threaded BLAS
         # dot product's rounding depends on the threads it gets, and the dead band is sharp
-        a, c, rv = (x[ok].astype(np.float64) for x in (gx, gy, r))
+        a, c, rv = (x[ok].astype(np.float64) for x in (values[1], values[2], r))
         saa, sac, scc = float(np.sum(a * a)), float(np.sum(a * c)), float(np.sum(c * c))
         A = gain * gain * np.array([[saa, sac], [sac, scc]])
         if not A[0, 0] > 0 or np.linalg.det(A) < 1e-6 * A[0, 0] * A[1, 1]:
@@ -439,9 +463,16 @@ def _lucas_kanade(f: np.ndarray, points: tuple[np.ndarray, ...], gain: float, th
         d += step
         if np.hypot(*d) * scale < deadband or np.hypot(*step) < 0.005:
             break
-        # the background and its gradients at the points, moved: b(x - d)
-        b, gx, gy = (_at(img, xs - d[0], ys - d[1]) for img in imgs)
+        values = _moved_values(pts, d)  # the background and its gradients at x - d
     return d
+
+
+def _moved_values(pts: _LKPoints, d: np.ndarray) -> np.ndarray:
+    """The smoothed background and its gradients at the points moved by ``-d`` (bilinear,
+    border replicated), (3, n)."""
+    got = cv2.remap(pts.image, pts.mx - np.float32(d[0]), pts.my - np.float32(d[1]),
+                    cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    return got[0].T
 
 
 def _smooth(low: np.ndarray) -> np.ndarray:
@@ -449,12 +480,6 @@ def _smooth(low: np.ndarray) -> np.ndarray:
     aliases, and an aliased pattern does not shift as a whole), float32."""
     f = low.astype(np.float32)
     return cv2.blur(cv2.blur(f, (3, 3)), (3, 3))
-
-
-def _at(img: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
-    """Bilinear samples of a float32 image at points ``(x, y)`` (px), border replicated."""
-    mx, my = x.astype(np.float32).reshape(1, -1), y.astype(np.float32).reshape(1, -1)
-    return cv2.remap(img, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)[0]
 
 
 def _gradients(img: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -534,42 +559,39 @@ class Foreground:
         where a few false pixels are harmless).
         """
         bg = self.bg
-        img, ybg, cfr, cbg = self._planes(box)
-        med = ybg[..., 0]
-        g = self.gain
-        diff_y = img - g * med
-        t = sensitivity * bg.thr_y
-        if self.registered:  # its registration's error moves edges: widen the band there
-            t = t + REGISTRATION_ERROR_PX * _sample(bg.y.grad, *box, self.shift[0], self.shift[1], 1)
-        luma = _outside_band(img, ybg, t, g)
-        if cfr is None:
+        frame, (med, lo, hi) = self._planes(box)
+        nc = len(frame)
+        # per channel: the gain (luma only) and the threshold
+        gains = np.array([self.gain] + [1.0] * (nc - 1), np.float32).reshape(-1, 1, 1)
+        t = sensitivity * np.array([bg.thr_y] + [bg.thr_c] * (nc - 1), np.float32).reshape(-1, 1, 1)
+        if self.registered:  # its registration's error moves edges: widen the luma band there
+            slack = REGISTRATION_ERROR_PX * _sample(bg.y.grad, *box, self.shift[0], self.shift[1], 1)
+            t = np.concatenate([t[:1] + slack, np.broadcast_to(t[1:], (nc - 1, *slack.shape))])
+        outside = ((frame < gains * np.minimum(med - t, lo - 0.5 * t))
+                   | (frame > gains * np.maximum(med + t, hi + 0.5 * t)))
+        diff = np.ascontiguousarray(np.moveaxis(frame - gains * med, 0, -1))
+        values = np.ascontiguousarray(np.moveaxis(frame, 0, -1))
+        luma = outside[0]
+        if nc == 1:
             m = luma.astype(np.uint8)
-            return Patch(diff_y[..., None], m, m, img[..., None])
-        colour = luma.copy()
+            return Patch(diff, m, m, values)
         # a shadow: darker by a factor r in SHADOW_RATIO, the background's colour scaled by r
         # (in gamma-encoded YCbCr a shade scales luma and the chroma's offset from neutral)
-        ratio = img / np.maximum(g * med, 1.0)
+        ratio = frame[0] / np.maximum(gains[0] * med[0], 1.0)
         shadow = (ratio > SHADOW_RATIO[0]) & (ratio < SHADOW_RATIO[1])
-        tc = sensitivity * bg.thr_c
-        diff = np.empty(img.shape + (3,), np.float32)
-        diff[..., 0] = diff_y
-        for k, cb in enumerate(cbg):
-            plane, cmed = cfr[..., k], cb[..., 0]
-            diff[..., k + 1] = plane - cmed
-            colour |= _outside_band(plane, cb, tc)
-            shadow &= np.abs(plane - 128.0 - ratio * (cmed - 128.0)) < 0.5 * tc
-        luma &= ~shadow
-        colour &= ~shadow
-        return Patch(diff, luma.astype(np.uint8), colour.astype(np.uint8),
-                     np.dstack([img, cfr]))
+        for k in range(1, nc):
+            shadow &= np.abs(frame[k] - 128.0 - ratio * (med[k] - 128.0)) < 0.5 * t[k]
+        colour = outside[0] | outside[1]
+        for k in range(2, nc):
+            colour |= outside[k]
+        return Patch(diff, (luma & ~shadow).astype(np.uint8), (colour & ~shadow).astype(np.uint8),
+                     values)
 
-    def _planes(self, box: tuple[int, int, int, int]
-                ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, tuple[np.ndarray, ...]]:
-        """The frame's luma (h, w), the background's luma ``(median, lo, hi)`` (h, w, 3), the
-        frame's chroma (h, w, 2) and the background's per chroma plane (h, w, 3) at the box's
-        pixels (float32; the background moved by the frame's shift, chroma up-sampled; None
-        and () without colour), cached for the frame (a box is looked at again with other
-        thresholds)."""
+    def _planes(self, box: tuple[int, int, int, int]) -> tuple[np.ndarray, np.ndarray]:
+        """The frame's values (C, h, w) and the background's ``(median, lo, hi)`` (3, C, h, w)
+        at the box's pixels, channels Y, U, V (C = 3; chroma up-sampled) or Y (C = 1),
+        float32, the background moved by the frame's shift; cached for the frame (a box is
+        looked at again with other thresholds)."""
         if box in self._cache:
             return self._cache[box]
         x0, y0, x1, y1 = box
@@ -578,13 +600,19 @@ class Foreground:
         # the background's pixels the box reads (moved by the shift; bilinear, chroma sited)
         m = int(math.ceil(max(abs(du), abs(dv)))) + 6
         bg.ensure(x0 - m, y0 - m, x1 + m, y1 + m)
-        out = (self.image[y0:y1, x0:x1].astype(np.float32),
-               _sample(bg.y.planes, x0, y0, x1, y1, du, dv, 1), None, ())
-        if self.chroma is not None and bg.c is not None:
-            out = (*out[:2], _sample(np.moveaxis(self.chroma, 0, -1), x0, y0, x1, y1, 0.0, 0.0, 2),
-                   tuple(_sample(p.planes, x0, y0, x1, y1, du, dv, 2) for p in bg.c))
-        self._cache[box] = out
-        return out
+        colour = self.chroma is not None and bg.c is not None
+        nc = 3 if colour else 1
+        frame = np.empty((nc, y1 - y0, x1 - x0), np.float32)
+        back = np.empty((3, nc, y1 - y0, x1 - x0), np.float32)
+        frame[0] = self.image[y0:y1, x0:x1]
+        back[:, 0] = np.moveaxis(_sample(bg.y.planes, x0, y0, x1, y1, du, dv, 1), -1, 0)
+        if colour:
+            for k in range(2):
+                frame[k + 1] = _sample(self.chroma[k], x0, y0, x1, y1, 0.0, 0.0, 2)
+            for k, p in enumerate(bg.c):
+                back[:, k + 1] = np.moveaxis(_sample(p.planes, x0, y0, x1, y1, du, dv, 2), -1, 0)
+        self._cache[box] = frame, back
+        return frame, back
 
 
 @dataclass(frozen=True)
@@ -612,8 +640,9 @@ class Patch:
 
 def _sample(plane: np.ndarray, x0: int, y0: int, x1: int, y1: int, du: float, dv: float,
             step: int) -> np.ndarray:
-    """``plane`` ((H, W) or (H, W, C), C <= 4; full resolution for ``step`` 1, 4:2:0 chroma for
-    2) at the full-resolution pixels ``(x, y)`` of the box moved by ``-(du, dv)``, i.e. at
+    """``plane`` ((H, W), or (H, W, C) with C = 3 or 4: OpenCV's warps of other channel counts
+    are several times slower; full resolution for ``step`` 1, 4:2:0 chroma for 2) at the
+    full-resolution pixels ``(x, y)`` of the box moved by ``-(du, dv)``, i.e. at
     ``(x - du, y - dv)``, as float32 (bilinear, in float: no rounding)."""
     w, h = x1 - x0, y1 - y0
     if step == 1 and du == 0.0 and dv == 0.0:
