@@ -47,6 +47,7 @@ from .background import Foreground
 from .candidates import BLUR_ALLOWANCE, box_around, coarse_candidates
 from .detect import Blob, measure_blobs
 from .motion import transition_ca
+from .release import MAX_ACCEL_LENGTHS, driven, free_flight_start
 from .tracklets import drop_jumps, flight_chain
 
 GATE_CHI2 = 16.0  # 2-dof chi-square at p = 3.4e-4
@@ -65,6 +66,9 @@ LOCKED_SENSITIVITY = 0.5  # threshold scale of the second look for a faint disc 
 FLYING_WINDOW = 2 * CONFIRM_HITS  # locked detections over which the lock must still fly
 BACKTRACK = 30  # search-mode frames kept to look back from a newly confirmed track
 CHROMA_TOL = 24.0  # DN: a blob's chroma this far from the disc's learned chroma is not the disc
+SEARCH_MISSES = 1  # frames a search hypothesis may go without a blob (the disc unmeasured)
+JUNK_FRAMES = 12  # frames a place where something failed to fly is measured last
+JUNK_PX = 6.0  # px: the least radius of such a place
 
 
 @functools.lru_cache(maxsize=64)
@@ -190,6 +194,26 @@ class _Hypothesis:
         return min(math.hypot(b.blob.u - a.blob.u, b.blob.v - a.blob.v) / max(1, b.frame - a.frame)
                    for a, b in zip(self.dets[:-1], self.dets[1:], strict=True))
 
+    def viable(self, min_rel_speed: float) -> bool:
+        """Whether this hypothesis can still be confirmed (:meth:`speed`, :meth:`straight` are
+        over every step, so one failing step fails them for good): its last step moved at least
+        :data:`MIN_SPEED_PX` per frame and turned by less than 60 degrees from the one before,
+        and from three detections on it is at least half as fast for its size as the
+        confirmation asks."""
+        if len(self.dets) < 2:
+            return True
+        a, b = self.dets[-2], self.dets[-1]
+        step = (b.blob.u - a.blob.u, b.blob.v - a.blob.v)
+        if math.hypot(*step) / max(1, b.frame - a.frame) < MIN_SPEED_PX:
+            return False
+        if len(self.dets) < 3:
+            return True
+        z = self.dets[-3]
+        prev = (a.blob.u - z.blob.u, a.blob.v - z.blob.v)
+        if not prev[0] * step[0] + prev[1] * step[1] > MAX_TURN_COS * math.hypot(*prev) * math.hypot(*step):
+            return False
+        return self.relative_speed() >= 0.5 * min_rel_speed
+
     def relative_speed(self) -> float:
         """Mean image speed over the detections in blob lengths (median major) per second."""
         a, b = self.dets[0], self.dets[-1]
@@ -310,12 +334,16 @@ class DiscAssociator:
     min_rel_speed : float
         Image speed, in the blob's own lengths per second, a hypothesis must reach to be
         confirmed (:func:`min_relative_speed`).
+    max_accel : float
+        Largest image acceleration of the disc in flight, its own lengths per s^2
+        (:func:`tracking.release.driven`): a tracklet that accelerates more is not kept.
     """
 
     def __init__(self, camera_name: str, *, size_range: tuple[float, float] = (4.0, 1e9),
                  sigma_px: float = 1.0, q_px: float = 1e7, max_misses: int = 6,
-                 min_rel_speed: float = 0.0) -> None:
+                 min_rel_speed: float = 0.0, max_accel: float = MAX_ACCEL_LENGTHS) -> None:
         self.min_rel_speed = float(min_rel_speed)
+        self.max_accel = float(max_accel)
         self.result = CameraTrack(camera=camera_name)
         self.size_range = size_range
         self.sigma_px, self.q_px, self.max_misses = sigma_px, q_px, max_misses
@@ -325,6 +353,7 @@ class DiscAssociator:
         self._gap_start: tuple[int, float] | None = None
         self._budget = MAX_MEASURED
         self._recent: deque[tuple[int, float, Foreground]] = deque(maxlen=BACKTRACK)
+        self._junk: deque[tuple[int, float, float, float]] = deque()  # (frame, u, v, radius)
         self._tracklet = 0
 
     # ------------------------------------------------------------------ per frame
@@ -455,9 +484,14 @@ class DiscAssociator:
         self._recent.append((index, t, fg))
         for h in self.tentative:
             h.predict(t)
-        near = [(float(h.kf.x[0]), float(h.kf.x[1]),
-                 h.gate_radius() if len(h.dets) > 1 else 3 * h.major + 10) for h in self.tentative]
+        # (a hypothesis of one detection has no prediction yet: its second blob is among the
+        # frame's best candidates or it ends)
+        near = [(float(h.kf.x[0]), float(h.kf.x[1]), h.gate_radius())
+                for h in self.tentative if len(h.dets) > 1]
+        while self._junk and self._junk[0][0] < index - JUNK_FRAMES:
+            self._junk.popleft()
         cands, n_all = coarse_candidates(fg, size_range=self.size_range, near=near,
+                                         avoid=[j[1:] for j in self._junk],
                                          max_candidates=MAX_CANDIDATES)
         self.result.skipped_candidates += n_all - len(cands)
         blobs: list[Blob] = []
@@ -482,7 +516,18 @@ class DiscAssociator:
                 h.accept(Detection(index, t, blobs[i]))
             else:
                 h.misses += 1
-        self.tentative = [h for h in self.tentative if h.misses == 0]
+        # a hypothesis that missed more than once, or can no longer be confirmed, ends; where
+        # it failed to fly is remembered for a while (its blob is measured last from then on)
+        kept = []
+        for h in self.tentative:
+            if h.misses > SEARCH_MISSES:
+                continue
+            if h.viable(self.min_rel_speed):
+                kept.append(h)
+                continue
+            b = h.dets[-1].blob
+            self._junk.append((index, b.u, b.v, max(JUNK_PX, 0.5 * b.major)))
+        self.tentative = kept
         for i, b in enumerate(blobs):
             if i not in used and len(self.tentative) < MAX_TENTATIVE:
                 self.tentative.append(_Hypothesis(Detection(index, t, b), sigma_px=self.sigma_px,
@@ -490,8 +535,8 @@ class DiscAssociator:
         # a flying disc moves: a blob that stays put (a person's limb, a flag, a ghost of the
         # background) is not confirmed; among the moving ones the strongest wins
         confirmed = [h for h in self.tentative
-                     if len(h.dets) >= CONFIRM_HITS and h.speed() >= MIN_SPEED_PX and h.straight()
-                     and h.relative_speed() >= self.min_rel_speed]
+                     if len(h.dets) >= CONFIRM_HITS and h.misses == 0 and h.speed() >= MIN_SPEED_PX
+                     and h.straight() and h.relative_speed() >= self.min_rel_speed]
         if confirmed:
             h = max(confirmed, key=lambda h: h.score())
             self.locked, self.tentative = h, []
@@ -527,7 +572,17 @@ class DiscAssociator:
         pieces: dict[int, list[Detection]] = {}
         for d in dets:
             pieces.setdefault(d.tracklet, []).append(d)
-        kept = drop_jumps(flight_chain(sorted(pieces.values(), key=lambda p: p[0].frame)))
-        self.result.dropped_tracklets = len(dets) - len(kept)
+        flights = []
+        for piece in sorted(pieces.values(), key=lambda p: p[0].frame):
+            # a tracklet that begins in the hand: its hold is not flight; one that accelerates
+            # as no flying disc can (a hand's swing, a body followed) is not the disc's
+            t, uv = np.array([d.t for d in piece]), np.array([[d.blob.u, d.blob.v] for d in piece])
+            k = free_flight_start(t, uv)
+            self.result.held.extend(piece[:k])
+            major = _median([d.blob.major for d in piece[k:]])
+            if not driven(t[k:], uv[k:], major, accel_lengths=self.max_accel):
+                flights.append(piece[k:])
+        kept = drop_jumps(flight_chain(flights))
+        self.result.dropped_tracklets = len(dets) - len(kept) - len(self.result.held)
         self.result.detections = kept
         return self.result

@@ -4,7 +4,8 @@ The coarse foreground (:meth:`tracking.background.Foreground.coarse_mask`, 1/4 r
 is split into connected components; each is judged on what is known about a disc before any
 full-resolution work: its extent must fit the plausible disc size (a motion-blurred streak may
 be longer by its blur), its area must be more than a speck. Survivors are ranked (near a
-hypothesis' prediction first, then the most compact) and at most ``max_candidates`` are kept:
+hypothesis' prediction first, then the most compact; last, those where something that does
+not fly was found lately) and at most ``max_candidates`` are kept:
 whatever the clutter (a crowd, swaying trees), a frame costs a bounded amount.
 """
 
@@ -46,6 +47,7 @@ class Candidate:
 
 def coarse_candidates(fg: Foreground, *, size_range: tuple[float, float] = (4.0, 1e9),
                       near: list[tuple[float, float, float]] = (),
+                      avoid: list[tuple[float, float, float]] = (),
                       max_candidates: int = 8) -> tuple[list[Candidate], int]:
     """Disc candidates of one frame from its coarse foreground.
 
@@ -57,6 +59,9 @@ def coarse_candidates(fg: Foreground, *, size_range: tuple[float, float] = (4.0,
     near : list of (u, v, radius)
         Predicted positions (px) of hypotheses being followed: candidates within ``radius`` of
         one are ranked first.
+    avoid : list of (u, v, radius)
+        Where something measured lately was found not to fly like a disc (a person's head, a
+        swaying branch): candidates centred within ``radius`` of one are ranked last.
     max_candidates : int
         At most this many candidates are returned.
 
@@ -78,13 +83,15 @@ def coarse_candidates(fg: Foreground, *, size_range: tuple[float, float] = (4.0,
         u, v = (float(c) * s + (s - 1) / 2 for c in cents[i])
         fill = area / float(w * h)
         close = any(math.hypot(u - pu, v - pv) < r + 0.5 * extent for pu, pv, r in near)
+        known = not close and any(math.hypot(u - pu, v - pv) < r for pu, pv, r in avoid)
         pad = s + 2
         box = (x * s - pad, y * s - pad, (x + w) * s + pad, (y + h) * s + pad)
         # small components (a few coarse px) have no meaningful shape: rank them as compact
         shape = fill if min(w, h) >= 4 else 1.0
         # (ties broken by position: OpenCV's parallel labelling may number components in any
         # order)
-        ranked.append(((0 if close else 1, -shape, -area, y, x), Candidate(box, u, v, float(extent), fill)))
+        ranked.append(((0 if close else 2 if known else 1, -shape, -area, y, x),
+                       Candidate(box, u, v, float(extent), fill)))
     ranked.sort(key=lambda r: r[0])
     return [c for _, c in ranked[:max_candidates]], len(ranked)
 

@@ -36,6 +36,7 @@ REFRESH_EVERY = 48
 
 
 NEAREST_M, FARTHEST_M = 2.0, 150.0  # range of the disc from a calibrated camera, m
+MAX_DISC_ACCEL = 3 * 9.81  # m/s^2: a flying disc's largest acceleration (gravity, lift, drag)
 
 
 def size_range_px(camera: Camera | None, diameter: float, image_size: tuple[int, int]
@@ -107,7 +108,8 @@ def detect_video(path: str | os.PathLike, *, name: str, camera: Camera | None, d
         _refresh([(b.image, b.chroma) for b in samples])
         h, w = buffer[0].image.shape[:2]
         size = disc_px if disc_px is not None else size_range_px(camera, diameter, (w, h))
-        assoc = DiscAssociator(name, size_range=size, min_rel_speed=min_relative_speed(diameter))
+        assoc = DiscAssociator(name, size_range=size, min_rel_speed=min_relative_speed(diameter),
+                               max_accel=MAX_DISC_ACCEL / diameter)
 
     for fr in frames:
         if bg is None:
@@ -139,7 +141,7 @@ def _split_release(ct: CameraTrack) -> None:
     if not dets:
         return
     k = free_flight_start(np.array([d.t for d in dets]), np.array([[d.blob.u, d.blob.v] for d in dets]))
-    ct.held = dets[:k]
+    ct.held = sorted(ct.held + dets[:k], key=lambda d: d.frame)
     if k:  # judged against the flight alone (the hand's motion hid a jump at its start)
         free = drop_jumps(dets[k:])
         ct.dropped_tracklets += len(dets) - k - len(free)

@@ -25,6 +25,7 @@ from __future__ import annotations
 import numpy as np
 
 WINDOW_S = 0.08  # s of detections per acceleration fit (6 to 20 detections)
+MAX_ACCEL_LENGTHS = 110.0  # a flying disc's largest image acceleration, its lengths / s^2 (3 g / 0.27 m)
 MAX_HOLD_S = 0.4  # s: a swing is shorter (0.29 s at 10 m/s on a 0.7 m arc over 120 degrees)
 K_SIGMA = 8.0  # robust spreads off the flight's acceleration that make a window driven
 
@@ -99,3 +100,44 @@ def _refine(t: np.ndarray, uv: np.ndarray, s0: int, w: int) -> int:
             break
         k -= 1
     return k
+
+
+def driven(t: np.ndarray, uv: np.ndarray, major: float, *,
+           accel_lengths: float = MAX_ACCEL_LENGTHS) -> bool:
+    """Whether a pixel track accelerates more than a flying disc can: a hand's swing or a body
+    the association followed, not a flight.
+
+    A disc's major axis is its diameter ``d`` at its range ``Z`` (``f d / Z`` px, however
+    tilted), so an acceleration of ``a`` m/s^2 across the view is at most ``a / d`` of its
+    lengths per s^2 in the image; a flight's (gravity, lift, drag) stays under 3 g,
+    ``accel_lengths`` (110 for a 0.27 m disc). The swing's centripetal acceleration is ~15 g.
+    Driven: the acceleration of a quadratic fitted to the track (the median over windows of
+    :data:`WINDOW_S` for a long track: a bounce moves only a few) exceeds twice the bound by
+    three of its standard errors (from the fit's residuals).
+
+    Parameters
+    ----------
+    t : (n,) array
+        Detection times, s (increasing).
+    uv : (n, 2) array
+        Detection centres, px.
+    major : float
+        The disc's length in the image, px (median major axis).
+    """
+    t, uv = np.asarray(t, float), np.asarray(uv, float).reshape(-1, 2)
+    n = len(t)
+    if n < 5 or not np.isfinite(major) or major <= 0:
+        return False
+    w = int(np.clip(round(WINDOW_S / float(np.median(np.diff(t)))), 6, 20))
+    starts = [0] if n < 2 * w else range(0, n - w + 1, max(1, w // 2))
+    size = n if n < 2 * w else w
+    excess = []
+    for i in starts:
+        ts = t[i:i + size] - t[i]
+        A = np.column_stack([np.ones(size), ts, 0.5 * ts**2])
+        coef, *_ = np.linalg.lstsq(A, uv[i:i + size], rcond=None)
+        res = uv[i:i + size] - A @ coef
+        sigma = float(np.sqrt(np.sum(res**2) / (2 * max(1, size - 3))))
+        sigma_a = max(sigma, 0.1) * float(np.sqrt(np.linalg.inv(A.T @ A)[2, 2]))
+        excess.append(float(np.hypot(*coef[2])) - 3.0 * sigma_a)
+    return float(np.median(excess)) > 2.0 * accel_lengths * major

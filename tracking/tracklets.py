@@ -10,11 +10,15 @@ tracklets link is kept; the rest are dropped.
 Then single detections off the flight (a jump to the thrower's hand beside the released disc,
 to a person over a half-hidden disc) are dropped: :func:`drop_jumps`.
 
-Link test: a straight line in time fitted to the earlier tracklet's last detections (at most
-:data:`FIT_LAST`; a short tracklet's acceleration is too noisy to extrapolate over a gap) is
-extrapolated to the later one's first detection; they link if it is off by less than
-:data:`LINK_MAJORS` of the disc's length plus :data:`LINK_FRACTION` of the distance the disc
-moved over the gap (the flight's curvature), over a gap of at most :data:`MAX_GAP_S`.
+Link test: each tracklet's end facing the gap (at most :data:`FIT_LAST` detections) is fitted
+by a polynomial in time (a line below 6 detections, else a quadratic) and extrapolated over
+the gap to the other's first (last) detection; they link if either extrapolation is off by
+less than ``3 px + LINK_MAJORS * length + a gap^2 / 2``, over a gap of at most
+:data:`MAX_GAP_S`, ``a`` an acceleration the fit may miss: the disc's length (its major axis
+is its diameter at its range, however tilted) times :data:`UNMODELLED_ACCEL_LENGTHS` per s^2
+(0.5 g over a 0.27 m disc). A hand or a person that the association followed for a while moves
+elsewhere than the flight: a tracklet of theirs does not link to the disc's, and the
+flight's tracklets win on their detections.
 """
 
 from __future__ import annotations
@@ -25,9 +29,9 @@ from typing import Protocol
 
 import numpy as np
 
-FIT_LAST = 10  # detections of a tracklet's end fitted for extrapolation
-LINK_MAJORS = 3.0  # allowed extrapolation error in the disc's lengths ...
-LINK_FRACTION = 0.3  # ... plus this fraction of the distance moved over the gap
+FIT_LAST = 24  # detections of a tracklet's end fitted for extrapolation
+LINK_MAJORS = 0.5  # allowed extrapolation error in the disc's lengths ...
+UNMODELLED_ACCEL_LENGTHS = 18.0  # ... plus 0.5 g of acceleration the fit misses over the gap, lengths / s^2
 MAX_GAP_S = 0.5  # s: a longer gap breaks the chain (a person hides the disc for less)
 
 
@@ -41,25 +45,29 @@ def _uv(d: _Det) -> np.ndarray:
     return np.array([d.blob.u, d.blob.v])
 
 
+def _extrapolated(dets: Sequence[_Det], t: float) -> np.ndarray:
+    """Position at time ``t`` (s) of a polynomial in time fitted to ``dets`` (a line below 6
+    detections, a quadratic from 6; the last position for one), px."""
+    uv = np.array([_uv(d) for d in dets])
+    if len(dets) < 2:
+        return uv[-1]
+    ts = np.array([d.t for d in dets]) - dets[-1].t
+    coef = np.polyfit(ts, uv, 1 if len(dets) < 6 else 2)
+    return np.array([np.polyval(coef[:, k], t - dets[-1].t) for k in range(2)])
+
+
 def links(a: Sequence[_Det], b: Sequence[_Det]) -> bool:
     """Whether tracklet ``b`` (later) continues tracklet ``a``'s motion (see the module)."""
-    if not 0.0 < b[0].t - a[-1].t <= MAX_GAP_S:
+    gap = b[0].t - a[-1].t
+    if not 0.0 < gap <= MAX_GAP_S:
         return False
-    end = a[-FIT_LAST:]
-    t = np.array([d.t for d in end]) - end[-1].t
-    uv = np.array([_uv(d) for d in end])
-    deg = min(1, len(end) - 1)
-    tb = b[0].t - end[-1].t
-    if deg < 1:
-        pred, speed = uv[-1], 0.0
-    else:
-        coef = np.polyfit(t, uv, deg)
-        pred = np.array([np.polyval(coef[:, k], tb) for k in range(2)])
-        vel = np.array([np.polyval(np.polyder(coef[:, k]), 0.0) for k in range(2)])
-        speed = float(np.hypot(*vel))
-    major = float(np.median([d.blob.major for d in end]))
+    majors = [d.blob.major for d in list(a[-FIT_LAST:]) + list(b[:FIT_LAST])]
+    major = float(np.median(majors))
     major = major if math.isfinite(major) else 10.0
-    return bool(np.hypot(*(_uv(b[0]) - pred)) < LINK_MAJORS * major + LINK_FRACTION * speed * tb)
+    tol = 3.0 + LINK_MAJORS * major + 0.5 * UNMODELLED_ACCEL_LENGTHS * major * gap**2
+    forward = np.hypot(*(_uv(b[0]) - _extrapolated(a[-FIT_LAST:], b[0].t)))
+    backward = np.hypot(*(_uv(a[-1]) - _extrapolated(b[:FIT_LAST], a[-1].t)))
+    return bool(min(forward, backward) < tol)
 
 
 def flight_chain(tracklets: Sequence[Sequence[_Det]]) -> list[_Det]:
