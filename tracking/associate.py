@@ -65,7 +65,6 @@ FALLBACK_SIZE_TOL = 0.25  # the same for the second looks (lower thresholds, col
 LOCKED_SENSITIVITY = 0.5  # threshold scale of the second look for a faint disc where expected
 FLYING_WINDOW = 2 * CONFIRM_HITS  # locked detections over which the lock must still fly
 BACKTRACK = 30  # search-mode frames kept to look back from a newly confirmed track
-LOOKBACK_AFTER = 12  # locked detections the look-back starts from (once there are as many)
 CHROMA_TOL = 24.0  # DN: a blob's chroma this far from the disc's learned chroma is not the disc
 SEARCH_MISSES = 1  # frames a search hypothesis may go without a blob (the disc unmeasured)
 JUNK_FRAMES = 12  # frames a place where something failed to fly is measured last
@@ -115,17 +114,15 @@ def _median(values: list[float]) -> float:
 class _Hypothesis:
     """A pixel-space constant-acceleration Kalman filter with its accepted detections."""
 
-    def __init__(self, det: Detection, *, sigma_px: float, q_px: float, max_accel: float) -> None:
+    def __init__(self, det: Detection, *, sigma_px: float, q_px: float) -> None:
         kf = KalmanFilter(dim_x=6, dim_z=2)
         # state u v du dv ddu ddv
         kf.x = np.array([det.blob.u, det.blob.v, 0.0, 0.0, 0.0, 0.0])
         big = max(det.blob.major, 10.0)
         self.sigma0 = sigma_px
         sigma = self._sigma(det.blob.major)
-        # velocity: up to hundreds of lengths per second; acceleration: a flying disc's, at
-        # most max_accel lengths / s^2 (a few noisy detections do not make it swing)
         kf.P = np.diag([sigma**2, sigma**2, (300 * big) ** 2, (300 * big) ** 2,
-                        (max_accel * big) ** 2, (max_accel * big) ** 2])
+                        (3000 * big) ** 2, (3000 * big) ** 2])
         kf.H = np.zeros((2, 6))
         kf.H[0, 0] = kf.H[1, 1] = 1.0
         kf.R = np.eye(2) * sigma**2
@@ -357,8 +354,6 @@ class DiscAssociator:
         self._budget = MAX_MEASURED
         self._recent: deque[tuple[int, float, Foreground]] = deque(maxlen=BACKTRACK)
         self._junk: deque[tuple[int, float, float, float]] = deque()  # (frame, u, v, radius)
-        # a confirmed track not yet looked back from, with the search frames before it
-        self._pending: tuple[_Hypothesis, list, int] | None = None
         self._tracklet = 0
 
     # ------------------------------------------------------------------ per frame
@@ -374,9 +369,6 @@ class DiscAssociator:
         self.result.measured += used
         self.result.max_measured = max(self.result.max_measured, used)
         self._last_frame = (index, t)
-        if self._pending is not None and (self.locked is not self._pending[0]
-                                          or len(self._pending[0].dets) >= LOOKBACK_AFTER):
-            self._run_look_back()
 
     def _blobs(self, fg: Foreground, box, *, size_range=None, sensitivity: float = 1.0,
                split: bool = False, key=None) -> list[Blob]:
@@ -436,30 +428,27 @@ class DiscAssociator:
                                 sensitivity=sensitivity, split=True, key=k)
             if n:
                 blobs = [b for b in blobs if h.size_ok(b, tol=FALLBACK_SIZE_TOL)]
-            # (a manoeuvre is seen as it happens: not after frames without the disc, where a
-            # blob far off the prediction is something else that came into view)
-            best = self._choose(h, blobs, manoeuvre=manoeuvre and n == 0 and h.misses == 0)
+            best = self._choose(h, blobs, manoeuvre=manoeuvre and n == 0)
             self.result.rejected_blobs += len(blobs) - (best is not None)
             if best is not None:
                 return best
         return None
 
-    def _look_back(self, h: _Hypothesis, frames: list[tuple[int, float, Foreground]]
-                   ) -> list[Detection]:
-        """Detections of a confirmed track in the search ``frames`` before its first one,
-        found by following it backwards in time from its first :data:`LOOKBACK_AFTER`
-        detections (the disc was there, but beside the thrower's hand or too faint for the
-        whole-frame search). Only blobs inside the gate are taken (no manoeuvre: the release,
-        seen backwards, is where the disc's motion ends and the hand's begins). Each
-        looked-back frame has its own measurement budget."""
+    def _look_back(self, h: _Hypothesis) -> list[Detection]:
+        """Detections of a newly confirmed track in the frames before its first one, found by
+        following it backwards in time through the last :data:`BACKTRACK` frames (the disc
+        was there, but beside the thrower's hand or too faint for the whole-frame search).
+        Only blobs inside the gate are taken (no manoeuvre: the release, seen backwards, is
+        where the disc's motion ends and the hand's begins). Each looked-back frame has its
+        own measurement budget."""
         first = h.dets[0]
-        rev = [Detection(d.frame, -d.t, d.blob) for d in reversed(h.dets[:LOOKBACK_AFTER])]
-        back = _Hypothesis(rev[0], sigma_px=self.sigma_px, q_px=self.q_px, max_accel=self.max_accel)
+        rev = [Detection(d.frame, -d.t, d.blob) for d in reversed(h.dets)]
+        back = _Hypothesis(rev[0], sigma_px=self.sigma_px, q_px=self.q_px)
         for d in rev[1:]:
             back.predict(d.t)
             back.accept(d)
         found: list[Detection] = []
-        for index, t, fg in reversed(frames):
+        for index, t, fg in reversed(self._recent):
             if index >= first.frame:
                 continue
             back.predict(-t)
@@ -542,7 +531,7 @@ class DiscAssociator:
         for i, b in enumerate(blobs):
             if i not in used and len(self.tentative) < MAX_TENTATIVE:
                 self.tentative.append(_Hypothesis(Detection(index, t, b), sigma_px=self.sigma_px,
-                                                  q_px=self.q_px, max_accel=self.max_accel))
+                                                  q_px=self.q_px))
         # a flying disc moves: a blob that stays put (a person's limb, a flag, a ghost of the
         # background) is not confirmed; among the moving ones the strongest wins
         confirmed = [h for h in self.tentative
@@ -551,33 +540,15 @@ class DiscAssociator:
         if confirmed:
             h = max(confirmed, key=lambda h: h.score())
             self.locked, self.tentative = h, []
-            self._tracklet += 1
-            h.dets = [replace(d, tracklet=self._tracklet) for d in h.dets]
-            if self._gap_start is not None:
-                self._close_gap(h.dets[0].frame, h.dets[0].t)
-            self.result.detections.extend(h.dets)
-            # looked back from once the lock has more detections (its motion better known)
-            self._pending = (h, list(self._recent), self._tracklet)
+            used = MAX_MEASURED - self._budget
+            earlier = self._look_back(h)
+            self._budget = MAX_MEASURED - used
             self._recent.clear()
-
-    def _run_look_back(self) -> None:
-        """Look back from the pending confirmed track (:meth:`_look_back`) and add what it
-        finds to the track (its first gap shortened)."""
-        h, frames, tracklet = self._pending
-        self._pending = None
-        budget = self._budget
-        earlier = [replace(d, tracklet=tracklet) for d in self._look_back(h, frames)]
-        self._budget = budget
-        if not earlier:
-            return
-        self.result.detections.extend(earlier)
-        first = h.dets[0].frame
-        for g in self.result.gaps:
-            if g["to_frame"] == first and g["from_frame"] < earlier[-1].frame:
-                g["to_frame"], g["to_t"] = int(earlier[0].frame), float(earlier[0].t)
-                g["missing_frames"] = int(earlier[0].frame - g["from_frame"] - 1)
-        self.result.gaps = [g for g in self.result.gaps if g["missing_frames"] is None
-                            or g["missing_frames"] > 0]
+            self._tracklet += 1
+            dets = [replace(d, tracklet=self._tracklet) for d in earlier + h.dets]
+            if self._gap_start is not None:
+                self._close_gap(dets[0].frame, dets[0].t)
+            self.result.detections.extend(dets)
 
     def _close_gap(self, index: int, t: float) -> None:
         f0, t0 = self._gap_start
@@ -590,8 +561,6 @@ class DiscAssociator:
     def finish(self) -> CameraTrack:
         """Close an open gap at the end of the clip, keep the flight's chain of tracklets
         without jumps off it (:mod:`tracking.tracklets`) and return the camera's track."""
-        if self._pending is not None:
-            self._run_look_back()
         if self._gap_start is not None and self._last_frame is not None:
             f0, t0 = self._gap_start
             f1, t1 = self._last_frame

@@ -43,9 +43,7 @@ import numpy as np
 LOW_SCALE = 4  # coarse image = luma / 4 (chroma / 2) per axis
 GAIN_DEADBAND = 0.01  # |gain - 1| below this: no gain correction
 SHIFT_DEADBAND_PX = 0.1  # full-resolution px; below this: no registration
-LK_ITERATIONS = 2
-LK_SHARE = 30  # one registration point per this many coarse pixels (the best-textured)
-OUTLIER_FACTOR = 3.0  # thresholds off the background that make a registration point an outlier
+LK_ITERATIONS = 3
 REGISTRATION_ERROR_PX = 0.3  # px: the shift's error on shaking footage (rendered shake)
 SWAY_PX = 2  # px a varying pixel's envelope is widened to its neighbours'
 SHADOW_RATIO = (0.4, 0.92)  # luma / background luma of a shadow (with the background's chroma)
@@ -101,11 +99,9 @@ def coarse(img: np.ndarray, factor: int) -> np.ndarray:
     return img
 
 
-def _robust_noise(samples: list[np.ndarray], mid: int) -> float:
-    """Robust sigma (1.4826 MAD) of sample ``mid`` minus the samples' per-pixel median, on
-    every fourth pixel of every fourth row, DN (at least 1)."""
-    grid = [x[::4, ::4] for x in samples]
-    d = np.abs(grid[mid].astype(np.int16) - median_image(grid).astype(np.int16))
+def _robust_noise(a: np.ndarray, b: np.ndarray) -> float:
+    """Robust sigma (1.4826 MAD) of ``a - b`` on every second pixel, DN (at least 1)."""
+    d = np.abs(a[::2, ::2].astype(np.int16) - b[::2, ::2].astype(np.int16))
     return max(1.0, 1.4826 * float(np.median(d)))
 
 
@@ -139,91 +135,47 @@ def _band(med: np.ndarray, lo: np.ndarray, hi: np.ndarray, t: float
     return lower, upper
 
 
-def _envelope(vals: list[np.ndarray], vary: float, reach: int, *, open_noise: bool
-              ) -> _Channels:
-    """A plane's median and envelope from the samples' order statistics ``vals``.
+def _outside_band(img: np.ndarray, med: np.ndarray, lo: np.ndarray, hi: np.ndarray, t: float,
+                  gain: float = 1.0) -> np.ndarray:
+    """Bool mask of float arrays: ``img`` outside ``gain`` times the band of :func:`_band`."""
+    lower = np.minimum(med - t, lo - 0.5 * t)
+    upper = np.maximum(med + t, hi + 0.5 * t)
+    return (img < gain * lower) | (img > gain * upper)
 
-    Where the samples vary by more than ``vary`` DN (over 2x2 pixels or more when
-    ``open_noise``: noise varies a pixel here and there; a swaying branch or an edge the
-    camera's shake moves, a band of them) the envelope is widened to its neighbours' within
-    ``reach`` px: the samples catch part of a slow sway, not all of it.
+
+def _channels(vals: list[np.ndarray], vary: float, t_low: float, factor: int
+              ) -> tuple[_Channels, _Band]:
+    """A plane's median and envelope from the samples' order statistics ``vals``, and the
+    band of the plane down-sampled by ``factor`` for the coarse threshold ``t_low``.
+
+    Where the samples vary by more than ``vary`` DN over 2x2 pixels or more (a swaying
+    branch, an edge the camera's shake moves; noise varies a pixel here and there) the
+    envelope is widened to its neighbours' within :data:`SWAY_PX` px: the samples catch part
+    of a slow sway, not all of it.
     """
     n = len(vals)
     q = n // 3  # lower tercile order statistic (0 for fewer than 3 samples: the minimum)
     med, lo, hi = vals[(n - 1) // 2], vals[q], vals[n - 1 - q]
     varying = cv2.compare(cv2.subtract(hi, lo), int(round(vary)), cv2.CMP_GT)
-    if open_noise:
-        varying = cv2.morphologyEx(varying, cv2.MORPH_OPEN, np.ones((2, 2), np.uint8))
+    # a sway or a shaken edge varies over a band of pixels; noise, here and there: opened away
+    varying = cv2.morphologyEx(varying, cv2.MORPH_OPEN, np.ones((2, 2), np.uint8))
     if cv2.countNonZero(varying):
-        k = np.ones((2 * reach + 1, 2 * reach + 1), np.uint8)
+        k = np.ones((2 * SWAY_PX + 1, 2 * SWAY_PX + 1), np.uint8)
         near = cv2.dilate(varying, k) > 0
         lo, hi = lo.copy(), hi.copy()
         lo[near] = cv2.erode(lo, k)[near]
         hi[near] = cv2.dilate(hi, k)[near]
-    return _Channels(med, lo, hi)
-
-
-TILE = 64  # px: the full-resolution planes are computed in tiles of this size, when needed
-TILE_MARGIN = 6  # px of neighbours a tile's computation reads (the envelope's widening: 4)
-
-
-class _LazyPlanes:
-    """Full-resolution median and widened envelope of one plane, interleaved as
-    ``planes[..., (median, lo, hi)]`` (uint8), and the median's gradient magnitude (DN / px,
-    float32, optional), computed tile by tile where a patch needs them.
-
-    Every value equals that of the same computation over the whole plane: a tile is computed
-    with :data:`TILE_MARGIN` px of neighbours (the widening reaches 4; OpenCV's morphology
-    ignores pixels beyond the image, as it does at the plane's own border).
-    """
-
-    def __init__(self, samples: list[np.ndarray], vary: float, *, gradient: bool = False) -> None:
-        self.samples, self.vary = samples, vary
-        h, w = samples[0].shape
-        self.planes = np.empty((h, w, 3), np.uint8)
-        self.grad = np.empty((h, w), np.float32) if gradient else None
-        self._done = np.zeros((-(-h // TILE), -(-w // TILE)), bool)
-
-    def ensure(self, x0: int, y0: int, x1: int, y1: int) -> None:
-        """Compute the tiles that cover pixels ``[x0, x1) x [y0, y1)`` (clipped) and are not
-        yet computed."""
-        h, w = self.planes.shape[:2]
-        tx0, ty0 = max(0, x0 // TILE), max(0, y0 // TILE)
-        tx1, ty1 = min(self._done.shape[1], -(-x1 // TILE)), min(self._done.shape[0], -(-y1 // TILE))
-        if tx1 <= tx0 or ty1 <= ty0:
-            return
-        todo = ~self._done[ty0:ty1, tx0:tx1]
-        if not todo.any():
-            return
-        rows, cols = np.nonzero(todo)  # one rectangle over the missing tiles
-        ty0, ty1 = ty0 + int(rows.min()), ty0 + int(rows.max()) + 1
-        tx0, tx1 = tx0 + int(cols.min()), tx0 + int(cols.max()) + 1
-        X0, Y0, X1, Y1 = tx0 * TILE, ty0 * TILE, min(w, tx1 * TILE), min(h, ty1 * TILE)
-        m = TILE_MARGIN
-        a0, b0, a1, b1 = max(0, X0 - m), max(0, Y0 - m), min(w, X1 + m), min(h, Y1 + m)
-        ch = _envelope(sorted_images([s[b0:b1, a0:a1] for s in self.samples]), self.vary,
-                       SWAY_PX, open_noise=True)
-        inner = (slice(Y0 - b0, Y1 - b0), slice(X0 - a0, X1 - a0))
-        self.planes[Y0:Y1, X0:X1] = cv2.merge([ch.median, ch.lo, ch.hi])[inner]
-        if self.grad is not None:
-            gx, gy = _gradients(ch.median.astype(np.float32))
-            self.grad[Y0:Y1, X0:X1] = cv2.magnitude(gx, gy)[inner]
-        self._done[ty0:ty1, tx0:tx1] = True
+    cm = coarse(med, factor)
+    return _Channels(med, lo, hi), _Band(cm, *_band(cm, coarse(lo, factor), coarse(hi, factor), t_low))
 
 
 class BackgroundModel:
     """Colour background of a fixed camera from sample frames spread over time.
 
-    The coarse image's model (whole-frame search, registration) is built at once from the
-    down-sampled samples; the full-resolution planes are computed only where a patch is
-    looked at (:class:`_LazyPlanes`), so a model costs little more than the samples' coarse
-    images however large the frame.
-
     Parameters
     ----------
     samples : sequence of (h, w) uint8 arrays
-        Luma of frames spread over time (an odd number >= 3 is best). Kept, not copied: they
-        must not change while the model is used.
+        Luma of frames spread over time (an odd number >= 3 is best).
     chroma : sequence of (2, ceil(h/2), ceil(w/2)) uint8 arrays, optional
         The same frames' 4:2:0 chroma planes (:attr:`tracking.video.Frame.chroma`); without
         them the model is luma only.
@@ -233,7 +185,7 @@ class BackgroundModel:
     Attributes
     ----------
     image : (h, w) uint8
-        Per-pixel median luma (computed on first access).
+        Per-pixel median luma.
     noise, chroma_noise : float
         Robust noise of a frame against the median, DN (luma; chroma or nan).
     """
@@ -242,72 +194,60 @@ class BackgroundModel:
                  low_scale: int = LOW_SCALE) -> None:
         if not samples:
             raise ValueError("BackgroundModel needs at least one sample frame")
-        if low_scale < 2 or low_scale & (low_scale - 1):
-            raise ValueError(f"low_scale must be a power of 2 (>= 2), got {low_scale}")
-        samples = [np.asarray(x) for x in samples]
-        if any(x.dtype != np.uint8 or x.shape != samples[0].shape or x.ndim != 2 for x in samples):
-            raise ValueError("BackgroundModel needs uint8 images of one size")
+        if low_scale < 1 or low_scale & (low_scale - 1):
+            raise ValueError(f"low_scale must be a power of 2, got {low_scale}")
         self.low_scale = s = int(low_scale)
         mid = len(samples) // 2
-        self.noise = _robust_noise(samples, mid)
+        y = sorted_images(samples)
+        self.image = y[(len(y) - 1) // 2]
+        self.noise = _robust_noise(samples[mid], self.image)
         self.thr_y = threshold_for(self.noise)
         # down-sampling averages noise: the coarse threshold is lower, with a floor
         self.low_thr_y = max(8.0, self.thr_y / max(1.0, s / 2))
-        self.y = _LazyPlanes(samples, max(2.0, self.thr_y / 4), gradient=True)
-        self._low_y, spread = _coarse_band([coarse(x, s) for x in samples], self.low_thr_y)
+        self.y, self._low_y = _channels(y, max(2.0, self.thr_y / 4), self.low_thr_y, s)
         self.low = self._low_y.median
-        self.c: tuple[_LazyPlanes, _LazyPlanes] | None = None
+        self.c: tuple[_Channels, _Channels] | None = None
         self._low_c: tuple[_Band, _Band] | None = None
         self.chroma_noise = float("nan")
         self.thr_c = self.low_thr_c = math.inf
         if chroma is not None:
             if len(chroma) != len(samples):
                 raise ValueError("BackgroundModel needs one chroma sample per luma sample")
-            planes = [[np.asarray(c[k]) for c in chroma] for k in range(2)]
-            self.chroma_noise = max(_robust_noise(p, mid) for p in planes)
+            planes = [sorted_images([c[k] for c in chroma]) for k in range(2)]
+            self.chroma_noise = max(_robust_noise(chroma[mid][k], v[(len(v) - 1) // 2])
+                                    for k, v in enumerate(planes))
             self.thr_c = threshold_for(self.chroma_noise, floor=8.0)
             self.low_thr_c = max(6.0, self.thr_c / max(1.0, s / 2))
-            vary = max(2.0, self.thr_c / 4)
-            self.c = tuple(_LazyPlanes(p, vary) for p in planes)
-            self._low_c = tuple(_coarse_band([coarse(x, s // 2) for x in p], self.low_thr_c)[0]
-                                for p in planes)
-            self._low_c_bands = cv2.merge([b for band in self._low_c for b in (band.lower, band.upper)])
-        self._bounds_key: tuple[float, bool] | None = None
-        self._bounds: tuple[np.ndarray, np.ndarray] | None = None
-        # Lucas-Kanade registration: the smoothed coarse luma and its gradients (DN / px), at
-        # the coarse scale and (a first, cheap look) at twice it
+            both = [_channels(v, max(2.0, self.thr_c / 4), self.low_thr_c, s // 2) for v in planes]
+            self.c = (both[0][0], both[1][0])
+            self._low_c = (both[0][1], both[1][1])
+        self._bounds_gain: float | None = None
+        self._bounds_y: tuple[np.ndarray, np.ndarray] | None = None
+        # Lucas-Kanade registration: the smoothed coarse luma and its gradients (DN / px)
         self._low_f = self.low.astype(np.float32)
-        self._lk = _lk_points(self.low, spread)
-        self._lk2 = _lk_points(half(self.low), half(spread))
-        # a registered frame is off by up to REGISTRATION_ERROR_PX, which moves an edge's value
-        # by that much times its gradient (DN / px): the coarse band widened by that
+        smooth = _smooth(self.low)
+        self._lk = (smooth, *_gradients(smooth))
+        # the median's gradient (DN / px): a registered frame is off by up to
+        # REGISTRATION_ERROR_PX, which moves an edge's value by that much times its gradient
+        gx, gy = _gradients(self.image.astype(np.float32))
+        self.y_grad = cv2.magnitude(gx, gy)
         lgx, lgy = _gradients(self._low_f)
-        slack = cv2.magnitude(lgx, lgy) * (REGISTRATION_ERROR_PX / self.low_scale)
-        slack = np.clip(np.round(slack), 0, 255).astype(np.uint8)
-        self._low_y_registered = (cv2.subtract(self._low_y.lower, slack),
-                                  cv2.add(self._low_y.upper, slack))
+        self._low_grad = cv2.magnitude(lgx, lgy) * (REGISTRATION_ERROR_PX / self.low_scale)
+        # the sums run over the best-textured tenth of the pixels (away from the border)
+        mag = self._lk[1] ** 2 + self._lk[2] ** 2
+        mag[:3], mag[-3:], mag[:, :3], mag[:, -3:] = 0.0, 0.0, 0.0, 0.0
+        n = max(200, mag.size // 10)
+        idx = np.argpartition(mag.ravel(), -n)[-n:]
+        ys, xs = np.unravel_index(idx, mag.shape)
+        self._lk_points = (ys, xs, *(img[ys, xs] for img in self._lk))
 
     @property
     def shape(self) -> tuple[int, int]:
-        return self.y.planes.shape[:2]
-
-    @property
-    def image(self) -> np.ndarray:
-        """Per-pixel median luma, (h, w) uint8 (the whole plane computed)."""
-        h, w = self.shape
-        self.y.ensure(0, 0, w, h)
-        return np.ascontiguousarray(self.y.planes[..., 0])
+        return self.image.shape[:2]
 
     @property
     def has_colour(self) -> bool:
         return self.c is not None
-
-    def ensure(self, x0: int, y0: int, x1: int, y1: int) -> None:
-        """Compute the full-resolution planes over luma pixels ``[x0, x1) x [y0, y1)``."""
-        self.y.ensure(x0, y0, x1, y1)
-        if self.c is not None:
-            for p in self.c:
-                p.ensure(x0 // 2, y0 // 2, -(-x1 // 2), -(-y1 // 2))
 
     def compare(self, image: np.ndarray, chroma: np.ndarray | None = None, *,
                 register: bool = True) -> Foreground:
@@ -322,9 +262,9 @@ class BackgroundModel:
         register : bool
             Estimate the frame's gain and shift (else both are the identity).
         """
-        if image.shape != self.shape:
+        if image.shape != self.image.shape:
             raise ValueError(f"frame is {image.shape[1]}x{image.shape[0]} but the background is "
-                             f"{self.shape[1]}x{self.shape[0]}")
+                             f"{self.image.shape[1]}x{self.image.shape[0]}")
         low = coarse(image, self.low_scale)
         gain, shift = 1.0, (0.0, 0.0)
         if register:
@@ -347,132 +287,48 @@ class BackgroundModel:
                ) -> tuple[float, float]:
         """Translation (du, dv) of the frame against the background, full-resolution px.
 
-        Lucas-Kanade (:func:`_lucas_kanade`): one step at twice the coarse scale (a quarter
-        of its pixels) first: a frame that moved by less than half the dead band there is
-        taken as still (a fixed camera's frames cost little more); else refined on the
-        coarse image from that estimate (:data:`LK_ITERATIONS` steps). Accurate to ~0.05 px
-        on rendered frames of a shaking camera; swaying trees and people in view add
-        ~0.1-0.4 px along the sway.
+        Lucas-Kanade on the coarse luma, both smoothed (:func:`_smooth`): ``f(x) = g b(x - d)``,
+        linearised, ``r = f - g b(x - d) ~ -g grad b . delta``, solved by least squares over
+        the best-textured tenth of the pixels away from anything that moves, iterated on the
+        resampled background. Accurate to ~0.05 px on rendered and real frames shifted by
+        known amounts.
         """
-        s = self.low_scale
-        d2 = _lucas_kanade(_smooth(half(low)), self._lk2, gain, self.low_thr_y,
-                           np.zeros(2), 2 * s, 0.0, iterations=1)
-        if d2 is None or np.hypot(*d2) * 2 * s < 0.5 * deadband:
-            return (0.0, 0.0)
-        d = _lucas_kanade(_smooth(low), self._lk, gain, self.low_thr_y, 2.0 * d2, s, deadband)
-        if d is None or np.hypot(*d) * s < deadband:
-            return (0.0, 0.0)
-        return float(d[0] * s), float(d[1] * s)
+        f = _smooth(low)
+        d = np.zeros(2)
+        ys, xs, b, gx, gy = self._lk_points
+        fp = f[ys, xs]
+        # leave out what moves: points off the background by more than a threshold
+        still = np.abs(fp - gain * b) < self.low_thr_y
+        for _ in range(LK_ITERATIONS):
+            r = fp - gain * b
+            ok = still & (np.abs(r) < self.low_thr_y)
+            # float64 sums in numpy's own (pairwise, single-threaded) order: a threaded BLAS
+            # dot product's rounding depends on the threads it gets, and the dead band is sharp
+            a, c, rv = (x[ok].astype(np.float64) for x in (gx, gy, r))
+            saa, sac, scc = float(np.sum(a * a)), float(np.sum(a * c)), float(np.sum(c * c))
+            A = gain * gain * np.array([[saa, sac], [sac, scc]])
+            if not A[0, 0] > 0 or np.linalg.det(A) < 1e-6 * A[0, 0] * A[1, 1]:
+                return (0.0, 0.0)  # no texture to register on
+            step = -np.linalg.solve(A, gain * np.array([np.sum(a * rv), np.sum(c * rv)]))
+            d += step
+            if np.hypot(*d) * self.low_scale < deadband:
+                return (0.0, 0.0)
+            if np.hypot(*step) < 0.005:
+                break
+            # the background and its gradients at the points, moved: b(x - d)
+            b, gx, gy = (_at(img, xs - d[0], ys - d[1]) for img in self._lk)
+        full = d * self.low_scale
+        return float(full[0]), float(full[1])
 
-    def low_bounds(self, gain: float, *, registered: bool = False
-                   ) -> tuple[np.ndarray, np.ndarray]:
-        """Coarse luma background band scaled by the frame's gain (uint8, saturated); for a
-        registered frame widened by the registration's error times the local gradient."""
-        key = (gain, registered)
-        if self._bounds_key != key:
-            lo, hi = self._low_y_registered if registered else (self._low_y.lower, self._low_y.upper)
+    def low_bounds(self, gain: float) -> tuple[np.ndarray, np.ndarray]:
+        """Coarse luma background band scaled by the frame's gain (uint8, saturated)."""
+        if self._bounds_gain != gain:
+            lo, hi = self._low_y.lower, self._low_y.upper
             if gain != 1.0:
                 lo, hi = cv2.convertScaleAbs(lo, alpha=gain), cv2.convertScaleAbs(hi, alpha=gain)
-            self._bounds = (lo, hi)
-            self._bounds_key = key
-        return self._bounds
-
-
-def _coarse_band(samples: list[np.ndarray], t: float) -> tuple[_Band, np.ndarray]:
-    """The coarse image's median and band (:func:`_band`, threshold ``t``) from the samples'
-    coarse images (where they vary beyond noise, which down-sampling leaves at a quarter or
-    less, the envelope is widened to the neighbouring coarse pixels'), and the samples' own
-    spread (tercile range before widening, uint8)."""
-    vals = sorted_images(samples)
-    q = len(vals) // 3
-    ch = _envelope(vals, max(2.0, t / 4), 1, open_noise=False)
-    return _Band(ch.median, *_band(ch.median, ch.lo, ch.hi, t)), cv2.subtract(vals[-1 - q], vals[q])
-
-
-def _lk_points(low: np.ndarray, spread: np.ndarray) -> tuple[np.ndarray, ...]:
-    """Registration points of a (coarse) background luma: its best-textured tenth of pixels
-    (at least 200, away from the border) among those that move with the camera, as
-    ``(ys, xs, b, gx, gy, images)``: their positions, the smoothed luma and its gradients
-    there, and the three images (for resampling).
-
-    A pixel moved by the camera's shake varies over the samples by its gradient times the
-    shake (``spread ~ |grad b| a``), the same ``a`` everywhere; a swaying branch or a person
-    varies more. Pixels whose ``spread / |grad b|`` exceeds twice its median over the
-    best-textured third (plus the noise's share, 2 DN) are left out: registered on swaying
-    trees a frame follows their sway.
-    """
-    smooth = _smooth(low)
-    gx, gy = _gradients(smooth)
-    mag = gx**2 + gy**2
-    mag[:3], mag[-3:], mag[:, :3], mag[:, -3:] = 0.0, 0.0, 0.0, 0.0
-    grad = np.sqrt(mag)
-    ratio = spread.astype(np.float32) / np.maximum(grad, 1e-3)
-    textured = grad >= np.quantile(grad, 2 / 3)
-    limit = 2.0 * float(np.median(ratio[textured])) + 2.0 / np.maximum(grad, 1e-3)
-    mag[ratio > limit] = 0.0
-    n = min(mag.size, max(600, mag.size // LK_SHARE))
-    idx = np.sort(np.argpartition(mag.ravel(), -n)[-n:])
-    ys, xs = np.unravel_index(idx, mag.shape)
-    stack = cv2.merge([smooth, gx, gy])
-    return _LKPoints(idx, xs.astype(np.float32)[None], ys.astype(np.float32)[None],
-                     np.ascontiguousarray(stack.reshape(-1, 3)[idx].T), stack)
-
-
-@dataclass(frozen=True)
-class _LKPoints:
-    """Registration points (:func:`_lk_points`): positions (flat indices, and the float32
-    (1, n) maps of ``x`` and ``y``), the smoothed background luma and its gradients there
-    ``(3, n)``, and as an image (h, w, 3) for resampling at moved positions."""
-
-    flat: np.ndarray
-    mx: np.ndarray
-    my: np.ndarray
-    values: np.ndarray
-    image: np.ndarray
-
-
-def _lucas_kanade(f: np.ndarray, pts: _LKPoints, gain: float, thr: float, d: np.ndarray,
-                  scale: int, deadband: float, iterations: int = LK_ITERATIONS) -> np.ndarray | None:
-    """Shift ``d`` (px of this image, ``scale`` full px each) of the smoothed frame ``f``
-    against the background at the points ``pts``, from the start ``d``.
-
-    ``f(x) = g b(x - d)``, linearised, ``r = f - g b(x - d) ~ -g grad b . delta``, solved by
-    least squares over the points away from anything that moves, iterated on the resampled
-    background (at most ``iterations`` steps; stopped once the shift is inside ``deadband``
-    full px or a step is under 0.005 px). None without texture.
-    """
-    d = np.array(d, dtype=float)
-    values = pts.values if not d.any() else _moved_values(pts, d)
-    fp = f.ravel()[pts.flat]
-    # leave out what moves: points beside anything far off the background (the smoothed edge
-    # of a blob is off by less; the camera's shift moves an edge by less), and at each step
-    # the points still off by more than a threshold once the shift is applied
-    off = cv2.compare(cv2.absdiff(f, gain * pts.image[..., 0]), OUTLIER_FACTOR * thr, cv2.CMP_GE)
-    still = cv2.dilate(off, np.ones((5, 5), np.uint8)).ravel()[pts.flat] == 0
-    for _ in range(iterations):
-        r = fp - gain * values[0]
-        ok = still & (np.abs(r) < thr)
-        # float64 sums in numpy's own (pairwise, single-threaded) order: a threaded BLAS
-        # dot product's rounding depends on the threads it gets, and the dead band is sharp
-        a, c, rv = (x[ok].astype(np.float64) for x in (values[1], values[2], r))
-        saa, sac, scc = float(np.sum(a * a)), float(np.sum(a * c)), float(np.sum(c * c))
-        A = gain * gain * np.array([[saa, sac], [sac, scc]])
-        if not A[0, 0] > 0 or np.linalg.det(A) < 1e-6 * A[0, 0] * A[1, 1]:
-            return None  # no texture to register on
-        step = -np.linalg.solve(A, gain * np.array([np.sum(a * rv), np.sum(c * rv)]))
-        d += step
-        if np.hypot(*d) * scale < deadband or np.hypot(*step) < 0.005:
-            break
-        values = _moved_values(pts, d)  # the background and its gradients at x - d
-    return d
-
-
-def _moved_values(pts: _LKPoints, d: np.ndarray) -> np.ndarray:
-    """The smoothed background and its gradients at the points moved by ``-d`` (bilinear,
-    border replicated), (3, n)."""
-    got = cv2.remap(pts.image, pts.mx - np.float32(d[0]), pts.my - np.float32(d[1]),
-                    cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-    return got[0].T
+            self._bounds_y = (lo, hi)
+            self._bounds_gain = gain
+        return self._bounds_y
 
 
 def _smooth(low: np.ndarray) -> np.ndarray:
@@ -480,6 +336,12 @@ def _smooth(low: np.ndarray) -> np.ndarray:
     aliases, and an aliased pattern does not shift as a whole), float32."""
     f = low.astype(np.float32)
     return cv2.blur(cv2.blur(f, (3, 3)), (3, 3))
+
+
+def _at(img: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """Bilinear samples of a float32 image at points ``(x, y)`` (px), border replicated."""
+    mx, my = x.astype(np.float32).reshape(1, -1), y.astype(np.float32).reshape(1, -1)
+    return cv2.remap(img, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)[0]
 
 
 def _gradients(img: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -523,23 +385,24 @@ class Foreground:
     def coarse_mask(self) -> np.ndarray:
         """Foreground of the coarse image, (h / s, w / s) uint8 0/1: any channel outside its
         envelope by more than its coarse threshold (luma after gain; the background moved by
-        the frame's shift when registered, its luma band widened by the registration's error
-        times the local gradient). Frame pixel coordinates."""
+        the frame's shift when registered). Frame pixel coordinates."""
         if self._mask is not None:
             return self._mask
         bg = self.bg
         s = bg.low_scale
-        lo_t, hi_t = bg.low_bounds(self.gain, registered=self.registered)
-        if self.registered:
-            lo_t, hi_t = cv2.split(self._moved(cv2.merge([lo_t, hi_t]), s))
+        lo_t, hi_t = (self._moved(b, s) for b in bg.low_bounds(self.gain))
+        if self.registered:  # its registration's error moves edges: widen the band there
+            slack = self._moved(bg._low_grad, s)
+            lo_t = np.clip(lo_t - slack, 0, 255).astype(np.uint8)
+            hi_t = np.clip(hi_t + slack, 0, 255).astype(np.uint8)
         mask = _outside(self.low, lo_t, hi_t)
         if self.chroma is not None and bg._low_c is not None:
-            bands = self._moved(bg._low_c_bands, s)
-            for k in range(2):
+            for k, ch in enumerate(bg._low_c):
+                clo, chi = ch.lower, ch.upper
                 plane = coarse(self.chroma[k], s // 2)
                 h, w = min(plane.shape[0], mask.shape[0]), min(plane.shape[1], mask.shape[1])
-                mask[:h, :w] |= _outside(plane[:h, :w], bands[:h, :w, 2 * k],
-                                         bands[:h, :w, 2 * k + 1])
+                clo, chi = (self._moved(b, s)[:h, :w] for b in (clo, chi))
+                mask[:h, :w] |= _outside(plane[:h, :w], clo, chi)
         self._mask = mask
         return mask
 
@@ -559,60 +422,51 @@ class Foreground:
         where a few false pixels are harmless).
         """
         bg = self.bg
-        frame, (med, lo, hi) = self._planes(box)
-        nc = len(frame)
-        # per channel: the gain (luma only) and the threshold
-        gains = np.array([self.gain] + [1.0] * (nc - 1), np.float32).reshape(-1, 1, 1)
-        t = sensitivity * np.array([bg.thr_y] + [bg.thr_c] * (nc - 1), np.float32).reshape(-1, 1, 1)
-        if self.registered:  # its registration's error moves edges: widen the luma band there
-            slack = REGISTRATION_ERROR_PX * _sample(bg.y.grad, *box, self.shift[0], self.shift[1], 1)
-            t = np.concatenate([t[:1] + slack, np.broadcast_to(t[1:], (nc - 1, *slack.shape))])
-        outside = ((frame < gains * np.minimum(med - t, lo - 0.5 * t))
-                   | (frame > gains * np.maximum(med + t, hi + 0.5 * t)))
-        diff = np.ascontiguousarray(np.moveaxis(frame - gains * med, 0, -1))
-        values = np.ascontiguousarray(np.moveaxis(frame, 0, -1))
-        luma = outside[0]
-        if nc == 1:
+        planes = self._planes(box)
+        img, med, lo, hi = planes[0]
+        g = self.gain
+        diff_y = img - g * med
+        t = sensitivity * bg.thr_y
+        if self.registered:  # its registration's error moves edges: widen the band there
+            t = t + REGISTRATION_ERROR_PX * _sample(bg.y_grad, *box, self.shift[0], self.shift[1], 1)
+        luma = _outside_band(img, med, lo, hi, t, g)
+        if len(planes) == 1:
             m = luma.astype(np.uint8)
-            return Patch(diff, m, m, values)
+            return Patch(diff_y[..., None], m, m, img[..., None])
+        chans, values = [diff_y], [img]
+        colour = luma.copy()
         # a shadow: darker by a factor r in SHADOW_RATIO, the background's colour scaled by r
         # (in gamma-encoded YCbCr a shade scales luma and the chroma's offset from neutral)
-        ratio = frame[0] / np.maximum(gains[0] * med[0], 1.0)
+        ratio = img / np.maximum(g * med, 1.0)
         shadow = (ratio > SHADOW_RATIO[0]) & (ratio < SHADOW_RATIO[1])
-        for k in range(1, nc):
-            shadow &= np.abs(frame[k] - 128.0 - ratio * (med[k] - 128.0)) < 0.5 * t[k]
-        colour = outside[0] | outside[1]
-        for k in range(2, nc):
-            colour |= outside[k]
-        return Patch(diff, (luma & ~shadow).astype(np.uint8), (colour & ~shadow).astype(np.uint8),
-                     values)
+        tc = sensitivity * bg.thr_c
+        for plane, cmed, clo, chi in planes[1:]:
+            chans.append(plane - cmed)
+            values.append(plane)
+            colour |= _outside_band(plane, cmed, clo, chi, tc)
+            shadow &= np.abs(plane - 128.0 - ratio * (cmed - 128.0)) < 0.5 * tc
+        luma &= ~shadow
+        colour &= ~shadow
+        return Patch(np.stack(chans, axis=-1), luma.astype(np.uint8), colour.astype(np.uint8),
+                     np.stack(values, axis=-1))
 
-    def _planes(self, box: tuple[int, int, int, int]) -> tuple[np.ndarray, np.ndarray]:
-        """The frame's values (C, h, w) and the background's ``(median, lo, hi)`` (3, C, h, w)
-        at the box's pixels, channels Y, U, V (C = 3; chroma up-sampled) or Y (C = 1),
-        float32, the background moved by the frame's shift; cached for the frame (a box is
-        looked at again with other thresholds)."""
+    def _planes(self, box: tuple[int, int, int, int]) -> list[tuple[np.ndarray, ...]]:
+        """Per channel: the frame, the background's median and envelope at the box's pixels
+        (float32; the background moved by the frame's shift, chroma up-sampled), cached for
+        the frame (a box is looked at again with other thresholds)."""
         if box in self._cache:
             return self._cache[box]
         x0, y0, x1, y1 = box
         bg = self.bg
         du, dv = self.shift
-        # the background's pixels the box reads (moved by the shift; bilinear, chroma sited)
-        m = int(math.ceil(max(abs(du), abs(dv)))) + 6
-        bg.ensure(x0 - m, y0 - m, x1 + m, y1 + m)
-        colour = self.chroma is not None and bg.c is not None
-        nc = 3 if colour else 1
-        frame = np.empty((nc, y1 - y0, x1 - x0), np.float32)
-        back = np.empty((3, nc, y1 - y0, x1 - x0), np.float32)
-        frame[0] = self.image[y0:y1, x0:x1]
-        back[:, 0] = np.moveaxis(_sample(bg.y.planes, x0, y0, x1, y1, du, dv, 1), -1, 0)
-        if colour:
-            for k in range(2):
-                frame[k + 1] = _sample(self.chroma[k], x0, y0, x1, y1, 0.0, 0.0, 2)
-            for k, p in enumerate(bg.c):
-                back[:, k + 1] = np.moveaxis(_sample(p.planes, x0, y0, x1, y1, du, dv, 2), -1, 0)
-        self._cache[box] = frame, back
-        return frame, back
+        out = [(self.image[y0:y1, x0:x1].astype(np.float32),
+                *(_sample(a, x0, y0, x1, y1, du, dv, 1) for a in (bg.y.median, bg.y.lo, bg.y.hi)))]
+        if self.chroma is not None and bg.c is not None:
+            for k, ch in enumerate(bg.c):
+                out.append((_sample(self.chroma[k], x0, y0, x1, y1, 0.0, 0.0, 2),
+                            *(_sample(a, x0, y0, x1, y1, du, dv, 2) for a in (ch.median, ch.lo, ch.hi))))
+        self._cache[box] = out
+        return out
 
 
 @dataclass(frozen=True)
@@ -640,10 +494,9 @@ class Patch:
 
 def _sample(plane: np.ndarray, x0: int, y0: int, x1: int, y1: int, du: float, dv: float,
             step: int) -> np.ndarray:
-    """``plane`` ((H, W), or (H, W, C) with C = 3 or 4: OpenCV's warps of other channel counts
-    are several times slower; full resolution for ``step`` 1, 4:2:0 chroma for 2) at the
-    full-resolution pixels ``(x, y)`` of the box moved by ``-(du, dv)``, i.e. at
-    ``(x - du, y - dv)``, as float32 (bilinear, in float: no rounding)."""
+    """``plane`` (full resolution for ``step`` 1, 4:2:0 chroma for 2) at the full-resolution
+    pixels ``(x, y)`` of the box moved by ``-(du, dv)``, i.e. at ``(x - du, y - dv)``, as
+    float32 (bilinear, in float: no rounding)."""
     w, h = x1 - x0, y1 - y0
     if step == 1 and du == 0.0 and dv == 0.0:
         return plane[y0:y1, x0:x1].astype(np.float32)

@@ -141,13 +141,9 @@ def measure_blobs(fg: Foreground, box: tuple[int, int, int, int], *, min_major: 
         region = np.zeros((bh, bw), np.uint8)
         cv2.drawContours(region, [c], -1, 1, thickness=-1, offset=(-bx, -by))
         dy = diff[by:by + bh, bx:bx + bw, 0]
-        luma = closed[0][by:by + bh, bx:bx + bw] & region
-        # (outlined by luma where it covers much of the colour outline: a disc whose luma is
-        # close to a textured ground's has strong luma contrast in places only)
         if key is None and (diff.shape[2] == 1
-                            or (float(np.max(np.abs(dy[region > 0]), initial=0.0)) >= strong
-                                and np.count_nonzero(luma) >= LUMA_COVER * np.count_nonzero(region))):
-            found = _pieces(luma, bx, by, False)
+                            or float(np.max(np.abs(dy[region > 0]), initial=0.0)) >= strong):
+            found = _pieces(closed[0][by:by + bh, bx:bx + bw] & region, bx, by, False)
         else:
             found = [(c, False if diff.shape[2] == 1 else True)]
         good = [(piece, col, sh) for piece, col in found
@@ -179,8 +175,6 @@ def measure_blobs(fg: Foreground, box: tuple[int, int, int, int], *, min_major: 
 
 LUMA_REF_DN = 8.0  # a fully covered pixel's contrast below which its luma cannot give coverage
 LUMA_STRONG = 3.0  # luma thresholds a blob's strongest luma contrast reaches to be outlined by luma
-LUMA_COVER = 0.35  # ... and the share of its colour outline its luma foreground covers (rendered
-# clean discs: 0.44-0.75, the orange rim outside the luma; a field disc against textured grass: 0-0.65)
 
 
 def _pieces(mask: np.ndarray, bx: int, by: int, use_colour: bool) -> list[tuple[np.ndarray, bool]]:
@@ -247,10 +241,7 @@ def _moments(diff: np.ndarray, frame: np.ndarray, contour: np.ndarray, x0: int, 
         idx = np.clip(labels - 1, 0, None)  # label k <-> k-th core pixel in row-major order
         ring = zone & (core == 0)
         ref = dy[core > 0][idx]
-        # luma gives the coverage where the disc's luma contrast is usable; a blob outlined by
-        # colour (its luma close to the background's, which a textured ground varies by as
-        # much) takes it from the colour difference everywhere
-        ok = ring & (np.abs(ref) > LUMA_REF_DN) if diff.shape[2] == 1 else np.zeros_like(ring)
+        ok = ring & (np.abs(ref) > LUMA_REF_DN)
         alpha[ok] = np.clip(dy[ok] / ref[ok], -0.5, 1.0)
         rest = ring & ~ok
         if diff.shape[2] > 1 and np.any(rest):
@@ -265,22 +256,15 @@ def _moments(diff: np.ndarray, frame: np.ndarray, contour: np.ndarray, x0: int, 
         else:  # no contrast to normalise by: the mask
             alpha[rest] = filled[rest]
         alpha[core > 0] = 1.0
-    else:  # a blob too thin for a core (edge-on, far): relative to its strongest pixel
+    else:  # a blob too thin for a core (edge-on, far): contrast of its strongest pixel
         d_in = diff[inside]
         c = d_in[int(np.argmax(np.abs(d_in[:, 0])))]
         if abs(c[0]) <= LUMA_REF_DN and diff.shape[2] > 1:
-            # the colour difference along the blob's mean direction (a thin disc's colour
-            # varies along it: rim, shading, half-resolution chroma; one pixel's direction
-            # weights the pixels like it and moves the centre), relative to the largest
-            mean = d_in.mean(axis=0)
-            norm = float(np.sqrt(mean @ mean))
-            if norm <= 0:
+            c = d_in[int(np.argmax(np.einsum("ij,ij->i", d_in, d_in)))]
+            cc = float(c @ c)
+            if cc <= 0:
                 return None
-            proj = diff[zone] @ (mean / norm)
-            top = float(np.max(d_in @ (mean / norm)))
-            if top <= 0:
-                return None
-            alpha[zone] = np.clip(proj / top, -0.5, 1.0)
+            alpha[zone] = np.clip(diff[zone] @ c / cc, -0.5, 1.0)
         else:
             if c[0] == 0:
                 return None
