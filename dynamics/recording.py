@@ -9,18 +9,23 @@ Timelines
 ``time``  : duration, seconds of flight (everywhere). Never logged with another type.
 ``frame`` : sequence, the frame index within one camera's video.
 ``step``  : sequence, the emcee step index (posterior parameter traces).
+``offset``: duration, a candidate camera time offset, s (``calibrate.rrd``'s scan only).
 
 Entity tree
 -----------
 ``world/truth``                     true trajectory: ``.../path`` line strip, ``.../disc``
                                     Transform3D + ellipsoid (``.../disc/marker`` spin mark)
 ``world/track/raw``                 raw 3D measurements
-``world/track/smoothed``            smoothed 3D track (with sigma)
+``world/track/smoothed``            smoothed 3D track (with sigma); ``.../disc`` the measured
+                                    attitude: Transform3D (disc plane -> lab) over ``time``,
+                                    ``.../disc/rim`` circle and ``.../disc/normal`` arrow
 ``world/cameras/<name>``            Transform3D + Pinhole; ``.../video`` AssetVideo +
                                     VideoFrameReference; ``.../video/detections`` 2D overlays
 ``plots/<name>``                    scalar time series (``plots/<quantity>/<trajectory>``)
 ``posterior/...``                   parameter traces and predictive paths
 ``posterior/warnings``              the fit's warnings (a markdown text document)
+``world/calibration/...``           surveyed points, boards seen in an intrinsics clip
+``plots/calibration/<name>/...``    calibration residuals, sharpness, time-offset scan
 """
 
 from __future__ import annotations
@@ -77,6 +82,16 @@ def trajectory_line_path(entity: str) -> str:
 def disc_path(entity: str) -> str:
     """The disc body (Transform3D + flat ellipsoid) of a trajectory; ``TRUTH_DISC`` for truth."""
     return f"{entity}/disc"
+
+
+def disc_rim_path(entity: str) -> str:
+    """The disc's rim circle (child of :func:`disc_path`)."""
+    return f"{disc_path(entity)}/rim"
+
+
+def disc_normal_path(entity: str) -> str:
+    """The disc's normal arrow (child of :func:`disc_path`)."""
+    return f"{disc_path(entity)}/normal"
 
 
 def disc_marker_path(entity: str) -> str:
@@ -167,3 +182,28 @@ def sweep_plot_path(condition: str, parameter: str, what: str) -> str:
 def set_frame_interval(rec: rr.RecordingStream, fps: float) -> None:
     """Set the ``frame_interval`` timeline to ``1 / fps`` seconds (a duration)."""
     rec.set_time(FRAME_INTERVAL, duration=1.0 / float(fps))
+
+
+# --- calibration (added for tracking.calibrate; additive) -------------------------------------
+#: Duration timeline of the time-offset scan in ``calibrate.rrd``: a candidate ``time_offset``
+#: of a camera, s (it is no flight time, so it gets a timeline of its own).
+OFFSET = "offset"
+#: Surveyed field points (3D, world frame) used for camera poses.
+FIELD_POINTS = "world/calibration/points"
+#: Overlay names under :func:`camera_overlay_path`: detected board corners, the calibrated
+#: model's reprojection of them, clicked/refined surveyed points and their reprojection.
+BOARD_CORNERS = "board_corners"
+BOARD_REPROJECTED = "board_reprojected"
+POINTS_OBSERVED = "points"
+POINTS_REPROJECTED = "points_reprojected"
+CALIBRATION_PLOTS = "plots/calibration"
+
+
+def calibration_board_path(name: str) -> str:
+    """The board (3D, in front of camera ``name`` at the origin) at each used view of an intrinsics clip."""
+    return f"{WORLD}/calibration/boards/{name}"
+
+
+def calibration_plot_path(name: str, what: str) -> str:
+    """Scalar series of a calibration: ``plots/calibration/<camera>/<what>``."""
+    return f"{CALIBRATION_PLOTS}/{name}/{what}"

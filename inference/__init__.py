@@ -12,6 +12,7 @@ documented in :mod:`inference.initial`; the coefficients' default bounds in
 
 from dynamics.userwarnings import print_warnings
 
+from .attitude import AttitudeData, AttitudeTerm
 from .calibration import coverage_summary, covers
 from .checks import (
     FitWarning,
@@ -65,6 +66,8 @@ from .synthetic import synthetic_track, true_positions
 
 __all__ = [
     "ANGLE_PRIORS",
+    "AttitudeData",
+    "AttitudeTerm",
     "ChainResult",
     "CommonScale",
     "RidgeTransform",

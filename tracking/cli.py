@@ -37,6 +37,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--overwrite", action="store_true", help="replace an existing output folder")
     p.add_argument("--fit", action="store_true", help="fit the aerodynamic model to the track "
                    "(needs the inference package)")
+    p.add_argument("--no-attitude", action="store_true", help="with --fit: fit the positions "
+                   "only, not the measured attitude (phi, theta)")
     p.add_argument("--no-rrd", action="store_true", help="skip track.rrd")
     p.add_argument("--disc-px", metavar="MIN:MAX", help="the disc's plausible full length in the "
                    "video(s), px (e.g. 20:90; default: from the rig, 2-150 m away, or from the "
@@ -81,6 +83,8 @@ def _run(args: argparse.Namespace) -> int:
         rig = rig or ex / "rig.json"
         out = out or "track_example"
     extra = None
+    if args.no_attitude and not args.fit:
+        raise ValueError("--no-attitude goes with --fit (the track always measures the attitude)")
     if args.fit:
         try:
             from inference import run_fit
@@ -94,7 +98,7 @@ def _run(args: argparse.Namespace) -> int:
             with warnings.catch_warnings(record=True) as caught:
                 warnings.simplefilter("always", RuntimeWarning)
                 post = run_fit(track_result, out_dir=folder / "fit", recording=rec,
-                               seed=args.seed, progress=True)
+                               seed=args.seed, progress=True, attitude=not args.no_attitude)
             print_warnings(post.warnings, caught, skip_source="track")
     out = out or "track_out"
     tr = track(videos, rig=rig, out=out, progress=True, detections=args.detections, fps=args.fps,
@@ -113,6 +117,11 @@ def _run(args: argparse.Namespace) -> int:
           f"median sigma {1000 * float(__import__('numpy').median(tr.sigma)):.1f} mm, "
           f"dropped {s['dropped_outliers']} outlier(s), {len(s['gaps'])} gap(s)"
           + (f"; fit in {Path(out) / 'fit'}" if args.fit else ""))
+    att = s.get("attitude")
+    if att and att["median_raw_sigma_deg"]["phi"] is not None:
+        print(f"attitude: {att['raw_samples']} raw samples, median sigma phi "
+              f"{att['median_raw_sigma_deg']['phi']:.2f} deg, theta "
+              f"{att['median_raw_sigma_deg']['theta']:.2f} deg (attitude.csv)")
     return 0
 
 

@@ -66,10 +66,12 @@ def _run(rig: Rig) -> None:
 
 
 def backend_kernels() -> tuple:
-    """The compiled (numba) kernels the smoother runs: the warm-up loads or compiles them."""
-    from . import fast_batch, fast_filter, fast_points
+    """The compiled (numba) kernels the smoother and the attitude's filter run: the warm-up
+    loads or compiles them."""
+    from . import attitude_fast, fast_batch, fast_filter, fast_points
 
-    return fast_filter.forward, fast_batch.forward_many, fast_points.raw_points
+    return (fast_filter.forward, fast_batch.forward_many, fast_points.raw_points,
+            attitude_fast.forward, attitude_fast.forward_many)
 
 
 def announce_first_compile() -> bool:
