@@ -117,10 +117,8 @@ def driven(t: np.ndarray, uv: np.ndarray, major: float, *,
 
     Parameters
     ----------
-    t : (n,) array
-        Detection times, s (increasing).
-    uv : (n, 2) array
-        Detection centres, px.
+    t, uv : arrays
+        Detection times (s, increasing) and centres (px), as for :func:`free_flight_start`.
     major : float
         The disc's length in the image, px (median major axis).
     """
