@@ -104,8 +104,9 @@ def test_stereo_3d_accuracy_and_honesty(clip):
     e = np.array([by_t[round(float(t), 6)] for t in tr.t]) - tr.positions
     rmse, z = float(np.sqrt(np.mean(np.sum(e**2, axis=1)))), float(np.std(e / tr.sigma))
     print(name, "3D rmse", rmse, "normalised-error std", z)
-    # the target is 1 cm at 1080p (today 11-12 mm: the thin orange disc seen edge-on
-    # is outlined by half-resolution chroma, ~1 px off along its length) and std 0.7-1.4
+    # the target is 1 cm at 1080p (seed 8: 9.4 mm; 720p seed 3: 11 mm; the thin disc
+    # seen edge-on is outlined by half-resolution chroma, and registration on the swaying
+    # trees is biased along u by a few tenths of a px: docs/detection.md) and std 0.7-1.4
     assert rmse <= 0.015 if "1080" in name else rmse <= 0.02, rmse
     assert 0.7 <= z <= 1.5, z
     # the files say the same
