@@ -169,4 +169,6 @@ def start_warmup(rig: Rig) -> threading.Thread | None:
 
 
 if __name__ == "__main__":  # a worker of _compile_in_workers: RIG.json PART
+    if len(sys.argv) != 3 or sys.argv[2] not in PARTS:
+        sys.exit(f"usage: python -m tracking.warmup RIG.json {{{'|'.join(PARTS)}}}")
     _run(load_rig(sys.argv[1]), sys.argv[2])
