@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from synthetic_video import single_rig, stereo_rig
-from tracking.background import BackgroundModel, median_image
+from tracking.background import BackgroundModel, median_image, order_statistics
 from tracking.pipeline import smooth_measurements
 from tracking.warmup import _synthetic_measurements
 
@@ -24,6 +24,12 @@ def test_median_network_equals_numpy_partition(n):
     before = [im.copy() for im in ims]
     k = (n - 1) // 2
     np.testing.assert_array_equal(median_image(ims), np.partition(np.stack(ims), k, axis=0)[k])
+    # the pruned network gives every asked rank (the model's terciles, or all of them) exactly
+    ranks = {k, n // 3, n - 1 - n // 3}, set(range(n))
+    for want in ranks:
+        got = order_statistics(ims, tuple(want))
+        for r in want:
+            np.testing.assert_array_equal(got[r], np.sort(np.stack(ims), axis=0)[r])
     assert all(np.array_equal(a, b) for a, b in zip(ims, before, strict=True))  # inputs untouched
 
 

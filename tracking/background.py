@@ -34,6 +34,7 @@ Pixel convention: OpenCV, pixel ``(u, v)`` is the centre of column ``u``, row ``
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -52,32 +53,97 @@ SHADOW_RATIO = (0.4, 0.92)  # luma / background luma of a shadow (with the backg
 def median_image(samples: list[np.ndarray]) -> np.ndarray:
     """Per-pixel median of equally sized uint8 images (the lower middle value for an even count).
 
-    Equals ``np.partition(stack, (n-1)//2, axis=0)[(n-1)//2]``; see :func:`sorted_images`.
+    Equals ``np.partition(stack, (n-1)//2, axis=0)[(n-1)//2]``; see :func:`order_statistics`.
     """
-    vals = sorted_images(samples)
-    return vals[(len(vals) - 1) // 2]
+    k = (len(samples) - 1) // 2
+    return order_statistics(samples, (k,))[k]
 
 
-def sorted_images(samples: list[np.ndarray]) -> list[np.ndarray]:
+def _merge_sort_network(n: int) -> list[tuple[int, int]]:
+    """Batcher's odd-even merge sort of ``n`` values as compare-exchanges ``(i, j)``, ``i < j``
+    (Knuth, TAOCP 5.3.4): the network for the next power of two with its upper positions
+    holding +inf, whose exchanges with them change nothing and are left out."""
+    p = 1
+    while p < n:
+        p *= 2
+    out, block = [], 1
+    while block < p:
+        k = block
+        while k >= 1:
+            for j in range(k % block, p - k, 2 * k):
+                for i in range(min(k, p - j - k)):
+                    if (i + j) // (2 * block) == (i + j + k) // (2 * block):
+                        out.append((i + j, i + j + k))
+            k //= 2
+        block *= 2
+    return [(i, j) for i, j in out if j < n]
+
+
+@functools.lru_cache(maxsize=64)
+def _network(n: int, ranks: tuple[int, ...]) -> tuple[tuple[int, int, str], ...]:
+    """The compare-exchanges ``(i, j, kind)`` of a sorting network of ``n`` values
+    (:func:`_merge_sort_network`) that the outputs ``ranks`` depend on.
+
+    Pruned backwards from the outputs: an exchange none of whose outputs is read later is
+    dropped; one of whose outputs only the lower (upper) is read keeps only its ``"min"``
+    (``"max"``); ``"both"`` otherwise.
+    """
+    needed, plan = set(ranks), []
+    for i, j in reversed(_merge_sort_network(n)):
+        lo, hi = i in needed, j in needed
+        if lo or hi:
+            plan.append((i, j, "both" if lo and hi else "min" if lo else "max"))
+            needed |= {i, j}
+    return tuple(reversed(plan))
+
+
+def order_statistics(samples: list[np.ndarray], ranks: tuple[int, ...]) -> dict[int, np.ndarray]:
     """Per-pixel order statistics of equally sized uint8 images: ``out[k]`` is each pixel's
-    ``k``-th smallest value.
+    ``k``-th smallest value, for each ``k`` in ``ranks``.
 
-    An odd-even transposition sorting network of ``cv2.min``/``cv2.max`` compare-exchanges
-    (``n`` rounds sort ``n`` values exactly), without stacking the frames, at memory speed. It
-    works in place on copies of the samples plus one spare image (no fresh memory per exchange).
+    A sorting network of ``cv2.min``/``cv2.max`` compare-exchanges, pruned to the exchanges
+    the asked ranks depend on (:func:`_network`), without stacking the frames, at memory
+    speed. The samples are only read; each exchange writes into a buffer of its own
+    (recycled once its value is dead).
     """
-    vals = [np.array(s, dtype=np.uint8, order="C", copy=True) for s in samples]
-    if any(v.shape != vals[0].shape or np.asarray(s).dtype != np.uint8
-           for v, s in zip(vals, samples, strict=True)):
+    imgs = [np.asarray(s) for s in samples]
+    if any(v.shape != imgs[0].shape or v.dtype != np.uint8 for v in imgs):
         raise ValueError("median_image needs uint8 images of one size")
-    n = len(vals)
-    spare = np.empty_like(vals[0])
-    for r in range(n):
-        for i in range(r % 2, n - 1, 2):  # compare-exchange (i, i+1): ascending order
-            cv2.min(vals[i], vals[i + 1], dst=spare)
-            cv2.max(vals[i], vals[i + 1], dst=vals[i + 1])
-            vals[i], spare = spare, vals[i]
-    return vals
+    n = len(imgs)
+    if any(not 0 <= k < n for k in ranks):
+        raise ValueError(f"order statistics of {n} images need ranks in 0..{n - 1}, got {ranks}")
+    imgs = [np.ascontiguousarray(v) for v in imgs]
+    vals: list[np.ndarray | None] = list(imgs)
+    own = [False] * n  # vals[i] is a buffer of ours (writable), not a sample
+    pool: list[np.ndarray] = []
+
+    def buffer() -> np.ndarray:
+        return pool.pop() if pool else np.empty_like(imgs[0])
+
+    for i, j, kind in _network(n, tuple(sorted(set(ranks)))):
+        a, b = vals[i], vals[j]
+        if kind == "both":  # compare-exchange (i, j): ascending order
+            lo = buffer()
+            cv2.min(a, b, dst=lo)
+            if own[j]:
+                hi = cv2.max(a, b, dst=b)
+                if own[i]:
+                    pool.append(a)
+            elif own[i]:
+                hi = cv2.max(a, b, dst=a)
+            else:
+                hi = cv2.max(a, b, dst=buffer())
+            vals[i], vals[j] = lo, hi
+            own[i] = own[j] = True
+            continue
+        keep, dead = (i, j) if kind == "min" else (j, i)  # dead: read by nothing later
+        dst = vals[keep] if own[keep] else vals[dead] if own[dead] else buffer()
+        (cv2.min if kind == "min" else cv2.max)(a, b, dst=dst)
+        if own[keep] and own[dead]:
+            pool.append(vals[dead])
+        vals[keep], vals[dead] = dst, None
+        own[keep], own[dead] = True, False
+    return {k: vals[k] if own[k] else vals[k].copy() for k in ranks}
 
 
 def threshold_for(noise: float, *, floor: float = 12.0) -> float:
@@ -143,19 +209,26 @@ def _outside_band(img: np.ndarray, med: np.ndarray, lo: np.ndarray, hi: np.ndarr
     return (img < gain * lower) | (img > gain * upper)
 
 
-def _channels(vals: list[np.ndarray], vary: float, t_low: float, factor: int
-              ) -> tuple[_Channels, _Band]:
-    """A plane's median and envelope from the samples' order statistics ``vals``, and the
-    band of the plane down-sampled by ``factor`` for the coarse threshold ``t_low``.
+def terciles(samples: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per-pixel median and the order statistics of rank ``n // 3`` from either end (the
+    terciles; the minimum and maximum for fewer than 3 samples) of uint8 images."""
+    n = len(samples)
+    q = n // 3
+    got = order_statistics(samples, ((n - 1) // 2, q, n - 1 - q))
+    return got[(n - 1) // 2], got[q], got[n - 1 - q]
+
+
+def _channels(med: np.ndarray, lo: np.ndarray, hi: np.ndarray, vary: float, t_low: float,
+              factor: int) -> tuple[_Channels, _Band]:
+    """A plane's median and envelope from the samples' order statistics (median ``med``,
+    terciles ``lo``, ``hi``: :func:`terciles`), and the band of the plane down-sampled by
+    ``factor`` for the coarse threshold ``t_low``.
 
     Where the samples vary by more than ``vary`` DN over 2x2 pixels or more (a swaying
     branch, an edge the camera's shake moves; noise varies a pixel here and there) the
     envelope is widened to its neighbours' within :data:`SWAY_PX` px: the samples catch part
     of a slow sway, not all of it.
     """
-    n = len(vals)
-    q = n // 3  # lower tercile order statistic (0 for fewer than 3 samples: the minimum)
-    med, lo, hi = vals[(n - 1) // 2], vals[q], vals[n - 1 - q]
     varying = cv2.compare(cv2.subtract(hi, lo), int(round(vary)), cv2.CMP_GT)
     # a sway or a shaken edge varies over a band of pixels; noise, here and there: opened away
     varying = cv2.morphologyEx(varying, cv2.MORPH_OPEN, np.ones((2, 2), np.uint8))
@@ -198,13 +271,13 @@ class BackgroundModel:
             raise ValueError(f"low_scale must be a power of 2, got {low_scale}")
         self.low_scale = s = int(low_scale)
         mid = len(samples) // 2
-        y = sorted_images(samples)
-        self.image = y[(len(y) - 1) // 2]
+        y = terciles(samples)
+        self.image = y[0]
         self.noise = _robust_noise(samples[mid], self.image)
         self.thr_y = threshold_for(self.noise)
         # down-sampling averages noise: the coarse threshold is lower, with a floor
         self.low_thr_y = max(8.0, self.thr_y / max(1.0, s / 2))
-        self.y, self._low_y = _channels(y, max(2.0, self.thr_y / 4), self.low_thr_y, s)
+        self.y, self._low_y = _channels(*y, max(2.0, self.thr_y / 4), self.low_thr_y, s)
         self.low = self._low_y.median
         self.c: tuple[_Channels, _Channels] | None = None
         self._low_c: tuple[_Band, _Band] | None = None
@@ -213,12 +286,12 @@ class BackgroundModel:
         if chroma is not None:
             if len(chroma) != len(samples):
                 raise ValueError("BackgroundModel needs one chroma sample per luma sample")
-            planes = [sorted_images([c[k] for c in chroma]) for k in range(2)]
-            self.chroma_noise = max(_robust_noise(chroma[mid][k], v[(len(v) - 1) // 2])
+            planes = [terciles([c[k] for c in chroma]) for k in range(2)]
+            self.chroma_noise = max(_robust_noise(chroma[mid][k], v[0])
                                     for k, v in enumerate(planes))
             self.thr_c = threshold_for(self.chroma_noise, floor=8.0)
             self.low_thr_c = max(6.0, self.thr_c / max(1.0, s / 2))
-            both = [_channels(v, max(2.0, self.thr_c / 4), self.low_thr_c, s // 2) for v in planes]
+            both = [_channels(*v, max(2.0, self.thr_c / 4), self.low_thr_c, s // 2) for v in planes]
             self.c = (both[0][0], both[1][0])
             self._low_c = (both[0][1], both[1][1])
         self._bounds_gain: float | None = None
