@@ -236,8 +236,8 @@ def _channels(med: np.ndarray, lo: np.ndarray, hi: np.ndarray, vary: float, t_lo
         k = np.ones((2 * SWAY_PX + 1, 2 * SWAY_PX + 1), np.uint8)
         near = cv2.dilate(varying, k) > 0
         lo, hi = lo.copy(), hi.copy()
-        lo[near] = cv2.erode(lo, k)[near]
-        hi[near] = cv2.dilate(hi, k)[near]
+        np.copyto(lo, cv2.erode(lo, k), where=near)
+        np.copyto(hi, cv2.dilate(hi, k), where=near)
     cm = coarse(med, factor)
     return _Channels(med, lo, hi), _Band(cm, *_band(cm, coarse(lo, factor), coarse(hi, factor), t_low))
 
@@ -300,12 +300,6 @@ class BackgroundModel:
         self._low_f = self.low.astype(np.float32)
         smooth = _smooth(self.low)
         self._lk = (smooth, *_gradients(smooth))
-        # the median's gradient (DN / px): a registered frame is off by up to
-        # REGISTRATION_ERROR_PX, which moves an edge's value by that much times its gradient
-        gx, gy = _gradients(self.image.astype(np.float32))
-        self.y_grad = cv2.magnitude(gx, gy)
-        lgx, lgy = _gradients(self._low_f)
-        self._low_grad = cv2.magnitude(lgx, lgy) * (REGISTRATION_ERROR_PX / self.low_scale)
         # the sums run over the best-textured tenth of the pixels (away from the border)
         mag = self._lk[1] ** 2 + self._lk[2] ** 2
         mag[:3], mag[-3:], mag[:, :3], mag[:, -3:] = 0.0, 0.0, 0.0, 0.0
@@ -317,6 +311,20 @@ class BackgroundModel:
     @property
     def shape(self) -> tuple[int, int]:
         return self.image.shape[:2]
+
+    # the median's gradient (DN / px): a registered frame is off by up to REGISTRATION_ERROR_PX,
+    # which moves an edge's value by that much times its gradient (read only for frames that
+    # are registered, so computed on first use)
+    @functools.cached_property
+    def y_grad(self) -> np.ndarray:
+        """Gradient magnitude of the median luma, (h, w) float32, DN / px."""
+        return cv2.magnitude(*_gradients(self.image.astype(np.float32)))
+
+    @functools.cached_property
+    def _low_grad(self) -> np.ndarray:
+        """The coarse luma's band widening for a registered frame, (h / s, w / s) float32, DN:
+        its gradient magnitude times the registration error in coarse px."""
+        return cv2.magnitude(*_gradients(self._low_f)) * (REGISTRATION_ERROR_PX / self.low_scale)
 
     @property
     def has_colour(self) -> bool:
