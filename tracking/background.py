@@ -307,6 +307,14 @@ class BackgroundModel:
         idx = np.argpartition(mag.ravel(), -n)[-n:]
         ys, xs = np.unravel_index(idx, mag.shape)
         self._lk_points = (ys, xs, *(img[ys, xs] for img in self._lk))
+        self._lk_flat = ys * self.low.shape[1] + xs  # the points' indices in the raveled image
+        # the first step's float64 gradients at the points and their products (for its sums)
+        a, c = (g.astype(np.float64) for g in self._lk_points[3:])
+        self._lk_first = (a, c, a * a, a * c, c * c)
+        # the gain's sparse grid: where the background is bright enough, and its values there
+        grid = self._low_f[::6, ::6]
+        self._gain_ok = grid >= 24.0
+        self._gain_b = grid[self._gain_ok]
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -356,12 +364,10 @@ class BackgroundModel:
     # ------------------------------------------------------------------ global corrections
     def _gain(self, low: np.ndarray) -> float:
         """Median ratio of the frame's coarse luma to the background's (sparse grid)."""
-        b = self._low_f[::6, ::6]
-        f = low[::6, ::6].astype(np.float32)
-        ok = b >= 24.0
-        if np.count_nonzero(ok) < 30:
+        if self._gain_b.size < 30:
             return 1.0
-        g = float(np.median(f[ok] / b[ok]))
+        f = low[::6, ::6][self._gain_ok].astype(np.float32)
+        g = float(np.median(f / self._gain_b))
         return g if abs(g - 1.0) > GAIN_DEADBAND else 1.0
 
     def _shift(self, low: np.ndarray, gain: float, *, deadband: float = SHIFT_DEADBAND_PX
@@ -377,16 +383,23 @@ class BackgroundModel:
         f = _smooth(low)
         d = np.zeros(2)
         ys, xs, b, gx, gy = self._lk_points
-        fp = f[ys, xs]
+        fp = f.ravel().take(self._lk_flat)
+        r = fp - gain * b
         # leave out what moves: points off the background by more than a threshold
-        still = np.abs(fp - gain * b) < self.low_thr_y
-        for _ in range(LK_ITERATIONS):
-            r = fp - gain * b
-            ok = still & (np.abs(r) < self.low_thr_y)
+        still = np.abs(r) < self.low_thr_y
+        for it in range(LK_ITERATIONS):
             # float64 sums in numpy's own (pairwise, single-threaded) order: a threaded BLAS
             # dot product's rounding depends on the threads it gets, and the dead band is sharp
-            a, c, rv = (x[ok].astype(np.float64) for x in (gx, gy, r))
-            saa, sac, scc = float(np.sum(a * a)), float(np.sum(a * c)), float(np.sum(c * c))
+            if it == 0:  # the points unmoved: all still ones, the model's products
+                ok = still
+                a, c, aa, ac, cc = (x[ok] for x in self._lk_first)
+                rv = r[ok].astype(np.float64)
+            else:
+                r = fp - gain * b
+                ok = still & (np.abs(r) < self.low_thr_y)
+                a, c, rv = (x[ok].astype(np.float64) for x in (gx, gy, r))
+                aa, ac, cc = a * a, a * c, c * c
+            saa, sac, scc = float(np.sum(aa)), float(np.sum(ac)), float(np.sum(cc))
             A = gain * gain * np.array([[saa, sac], [sac, scc]])
             if not A[0, 0] > 0 or np.linalg.det(A) < 1e-6 * A[0, 0] * A[1, 1]:
                 return (0.0, 0.0)  # no texture to register on
