@@ -167,8 +167,17 @@ def coarse(img: np.ndarray, factor: int) -> np.ndarray:
 
 def _robust_noise(a: np.ndarray, b: np.ndarray) -> float:
     """Robust sigma (1.4826 MAD) of ``a - b`` on every second pixel, DN (at least 1)."""
-    d = np.abs(a[::2, ::2].astype(np.int16) - b[::2, ::2].astype(np.int16))
-    return max(1.0, 1.4826 * float(np.median(d)))
+    d = cv2.absdiff(a, b)[::2, ::2]
+    return max(1.0, 1.4826 * _median_of_counts(np.bincount(d.ravel(), minlength=256)))
+
+
+def _median_of_counts(counts: np.ndarray) -> float:
+    """``np.median`` of the integers whose histogram (counts of 0, 1, ...) is ``counts``: the
+    middle value, or the mean of the two middle ones for an even count."""
+    n = int(counts.sum())
+    cum = np.cumsum(counts)
+    lo, hi = (int(np.searchsorted(cum, k, side="right")) for k in ((n - 1) // 2, n // 2))
+    return (lo + hi) / 2
 
 
 @dataclass(frozen=True)
