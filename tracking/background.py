@@ -258,8 +258,8 @@ class BackgroundModel:
     ----------
     samples : sequence of (h, w) uint8 arrays
         Luma of frames spread over time (an odd number >= 3 is best).
-    chroma : sequence of (2, ceil(h/2), ceil(w/2)) uint8 arrays, optional
-        The same frames' 4:2:0 chroma planes (:attr:`tracking.video.Frame.chroma`); without
+    chroma : sequence of (2, ceil(h/2), ceil(w/2)) uint8 arrays (or pairs of planes), optional
+        The same frames' 4:2:0 chroma planes U, V (:attr:`tracking.video.Frame.planes`); without
         them the model is luma only.
     low_scale : int
         Down-sampling factor (a power of 2) of the coarse image for whole-frame searches.
@@ -355,8 +355,8 @@ class BackgroundModel:
         ----------
         image : (h, w) uint8
             The frame's luma.
-        chroma : (2, h2, w2) uint8, optional
-            Its chroma planes (ignored by a luma-only model).
+        chroma : (2, h2, w2) uint8, or a pair of (h2, w2) uint8 planes, optional
+            Its chroma planes U, V (ignored by a luma-only model).
         register : bool
             Estimate the frame's gain and shift (else both are the identity).
         """

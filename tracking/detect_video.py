@@ -89,11 +89,11 @@ def detect_video(path: str | os.PathLike, *, name: str, camera: Camera | None, d
     def run(fr) -> None:
         t = time_offset + fr.t
         times.append(t)
-        fg = bg.compare(fr.image, fr.chroma)
+        fg = bg.compare(fr.image, fr.planes)
         shifts.append(fg.shift)
         assoc.process(fr.index, t, fg)
         if fr.index % RING_STEP == 0:
-            ring.append((fr.image.copy(), fr.chroma.copy()))
+            ring.append((fr.image.copy(), tuple(p.copy() for p in fr.planes)))
         if fr.index > WARMUP and fr.index % REFRESH_EVERY == 0 and len(ring) == RING_SIZE:
             _refresh(list(ring))
         if on_frame is not None:
@@ -105,7 +105,7 @@ def detect_video(path: str | os.PathLike, *, name: str, camera: Camera | None, d
 
     def _start(samples) -> None:
         nonlocal assoc
-        _refresh([(b.image, b.chroma) for b in samples])
+        _refresh([(b.image, b.planes) for b in samples])
         h, w = buffer[0].image.shape[:2]
         size = disc_px if disc_px is not None else size_range_px(camera, diameter, (w, h))
         assoc = DiscAssociator(name, size_range=size, min_rel_speed=min_relative_speed(diameter),

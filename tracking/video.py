@@ -7,6 +7,7 @@ frame is ``camera.time_offset + pts_time``. Memory is constant in clip length.
 
 from __future__ import annotations
 
+import functools
 import os
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -53,16 +54,23 @@ class Frame:
         Presentation time relative to the first frame, s.
     image : ndarray, (h, w) uint8
         Luma plane (the stream's Y values for YUV video; grey otherwise).
-    chroma : ndarray, (2, ceil(h/2), ceil(w/2)) uint8, or None
+    planes : (ndarray, ndarray) of (ceil(h/2), ceil(w/2)) uint8, or None
         The 4:2:0 chroma planes U (Cb), V (Cr) when read with ``colour=True`` (other pixel
-        formats are converted to 4:2:0); None for luma-only reading. Sample ``(i, j)`` of a
-        plane sits at luma position ``u = 2 j, v = 2 i + 0.5`` (H.264's default chroma siting).
+        formats are converted to 4:2:0), views of the decoded frame where its rows are
+        unpadded; None for luma-only reading. Sample ``(i, j)`` of a plane sits at luma
+        position ``u = 2 j, v = 2 i + 0.5`` (H.264's default chroma siting).
     """
 
     index: int
     t: float
     image: np.ndarray
-    chroma: np.ndarray | None = None
+    planes: tuple[np.ndarray, np.ndarray] | None = None
+
+    @functools.cached_property
+    def chroma(self) -> np.ndarray | None:
+        """The chroma planes stacked, (2, ceil(h/2), ceil(w/2)) uint8 (a copy made on first
+        use), or None."""
+        return None if self.planes is None else np.stack(self.planes)
 
 
 def _open(path: str | os.PathLike) -> av.container.InputContainer:
@@ -128,14 +136,14 @@ def _luma(frame: av.VideoFrame) -> np.ndarray:
     return frame.to_ndarray(format="gray")
 
 
-def _chroma(frame: av.VideoFrame) -> np.ndarray:
-    """The 4:2:0 chroma planes as (2, ceil(h/2), ceil(w/2)) uint8 (U, V); other formats are
-    converted by FFmpeg (full-range JPEG YUV stays full range)."""
+def _chroma(frame: av.VideoFrame) -> tuple[np.ndarray, np.ndarray]:
+    """The 4:2:0 chroma planes U, V, each (ceil(h/2), ceil(w/2)) uint8 (:func:`_plane`); other
+    formats are converted by FFmpeg (full-range JPEG YUV stays full range)."""
     if frame.format.name not in _YUV420:
         full = frame.format.name.startswith("yuvj")
         frame = frame.reformat(format="yuvj420p" if full else "yuv420p")
     w2, h2 = (frame.width + 1) // 2, (frame.height + 1) // 2
-    return np.stack([_plane(frame, 1, w2, h2), _plane(frame, 2, w2, h2)])
+    return _plane(frame, 1, w2, h2), _plane(frame, 2, w2, h2)
 
 
 def iter_frames(path: str | os.PathLike, *, threads: bool = True,
@@ -149,7 +157,7 @@ def iter_frames(path: str | os.PathLike, *, threads: bool = True,
     threads : bool
         Let the decoder use frame/slice threads (PyAV ``thread_type = "AUTO"``).
     colour : bool
-        Also give each frame's 4:2:0 chroma planes (:attr:`Frame.chroma`).
+        Also give each frame's 4:2:0 chroma planes (:attr:`Frame.planes`).
 
     Yields
     ------
@@ -185,7 +193,7 @@ def iter_frames(path: str | os.PathLike, *, threads: bool = True,
                     t = last_t + 1e-6
                 last_t = t
                 yield Frame(index=index, t=t, image=_luma(frame),
-                            chroma=_chroma(frame) if colour else None)
+                            planes=_chroma(frame) if colour else None)
                 index += 1
         except av.FFmpegError as exc:
             if index == 0:
