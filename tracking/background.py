@@ -108,7 +108,7 @@ def order_statistics(samples: list[np.ndarray], ranks: tuple[int, ...]) -> dict[
     """
     imgs = [np.asarray(s) for s in samples]
     if any(v.shape != imgs[0].shape or v.dtype != np.uint8 for v in imgs):
-        raise ValueError("median_image needs uint8 images of one size")
+        raise ValueError("background samples must be uint8 images of one size")
     n = len(imgs)
     if any(not 0 <= k < n for k in ranks):
         raise ValueError(f"order statistics of {n} images need ranks in 0..{n - 1}, got {ranks}")
