@@ -64,9 +64,9 @@ def build_parser() -> Parser:
     p.add_argument("--errors", choices=ERROR_MODES, default=ERROR_MODES[0],
                    help="refit: re-estimate the measurement errors' covariance and correlation "
                         "from the fit's residuals (default); track: use the track's as given")
-    p.add_argument("--no-attitude", action="store_true",
-                   help="fit the positions only, not the disc's measured roll and pitch "
-                        "(phi, theta in the track; used by default where present)")
+    p.add_argument("--attitude", action="store_true",
+                   help="fit the disc's measured roll and pitch (phi, theta in the track) as well "
+                        "as the positions; its intervals are too narrow today (docs/attitude.md)")
     p.add_argument("--seed", type=int, default=0, help="random seed (default %(default)s)")
     p.add_argument("--out", default="fit", metavar="DIR", help="output folder (default %(default)s)")
     p.add_argument("--overwrite", action="store_true", help="replace an existing output folder")
@@ -120,7 +120,7 @@ def _main(argv: list[str] | None) -> int:
                        coefficients=args.coefficients, walkers=args.walkers, steps=args.steps,
                        max_steps=args.max_steps, likelihood=args.likelihood, seed=args.seed,
                        priors=priors, prior_set=prior_set, start=args.start, threads=args.threads,
-                       errors=args.errors, attitude=not args.no_attitude,
+                       errors=args.errors, attitude=args.attitude,
                        progress=not args.quiet, overwrite=args.overwrite)
     width = max(len(n) for n in post.names)
     for i, n in enumerate(post.names):

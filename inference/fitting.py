@@ -81,7 +81,7 @@ def build_posterior(data: TrackData | Any, *, initial_state: Any = None, t0: flo
                     coefficients: Coefficients | str = "seed",
                     priors: dict[str, Prior] | str | os.PathLike | None = None,
                     prior_set: str = "default", likelihood: str | None = None,
-                    disc: Disc | None = None, ground: float = 0.0, attitude: bool = True,
+                    disc: Disc | None = None, ground: float = 0.0, attitude: bool = False,
                     ) -> tuple[LogPosterior, TrackData, str, np.ndarray | None]:
     """Assemble the :class:`LogPosterior` of a fit (see :func:`fit` for the parameters).
 
@@ -206,7 +206,7 @@ def fit(data: TrackData | Any, *, initial_state: InitialState | dict | np.ndarra
         likelihood: str | None = None, seed: int = 0, start: Coefficients | str | None = None,
         ball: float = 0.1, disc: Disc | None = None, ground: float = 0.0, moves: Any = None,
         straighten: bool = True, errors: str = "refit", threads: int | None = None,
-        progress: bool = True, attitude: bool = True) -> Posterior:
+        progress: bool = True, attitude: bool = False) -> Posterior:
     """Sample the posterior of disc coefficients given a 3D track (no files written).
 
     Parameters
@@ -268,7 +268,10 @@ def fit(data: TrackData | Any, *, initial_state: InitialState | dict | np.ndarra
         tqdm progress bar on stderr.
     attitude : bool
         Fit the track's measured attitudes too (:mod:`inference.attitude`; the raw ones with the
-        ``raw`` likelihood), where it has them; False: positions only (``--no-attitude``).
+        ``raw`` likelihood), where it has them (``--attitude``). Default False: positions only,
+        because the attitude's slowly varying errors, which its error model does not hold yet,
+        make the intervals too narrow (footage-mode lift coefficients several σ off; see
+        ``docs/attitude.md``).
 
     Returns
     -------

@@ -6,7 +6,8 @@ disc 30-38 deg open, cam1 7-13 deg), with sensor noise, motion blur and libx264 
 (as calibration footage must be, see CONTRIBUTING.md), tracked with :func:`tracking.track` and
 fitted in **known-throw** mode (the true initial state at t = 0 s) with the raw likelihood and
 the refitted error model, free ``CM0 CMa CRr CRp`` (the others at the seed set), once with the
-measured attitude and once without it (``attitude=False``, the CLI's ``--no-attitude``).
+measured attitude and once without it (``attitude=False``, the fit's default; the CLI's
+``--attitude`` turns it on).
 With ``--footage`` the fits are in footage mode instead (initial state unknown, the nine
 nuisance values of :mod:`inference.initial`) with the lift and drag coefficients free
 (``CL0 CLa CD0 CDa``): there the attitude pins the initial orientation.

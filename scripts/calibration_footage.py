@@ -63,6 +63,8 @@ def main(argv: list[str] | None = None) -> int:
                     help="with --keep: reuse renders already there (same settings assumed)")
     ap.add_argument("--errors", choices=("refit", "track"), default="refit",
                     help="fit's error model (default refit; see inference.error_model)")
+    ap.add_argument("--attitude", action="store_true",
+                    help="fit the measured attitude too (the fit's --attitude; default: positions only)")
     ap.add_argument("--out", default=None, help="write the summary JSON here")
     ap.add_argument("--merge", nargs="+", default=None, help="merge per-seed records of earlier runs")
     ap.add_argument("--check", action="store_true",
@@ -102,7 +104,8 @@ def main(argv: list[str] | None = None) -> int:
                     warnings.simplefilter("ignore", RuntimeWarning)
                     post = fit(data, likelihood=which, steps=args.steps, max_steps=args.max_steps,
                                walkers=args.walkers, seed=seed, threads=args.threads,
-                               errors=args.errors, progress=False)
+                               errors=args.errors, progress=False,
+                               attitude=args.attitude)
                 rec = {"seed": seed, "likelihood": which,
                        "hits": {lvl: v.tolist() for lvl, v in
                                 zip(("68", "95"), covers(post.samples[:, :4], TRUTH), strict=True)},

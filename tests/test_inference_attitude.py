@@ -129,16 +129,18 @@ def track_folder(tmp_path_factory):
     return tmp
 
 
-def test_fit_throw_uses_the_attitude_unless_told_not_to(track_folder, capsys):
+def test_fit_throw_uses_the_attitude_when_asked(track_folder, capsys):
     out = track_folder / "out"
     code = main([str(track_folder / "track.csv"), "--measurements", str(track_folder / "measurements.csv"),
                  "--initial-state", str(track_folder / "init.json"), "--free", ",".join(FREE),
-                 "--steps", "20", "--walkers", "8", "--out", str(out), "--quiet"])
+                 "--steps", "20", "--walkers", "8", "--out", str(out), "--quiet", "--attitude"])
     assert code == 0
     att = json.loads((out / "posterior.json").read_text())["settings"]["attitude"]
     assert att["samples"] == 120 and "attitude fitted: 120 samples" in capsys.readouterr().out
     assert att["median_sigma_deg"]["phi"] == pytest.approx(0.3, rel=0.3)
-    assert build_parser().parse_args(["t.csv", "--no-attitude"]).no_attitude
+    assert build_parser().parse_args(["t.csv", "--attitude"]).attitude
+    assert not build_parser().parse_args(["t.csv"]).attitude
+    # by default (and so in the CLI without --attitude) the positions only
     data = TrackData.from_csv(track_folder / "track.csv", track_folder / "measurements.csv")
-    lp, *_ = build_posterior(data, initial_state=REFERENCE_THROW, free=FREE, attitude=False)
+    lp, *_ = build_posterior(data, initial_state=REFERENCE_THROW, free=FREE)
     assert lp.likelihood.attitude is None and data.raw_attitude is not None

@@ -37,8 +37,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--overwrite", action="store_true", help="replace an existing output folder")
     p.add_argument("--fit", action="store_true", help="fit the aerodynamic model to the track "
                    "(needs the inference package)")
-    p.add_argument("--no-attitude", action="store_true", help="with --fit: fit the positions "
-                   "only, not the measured attitude (phi, theta)")
+    p.add_argument("--attitude", action="store_true", help="with --fit: fit the measured "
+                   "attitude (phi, theta) too; its intervals are too narrow today (docs/attitude.md)")
     p.add_argument("--no-rrd", action="store_true", help="skip track.rrd")
     p.add_argument("--disc-px", metavar="MIN:MAX", help="the disc's plausible full length in the "
                    "video(s), px (e.g. 20:90; default: from the rig, 2-150 m away, or from the "
@@ -84,8 +84,8 @@ def _run(args: argparse.Namespace) -> int:
         rig = rig or ex / "rig.json"
         out = out or "track_example"
     extra = None
-    if args.no_attitude and not args.fit:
-        raise ValueError("--no-attitude goes with --fit (the track always measures the attitude)")
+    if args.attitude and not args.fit:
+        raise ValueError("--attitude goes with --fit (the track always measures the attitude)")
     if args.fit:
         try:
             from inference import run_fit
@@ -99,7 +99,7 @@ def _run(args: argparse.Namespace) -> int:
             with warnings.catch_warnings(record=True) as caught:
                 warnings.simplefilter("always", RuntimeWarning)
                 post = run_fit(track_result, out_dir=folder / "fit", recording=rec,
-                               seed=args.seed, progress=True, attitude=not args.no_attitude)
+                               seed=args.seed, progress=True, attitude=args.attitude)
             print_warnings(post.warnings, caught, skip_source="track")
     out = out or "track_out"
     tr = track(videos, rig=rig, out=out, progress=True, detections=args.detections, fps=args.fps,
