@@ -43,6 +43,22 @@ def test_free_flight_starts_at_the_release(fps):
         t, uv, k = throw(fps, seed=seed)
         got = free_flight_start(t, uv)
         assert k - max(2, round(fps / 60)) <= got <= k, (seed, got, k)
+        # the disc's size known (0.27 m at 104 px/m): the swing's ~15 g still exceeds any flight
+        assert free_flight_start(t, uv, np.full(len(t), 0.27 * F_OVER_Z)) == got
+
+
+@pytest.mark.parametrize("fps", [60.0, 120.0])
+@pytest.mark.parametrize("z0", [2.0, 3.0])
+def test_a_flight_leaving_a_near_camera_is_no_hold(fps, z0):
+    """A disc thrown away from a camera it starts 2-3 m from (1 m to the side, no thrower):
+    perspective bends its image track early far more than later, which without the disc's
+    size looks like a swing; its image length says the bend is within what a flight can do."""
+    f, d = 830.0, 0.27
+    t = np.arange(0.0, 1.5, 1.0 / fps)
+    X = np.column_stack([1.0 + 0 * t, 0.3 - 0.5 * 9.81 * 0.3 * t**2, z0 + 12.0 * t])  # camera frame, m
+    uv = f * X[:, :2] / X[:, 2:] + np.random.default_rng(1).normal(0, 0.3, (len(t), 2))
+    assert free_flight_start(t, uv) > 0  # the image track alone is fooled
+    assert free_flight_start(t, uv, f * d / X[:, 2]) == 0
 
 
 @pytest.mark.parametrize("fps", [30.0, 120.0])

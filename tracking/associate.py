@@ -577,7 +577,8 @@ class DiscAssociator:
             # a tracklet that begins in the hand: its hold is not flight; one that accelerates
             # as no flying disc can (a hand's swing, a body followed) is not the disc's
             t, uv = np.array([d.t for d in piece]), np.array([[d.blob.u, d.blob.v] for d in piece])
-            k = free_flight_start(t, uv)
+            k = free_flight_start(t, uv, np.array([d.blob.major for d in piece]),
+                                  accel_lengths=self.max_accel)
             self.result.held.extend(piece[:k])
             major = _median([d.blob.major for d in piece[k:]])
             if not driven(t[k:], uv[k:], major, accel_lengths=self.max_accel):

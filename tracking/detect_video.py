@@ -128,19 +128,20 @@ def detect_video(path: str | os.PathLike, *, name: str, camera: Camera | None, d
             run(b)
     result = assoc.finish()
     result.shifts = np.asarray(shifts, dtype=float).reshape(-1, 2)
-    _split_release(result)
+    _split_release(result, max_accel=MAX_DISC_ACCEL / diameter)
     return result, np.asarray(times)
 
 
-def _split_release(ct: CameraTrack) -> None:
+def _split_release(ct: CameraTrack, *, max_accel: float) -> None:
     """Move the detections before free flight (:func:`tracking.release.free_flight_start`)
     from ``ct.detections`` to ``ct.held`` (and the flight's jumps, judged again without the
     hand's motion: :func:`tracking.tracklets.drop_jumps`); ``ct.free_flight`` is the first one
-    after."""
+    after. ``max_accel``: a flying disc's largest image acceleration, its lengths / s^2."""
     dets = ct.detections
     if not dets:
         return
-    k = free_flight_start(np.array([d.t for d in dets]), np.array([[d.blob.u, d.blob.v] for d in dets]))
+    k = free_flight_start(np.array([d.t for d in dets]), np.array([[d.blob.u, d.blob.v] for d in dets]),
+                          np.array([d.blob.major for d in dets]), accel_lengths=max_accel)
     ct.held = sorted(ct.held + dets[:k], key=lambda d: d.frame)
     if k:  # judged against the flight alone (the hand's motion hid a jump at its start)
         free = drop_jumps(dets[k:])

@@ -8,16 +8,18 @@ projection: fitted over short windows, the held disc's acceleration is far from 
 Method: a quadratic in time is fitted to ``u`` and ``v`` over every window of ``W``
 consecutive detections (:data:`WINDOW_S` of footage, 6 to 20 detections: the acceleration's
 noise falls as ``W^-2.5``); the flight's acceleration and its scatter are the median and
-robust spread over the track's second half (free flight by construction: a throw is filmed
-for longer than its swing). A window is *driven* where its acceleration is off the flight's
-by more than :data:`K_SIGMA` spreads and by more than three times the flight's own
-magnitude. A hold spans the driven windows (without gaps of more than 5 frames or 0.05 s)
-from one within the track's first ``W`` (the swing's slow start may not show) to the last
-one in its first half, at least two, within :data:`MAX_HOLD_S` of the track's start,
-followed by ``W`` clean windows; free flight
-starts there, refined by extrapolating the flight that follows backwards to the first
-detection off it. Tracks of fewer than ``4 W`` windows are taken as flight throughout. A
-disturbance later in the flight (a bounce, a partly hidden disc) is not a release.
+robust spread over the track's second half (free flight by construction: a throw is filmed for
+longer than its swing). A window is *driven* where its acceleration is off the flight's by
+more than :data:`K_SIGMA` spreads, by more than three times the flight's own magnitude and,
+given the disc's image length ``L``, by more than a flying disc can accelerate at all (twice
+:data:`MAX_ACCEL_LENGTHS` lengths / s^2, as :func:`driven`): near a camera the flight's
+perspective alone bends the image track far more than it does later. A hold spans the driven
+windows (without gaps of more than 5 frames or 0.05 s) from one within the track's first ``W``
+(the swing's slow start may not show) to the last one in its first half, at least two, within
+:data:`MAX_HOLD_S` of the track's start, followed by ``W`` clean windows; free flight starts
+there, refined by extrapolating the flight that follows backwards to the first detection off
+it. Tracks of fewer than ``4 W`` windows are taken as flight throughout. A disturbance later
+in the flight (a bounce, a partly hidden disc) is not a release.
 """
 
 from __future__ import annotations
@@ -43,7 +45,8 @@ def window_accelerations(t: np.ndarray, uv: np.ndarray, window: int) -> np.ndarr
     return out
 
 
-def free_flight_start(t: np.ndarray, uv: np.ndarray) -> int:
+def free_flight_start(t: np.ndarray, uv: np.ndarray, major: np.ndarray | None = None, *,
+                      accel_lengths: float = MAX_ACCEL_LENGTHS) -> int:
     """Index of the first detection in free flight (0 when the track starts in flight).
 
     Parameters
@@ -52,6 +55,10 @@ def free_flight_start(t: np.ndarray, uv: np.ndarray) -> int:
         Detection times, s (increasing).
     uv : (n, 2) array
         Detection centres, px.
+    major : (n,) array, optional
+        The disc's image length per detection, px (without: no bound from the disc's size).
+    accel_lengths : float
+        A flying disc's largest image acceleration, its lengths / s^2.
     """
     t, uv = np.asarray(t, float), np.asarray(uv, float).reshape(-1, 2)
     if len(t) < 24:
@@ -65,6 +72,10 @@ def free_flight_start(t: np.ndarray, uv: np.ndarray) -> int:
     spread = 1.4826 * np.median(np.linalg.norm(late - ref, axis=1))
     off = np.linalg.norm(acc - ref, axis=1)
     driven = (off > K_SIGMA * max(spread, 1e-9)) & (off > 3.0 * np.linalg.norm(ref))
+    if major is not None:
+        length = np.asarray(major, float)
+        bound = np.array([np.nanmedian(length[i:i + w]) for i in range(len(acc))])
+        driven &= ~(off <= 2.0 * accel_lengths * bound)  # NaN lengths: no bound
     # a hold is where the track begins: driven windows from near its start (the swing's slow
     # start may not show), the last of them in the first half (a window across a long gap is
     # no evidence either way)
