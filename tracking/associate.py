@@ -162,14 +162,16 @@ class _Hypothesis:
         return math.sqrt(GATE_CHI2 * float(np.max(np.linalg.eigvalsh(S))))
 
     def still_flying(self, min_rel_speed: float) -> bool:
-        """Over the last :data:`FLYING_WINDOW` detections: fast for its size (half the
-        confirmation's :func:`min_relative_speed`) with at most two manoeuvres."""
+        """Over the last :data:`FLYING_WINDOW` detections: fast for its size (a quarter of the
+        confirmation's :func:`min_relative_speed`, ~2.6 of its lengths per second: a disc
+        flying along the line of sight of a camera far behind or ahead of it moves that slowly
+        in its image, a hand at rest slower) with at most two manoeuvres."""
         recent = self.dets[-FLYING_WINDOW:]
         if len(recent) < FLYING_WINDOW:
             return True
         a, b = recent[0], recent[-1]
         speed = math.hypot(b.blob.u - a.blob.u, b.blob.v - a.blob.v) / max(b.t - a.t, 1e-9)
-        fast = speed >= 0.5 * min_rel_speed * self.major if self.major > 0 else True
+        fast = speed >= 0.25 * min_rel_speed * self.major if self.major > 0 else True
         return fast and sum(1 for f in self.manoeuvres if f >= a.frame) <= 2
 
     def manoeuvre(self) -> None:
