@@ -16,10 +16,10 @@ from __future__ import annotations
 import csv
 import json
 import math
-import subprocess
 
 import numpy as np
 import pytest
+from rrdcheck import assert_rrd_verifies
 
 from dynamics import REFERENCE_THROW
 from synthetic_video import render_throw, stereo_rig
@@ -144,8 +144,7 @@ def test_recordings_hold_the_calibration(calibrated):
                          ["world/cameras/cam1", "world/calibration/points",
                           "world/cameras/cam1/video/points_reprojected",
                           "plots/calibration/cam1/offset_scan_px2", "plots/calibration/cam1/epipolar_px"])):
-        res = subprocess.run(["rerun", "rrd", "verify", str(rrd)], capture_output=True, text=True)
-        assert res.returncode == 0, res.stderr
+        assert_rrd_verifies(rrd)
         found = rrd_contents(rrd)
         for path in expect:
             assert path in found, (rrd.name, path, sorted(found))

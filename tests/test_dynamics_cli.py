@@ -7,6 +7,7 @@ import subprocess
 
 import numpy as np
 import pytest
+from rrdcheck import assert_rrd_verifies
 
 import dynamics as dy
 from dynamics import recording as names
@@ -42,9 +43,7 @@ def test_simulate_throw_writes_csv_and_verified_rrd(tmp_path, capsys):
     assert [p.name for p in tmp_path.iterdir()] == ["run"]
 
     rrd = out / RRD_NAME
-    verify = subprocess.run([RERUN, "rrd", "verify", str(rrd)], capture_output=True, text=True,
-                            timeout=120)
-    assert verify.returncode == 0, verify.stderr
+    assert_rrd_verifies(rrd)
     chunks = _rrd_chunks(rrd)
     by_path = {}
     for path, rows, cols in chunks:

@@ -8,6 +8,7 @@ import subprocess
 import numpy as np
 import pytest
 import rerun as rr
+from rrdcheck import assert_rrd_verifies
 
 from dynamics import REFERENCE_THROW, simulate
 from dynamics import recording as names
@@ -62,9 +63,7 @@ def test_cli_writes_all_outputs(cli_run):
 def test_fit_rrd_verifies_and_holds_traces(cli_run):
     tmp, _ = cli_run
     rrd = tmp / "out" / "fit.rrd"
-    res = subprocess.run(["rerun", "rrd", "verify", str(rrd)], capture_output=True, text=True,
-                         timeout=120)
-    assert res.returncode == 0, res.stderr
+    assert_rrd_verifies(rrd)
     printed = subprocess.run(["rerun", "rrd", "print", "-vv", str(rrd)], capture_output=True,
                              text=True, timeout=120).stdout
     for n in ("CL0", "CLa", "CD0", "CDa"):

@@ -8,12 +8,12 @@ Truths: synthetic tracks whose coefficients, noise and stated errors are known; 
 from __future__ import annotations
 
 import json
-import subprocess
 
 import matplotlib.pyplot as plt
 import numpy as np
 import pytest
 import rerun.chunk as rrc
+from rrdcheck import assert_rrd_verifies
 
 from dynamics import REFERENCE_THROW
 from dynamics import recording as names
@@ -146,9 +146,7 @@ def test_fit_throw_prints_writes_and_records_every_warning_once(tmp_path, capsys
     assert err == [f"warning: {w['message']}" for w in listed]
     # fit.rrd: valid, with the same warnings as a text document
     rrd = out / "fit.rrd"
-    res = subprocess.run(["rerun", "rrd", "verify", str(rrd)], capture_output=True, text=True,
-                         timeout=120)
-    assert res.returncode == 0, res.stderr
+    assert_rrd_verifies(rrd)
     texts = [t for ch in rrc.RrdReader(rrd).stream()
              if ch.entity_path == "/" + names.POSTERIOR_WARNINGS
              for t in ch.to_record_batch().column("TextDocument:text").to_pylist()]

@@ -7,12 +7,12 @@ Cramer-Rao bound from the model's Jacobian at the truth.
 """
 
 import csv
-import subprocess
 
 import matplotlib.image as mpimg
 import numpy as np
 import pytest
 import rerun.chunk as rrc
+from rrdcheck import assert_rrd_verifies
 
 import inference
 from dynamics import LITERATURE, REFERENCE_THROW, simulate
@@ -109,8 +109,7 @@ def test_outputs_summary_pngs_and_rrd(thesis_sweep):
         img = mpimg.imread(out / name)
         assert img.ndim == 3 and img.shape[0] > 200 and img.std() > 0.01
     rrd = out / "sweep.rrd"
-    ok = subprocess.run(["rerun", "rrd", "verify", str(rrd)], capture_output=True, text=True)
-    assert ok.returncode == 0, ok.stderr
+    assert_rrd_verifies(rrd)
     got = _series(rrd, "/plots/sweep/sigma_5cm/CL0/mean")  # ascending frame interval = 1 / fps
     assert [1 / t for t, _ in got] == pytest.approx(sorted(FPS, reverse=True), rel=1e-6)
     assert [v for _, v in got] == pytest.approx([pts[f]["parameters"]["CL0"]["mean"]

@@ -3,13 +3,13 @@
 from __future__ import annotations
 
 import csv
-import subprocess
 import tracemalloc
 
 import av
 import cv2
 import numpy as np
 import pytest
+from rrdcheck import assert_rrd_verifies
 
 from dynamics import REFERENCE_THROW, Disc, simulate
 from dynamics.recording import (
@@ -275,8 +275,7 @@ def test_rolling_shutter_delays_the_disc_by_its_row(tmp_path):
 
 
 def test_render_rrd_verifies_and_holds_the_expected_entities(sharp):
-    res = subprocess.run(["rerun", "rrd", "verify", str(sharp.rrd)], capture_output=True, text=True)
-    assert res.returncode == 0, res.stderr
+    assert_rrd_verifies(sharp.rrd)
     got = rrd_contents(sharp.rrd)
     expect = {
         camera_path("cam0"): {"Transform3D:translation", "Transform3D:mat3x3", "Pinhole:image_from_camera"},

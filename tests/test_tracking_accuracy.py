@@ -18,6 +18,7 @@ import av
 import cv2
 import numpy as np
 import pytest
+from rrdcheck import assert_rrd_verifies
 
 from dynamics import REFERENCE_THROW
 from dynamics.recording import (
@@ -211,9 +212,7 @@ def test_stereo_recording_verifies(stereo1080):
     _, out, _ = stereo1080
     rerun = shutil.which("rerun")
     assert rerun is not None
-    res = subprocess.run([rerun, "rrd", "verify", str(out / "track.rrd")], capture_output=True,
-                         text=True, timeout=120)
-    assert res.returncode == 0, res.stderr
+    assert_rrd_verifies(out / "track.rrd")
     assert (out / "track.rrd").stat().st_size > 100_000  # the two videos are embedded
     # read it back: every entity the tracker promises is in the file
     printed = subprocess.run([rerun, "rrd", "print", str(out / "track.rrd")], capture_output=True,

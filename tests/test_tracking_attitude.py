@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from rrdcheck import assert_rrd_verifies
 
 from dynamics import REFERENCE_THROW, Disc
 from dynamics.recording import TRACK_SMOOTHED, disc_normal_path, disc_path, disc_rim_path, plot_path
@@ -253,9 +254,7 @@ def test_recording_shows_the_disc_and_its_normal(open_stereo):
     _, out, _ = open_stereo
     rerun = shutil.which("rerun")
     assert rerun is not None
-    res = subprocess.run([rerun, "rrd", "verify", str(out / "track.rrd")], capture_output=True,
-                         text=True, timeout=120)
-    assert res.returncode == 0, res.stderr
+    assert_rrd_verifies(out / "track.rrd")
     printed = subprocess.run([rerun, "rrd", "print", str(out / "track.rrd")], capture_output=True,
                              text=True, timeout=120).stdout
     for entity in (disc_path(TRACK_SMOOTHED), disc_rim_path(TRACK_SMOOTHED),

@@ -3,10 +3,10 @@
 from __future__ import annotations
 
 import json
-import subprocess
 import warnings
 
 import numpy as np
+from rrdcheck import assert_rrd_verifies
 
 from dynamics.recording import posterior_trace_path
 from inference import run_fit
@@ -32,9 +32,7 @@ def test_fit_goes_into_the_track_folder_and_its_recording(tmp_path):
         assert np.isfinite(posterior["parameters"][name]["mean"])
     assert not (out / "fit" / "fit.rrd").exists()          # one recording: track.rrd
     assert not list(tmp_path.glob(".*"))                   # no temporary folder left behind
-    res = subprocess.run(["rerun", "rrd", "verify", str(out / "track.rrd")],
-                         capture_output=True, text=True)
-    assert res.returncode == 0, res.stderr
+    assert_rrd_verifies(out / "track.rrd")
     got = rrd_contents(out / "track.rrd")
     assert posterior_trace_path("CL0").lstrip("/") in got
     assert any(k.startswith("world/track/smoothed") for k in got)

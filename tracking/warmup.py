@@ -112,12 +112,13 @@ def _compile_in_workers(rig: Rig) -> None:
     """Compile the kernel groups :data:`PARTS` in parallel worker processes (numba caches them
     beside the source, where this process then loads them). Failures are ignored."""
     root = str(Path(__file__).resolve().parents[1])
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join([root, os.environ.get("PYTHONPATH", "")])}
+    path = [root, *filter(None, os.environ.get("PYTHONPATH", "").split(os.pathsep))]
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(path)}
     with tempfile.TemporaryDirectory(prefix="disctrack-warmup-") as tmp:
-        path = Path(tmp) / "rig.json"
-        save_rig(rig, path)
+        rig_file = Path(tmp) / "rig.json"
+        save_rig(rig, rig_file)
         try:
-            procs = [subprocess.Popen([sys.executable, "-m", "tracking.warmup", str(path), part],
+            procs = [subprocess.Popen([sys.executable, "-m", "tracking.warmup", str(rig_file), part],
                                       env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
                      for part in PARTS]
         except OSError:
