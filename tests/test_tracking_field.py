@@ -112,3 +112,29 @@ def test_stereo_3d_accuracy_and_honesty(clip):
     # the files say the same
     back = Track.from_csv(out / "track.csv")
     np.testing.assert_allclose(back.positions, tr.positions, atol=1e-8)
+
+
+def test_a_stretch_seen_by_one_camera_is_warned(clip):
+    """Where the cameras start seeing the flight apart (the thrower's hand hides the disc from
+    one of them for longer), ``track_single_view`` is raised exactly when the longest stretch of
+    used measurements without another camera's (within 0.75 frames) exceeds the limit, counted
+    here from ``measurements.csv`` alone."""
+    from tracking.checks import SINGLE_VIEW_MAX_S
+
+    name, _, meas, summary, _, _ = clip
+    used = [(float(m["t"]), m["camera"]) for m in meas if m["used"] == "1"]
+    codes = {w["code"] for w in summary["warnings"]}
+    if len(summary["cameras"]) < 2:
+        assert "track_single_view" not in codes
+        return
+    tol = 0.75 / 120.0
+    times = sorted({t for t, _ in used})
+    alone = [all(c == cam for t2, c in used if abs(t2 - t) <= tol)
+             for t in times for cam in [next(c for t3, c in used if t3 == t)]]
+    longest, start = 0.0, None
+    for t, a in zip(times, alone, strict=True):
+        start = (t if start is None else start) if a else None
+        if a:
+            longest = max(longest, t - start)
+    print(name, "longest single-view stretch", longest, "s")
+    assert ("track_single_view" in codes) == (longest > SINGLE_VIEW_MAX_S), (longest, codes)

@@ -14,6 +14,11 @@
 * **Reprojection against the stated pixel noise**: the kept measurements' residuals about the
   projected smoothed track, each divided by its stated marginal std (white, correlated and rig
   error), have an RMS at most ~1 if the noise model is right (``track_reprojection``).
+* **A stretch seen by one camera** of a multi-camera rig (no other camera's kept measurement
+  within 0.75 frame intervals) longer than ``SINGLE_VIEW_MAX_S``: there the depth comes only from
+  the curvature of that camera's image track under the motion model, and a slow detection bias
+  (the background's sway, a hand beside the disc) moves it by decimetres that sigma does not
+  hold (``track_single_view``).
 """
 
 from __future__ import annotations
@@ -39,6 +44,8 @@ NEES_RATIO_MAX = 3.0
 NEES_OUTSIDE_MAX = 0.15
 #: RMS of the reprojection residuals over the stated pixel noise
 REPROJECTION_RATIO_MAX = 2.0
+#: longest stretch of a multi-camera track seen by one camera alone without a warning, s
+SINGLE_VIEW_MAX_S = 0.1
 
 _PARAMETER_TEXT = {"sigma_px": "white pixel noise", "q": "jerk density",
                    "sigma_bias": "correlated pixel error", "sigma_size": "size noise",
@@ -74,6 +81,45 @@ def reprojection_ratio(sm: TrackSmoother, res: SmoothResult) -> float:
          for k, (g, used) in enumerate(zip(sm.groups, res.used, strict=True))
          for o, u in zip(g, used, strict=True) if u]
     return float(np.sqrt(np.mean(np.square(r)))) if r else float("nan")
+
+
+def single_view_stretches(sm: TrackSmoother, res: SmoothResult) -> list[dict[str, Any]]:
+    """Stretches of a multi-camera track where one camera alone measured the disc.
+
+    A kept measurement is *shared* if another camera has a kept measurement within 1.5 frame
+    intervals of it (unsynchronised cameras included); a stretch is a run of consecutive kept
+    measurement times with none shared. Returns one dict per stretch, in time order:
+    ``{"camera", "t_start", "t_end", "seconds", "samples"}`` (times in s of flight); empty
+    with a single camera.
+    """
+    if len(sm.cameras) < 2:
+        return []
+    kept = [(o.t, o.camera) for g, used in zip(sm.groups, res.used, strict=True)
+            for o, u in zip(g, used, strict=True) if u]
+    if not kept:
+        return []
+    tol = 0.75 / min(c.fps for c in sm.cameras)  # unsynchronised: at most half a frame apart
+    t = np.array([k[0] for k in kept])
+    cam = np.array([k[1] for k in kept])
+    shared = np.array([np.any((np.abs(t - ti) <= tol) & (cam != ci)) for ti, ci in kept])
+    times = np.unique(t)
+    alone = np.array([not np.any(shared[t == ti]) for ti in times])
+    out: list[dict[str, Any]] = []
+    k = 0
+    while k < len(times):
+        if not alone[k]:
+            k += 1
+            continue
+        j = k
+        while j + 1 < len(times) and alone[j + 1]:
+            j += 1
+        cams = sorted({int(c) for c in cam[(t >= times[k]) & (t <= times[j])]})
+        out.append({"camera": sm.cameras[cams[0]].name if len(cams) == 1 else
+                    ", ".join(sm.cameras[c].name for c in cams),
+                    "t_start": float(times[k]), "t_end": float(times[j]),
+                    "seconds": float(times[j] - times[k]), "samples": int(j - k + 1)})
+        k = j + 1
+    return out
 
 
 def _at_bound_text(b: dict) -> str:
@@ -135,7 +181,20 @@ def track_warnings(sm: TrackSmoother, fit: NoiseFit, res: SmoothResult) -> tuple
             "model does not fit the measurements (check the rig and the detections); sigma may be "
             "too small",
             ratio=rep))
+    single = single_view_stretches(sm, res)
+    long = [s for s in single if s["seconds"] > SINGLE_VIEW_MAX_S]
+    if long:
+        worst = max(long, key=lambda s: s["seconds"])
+        out.append(warning(
+            "track_single_view",
+            f"for {worst['seconds']:.2g} s (t {worst['t_start']:.3f}-{worst['t_end']:.3f} s, "
+            f"{worst['samples']} samples) only {worst['camera']} saw the disc"
+            + (f" ({len(long)} such stretches)" if len(long) > 1 else "")
+            + ": there the depth rests on one view and sigma may be too small (check that every "
+            "camera sees the whole flight; consistency.single_view in track.json lists the stretches)",
+            stretches=long))
     consistency = {"raw_points": raw, "reprojection_ratio": rep, "noise_at_bounds": bounds,
+                   "single_view": single,
                    "rig_test": None if fit.rig is None else {
                        "likelihood_ratio": fit.rig_lr, "threshold": noise_fit.RIG_LR,
                        "disagreement_px": fit.rig_size, "detector_px": fit.detector_rms,

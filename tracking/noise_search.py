@@ -146,8 +146,11 @@ def minimise(fun: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]], x0: np.
         H = _inverse_psd(_fd_hessian(evaluate, x, f, ub, HESS_STEP))
     expand, converged, restarted, it = False, False, False, 0
     for it in range(1, max_iter + 1):  # noqa: B007 (the count is returned)
-        d, free = _direction(H, g, x, lb, ub)
-        if float(g @ d) >= 0:  # not a descent direction: restart from the outer product
+        with np.errstate(over="ignore", invalid="ignore"):
+            d, free = _direction(H, g, x, lb, ub)
+        if not np.all(np.isfinite(d)) or float(g @ d) >= 0:
+            # not a descent direction (or the curvature estimate overflowed): restart from the
+            # outer product of the scores
             H = _inverse_psd(G.T @ G)
             d, free = _direction(H, g, x, lb, ub)
         gmax = float(np.max(np.abs(g[free]))) if np.any(free) else 0.0
@@ -207,7 +210,10 @@ def minimise(fun: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]], x0: np.
         if not expand:
             rho = 1.0 / sy
             V = np.eye(p) - rho * np.outer(s, yv)
-            H = V @ H @ V.T + rho * np.outer(s, s)
+            with np.errstate(over="ignore", invalid="ignore"):
+                Hn = V @ H @ V.T + rho * np.outer(s, s)
+            if np.all(np.isfinite(Hn)):  # an overflowing update is skipped (the step is kept)
+                H = Hn
         x, f, g, G = xn, fn, gn, Gn
         if small and float(np.max(np.abs(g))) < gtol:
             converged = True
