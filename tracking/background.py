@@ -309,6 +309,7 @@ class BackgroundModel:
         self._low_f = self.low.astype(np.float32)
         smooth = _smooth(self.low)
         self._lk = (smooth, *_gradients(smooth))
+        self._lk3 = cv2.merge(self._lk)  # the three as channels: one resampling moves all
         # the sums run over the best-textured tenth of the pixels (away from the border)
         mag = self._lk[1] ** 2 + self._lk[2] ** 2
         mag[:3], mag[-3:], mag[:, :3], mag[:, -3:] = 0.0, 0.0, 0.0, 0.0
@@ -419,7 +420,7 @@ class BackgroundModel:
             if np.hypot(*step) < 0.005:
                 break
             # the background and its gradients at the points, moved: b(x - d)
-            b, gx, gy = (_at(img, xs - d[0], ys - d[1]) for img in self._lk)
+            b, gx, gy = _at(self._lk3, xs - d[0], ys - d[1]).T
         full = d * self.low_scale
         return float(full[0]), float(full[1])
 
@@ -442,7 +443,8 @@ def _smooth(low: np.ndarray) -> np.ndarray:
 
 
 def _at(img: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
-    """Bilinear samples of a float32 image at points ``(x, y)`` (px), border replicated."""
+    """Bilinear samples of a float32 image at points ``(x, y)`` (px), border replicated:
+    ``(n,)``, or ``(n, channels)`` for a multi-channel image."""
     mx, my = x.astype(np.float32).reshape(1, -1), y.astype(np.float32).reshape(1, -1)
     return cv2.remap(img, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)[0]
 
