@@ -306,3 +306,31 @@ def test_warning_entries_have_one_form(capsys):
     print_warnings([w, warning("noise_few_samples", "only 12 times")])
     assert capsys.readouterr().err.splitlines() == [
         "warning: cameras disagree by 16 px RMS: check the rig", "warning: only 12 times"]
+
+
+def test_cameras_that_never_agree_fall_back_to_the_best_one_alone(clip, tmp_path):
+    """cam1's detections only before frame 20 and cam0's only from frame 20 (as when one camera
+    followed the thrower's arm and never the flight): no time has two views, so the track is
+    cam0's alone with depth from its sizes, said in a ``track_one_camera`` warning; cam1's
+    detections are written as not used, and the mono track is honest against the flight."""
+    import csv
+
+    rig, _, det = clip
+    with det.open() as fh:
+        rows = list(csv.DictReader(fh))
+    keep = [r for r in rows if (r["camera"] == "cam0") == (int(r["frame"]) >= 20)]
+    split = tmp_path / "split.csv"
+    with split.open("w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(keep)
+    tr = track(detections=split, rig=rig, fps=FPS, recording=False, out=tmp_path / "out")
+    assert tr.summary["mode"] == "mono" and tr.summary["cameras_used"] == ["cam0"]
+    assert codes(tr)[0] == "track_one_camera" and tr.warnings[0]["camera"] == "cam0"
+    with (tmp_path / "out" / "measurements.csv").open() as fh:
+        written = list(csv.DictReader(fh))
+    assert {r["used"] for r in written if r["camera"] == "cam1"} == {"0"}
+    assert sum(r["used"] == "1" for r in written if r["camera"] == "cam0") >= 0.9 * sum(
+        r["camera"] == "cam0" for r in keep)
+    z, _ = normalised(tr)
+    assert tr.t[0] >= 20 / FPS - 1e-9 and 0.3 < rms(z) < 2.0, rms(z)

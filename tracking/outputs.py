@@ -66,7 +66,8 @@ def write_measurements(path: Path, meas: list, sm: dict | None, rig: Rig | None)
         w = csv.writer(fh)
         w.writerow(MEASUREMENT_HEADER)
         for m in sorted(meas, key=lambda m: (m.t, m.camera)):
-            k, used = key_to_group.get((round(m.t, 9), m.camera), (-1, True))
+            # a measurement in no group was not smoothed (a camera the track does not use)
+            k, used = key_to_group.get((round(m.t, 9), m.camera), (-1, not key_to_group))
             X, s = raw.get(k, (np.full(3, np.nan), np.full(3, np.nan))) if used else \
                 (np.full(3, np.nan), np.full(3, np.nan))
             w.writerow([_fmt(m.t), m.camera, m.frame, _fmt(m.u), _fmt(m.v), _fmt(m.major),

@@ -12,11 +12,13 @@ from __future__ import annotations
 import math
 import os
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from dynamics.userwarnings import warning
 
 from .attitude import track_attitude
 from .checks import track_warnings
@@ -24,7 +26,7 @@ from .detect_video import camera_shake, deblurred_axes, detect_video, direction_
 from .disc_centroid import perspective_offsets
 from .noise_fit import SIGMA_RIG_RANGE, fit_noise
 from .rig import Rig, check_rig, load_rig
-from .smoother import TrackSmoother, group_observations, reprojection_errors
+from .smoother import NoConsistentViewsError, TrackSmoother, group_observations, reprojection_errors
 from .track_result import Track
 from .triangulate import SIZE_SYSTEMATIC, Observation, size_scale_covariance
 from .video import probe_video
@@ -214,6 +216,43 @@ def smooth_measurements(meas: list[Measurement], rig: Rig, *,
             "warnings": warnings, "consistency": consistency, "attitude": att}
 
 
+def shares_a_time(meas: list[Measurement], rig: Rig) -> bool:
+    """True if two cameras' measurements lie within 0.75 frame intervals of each other somewhere
+    (unsynchronised cameras are at most half a frame apart; ``tracking.checks`` counts a time
+    seen by two the same way)."""
+    tol = 0.75 / min(c.fps for c in rig)
+    times = sorted((m.t, m.camera) for m in meas)
+    return any(b[0] - a[0] <= tol and a[1] != b[1] for a, b in zip(times, times[1:], strict=False))
+
+
+def one_camera_fallback(meas: list[Measurement], rig: Rig, *, size_systematic: float,
+                        attitude: bool = True) -> tuple[dict[str, Any], Rig]:
+    """:func:`smooth_measurements` of the camera with the most measurements alone, for a rig
+    whose cameras never agree on a point (:class:`NoConsistentViewsError`: one camera followed
+    something else, or they never saw the disc at the same time): depth from that camera's
+    apparent sizes. Returns the result (its groups' camera indices those of ``rig``, and a
+    ``track_one_camera`` warning first) and the one-camera rig used."""
+    counts = {c.name: sum(m.camera == c.name for m in meas) for c in rig}
+    best = max(rig.names, key=lambda n: counts[n])  # rig order breaks ties
+    one = Rig((rig[best],), base_dir=rig.base_dir)
+    sm = smooth_measurements([m for m in meas if m.camera == best], one,
+                             size_systematic=size_systematic, attitude=attitude)
+    k = rig.names.index(best)
+    sm["groups"] = [[replace(o, camera=k) for o in g] for g in sm["groups"]]
+    mine = np.array([m.camera == best for m in meas])
+    shifts = np.full((len(meas), 2), np.nan)  # aligned with meas, as smooth_measurements' are
+    shifts[mine] = sm["centroid_shifts"]
+    sm["centroid_shifts"] = shifts
+    others = ", ".join(f"{n} {counts[n]}" for n in rig.names if n != best)
+    sm["warnings"].insert(0, warning(
+        "track_one_camera",
+        f"the cameras' detections never agree on a point (detections: {best} {counts[best]}, "
+        f"{others}): the track uses {best} alone, with depth from the disc's apparent size; "
+        "check the other cameras' detections (measurements.csv, track.rrd) and the rig",
+        camera=best, detections=counts))
+    return sm, one
+
+
 def _summary_base(rig: Rig | None, info: dict[str, Any]) -> dict[str, Any]:
     return {
         "cameras": rig.names if rig is not None else list(info.get("frames_read", {})),
@@ -346,11 +385,20 @@ def track(videos: Sequence[str | os.PathLike] = (), *, rig: Rig | str | os.PathL
     # the least rig error in sigma: the option's, or the one the rig's calibration states
     from_rig = min(rig.stated_rig_error, SIGMA_RIG_RANGE[1]) if len(rig) >= 2 else 0.0
     floor = max(rig_error, from_rig)
-    sm = smooth_measurements(meas, rig, size_systematic=size_systematic, rig_error=floor)
+    try:
+        if len(rig) >= 2 and not shares_a_time(meas, rig):
+            raise NoConsistentViewsError("no two cameras measured the disc at the same time")
+        sm = smooth_measurements(meas, rig, size_systematic=size_systematic, rig_error=floor)
+        used = rig  # the cameras the 3D track rests on
+    except NoConsistentViewsError:
+        if len(rig) < 2:
+            raise
+        sm, used = one_camera_fallback(meas, rig, size_systematic=size_systematic)
+        floor = from_rig = 0.0
     summary["warnings"] = summary["warnings"] + sm["warnings"]  # rig sanity, detection, track
     summary["consistency"] = sm["consistency"]
     res, groups, reproj = sm["result"], sm["groups"], sm["reprojection"]
-    raw_corr = res.noise.raw_correlation() if len(rig) >= 2 else None
+    raw_corr = res.noise.raw_correlation() if len(used) >= 2 else None
     sh, cam = sm["centroid_shifts"], np.array([m.camera for m in meas])
     # the detector's own centres (as in measurements.csv), not the shift-corrected ones
     measured = {(m.camera, m.frame, round(m.t, 9)): (m.u, m.v) for m in meas}
@@ -363,7 +411,8 @@ def track(videos: Sequence[str | os.PathLike] = (), *, rig: Rig | str | os.PathL
     dropped = [_dropped(o) for g, u in zip(groups, res.used, strict=True)
                for o, k in zip(g, u, strict=True) if not k]
     summary.update({
-        "mode": "mono" if len(rig) == 1 else "stereo" if len(rig) == 2 else f"{len(rig)}-view",
+        "mode": "mono" if len(used) == 1 else "stereo" if len(used) == 2 else f"{len(used)}-view",
+        "cameras_used": used.names,
         "samples": len(res.t),
         "raw_points": len(res.raw_t),
         "noise": {"sigma_px": res.noise.sigma_px, "q_jerk_m2_s5": res.noise.q,
@@ -374,7 +423,7 @@ def track(videos: Sequence[str | os.PathLike] = (), *, rig: Rig | str | os.PathL
                   # each camera's centre error std per image axis, relative to sigma_px and
                   # sigma_bias_px (camera 0's u)
                   "axis_scale": {name: {"u": float(s[0]), "v": float(s[1])} for name, s in
-                                 zip(rig.names, res.noise.scales(len(rig)).reshape(-1, 2), strict=True)},
+                                 zip(used.names, res.noise.scales(len(used)).reshape(-1, 2), strict=True)},
                   "method": "max innovation log-likelihood (quasi-Newton), outliers gated at p=1e-4"},
         # with one camera the depth comes from the (white) size, so the pixel error's correlation
         # does not carry over to every component: not stated (independent) there
@@ -384,17 +433,17 @@ def track(videos: Sequence[str | os.PathLike] = (), *, rig: Rig | str | os.PathL
         # subtracted from each detection's centre before 3D (tracking.disc_centroid)
         "centroid_shift_px": {
             "rms": {name: float(np.sqrt(np.mean(np.sum(sh[cam == name] ** 2, axis=1))))
-                    for name in rig.names if np.any(cam == name)},
+                    for name in used.names if np.any(cam == name)},
             "model": "perspective shift of the disc image's centroid from the centre's image, "
                      "leading order, from each detection's ellipse"},
         # one camera: the depth scale's clip-common error from the apparent size, in every sigma
         "size_systematic": {"fraction": size_systematic,
-                            "centre_m": [float(c) for c in rig[0].center],
+                            "centre_m": [float(c) for c in used[0].center],
                             "model": "relative error k of the apparent size common to the clip; "
                                      "each position moves by -k (X - C) along its ray (C: the "
                                      "camera centre, centre_m), covariance fraction^2 "
                                      "(X - C)(X - C)^T in every sigma, one k for all samples"}
-        if len(rig) == 1 else None,
+        if len(used) == 1 else None,
         # two or more cameras: the rig's calibration error, when the cameras disagree (or one is
         # stated), in every sigma; correlated over tau_s (the fit's raw_correlation holds it
         # approximately, as its correlated share)
@@ -415,7 +464,7 @@ def track(videos: Sequence[str | os.PathLike] = (), *, rig: Rig | str | os.PathL
         "dropped_outliers": len(dropped),
         "dropped": dropped,
         "log_likelihood": res.loglik,
-        "attitude": None if sm["attitude"] is None else sm["attitude"].summary(rig.names),
+        "attitude": None if sm["attitude"] is None else sm["attitude"].summary(used.names),
     })
     # the track spans the first to the last time with a kept measurement (dropped leading or
     # trailing detections, e.g. another object before lock or the disc at rest after landing)

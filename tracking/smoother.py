@@ -67,6 +67,10 @@ START_RMS_PX = 3.0  # largest reprojection RMS of a point of the rough start (px
 END_AFTER = 8  # consecutive fully rejected measurement times that end the track
 
 
+class NoConsistentViewsError(ValueError):
+    """No time where two cameras' measurements agree on a point (and no single camera's size)."""
+
+
 @dataclass(frozen=True)
 class NoiseModel:
     """Measurement and process noise.
@@ -301,8 +305,9 @@ class TrackSmoother:
             if len(ts) >= 5:
                 break
         if len(ts) < 1:
-            raise ValueError("3D recovery needs two cameras seeing the disc at the same time "
-                             "(consistently), or one camera with the disc's apparent size")
+            raise NoConsistentViewsError(
+                "3D recovery needs two cameras seeing the disc at the same time "
+                "(consistently), or one camera with the disc's apparent size")
         ts, ps = np.asarray(ts) - self.t[0], np.asarray(ps)
         x0 = np.zeros(self.n)
         if len(ts) >= 5:
