@@ -153,3 +153,16 @@ def test_fit_throw_prints_writes_and_records_every_warning_once(tmp_path, capsys
     assert len(texts) == 1
     for w in listed:
         assert f"**{w['code']}** ({w['source']}): {w['message']}" in texts[0][0]
+
+
+def test_not_converged_warning_is_one_line_for_a_footage_fit_s_thirteen_parameters():
+    """numpy wraps a 13-value array over two lines by default; a warning must stay one line
+    (``dynamics.userwarnings.warning`` refuses others, which once failed a 19-minute
+    ``track --fit`` at its end)."""
+    from dynamics.userwarnings import warning
+    from inference.sampler import not_converged_message
+
+    tau = np.linspace(3609.6, 5172.3, 13)
+    msg = not_converged_message(50_000, tau)
+    assert "\n" not in msg and msg.count(".") >= 13
+    assert warning("not_converged", msg)["message"] == msg
