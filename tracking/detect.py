@@ -162,12 +162,17 @@ def measure_blobs(fg: Foreground, box: tuple[int, int, int, int], *, min_major: 
     out: list[Blob] = []
     du, dv = fg.shift
     for _, c, solidity, use_colour in shapes[:max_blobs]:
-        blob = _moments(diff if use_colour else diff[..., :1], patch.frame, c, x0, y0)
+        # measured in the blob's own box (its rim zone reaches MOMENTS_MARGIN - 1 px past the
+        # outline): the cost follows the blob, not the region searched
+        bx, by, bw, bh = cv2.boundingRect(c)
+        cx0, cy0 = max(0, bx - MOMENTS_MARGIN), max(0, by - MOMENTS_MARGIN)
+        cut = np.s_[cy0:by + bh + MOMENTS_MARGIN, cx0:bx + bw + MOMENTS_MARGIN]
+        blob = _moments(diff[cut] if use_colour else diff[cut][..., :1], patch.frame[cut],
+                        c - (cx0, cy0), x0 + cx0, y0 + cy0)
         if blob is None:
             continue
         blob["u"] -= du
         blob["v"] -= dv
-        bx, by, bw, bh = cv2.boundingRect(c)
         touches = bool(bx + x0 <= 1 or by + y0 <= 1 or bx + x0 + bw >= w - 1 or by + y0 + bh >= h - 1)
         out.append(Blob(**blob, solidity=solidity, touches_border=touches))
     return out
@@ -175,6 +180,7 @@ def measure_blobs(fg: Foreground, box: tuple[int, int, int, int], *, min_major: 
 
 LUMA_REF_DN = 8.0  # a fully covered pixel's contrast below which its luma cannot give coverage
 LUMA_STRONG = 3.0  # luma thresholds a blob's strongest luma contrast reaches to be outlined by luma
+MOMENTS_MARGIN = 4  # px of a blob's surroundings its measurement reads (its rim zone: 3 px)
 
 
 def _pieces(mask: np.ndarray, bx: int, by: int, use_colour: bool) -> list[tuple[np.ndarray, bool]]:
