@@ -188,6 +188,12 @@ class _Channels:
     lo: np.ndarray
     hi: np.ndarray
 
+    @functools.cached_property
+    def stacked(self) -> np.ndarray:
+        """The median, ``lo`` and ``hi`` as the channels of one (h, w, 3) uint8 image: one
+        resampling of a box moves all three (built on first use)."""
+        return cv2.merge((self.median, self.lo, self.hi))
+
 
 @dataclass(frozen=True)
 class _Band:
@@ -564,12 +570,13 @@ class Foreground:
         x0, y0, x1, y1 = box
         bg = self.bg
         du, dv = self.shift
-        out = [(self.image[y0:y1, x0:x1].astype(np.float32),
-                *(_sample(a, x0, y0, x1, y1, du, dv, 1) for a in (bg.y.median, bg.y.lo, bg.y.hi)))]
+        y = _sample(bg.y.stacked, x0, y0, x1, y1, du, dv, 1)
+        out = [(self.image[y0:y1, x0:x1].astype(np.float32), y[..., 0], y[..., 1], y[..., 2])]
         if self.chroma is not None and bg.c is not None:
             for k, ch in enumerate(bg.c):
+                c = _sample(ch.stacked, x0, y0, x1, y1, du, dv, 2)
                 out.append((_sample(self.chroma[k], x0, y0, x1, y1, 0.0, 0.0, 2),
-                            *(_sample(a, x0, y0, x1, y1, du, dv, 2) for a in (ch.median, ch.lo, ch.hi))))
+                            c[..., 0], c[..., 1], c[..., 2]))
         self._cache[box] = out
         return out
 
@@ -599,9 +606,9 @@ class Patch:
 
 def _sample(plane: np.ndarray, x0: int, y0: int, x1: int, y1: int, du: float, dv: float,
             step: int) -> np.ndarray:
-    """``plane`` (full resolution for ``step`` 1, 4:2:0 chroma for 2) at the full-resolution
-    pixels ``(x, y)`` of the box moved by ``-(du, dv)``, i.e. at ``(x - du, y - dv)``, as
-    float32 (bilinear, in float: no rounding)."""
+    """``plane`` ((h, w) or (h, w, channels); full resolution for ``step`` 1, 4:2:0 chroma for
+    2) at the full-resolution pixels ``(x, y)`` of the box moved by ``-(du, dv)``, i.e. at
+    ``(x - du, y - dv)``, as float32 (bilinear, in float: no rounding)."""
     w, h = x1 - x0, y1 - y0
     if step == 1 and du == 0.0 and dv == 0.0:
         return plane[y0:y1, x0:x1].astype(np.float32)
