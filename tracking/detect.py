@@ -135,6 +135,8 @@ def measure_blobs(fg: Foreground, box: tuple[int, int, int, int], *, min_major: 
     strong = LUMA_STRONG * sensitivity * fg.bg.thr_y
     shapes = []
     for c in cv2.findContours(closed[1], cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)[0]:
+        if len(c) < 5:  # a speck of at most 4 px: neither it nor a part of it is ellipse-like
+            continue
         # a blob with strong luma contrast is outlined by its luma (full resolution); one
         # without, by its colour (chroma is half resolution and blurs the outline)
         bx, by, bw, bh = cv2.boundingRect(c)
