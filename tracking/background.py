@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import functools
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import cv2
@@ -337,12 +338,16 @@ class BackgroundModel:
         return self.image.shape[:2]
 
     # the median's gradient (DN / px): a registered frame is off by up to REGISTRATION_ERROR_PX,
-    # which moves an edge's value by that much times its gradient (read only for frames that
-    # are registered, so computed on first use)
-    @functools.cached_property
-    def y_grad(self) -> np.ndarray:
-        """Gradient magnitude of the median luma, (h, w) float32, DN / px."""
-        return cv2.magnitude(*_gradients(self.image.astype(np.float32)))
+    # which moves an edge's value by that much times its gradient (read only in the boxes a
+    # registered frame measures, so computed there)
+    def y_grad(self, rows: slice, cols: slice) -> np.ndarray:
+        """Gradient magnitude of the median luma at ``[rows, cols]`` (float32, DN / px): the
+        whole image's Sobel derivatives there, from the region and a 1 px margin."""
+        h, w = self.image.shape
+        r0, c0 = max(0, rows.start - 1), max(0, cols.start - 1)
+        around = self.image[r0:min(h, rows.stop + 1), c0:min(w, cols.stop + 1)]
+        grad = cv2.magnitude(*_gradients(around.astype(np.float32)))
+        return grad[rows.start - r0:rows.stop - r0, cols.start - c0:cols.stop - c0]
 
     @functools.cached_property
     def _low_grad(self) -> np.ndarray:
@@ -484,6 +489,7 @@ class Foreground:
         self.gain, self.shift = gain, shift
         self._mask: np.ndarray | None = None
         self._cache: dict[tuple[int, int, int, int], list[tuple[np.ndarray, ...]]] = {}
+        self._fixed: dict[tuple[int, int, int, int], tuple] = {}
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -536,30 +542,49 @@ class Foreground:
         planes = self._planes(box)
         img, med, lo, hi = planes[0]
         g = self.gain
-        diff_y = img - g * med
+        if box not in self._fixed:
+            self._fixed[box] = self._box_constants(box, planes)
+        diff, values, slack, shadow, devs = self._fixed[box]
         t = sensitivity * bg.thr_y
-        if self.registered:  # its registration's error moves edges: widen the band there
-            t = t + REGISTRATION_ERROR_PX * _sample(bg.y_grad, *box, self.shift[0], self.shift[1], 1)
+        if slack is not None:  # its registration's error moves edges: widen the band there
+            t = t + slack
         luma = _outside_band(img, med, lo, hi, t, g)
         if len(planes) == 1:
             m = luma.astype(np.uint8)
-            return Patch(diff_y[..., None], m, m, img[..., None])
-        chans, values = [diff_y], [img]
+            return Patch(diff, m, m, values)
         colour = luma.copy()
+        tc = sensitivity * bg.thr_c
+        for (plane, cmed, clo, chi), dev in zip(planes[1:], devs, strict=True):
+            colour |= _outside_band(plane, cmed, clo, chi, tc)
+            shadow = shadow & (dev < 0.5 * tc)
+        luma &= ~shadow
+        colour &= ~shadow
+        return Patch(diff, luma.astype(np.uint8), colour.astype(np.uint8), values)
+
+    def _box_constants(self, box: tuple[int, int, int, int], planes: list[tuple[np.ndarray, ...]]
+                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None,
+                                  list[np.ndarray]]:
+        """What :meth:`patch` needs of a box whatever its thresholds: the difference and
+        frame stacks, the registration's slack of the luma threshold (None unregistered), and
+        for colour the shadow test's luma part and each chroma plane's distance from a shade
+        of the background (DN)."""
+        img, med = planes[0][:2]
+        g = self.gain
+        diff_y = img - g * med
+        slack = None
+        if self.registered:
+            slack = REGISTRATION_ERROR_PX * _sample(self.bg.image, *box, *self.shift, 1,
+                                                    read=self.bg.y_grad)
+        if len(planes) == 1:
+            return diff_y[..., None], img[..., None], slack, None, []
         # a shadow: darker by a factor r in SHADOW_RATIO, the background's colour scaled by r
         # (in gamma-encoded YCbCr a shade scales luma and the chroma's offset from neutral)
         ratio = img / np.maximum(g * med, 1.0)
         shadow = (ratio > SHADOW_RATIO[0]) & (ratio < SHADOW_RATIO[1])
-        tc = sensitivity * bg.thr_c
-        for plane, cmed, clo, chi in planes[1:]:
-            chans.append(plane - cmed)
-            values.append(plane)
-            colour |= _outside_band(plane, cmed, clo, chi, tc)
-            shadow &= np.abs(plane - 128.0 - ratio * (cmed - 128.0)) < 0.5 * tc
-        luma &= ~shadow
-        colour &= ~shadow
-        return Patch(np.stack(chans, axis=-1), luma.astype(np.uint8), colour.astype(np.uint8),
-                     np.stack(values, axis=-1))
+        devs = [np.abs(plane - 128.0 - ratio * (cmed - 128.0)) for plane, cmed, _, _ in planes[1:]]
+        diff = np.stack([diff_y] + [plane - cmed for plane, cmed, _, _ in planes[1:]], axis=-1)
+        values = np.stack([img] + [p[0] for p in planes[1:]], axis=-1)
+        return diff, values, slack, shadow, devs
 
     def _planes(self, box: tuple[int, int, int, int]) -> list[tuple[np.ndarray, ...]]:
         """Per channel: the frame, the background's median and envelope at the box's pixels
@@ -605,13 +630,18 @@ class Patch:
 
 
 def _sample(plane: np.ndarray, x0: int, y0: int, x1: int, y1: int, du: float, dv: float,
-            step: int) -> np.ndarray:
+            step: int, *, read: Callable[[slice, slice], np.ndarray] | None = None) -> np.ndarray:
     """``plane`` ((h, w) or (h, w, channels); full resolution for ``step`` 1, 4:2:0 chroma for
     2) at the full-resolution pixels ``(x, y)`` of the box moved by ``-(du, dv)``, i.e. at
-    ``(x - du, y - dv)``, as float32 (bilinear, in float: no rounding)."""
+    ``(x - du, y - dv)``, as float32 (bilinear, in float: no rounding). ``read(rows, cols)``,
+    if given, computes the pixels of an image of ``plane``'s size in place of reading them
+    (:meth:`BackgroundModel.y_grad`)."""
     w, h = x1 - x0, y1 - y0
+    if read is None:
+        def read(rows: slice, cols: slice) -> np.ndarray:
+            return plane[rows, cols].astype(np.float32)
     if step == 1 and du == 0.0 and dv == 0.0:
-        return plane[y0:y1, x0:x1].astype(np.float32)
+        return read(slice(y0, y1), slice(x0, x1))
     # full-res (x, y) -> plane coordinates ((x - du) / step, (y - dv - off) / step), off = 0.5
     # for chroma rows (siting), 0 for luma; read a float copy of the region that covers them
     off = 0.5 if step == 2 else 0.0
@@ -620,7 +650,7 @@ def _sample(plane: np.ndarray, x0: int, y0: int, x1: int, y1: int, du: float, dv
     H, W = plane.shape[:2]
     ax0, ay0 = max(0, int(math.floor(px0)) - 1), max(0, int(math.floor(py0)) - 1)
     ax1, ay1 = min(W, int(math.ceil(px1)) + 2), min(H, int(math.ceil(py1)) + 2)
-    region = plane[ay0:ay1, ax0:ax1].astype(np.float32)
+    region = read(slice(ay0, ay1), slice(ax0, ax1))
     M = np.float32([[1.0 / step, 0, px0 - ax0], [0, 1.0 / step, py0 - ay0]])
     return cv2.warpAffine(region, M, (w, h), flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
                           borderMode=cv2.BORDER_REPLICATE)
