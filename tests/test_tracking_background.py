@@ -78,3 +78,52 @@ def test_warmup_loads_the_compiled_kernels_once():
         "print('ok')\n")
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
     assert res.returncode == 0 and res.stdout.strip() == "ok", res.stderr[-2000:]
+
+
+def test_median_gradient_of_a_box_is_the_whole_images():
+    # the registration slack reads the median's gradient box by box: it must be the whole
+    # image's Sobel gradient there, at the image's edges and corners too (to OpenCV's float
+    # rounding, which differs by an ulp between its vector and scalar loops)
+    import cv2
+
+    rng = np.random.default_rng(3)
+    samples = [rng.integers(0, 256, (120, 160), dtype=np.uint8) for _ in range(3)]
+    bg = BackgroundModel(samples)
+    f = bg.image.astype(np.float32)
+    full = cv2.magnitude(cv2.Sobel(f, cv2.CV_32F, 1, 0, ksize=3, scale=1 / 8),
+                         cv2.Sobel(f, cv2.CV_32F, 0, 1, ksize=3, scale=1 / 8))
+    # and that is the central difference smoothed across (an independent reference)
+    p = np.pad(f.astype(np.float64), 1, mode="reflect")
+    gx = (p[:-2, 2:] - p[:-2, :-2] + 2 * (p[1:-1, 2:] - p[1:-1, :-2]) + p[2:, 2:] - p[2:, :-2]) / 8
+    gy = (p[2:, :-2] - p[:-2, :-2] + 2 * (p[2:, 1:-1] - p[:-2, 1:-1]) + p[2:, 2:] - p[:-2, 2:]) / 8
+    np.testing.assert_allclose(full, np.hypot(gx, gy), rtol=1e-5, atol=1e-4)
+    for rows, cols in [(slice(0, 5), slice(0, 7)), (slice(110, 120), slice(140, 160)),
+                       (slice(10, 20), slice(0, 160)), (slice(4, 9), slice(20, 26))]:
+        np.testing.assert_allclose(bg.y_grad(rows, cols), full[rows, cols], rtol=3e-7, atol=0)
+
+
+def test_blob_measured_alike_in_any_box():
+    # a blob's sub-pixel measurement reads only its own surroundings: the same in a tight box
+    # and in a wide one (a lock's region, a person's component), and on the true centre
+    from tracking.detect import measure_blobs
+
+    rng = np.random.default_rng(5)
+    base = (90 + 12 * rng.standard_normal((120, 160))).clip(0, 255)
+    samples = [(base + rng.normal(0, 1.5, base.shape)).round().clip(0, 255).astype(np.uint8)
+               for _ in range(5)]
+    yy, xx = np.mgrid[0:120, 0:160]
+    cu, cv, r = 71.3, 52.8, 7.0
+    cover = np.zeros(base.shape)
+    for dy in (np.arange(8) + 0.5) / 8 - 0.5:  # coverage of each pixel, 8 x 8 supersampled
+        for dx in (np.arange(8) + 0.5) / 8 - 0.5:
+            cover += ((xx + dx - cu) ** 2 + (yy + dy - cv) ** 2 < r * r) / 64
+    frame = (samples[2] + 90.0 * cover).round().clip(0, 255).astype(np.uint8)
+    fg = BackgroundModel(samples).compare(frame, register=False)
+    tight = measure_blobs(fg, (60, 42, 83, 64))
+    wide = measure_blobs(fg, (20, 10, 150, 110))
+    assert len(tight) == 1 and len(wide) == 1
+    a, b = tight[0], wide[0]
+    for k in ("u", "v", "major", "minor", "area", "size", "contrast"):
+        assert getattr(a, k) == pytest.approx(getattr(b, k), abs=1e-9), k
+    assert (a.u, a.v) == pytest.approx((cu, cv), abs=0.05)
+    assert a.major == pytest.approx(2 * r, abs=0.2)

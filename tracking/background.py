@@ -342,7 +342,8 @@ class BackgroundModel:
     # registered frame measures, so computed there)
     def y_grad(self, rows: slice, cols: slice) -> np.ndarray:
         """Gradient magnitude of the median luma at ``[rows, cols]`` (float32, DN / px): the
-        whole image's Sobel derivatives there, from the region and a 1 px margin."""
+        whole image's Sobel derivatives there, from the region and a 1 px margin (equal to
+        the whole image's to an ulp: OpenCV's vector and scalar loops round differently)."""
         h, w = self.image.shape
         r0, c0 = max(0, rows.start - 1), max(0, cols.start - 1)
         around = self.image[r0:min(h, rows.stop + 1), c0:min(w, cols.stop + 1)]
