@@ -164,17 +164,12 @@ def measure_blobs(fg: Foreground, box: tuple[int, int, int, int], *, min_major: 
     out: list[Blob] = []
     du, dv = fg.shift
     for _, c, solidity, use_colour in shapes[:max_blobs]:
-        # measured in the blob's own box (its rim zone reaches MOMENTS_MARGIN - 1 px past the
-        # outline): the cost follows the blob, not the region searched
-        bx, by, bw, bh = cv2.boundingRect(c)
-        cx0, cy0 = max(0, bx - MOMENTS_MARGIN), max(0, by - MOMENTS_MARGIN)
-        cut = np.s_[cy0:by + bh + MOMENTS_MARGIN, cx0:bx + bw + MOMENTS_MARGIN]
-        blob = _moments(diff[cut] if use_colour else diff[cut][..., :1], patch.frame[cut],
-                        c - (cx0, cy0), x0 + cx0, y0 + cy0)
+        blob = _moments(diff if use_colour else diff[..., :1], patch.frame, c, x0, y0)
         if blob is None:
             continue
         blob["u"] -= du
         blob["v"] -= dv
+        bx, by, bw, bh = cv2.boundingRect(c)
         touches = bool(bx + x0 <= 1 or by + y0 <= 1 or bx + x0 + bw >= w - 1 or by + y0 + bh >= h - 1)
         out.append(Blob(**blob, solidity=solidity, touches_border=touches))
     return out
@@ -182,7 +177,7 @@ def measure_blobs(fg: Foreground, box: tuple[int, int, int, int], *, min_major: 
 
 LUMA_REF_DN = 8.0  # a fully covered pixel's contrast below which its luma cannot give coverage
 LUMA_STRONG = 3.0  # luma thresholds a blob's strongest luma contrast reaches to be outlined by luma
-MOMENTS_MARGIN = 4  # px of a blob's surroundings its measurement reads (its rim zone: 3 px)
+MOMENTS_MARGIN = 4  # px of a blob's surroundings its coverage reads (its rim zone: 3 px)
 
 
 def _pieces(mask: np.ndarray, bx: int, by: int, use_colour: bool) -> list[tuple[np.ndarray, bool]]:
@@ -229,6 +224,14 @@ def _moments(diff: np.ndarray, frame: np.ndarray, contour: np.ndarray, x0: int, 
     ``diff`` is (h, w, C): luma difference first, then (optionally) chroma; ``frame`` the
     frame's own values in the same channels (the blob's mean ``colour``).
     """
+    # the work is done in the blob's own box (its rim zone reaches 3 px past the outline): its
+    # cost follows the blob, not the region searched; the moments are taken over the whole
+    # region's frame (zeros outside the box), so that they are the same to the last bit
+    bx, by, bw, bh = cv2.boundingRect(contour)
+    oy, ox = max(0, by - MOMENTS_MARGIN), max(0, bx - MOMENTS_MARGIN)
+    cut = np.s_[oy:by + bh + MOMENTS_MARGIN, ox:bx + bw + MOMENTS_MARGIN]
+    region = diff.shape[:2]
+    diff, frame, contour = diff[cut], frame[cut], contour - (ox, oy)
     ph, pw = diff.shape[:2]
     filled = np.zeros((ph, pw), np.uint8)
     cv2.drawContours(filled, [contour], -1, 1, thickness=-1)
@@ -277,7 +280,7 @@ def _moments(diff: np.ndarray, frame: np.ndarray, contour: np.ndarray, x0: int, 
             if c[0] == 0:
                 return None
             alpha[zone] = np.clip(dy[zone] / c[0], -0.5, 1.0)
-    m = cv2.moments(alpha, binaryImage=False)
+    m = cv2.moments(_placed(alpha, region, oy, ox), binaryImage=False)
     if m["m00"] <= 1.0:
         return None
     cu, cv = m["m10"] / m["m00"], m["m01"] / m["m00"]
@@ -286,7 +289,7 @@ def _moments(diff: np.ndarray, frame: np.ndarray, contour: np.ndarray, x0: int, 
     # coverage exceeds threshold / contrast; outlined by colour, whose half-resolution chroma
     # spreads the threshold's boundary outwards, where half the pixel is covered
     outline = filled if diff.shape[2] == 1 else (alpha >= 0.5).astype(np.uint8)
-    mb = cv2.moments(outline, binaryImage=True)
+    mb = cv2.moments(_placed(outline, region, oy, ox), binaryImage=True)
     suu, suv, svv = (mb["mu20"] / mb["m00"], mb["mu11"] / mb["m00"], mb["mu02"] / mb["m00"]) \
         if mb["m00"] >= 3 else (muu, muv, mvv)
     if int(core.sum()) < 3:
@@ -301,6 +304,13 @@ def _moments(diff: np.ndarray, frame: np.ndarray, contour: np.ndarray, x0: int, 
             "m_uu": muu, "m_uv": muv, "m_vv": mvv, "area": float(m["m00"]),
             "size": axes_from_moments(suu, suv, svv)[0], "s_uu": suu, "s_uv": suv, "s_vv": svv,
             "contrast": contrast, "colour": tuple(float(x) for x in frame[inside].mean(axis=0))}
+
+
+def _placed(img: np.ndarray, shape: tuple[int, int], y0: int, x0: int) -> np.ndarray:
+    """``img`` at offset ``(x0, y0)`` in zeros of ``shape``."""
+    out = np.zeros(shape, img.dtype)
+    out[y0:y0 + img.shape[0], x0:x0 + img.shape[1]] = img
+    return out
 
 
 def axes_from_moments(m_uu: float, m_uv: float, m_vv: float) -> tuple[float, float, float]:
