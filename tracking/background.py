@@ -585,6 +585,8 @@ class Foreground:
         devs = [np.abs(plane - 128.0 - ratio * (cmed - 128.0)) for plane, cmed, _, _ in planes[1:]]
         diff = np.stack([diff_y] + [plane - cmed for plane, cmed, _, _ in planes[1:]], axis=-1)
         values = np.stack([img] + [p[0] for p in planes[1:]], axis=-1)
+        for a in (diff, values):  # shared by the box's patches
+            a.setflags(write=False)
         return diff, values, slack, shadow, devs
 
     def _planes(self, box: tuple[int, int, int, int]) -> list[tuple[np.ndarray, ...]]:
