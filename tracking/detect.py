@@ -135,6 +135,8 @@ def measure_blobs(fg: Foreground, box: tuple[int, int, int, int], *, min_major: 
     strong = LUMA_STRONG * sensitivity * fg.bg.thr_y
     shapes = []
     for c in cv2.findContours(closed[1], cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)[0]:
+        if len(c) < 5:  # a speck of at most 4 px: neither it nor a part of it is ellipse-like
+            continue
         # a blob with strong luma contrast is outlined by its luma (full resolution); one
         # without, by its colour (chroma is half resolution and blurs the outline)
         bx, by, bw, bh = cv2.boundingRect(c)
@@ -175,6 +177,7 @@ def measure_blobs(fg: Foreground, box: tuple[int, int, int, int], *, min_major: 
 
 LUMA_REF_DN = 8.0  # a fully covered pixel's contrast below which its luma cannot give coverage
 LUMA_STRONG = 3.0  # luma thresholds a blob's strongest luma contrast reaches to be outlined by luma
+MOMENTS_MARGIN = 4  # px of a blob's surroundings its coverage reads (its rim zone: 3 px)
 
 
 def _pieces(mask: np.ndarray, bx: int, by: int, use_colour: bool) -> list[tuple[np.ndarray, bool]]:
@@ -221,6 +224,14 @@ def _moments(diff: np.ndarray, frame: np.ndarray, contour: np.ndarray, x0: int, 
     ``diff`` is (h, w, C): luma difference first, then (optionally) chroma; ``frame`` the
     frame's own values in the same channels (the blob's mean ``colour``).
     """
+    # the work is done in the blob's own box (its rim zone reaches 3 px past the outline): its
+    # cost follows the blob, not the region searched; the moments are taken over the whole
+    # region's frame (zeros outside the box), so that they are the same to the last bit
+    bx, by, bw, bh = cv2.boundingRect(contour)
+    oy, ox = max(0, by - MOMENTS_MARGIN), max(0, bx - MOMENTS_MARGIN)
+    cut = np.s_[oy:by + bh + MOMENTS_MARGIN, ox:bx + bw + MOMENTS_MARGIN]
+    region = diff.shape[:2]
+    diff, frame, contour = diff[cut], frame[cut], contour - (ox, oy)
     ph, pw = diff.shape[:2]
     filled = np.zeros((ph, pw), np.uint8)
     cv2.drawContours(filled, [contour], -1, 1, thickness=-1)
@@ -269,7 +280,7 @@ def _moments(diff: np.ndarray, frame: np.ndarray, contour: np.ndarray, x0: int, 
             if c[0] == 0:
                 return None
             alpha[zone] = np.clip(dy[zone] / c[0], -0.5, 1.0)
-    m = cv2.moments(alpha, binaryImage=False)
+    m = cv2.moments(_placed(alpha, region, oy, ox), binaryImage=False)
     if m["m00"] <= 1.0:
         return None
     cu, cv = m["m10"] / m["m00"], m["m01"] / m["m00"]
@@ -278,7 +289,7 @@ def _moments(diff: np.ndarray, frame: np.ndarray, contour: np.ndarray, x0: int, 
     # coverage exceeds threshold / contrast; outlined by colour, whose half-resolution chroma
     # spreads the threshold's boundary outwards, where half the pixel is covered
     outline = filled if diff.shape[2] == 1 else (alpha >= 0.5).astype(np.uint8)
-    mb = cv2.moments(outline, binaryImage=True)
+    mb = cv2.moments(_placed(outline, region, oy, ox), binaryImage=True)
     suu, suv, svv = (mb["mu20"] / mb["m00"], mb["mu11"] / mb["m00"], mb["mu02"] / mb["m00"]) \
         if mb["m00"] >= 3 else (muu, muv, mvv)
     if int(core.sum()) < 3:
@@ -293,6 +304,13 @@ def _moments(diff: np.ndarray, frame: np.ndarray, contour: np.ndarray, x0: int, 
             "m_uu": muu, "m_uv": muv, "m_vv": mvv, "area": float(m["m00"]),
             "size": axes_from_moments(suu, suv, svv)[0], "s_uu": suu, "s_uv": suv, "s_vv": svv,
             "contrast": contrast, "colour": tuple(float(x) for x in frame[inside].mean(axis=0))}
+
+
+def _placed(img: np.ndarray, shape: tuple[int, int], y0: int, x0: int) -> np.ndarray:
+    """``img`` at offset ``(x0, y0)`` in zeros of ``shape``."""
+    out = np.zeros(shape, img.dtype)
+    out[y0:y0 + img.shape[0], x0:x0 + img.shape[1]] = img
+    return out
 
 
 def axes_from_moments(m_uu: float, m_uv: float, m_vv: float) -> tuple[float, float, float]:
