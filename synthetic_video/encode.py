@@ -15,6 +15,11 @@ def frame_rate(fps: float) -> Fraction:
     return Fraction(float(fps)).limit_denominator(100000)
 
 
+#: RGB weights whose top-left-anchored value at (2i, 2j) is the chroma sample at H.264's default
+#: siting (rows 2i and 2i + 1 alike; columns 2j - 1, 2j, 2j + 1 weighted 1:2:1)
+CHROMA_SITING_KERNEL = np.array([[0.125, 0.25, 0.125], [0.125, 0.25, 0.125]], np.float32)
+
+
 class VideoWriter:
     """Write RGB frames to an H.264 MP4, frame ``k`` at container time ``k / fps`` s.
 
@@ -64,6 +69,14 @@ class VideoWriter:
             raise ValueError(f"frame must be ({self.height}, {self.width}, 3) uint8, "
                              f"got {rgb.shape} {rgb.dtype}")
         yuv = cv2.cvtColor(rgb, cv2.COLOR_RGB2YUV_I420)
+        # cv2's I420 takes each 2x2 block's top-left pixel for its chroma; a camera or an
+        # encoder's scaler filters it, and decoders place the sample at H.264's default
+        # siting, between the block's two rows in its left column: the chroma is that of the
+        # RGB averaged over both rows and over the columns (2j - 1, 2j, 2j + 1) weighted 1:2:1
+        avg = cv2.filter2D(rgb.astype(np.float32), -1, CHROMA_SITING_KERNEL, anchor=(1, 0),
+                           borderType=cv2.BORDER_REPLICATE)
+        sited = cv2.cvtColor(np.clip(np.rint(avg), 0, 255).astype(np.uint8), cv2.COLOR_RGB2YUV_I420)
+        yuv[self.height:] = sited[self.height:]
         frame = av.VideoFrame.from_ndarray(yuv, format="yuv420p")
         frame.pts = self.count
         frame.time_base = 1 / self.rate

@@ -47,7 +47,7 @@ from .background import Foreground
 from .candidates import BLUR_ALLOWANCE, box_around, coarse_candidates
 from .detect import Blob, measure_blobs
 from .motion import transition_ca
-from .release import MAX_ACCEL_LENGTHS, driven, free_flight_start
+from .release import MAX_ACCEL_LENGTHS, driven, flight_start, free_flight_start
 from .tracklets import drop_jumps, flight_chain
 
 GATE_CHI2 = 16.0  # 2-dof chi-square at p = 3.4e-4
@@ -66,6 +66,7 @@ LOCKED_SENSITIVITY = 0.5  # threshold scale of the second look for a faint disc 
 FLYING_WINDOW = 2 * CONFIRM_HITS  # locked detections over which the lock must still fly
 BACKTRACK = 30  # search-mode frames kept to look back from a newly confirmed track
 CHROMA_TOL = 24.0  # DN: a blob's chroma this far from the disc's learned chroma is not the disc
+KEY_DETECTIONS = 5  # detections whose median own colour is the colour key
 SEARCH_MISSES = 1  # frames a search hypothesis may go without a blob (the disc unmeasured)
 JUNK_FRAMES = 12  # frames a place where something failed to fly is measured last
 JUNK_PX = 6.0  # px: the least radius of such a place
@@ -252,12 +253,14 @@ class _Hypothesis:
             return False
         return abs(math.log(major / ref)) < tol and abs(math.log(blob.area / area)) < 2 * tol
 
-    def chroma(self) -> tuple[float, float, float] | None:
-        """``(U, V, CHROMA_TOL)`` of the last 3 detections' median chroma (None without)."""
-        recent = [d.blob.colour for d in self.dets[-3:] if len(d.blob.colour) == 3]
+    def chroma(self) -> tuple[float, float, float, float] | None:
+        """The colour key ``(Y, U, V, CHROMA_TOL)``, DN: per channel the median of the last
+        :data:`KEY_DETECTIONS` detections' ``key_colour`` (their most coloured pixels: the
+        disc's own colour, not its edge's mix with the background); None without colour."""
+        recent = [d.blob.key_colour for d in self.dets[-KEY_DETECTIONS:] if len(d.blob.key_colour) == 3]
         if not recent:
             return None
-        return _median([c[1] for c in recent]), _median([c[2] for c in recent]), CHROMA_TOL
+        return (*(_median([c[k] for c in recent]) for k in range(3)), CHROMA_TOL)
 
     def colour_ok(self, blob: Blob) -> bool:
         """The blob's chroma is within :data:`CHROMA_TOL` of the median of the last 3
@@ -581,6 +584,7 @@ class DiscAssociator:
             t, uv = np.array([d.t for d in piece]), np.array([[d.blob.u, d.blob.v] for d in piece])
             k = free_flight_start(t, uv, np.array([d.blob.major for d in piece]),
                                   accel_lengths=self.max_accel)
+            k = k or flight_start(t, uv)
             self.result.held.extend(piece[:k])
             major = _median([d.blob.major for d in piece[k:]])
             if not driven(t[k:], uv[k:], major, accel_lengths=self.max_accel):

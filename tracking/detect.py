@@ -57,6 +57,13 @@ class Blob:
         Mean length of the difference vector from the background over the blob, DN.
     colour : tuple of float
         The frame's mean value over the blob per channel (Y, U, V or Y), DN.
+    key_colour : tuple of float
+        The frame's mean (Y, U, V) over the blob's most coloured quarter of pixels (largest
+        chroma difference from the background), DN: the disc's own colour, which the mean
+        ``colour`` of a thin disc dilutes with its edge's half-resolution chroma. Empty
+        without colour.
+    keyed : bool
+        Whether the blob was outlined and measured by a colour key (``measure_blobs(key=)``).
     area : float
         Coverage sum, px^2 (equals the ellipse area ``pi a b`` for a clean disc).
     solidity : float
@@ -82,6 +89,8 @@ class Blob:
     s_vv: float = float("nan")
     contrast: float = float("nan")
     colour: tuple[float, ...] = ()
+    key_colour: tuple[float, ...] = ()
+    keyed: bool = False
 
 
 def measure_blobs(fg: Foreground, box: tuple[int, int, int, int], *, min_major: float = 3.0,
@@ -108,9 +117,11 @@ def measure_blobs(fg: Foreground, box: tuple[int, int, int, int], *, min_major: 
         weak luma) and measure its ellipse-like parts: a disc touching the thrower's hand
         or a person it passes. Only where the disc is expected: elsewhere the parts of
         people (a hand, a face) would be offered as discs.
-    key : (float, float, float), optional
-        ``(U, V, tol)``: outline only the foreground whose chroma is within ``tol`` DN of the
-        disc's learned chroma ``(U, V)`` (the disc among a hand and a sleeve of other colours).
+    key : (float, float, float, float), optional
+        ``(Y, U, V, tol)``, the disc's learned colour (DN) and a chroma tolerance (DN): outline
+        and measure only the foreground that is a mix of that colour and the background
+        (:func:`key_coverage`; the disc among a hand and a sleeve of other colours), its
+        centre and axes from that coverage alone (``Blob.keyed``).
 
     Returns
     -------
@@ -126,10 +137,12 @@ def measure_blobs(fg: Foreground, box: tuple[int, int, int, int], *, min_major: 
     patch = fg.patch((x0, y0, x1, y1), sensitivity=sensitivity)
     diff = patch.diff
     colour = patch.colour
-    if key is not None and diff.shape[2] > 1:
-        ku, kv, tol = key
-        colour = colour & ((np.abs(patch.frame[..., 1] - ku) <= tol)
-                           & (np.abs(patch.frame[..., 2] - kv) <= tol)).astype(np.uint8)
+    cover = None
+    if key is not None:
+        if diff.shape[2] == 1:
+            return []
+        cover = key_coverage(patch, key, thr_y=sensitivity * fg.bg.thr_y)
+        colour = colour & (cover >= KEY_MIN_COVER).astype(np.uint8)
     closed = [cv2.morphologyEx(m, cv2.MORPH_CLOSE, np.ones((3, 3), np.uint8))
               for m in (patch.luma if key is None else colour, colour)]
     strong = LUMA_STRONG * sensitivity * fg.bg.thr_y
@@ -162,19 +175,72 @@ def measure_blobs(fg: Foreground, box: tuple[int, int, int, int], *, min_major: 
     out: list[Blob] = []
     du, dv = fg.shift
     for _, c, solidity, use_colour in shapes[:max_blobs]:
-        blob = _moments(diff if use_colour else diff[..., :1], patch.frame, c, x0, y0)
+        blob = _moments(diff if use_colour or cover is not None else diff[..., :1], patch.frame, c, x0, y0,
+                        key=key if cover is not None else None, thr_y=sensitivity * fg.bg.thr_y,
+                        thr_c=sensitivity * fg.bg.thr_c)
         if blob is None:
             continue
         blob["u"] -= du
         blob["v"] -= dv
         bx, by, bw, bh = cv2.boundingRect(c)
         touches = bool(bx + x0 <= 1 or by + y0 <= 1 or bx + x0 + bw >= w - 1 or by + y0 + bh >= h - 1)
-        out.append(Blob(**blob, solidity=solidity, touches_border=touches))
+        out.append(Blob(**blob, solidity=solidity, touches_border=touches, keyed=cover is not None))
     return out
 
 
 LUMA_REF_DN = 8.0  # a fully covered pixel's contrast below which its luma cannot give coverage
 LUMA_STRONG = 3.0  # luma thresholds a blob's strongest luma contrast reaches to be outlined by luma
+KEY_MIN_COVER = 0.25  # key coverage a pixel needs to be part of a keyed blob's outline
+KEY_LUMA_TOL = 2.0  # luma thresholds a keyed pixel may be off the disc-background mix
+KEY_CHROMA_C = 8.0  # DN: least chroma contrast of the key against the background to key on it
+KEY_RING = (2, 4)  # px: the ring outside a keyed blob whose colours are what is behind it
+
+
+def key_coverage(patch, key: tuple[float, float, float, float], *, thr_y: float) -> np.ndarray:
+    """Coverage of each pixel of ``patch`` by a disc of colour ``key`` = ``(Y, U, V, tol)``
+    (DN) over the background model (:func:`mix_coverage`): where a keyed blob is outlined."""
+    return mix_coverage(patch.frame, patch.frame - patch.diff, key, thr_y=thr_y)
+
+
+def mix_coverage(frame: np.ndarray, back: np.ndarray, key: tuple[float, float, float, float],
+                 *, thr_y: float) -> np.ndarray:
+    """Coverage ``a`` of each pixel by a disc of colour ``K`` = ``key[:3]`` over ``back``.
+
+    ``frame`` and ``back`` are (h, w, 3) Y, U, V, DN. A pixel a fraction ``a`` covered by the
+    disc reads ``B + a (K - B)``: ``a`` is the projection of its chroma difference on
+    ``K_c - B_c``, clipped to [0, 1]. A pixel that is no such mix is not the disc's (0): its
+    chroma off that line by more than ``tol / 2`` (``tol = key[3]``, DN), or its luma
+    difference off ``a (K_Y - B_Y)`` by more than :data:`KEY_LUMA_TOL` luma thresholds
+    (``thr_y``, DN: a hand of a chroma close to the disc's is much brighter), or ``K`` within
+    :data:`KEY_CHROMA_C` of ``B`` in chroma (nothing to key on). Chroma is the frame's
+    half-resolution planes up-sampled, so the coverage is blurred over ~2 px.
+    """
+    ky, ku, kv, tol = key
+    d = frame - back
+    kb = np.stack([ku - back[..., 1], kv - back[..., 2]], axis=-1)
+    nn = np.einsum("ijk,ijk->ij", kb, kb)
+    a = np.clip(np.einsum("ijk,ijk->ij", d[..., 1:], kb) / np.maximum(nn, 1e-6), 0.0, 1.0)
+    off_c = np.linalg.norm(d[..., 1:] - a[..., None] * kb, axis=-1)
+    off_y = np.abs(d[..., 0] - a * (ky - back[..., 0]))
+    ok = (nn >= KEY_CHROMA_C ** 2) & (off_c <= 0.5 * tol) & (off_y <= KEY_LUMA_TOL * thr_y)
+    return np.where(ok, a, 0.0).astype(np.float32)
+
+
+def _local_background(frame: np.ndarray, back: np.ndarray, diff: np.ndarray, filled: np.ndarray,
+                      thr_c: float) -> np.ndarray:
+    """What is behind each pixel near a keyed blob: the colour of the nearest pixel of a ring
+    :data:`KEY_RING` px outside it (the frame's where it is foreground: the hand, the shirt
+    the disc is in front of; else the background model's), (h, w, 3) DN."""
+    outer = cv2.dilate(filled, np.ones((3, 3), np.uint8), iterations=KEY_RING[1])
+    inner = cv2.dilate(filled, np.ones((3, 3), np.uint8), iterations=KEY_RING[0])
+    ring = (outer > 0) & (inner == 0)
+    if not np.any(ring):
+        return back
+    fgnd = np.max(np.abs(diff[..., 1:]), axis=-1) > thr_c
+    src = np.where(fgnd[..., None], frame, back)
+    _, labels = cv2.distanceTransformWithLabels((~ring).astype(np.uint8), cv2.DIST_L2, 5,
+                                                labelType=cv2.DIST_LABEL_PIXEL)
+    return src[ring][np.clip(labels - 1, 0, None)]
 
 
 def _pieces(mask: np.ndarray, bx: int, by: int, use_colour: bool) -> list[tuple[np.ndarray, bool]]:
@@ -208,8 +274,9 @@ def _shape(c: np.ndarray, min_major: float, max_major: float) -> tuple[float, fl
     return area, solidity
 
 
-def _moments(diff: np.ndarray, frame: np.ndarray, contour: np.ndarray, x0: int, y0: int
-             ) -> dict | None:
+def _moments(diff: np.ndarray, frame: np.ndarray, contour: np.ndarray, x0: int, y0: int,
+             *, key: tuple[float, float, float, float] | None = None, thr_y: float = 0.0,
+             thr_c: float = 0.0) -> dict | None:
     """Coverage-weighted centroid and second moments of one blob (see the module docstring).
 
     Coverage ``alpha`` is 1 on the blob's core (the filled contour eroded by 2 px); in the rim
@@ -219,7 +286,10 @@ def _moments(diff: np.ndarray, frame: np.ndarray, contour: np.ndarray, x0: int, 
     colours (body and rim), over backgrounds of several colours and for motion-blur ramps.
 
     ``diff`` is (h, w, C): luma difference first, then (optionally) chroma; ``frame`` the
-    frame's own values in the same channels (the blob's mean ``colour``).
+    frame's own values in the same channels (the blob's mean ``colour``). With ``key`` (the
+    disc's colour, :func:`mix_coverage`) the coverage in the rim zone is the key's over what
+    is behind each pixel (:func:`_local_background`, thresholds ``thr_y``, ``thr_c`` DN), and
+    nothing else: a hand or a shirt touching the disc does not weigh in.
     """
     ph, pw = diff.shape[:2]
     filled = np.zeros((ph, pw), np.uint8)
@@ -234,7 +304,12 @@ def _moments(diff: np.ndarray, frame: np.ndarray, contour: np.ndarray, x0: int, 
         core = cv2.erode(filled, np.ones((3, 3), np.uint8), iterations=1)
     zone = cv2.dilate(filled, np.ones((3, 3), np.uint8), iterations=3).astype(bool)
     alpha = np.zeros((ph, pw), np.float32)
-    if int(core.sum()) >= 3:
+    if key is not None:
+        back = frame - diff
+        cover = mix_coverage(frame, _local_background(frame, back, diff, filled, thr_c), key,
+                             thr_y=thr_y)
+        alpha[zone] = cover[zone]
+    elif int(core.sum()) >= 3:
         src = (core == 0).astype(np.uint8)
         _, labels = cv2.distanceTransformWithLabels(src, cv2.DIST_L2, 5,
                                                     labelType=cv2.DIST_LABEL_PIXEL)
@@ -281,7 +356,7 @@ def _moments(diff: np.ndarray, frame: np.ndarray, contour: np.ndarray, x0: int, 
     mb = cv2.moments(outline, binaryImage=True)
     suu, suv, svv = (mb["mu20"] / mb["m00"], mb["mu11"] / mb["m00"], mb["mu02"] / mb["m00"]) \
         if mb["m00"] >= 3 else (muu, muv, mvv)
-    if int(core.sum()) < 3:
+    if int(core.sum()) < 3 and key is None:
         # Thin blob: no pixel is fully covered, so the coverage cannot be normalised by the
         # disc's local colour (body and rim differ) and the faint tapered tips are
         # under-weighted. Its extent is taken from the outline instead.
@@ -289,10 +364,18 @@ def _moments(diff: np.ndarray, frame: np.ndarray, contour: np.ndarray, x0: int, 
     major, minor, angle = axes_from_moments(muu, muv, mvv)
     d_in = diff[inside]
     contrast = float(np.mean(np.sqrt(np.einsum("ij,ij->i", d_in, d_in))))
+    key_colour: tuple[float, ...] = ()
+    if diff.shape[2] > 1:
+        # the disc's own colour: its most coloured quarter of pixels (a thin disc's edge
+        # samples mix it with the background's)
+        cc = np.einsum("ij,ij->i", d_in[:, 1:], d_in[:, 1:])
+        top = cc >= np.quantile(cc, 0.75)
+        key_colour = tuple(float(x) for x in frame[inside][top].mean(axis=0))
     return {"u": cu + x0, "v": cv + y0, "major": major, "minor": minor, "angle": angle,
             "m_uu": muu, "m_uv": muv, "m_vv": mvv, "area": float(m["m00"]),
             "size": axes_from_moments(suu, suv, svv)[0], "s_uu": suu, "s_uv": suv, "s_vv": svv,
-            "contrast": contrast, "colour": tuple(float(x) for x in frame[inside].mean(axis=0))}
+            "contrast": contrast, "colour": tuple(float(x) for x in frame[inside].mean(axis=0)),
+            "key_colour": key_colour}
 
 
 def axes_from_moments(m_uu: float, m_uv: float, m_vv: float) -> tuple[float, float, float]:

@@ -29,6 +29,7 @@ import numpy as np
 WINDOW_S = 0.08  # s of detections per acceleration fit (6 to 20 detections)
 MAX_ACCEL_LENGTHS = 110.0  # a flying disc's largest image acceleration, its lengths / s^2 (3 g / 0.27 m)
 MAX_HOLD_S = 0.4  # s: a swing is shorter (0.29 s at 10 m/s on a 0.7 m arc over 120 degrees)
+START_CHECKED = 4  # a track's first detections checked against its flight (flight_start)
 K_SIGMA = 8.0  # robust spreads off the flight's acceleration that make a window driven
 
 
@@ -89,6 +90,20 @@ def free_flight_start(t: np.ndarray, uv: np.ndarray, major: np.ndarray | None = 
     if len(early) < 2 or driven[end:end + w].any() or t[end] - t[0] > MAX_HOLD_S:
         return 0
     return _refine(t, uv, end + w // 2, w)
+
+
+def flight_start(t: np.ndarray, uv: np.ndarray, *, checked: int = START_CHECKED) -> int:
+    """Index of the first of a track's first ``checked`` detections that is on its flight (0
+    when they all are): the flight after them (:func:`_refine`, 3 windows of 10 detections)
+    extrapolated backwards, detection by detection, until one is off it by more than 3 sigmas.
+    A track followed back to the thrower's hand (a held disc measured together with the hand
+    or partly hidden by it) is cut where it leaves the flight, however short the hold seen.
+    ``t`` (s) and ``uv`` (px) as in :func:`free_flight_start`; tracks of fewer than
+    ``checked + 20`` detections are not checked."""
+    t, uv = np.asarray(t, float), np.asarray(uv, float).reshape(-1, 2)
+    if len(t) < checked + 2 * 10:
+        return 0
+    return _refine(t, uv, checked, 10)
 
 
 def _refine(t: np.ndarray, uv: np.ndarray, s0: int, w: int) -> int:

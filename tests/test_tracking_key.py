@@ -1,0 +1,115 @@
+"""The colour key of a locked track: learned from the disc's own pixels, and measuring the disc
+from the pixels that are a mix of its colour and what is behind it, so a hand or a shirt
+touching it does not pull its centre; and the renders' chroma sited as decoders read it.
+
+Truth is drawn geometry (anti-aliased ellipses at 1/8 px, ``test_tracking_foreground``'s
+helpers: 4:2:0 chroma at H.264's default siting), never the detector's output.
+"""
+
+from __future__ import annotations
+
+import math
+
+import cv2
+import numpy as np
+import pytest
+
+from synthetic_video.encode import VideoWriter
+from tests.test_tracking_foreground import W, draw_disc, field, measure, model, _noisy
+from tracking.release import flight_start
+from tracking.video import iter_frames
+
+ORANGE, SKIN, SHIRT = (205, 86, 22), (205, 150, 120), (30, 62, 150)
+CENTRE, AXES, ANGLE = (150.3, 96.6), (16.0, 3.0), 8.0  # a thin disc, ~32 x 6 px
+
+
+@pytest.fixture(scope="module")
+def scene():
+    rng = np.random.default_rng(4)
+    base = field(3)
+    bg = model([_noisy(base, rng) for _ in range(7)])
+    alone = draw_disc(base, CENTRE, AXES, ANGLE, ORANGE)
+    blob = max(measure(bg, _noisy(alone, rng)), key=lambda b: b.area)
+    return base, bg, rng, blob
+
+
+def _key(blob) -> tuple[float, float, float, float]:
+    return (*blob.key_colour, 24.0)
+
+
+def test_the_key_is_the_discs_own_colour_not_its_diluted_mean(scene):
+    """The thin disc's mean chroma is pulled towards the grass's by its edge; the key (its most
+    coloured quarter) stays within a few DN of the orange's own chroma."""
+    base, _, _, blob = scene
+    yuv = cv2.cvtColor(np.array([[ORANGE]], np.uint8), cv2.COLOR_RGB2YUV)[0, 0].astype(float)
+    own = math.hypot(blob.key_colour[1] - yuv[1], blob.key_colour[2] - yuv[2])
+    mean = math.hypot(blob.colour[1] - yuv[1], blob.colour[2] - yuv[2])
+    assert own < 8.0 and mean > own + 8.0, (blob.key_colour, blob.colour, yuv)
+
+
+@pytest.mark.parametrize("other, bound", [("hand", 0.5), ("shirt", 1.5)])
+def test_a_keyed_disc_is_measured_without_what_touches_it(scene, other, bound):
+    """A hand (bright skin, chroma 40 DN from the orange's) touching the disc's end: the keyed
+    centre is within 0.5 px of the drawn one. A dark shirt behind the disc's right half: within
+    1.5 px (the chroma's blur across the shirt's edge; 2.3 px with the background model's
+    colour in place of what is behind each pixel). Measured without the key the same blob is
+    pulled further off."""
+    base, bg, rng, blob = scene
+    img = base.copy()
+    tip = (CENTRE[0] + 17.5 * math.cos(math.radians(ANGLE)), CENTRE[1] + 17.5 * math.sin(math.radians(ANGLE)))
+    if other == "hand":
+        img = draw_disc(img, (tip[0] + 4.0, tip[1]), (7.0, 5.0), 0.0, SKIN)
+    else:
+        cv2.rectangle(img, (int(CENTRE[0]), 60), (int(CENTRE[0]) + 60, 140), SHIRT, -1)
+    img = _noisy(draw_disc(img, CENTRE, AXES, ANGLE, ORANGE), rng)
+
+    def err(b) -> float:
+        return math.hypot(b.u - CENTRE[0], b.v - CENTRE[1])
+
+    near = [b for b in measure(bg, img, key=_key(blob), sensitivity=0.5, split=True) if err(b) < 10]
+    assert near and all(b.keyed for b in near)
+    k = min(near, key=err)
+    assert err(k) < bound, (k.u, k.v)
+    assert abs(k.major - blob.major) < 0.15 * blob.major, (k.major, blob.major)
+    plain = [b for b in measure(bg, img, sensitivity=0.5, split=True) if err(b) < 12]
+    assert all(err(b) > max(1.5, err(k)) for b in plain), [err(b) for b in plain]
+
+
+def test_rendered_chroma_sits_where_decoders_read_it(tmp_path):
+    """A colour edge (grey above luma row 33, orange from it) written by the renderer's
+    encoder and decoded: the chroma's half-way crossing, with sample ``i`` at luma row
+    ``2 i + 0.5`` (H.264's default siting), is at the edge (v = 32.5) within 0.25 px, and
+    likewise a vertical edge's along u (sample ``j`` at column ``2 j``). Point-sampled chroma
+    (each 2x2 block's top-left pixel) puts both 0.5-1 px off."""
+    w, h = 96, 64
+    img = np.full((h, w, 3), 128, np.uint8)
+    img[33:, :48] = ORANGE
+    img[:, 49:] = ORANGE
+    with VideoWriter(tmp_path / "edge.mp4", (w, h), 30.0, crf=0) as vw:
+        vw.write(img)
+    frame = next(iter_frames(tmp_path / "edge.mp4", colour=True))
+    v_plane = frame.planes[1].astype(float)
+    col = v_plane[:, 8]  # down a column left of the vertical edge
+    half = 0.5 * (col[2] + col[-3])
+    i = int(np.flatnonzero(np.diff(np.sign(col - half)))[0])
+    crossing = 2 * (i + (half - col[i]) / (col[i + 1] - col[i])) + 0.5
+    assert abs(crossing - 32.5) < 0.25, crossing
+    row = v_plane[4, :]  # along a row above the horizontal edge
+    half = 0.5 * (row[2] + row[-3])
+    j = int(np.flatnonzero(np.diff(np.sign(row - half)))[0])
+    crossing = 2 * (j + (half - row[j]) / (row[j + 1] - row[j]))
+    assert abs(crossing - 48.5) < 0.25, crossing
+
+
+def test_a_track_followed_back_into_the_hand_starts_at_the_flight():
+    """A flight (a quadratic in time, 0.3 px noise) whose first three detections are the held
+    disc pulled 6 px off the flight's backward extrapolation: they are cut; a clean flight
+    is not."""
+    rng = np.random.default_rng(2)
+    t = np.arange(40) / 120.0
+    uv = np.column_stack([100 + 1200 * t - 300 * t**2, 50 + 200 * t + 400 * t**2])
+    uv += rng.normal(0, 0.3, uv.shape)
+    assert flight_start(t, uv) == 0
+    held = uv.copy()
+    held[:3, 0] += 6.0
+    assert flight_start(t, held) == 3
