@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from synthetic_video.encode import VideoWriter
-from tests.test_tracking_foreground import W, draw_disc, field, measure, model, _noisy
+from tests.test_tracking_foreground import _noisy, draw_disc, field, measure, model
 from tracking.release import flight_start
 from tracking.video import iter_frames
 
@@ -103,13 +103,15 @@ def test_rendered_chroma_sits_where_decoders_read_it(tmp_path):
 
 def test_a_track_followed_back_into_the_hand_starts_at_the_flight():
     """A flight (a quadratic in time, 0.3 px noise) whose first three detections are the held
-    disc pulled 6 px off the flight's backward extrapolation: they are cut; a clean flight
-    is not."""
+    disc pulled 6 px off the flight's backward extrapolation: they are cut (a 40 px disc);
+    a clean flight is not, nor the same start of a 100 px disc (within 8 % of its length)."""
     rng = np.random.default_rng(2)
     t = np.arange(40) / 120.0
     uv = np.column_stack([100 + 1200 * t - 300 * t**2, 50 + 200 * t + 400 * t**2])
     uv += rng.normal(0, 0.3, uv.shape)
-    assert flight_start(t, uv) == 0
+    major = np.full(len(t), 40.0)
+    assert flight_start(t, uv, major) == 0
     held = uv.copy()
     held[:3, 0] += 6.0
-    assert flight_start(t, held) == 3
+    assert flight_start(t, held, major) == 3
+    assert flight_start(t, held, np.full(len(t), 100.0)) == 0  # 6 px is within 8 % of 100

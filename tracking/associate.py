@@ -584,7 +584,7 @@ class DiscAssociator:
             t, uv = np.array([d.t for d in piece]), np.array([[d.blob.u, d.blob.v] for d in piece])
             k = free_flight_start(t, uv, np.array([d.blob.major for d in piece]),
                                   accel_lengths=self.max_accel)
-            k = k or flight_start(t, uv)
+            k = k or flight_start(t, uv, np.array([d.blob.major for d in piece]))
             self.result.held.extend(piece[:k])
             major = _median([d.blob.major for d in piece[k:]])
             if not driven(t[k:], uv[k:], major, accel_lengths=self.max_accel):

@@ -30,6 +30,7 @@ WINDOW_S = 0.08  # s of detections per acceleration fit (6 to 20 detections)
 MAX_ACCEL_LENGTHS = 110.0  # a flying disc's largest image acceleration, its lengths / s^2 (3 g / 0.27 m)
 MAX_HOLD_S = 0.4  # s: a swing is shorter (0.29 s at 10 m/s on a 0.7 m arc over 120 degrees)
 START_CHECKED = 4  # a track's first detections checked against its flight (flight_start)
+START_OFF = 0.08  # of the disc's length: how far off its flight a track's start is cut
 K_SIGMA = 8.0  # robust spreads off the flight's acceleration that make a window driven
 
 
@@ -92,24 +93,29 @@ def free_flight_start(t: np.ndarray, uv: np.ndarray, major: np.ndarray | None = 
     return _refine(t, uv, end + w // 2, w)
 
 
-def flight_start(t: np.ndarray, uv: np.ndarray, *, checked: int = START_CHECKED) -> int:
+def flight_start(t: np.ndarray, uv: np.ndarray, major: np.ndarray, *,
+                 checked: int = START_CHECKED) -> int:
     """Index of the first of a track's first ``checked`` detections that is on its flight (0
-    when they all are): the flight after them (:func:`_refine`, 3 windows of 10 detections)
-    extrapolated backwards, detection by detection, until one is off it by more than 3 sigmas.
-    A track followed back to the thrower's hand (a held disc measured together with the hand
-    or partly hidden by it) is cut where it leaves the flight, however short the hold seen.
-    ``t`` (s) and ``uv`` (px) as in :func:`free_flight_start`; tracks of fewer than
-    ``checked + 20`` detections are not checked."""
+    when they all are): the flight after them (:func:`_refine`, a quadratic fitted to 3
+    windows of 10 detections) extrapolated backwards, detection by detection, until one is off
+    it by more than 3 sigmas and by more than :data:`START_OFF` of the disc's length (median
+    ``major``, px; at least 2 px: a lens's distortion bends a clean track off a quadratic by
+    less). A track followed back into the thrower's hand (a held disc measured together with
+    the hand or partly hidden by it) is cut where it leaves the flight, however short the
+    hold seen. ``t`` (s) and ``uv`` (px) as in :func:`free_flight_start`; tracks of fewer
+    than ``checked + 20`` detections are not checked."""
     t, uv = np.asarray(t, float), np.asarray(uv, float).reshape(-1, 2)
     if len(t) < checked + 2 * 10:
         return 0
-    return _refine(t, uv, checked, 10)
+    floor = max(2.0, START_OFF * float(np.nanmedian(np.asarray(major, float))))
+    return _refine(t, uv, checked, 10, floor_px=floor if np.isfinite(floor) else 2.0)
 
 
-def _refine(t: np.ndarray, uv: np.ndarray, s0: int, w: int) -> int:
+def _refine(t: np.ndarray, uv: np.ndarray, s0: int, w: int, *, floor_px: float = 0.0) -> int:
     """First detection consistent with the flight after ``s0``: a quadratic fitted to the
     ``3 w`` detections from ``s0`` is extrapolated backwards, detection by detection, until
-    one is off it by more than 3 sigmas (its residual scatter and the extrapolation's)."""
+    one is off it by more than 3 sigmas (its residual scatter and the extrapolation's) and by
+    more than ``floor_px``."""
     sl = slice(s0, min(len(t), s0 + 3 * w))
     ts = t[sl] - t[s0]
     A = np.column_stack([np.ones(len(ts)), ts, 0.5 * ts**2])
@@ -122,7 +128,7 @@ def _refine(t: np.ndarray, uv: np.ndarray, s0: int, w: int) -> int:
         tk = t[k - 1] - t[s0]
         a = np.array([1.0, tk, 0.5 * tk * tk])
         s_pred = sigma * np.sqrt(1.0 + a @ cov @ a)
-        if np.linalg.norm(uv[k - 1] - a @ coef) > 3.0 * s_pred * np.sqrt(2.0):
+        if np.linalg.norm(uv[k - 1] - a @ coef) > max(3.0 * s_pred * np.sqrt(2.0), floor_px):
             break
         k -= 1
     return k
