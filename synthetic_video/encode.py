@@ -41,10 +41,18 @@ class VideoWriter:
     bitrate : float, optional
         Cap on the bitrate, kbit/s (libx264 VBV ``maxrate`` with a 0.5 s ``bufsize``), as a
         phone encodes; ``crf`` still sets the quality where the cap leaves room.
+    sited_chroma : bool
+        Filter the chroma as a camera's or an encoder's scaler does, each sample at H.264's
+        default siting (:data:`CHROMA_SITING_KERNEL`: where decoders and ``tracking.video``
+        place it); without, OpenCV's I420 conversion takes each 2x2 block's top-left pixel
+        (its colour 0.5 px above where it is read, thin coloured features aliased). The
+        ``field`` scene uses it; the clean scene's figures are of the plain conversion.
     """
 
     def __init__(self, path: str | os.PathLike, image_size: tuple[int, int], fps: float, *,
-                 crf: int = 18, preset: str = "ultrafast", bitrate: float | None = None) -> None:
+                 crf: int = 18, preset: str = "ultrafast", bitrate: float | None = None,
+                 sited_chroma: bool = False) -> None:
+        self.sited_chroma = bool(sited_chroma)
         self.width, self.height = (int(v) for v in image_size)
         if self.width % 2 or self.height % 2:
             raise ValueError(f"H.264 yuv420p needs an even image size, got {self.width}x{self.height}")
@@ -69,14 +77,13 @@ class VideoWriter:
             raise ValueError(f"frame must be ({self.height}, {self.width}, 3) uint8, "
                              f"got {rgb.shape} {rgb.dtype}")
         yuv = cv2.cvtColor(rgb, cv2.COLOR_RGB2YUV_I420)
-        # cv2's I420 takes each 2x2 block's top-left pixel for its chroma; a camera or an
-        # encoder's scaler filters it, and decoders place the sample at H.264's default
-        # siting, between the block's two rows in its left column: the chroma is that of the
-        # RGB averaged over both rows and over the columns (2j - 1, 2j, 2j + 1) weighted 1:2:1
-        avg = cv2.filter2D(rgb.astype(np.float32), -1, CHROMA_SITING_KERNEL, anchor=(1, 0),
-                           borderType=cv2.BORDER_REPLICATE)
-        sited = cv2.cvtColor(np.clip(np.rint(avg), 0, 255).astype(np.uint8), cv2.COLOR_RGB2YUV_I420)
-        yuv[self.height:] = sited[self.height:]
+        if self.sited_chroma:
+            # the chroma of the RGB averaged over each block's two rows and over the columns
+            # (2j - 1, 2j, 2j + 1) weighted 1:2:1, not of the block's top-left pixel
+            avg = cv2.filter2D(rgb.astype(np.float32), -1, CHROMA_SITING_KERNEL, anchor=(1, 0),
+                               borderType=cv2.BORDER_REPLICATE)
+            sited = cv2.cvtColor(np.clip(np.rint(avg), 0, 255).astype(np.uint8), cv2.COLOR_RGB2YUV_I420)
+            yuv[self.height:] = sited[self.height:]
         frame = av.VideoFrame.from_ndarray(yuv, format="yuv420p")
         frame.pts = self.count
         frame.time_base = 1 / self.rate

@@ -92,7 +92,8 @@ def render_field_camera(path: Path, plan: Any, diameter: float, *, scene: FieldS
     dirty: list[tuple[int, int, int, int]] = []
     t1 = time.perf_counter()
     timings["background"] += t1 - t0
-    with VideoWriter(path, cam.image_size, cam.fps, crf=crf, preset=preset, bitrate=bitrate) as writer:
+    with VideoWriter(path, cam.image_size, cam.fps, crf=crf, preset=preset, bitrate=bitrate,
+                     sited_chroma=True) as writer:
         for k in range(nf):
             tk = float(plan.frame_times[k])
             for x0, y0, x1, y1 in dirty:

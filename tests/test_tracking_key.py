@@ -76,8 +76,8 @@ def test_a_keyed_disc_is_measured_without_what_touches_it(scene, other, bound):
 
 
 def test_rendered_chroma_sits_where_decoders_read_it(tmp_path):
-    """A colour edge (grey above luma row 33, orange from it) written by the renderer's
-    encoder and decoded: the chroma's half-way crossing, with sample ``i`` at luma row
+    """A colour edge (grey above luma row 33, orange from it) written by the field scene's
+    encoder (``sited_chroma``) and decoded: the chroma's half-way crossing, with sample ``i`` at luma row
     ``2 i + 0.5`` (H.264's default siting), is at the edge (v = 32.5) within 0.25 px, and
     likewise a vertical edge's along u (sample ``j`` at column ``2 j``). Point-sampled chroma
     (each 2x2 block's top-left pixel) puts both 0.5-1 px off."""
@@ -85,7 +85,7 @@ def test_rendered_chroma_sits_where_decoders_read_it(tmp_path):
     img = np.full((h, w, 3), 128, np.uint8)
     img[33:, :48] = ORANGE
     img[:, 49:] = ORANGE
-    with VideoWriter(tmp_path / "edge.mp4", (w, h), 30.0, crf=0) as vw:
+    with VideoWriter(tmp_path / "edge.mp4", (w, h), 30.0, crf=0, sited_chroma=True) as vw:
         vw.write(img)
     frame = next(iter_frames(tmp_path / "edge.mp4", colour=True))
     v_plane = frame.planes[1].astype(float)

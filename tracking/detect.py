@@ -19,6 +19,12 @@ Blobs: external contours of the foreground in a full-resolution box; each is mea
   against the body's and shortens the axes (~11 % for the synthetic disc's rim seen open). A
   blob outlined by colour has its outline where the coverage reaches 1/2 (the chroma's half
   resolution spreads a threshold's outline by a pixel or two).
+* with a colour key (a locked track's learned colour, ``measure_blobs(key=)``) a blob is
+  outlined where the pixels are a mix of the key ``K`` and the background, and its coverage
+  is each pixel's share of ``K`` in a mix with what is behind it (the colour just outside the
+  blob: a hand, a shirt, else the background model), ``F = L + alpha (K - L)``, from chroma,
+  with luma only to reject what is no such mix: a hand or a shirt touching the disc does not
+  move its centre.
 
 Pixel convention: OpenCV, pixel ``(u, v)`` is the centre of column ``u``, row ``v``.
 """
@@ -31,7 +37,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from .background import Foreground
+from .background import Foreground, Patch
 
 
 @dataclass(frozen=True)
@@ -196,7 +202,7 @@ KEY_CHROMA_C = 8.0  # DN: least chroma contrast of the key against the backgroun
 KEY_RING = (2, 4)  # px: the ring outside a keyed blob whose colours are what is behind it
 
 
-def key_coverage(patch, key: tuple[float, float, float, float], *, thr_y: float) -> np.ndarray:
+def key_coverage(patch: Patch, key: tuple[float, float, float, float], *, thr_y: float) -> np.ndarray:
     """Coverage of each pixel of ``patch`` by a disc of colour ``key`` = ``(Y, U, V, tol)``
     (DN) over the background model (:func:`mix_coverage`): where a keyed blob is outlined."""
     return mix_coverage(patch.frame, patch.frame - patch.diff, key, thr_y=thr_y)
