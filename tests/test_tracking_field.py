@@ -36,7 +36,7 @@ CLIPS = {  # name: (rig maker, resolution, seed)
     "mono1080": (single_rig, (1920, 1080), 5),
 }
 HOLD = 0.3  # s of the clip in the thrower's hand (the swing)
-RATE_FLOOR = 0.4
+RATE_FLOOR = 0.7  # measured 0.79-0.90 per camera (docs/detection.md)
 
 
 @pytest.fixture(scope="module", params=list(CLIPS))
@@ -104,7 +104,7 @@ def test_stereo_3d_accuracy_and_honesty(clip):
     e = np.array([by_t[round(float(t), 6)] for t in tr.t]) - tr.positions
     rmse, z = float(np.sqrt(np.mean(np.sum(e**2, axis=1)))), float(np.std(e / tr.sigma))
     print(name, "3D rmse", rmse, "normalised-error std", z)
-    # the target is 1 cm at 1080p (seed 8: 9.4 mm; 720p seed 3: 11 mm; the thin disc
+    # the target is 1 cm at 1080p (seed 8: 11.1 mm; 720p seed 3: 12.8 mm; the thin disc
     # seen edge-on is outlined by half-resolution chroma, and registration on the swaying
     # trees is biased along u by a few tenths of a px: docs/detection.md) and std 0.7-1.4
     assert rmse <= 0.015 if "1080" in name else rmse <= 0.02, rmse
