@@ -9,14 +9,15 @@ rules:
     -2 ln L_att = |W (y - m)|^2,
 
 ``W`` the per-sample whitening ``L_i^-1`` (``S_i = L_i L_i^T``), then the temporal one of an
-:class:`~inference.correlated.ErrorCorrelation` (white + exponential, O(m)), then, for each
+:class:`~inference.correlated.ErrorCorrelation` (white + a fast and a slow exponential, O(m)),
+then, for each
 error common to the whole clip (one camera: its held blur and which of its two branches is
 right, :attr:`tracking.attitude.AttitudeResult.common`), the exact marginal of one N(0, 1)
 along that direction (:class:`~inference.common_scale.ScaleMarginal`, Woodbury, applied one
 direction after the other). ``S_i`` is then the other errors only (the stated covariance less
-the common directions' share). ``inference.error_model`` re-estimates a 2 x 2 covariance in the
-whitened frame and the temporal correlation from the residuals at the optimum (``--errors
-refit``), exactly as for the positions.
+the common directions' share). ``inference.error_model`` re-estimates each whitened component's
+scale and temporal correlation (both exponentials, the slow one's time constant in
+:data:`SLOW_TAU_S`) from the residuals at the optimum (``--errors refit``), as for the positions.
 
 A landed disc no longer flies: attitudes later than the data's landing (the first time the
 track comes within ``LANDED_Z`` of the ground) are not used, and a model flight that lands
@@ -35,6 +36,9 @@ from .correlated import ErrorCorrelation, TemporalWhitener
 
 #: Height of the track's centre (m) at and below which the disc counts as landed.
 LANDED_Z = 0.05
+#: Range of the slow error part's correlation time in the refit, s (the tracker's range,
+#: ``tracking.attitude_filter.SLOW_TAU_S``).
+SLOW_TAU_S = (0.05, 0.5)
 
 
 @dataclass(frozen=True)
@@ -129,7 +133,7 @@ class AttitudeData:
                 return None
             corr = getattr(track, "raw_attitude_correlation", None)
             if corr is not None and not isinstance(corr, ErrorCorrelation):
-                corr = ErrorCorrelation(float(corr["fraction"]), float(corr["tau_s"]))
+                corr = ErrorCorrelation.from_dict(corr)
             data = cls(t, track.raw_attitude, track.raw_attitude_cov, corr,
                        getattr(track, "raw_attitude_common", None))
         else:
@@ -225,12 +229,15 @@ class AttitudeTerm:
         correlation (:func:`inference.error_model.estimate_error_model`). One component is
         mostly roll, which comes from how open the ellipses are, the other mostly pitch, from
         their direction: the first has slow errors (a few tenths of a degree over 0.1-0.3 s on
-        rendered footage), the second fast ones, so one correlation for both fits neither."""
+        rendered footage), the second fast ones, so one correlation for both fits neither. Each
+        correlation is white + fast + slow exponential (the slow time constant in
+        :data:`SLOW_TAU_S`), started from the track's."""
         from .error_model import estimate_error_model
 
         u = self.sample_whitened(np.asarray(model_angles)[None])[0]
         start = self.correlation if isinstance(self.correlation, tuple) else (self.correlation,) * 2
-        ems = [estimate_error_model(self.t, u[:, j:j + 1], n_parameters=n_parameters, start=start[j])
+        ems = [estimate_error_model(self.t, u[:, j:j + 1], n_parameters=n_parameters, start=start[j],
+                                    slow_tau=SLOW_TAU_S)
                for j in range(2)]
         return self.with_errors(np.diag([em.sigma_u[0, 0] for em in ems]),
                                 (ems[0].correlation, ems[1].correlation))
@@ -260,7 +267,10 @@ class AttitudeTerm:
             "median_sigma_deg": {"phi": float(np.median(deg[:, 0])), "theta": float(np.median(deg[:, 1]))},
             # per whitened component (roll, then pitch given roll)
             "correlation": [{"fraction": 0.0 if c is None else c.fraction,
-                             "tau_s": None if c is None or c.independent else c.tau} for c in corr],
+                             "tau_s": None if c is None or c.fraction == 0 else c.tau,
+                             "slow_fraction": 0.0 if c is None else c.slow_fraction,
+                             "slow_tau_s": None if c is None or c.slow_fraction == 0 else c.slow_tau}
+                            for c in corr],
             "common_directions": len(self._marginals)}
         if stated is not None:
             Li = stated._winv[0]

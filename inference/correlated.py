@@ -21,6 +21,16 @@ whose normalised innovations ``nu_k / sqrt(S_k)`` are iid N(0, 1) (``-1/2 sum nu
 the quadratic form ``-1/2 e^T C^-1 e``; ``sum ln S_k = ln det C`` does not depend on the model and is
 dropped like the rest of the constant). The gains depend only on the times, so they are computed
 once; gaps (longer ``t_k - t_{k-1}``) just decorrelate more. ``f = 0`` is the independent case.
+
+A second, slower exponential (share ``f_s``, time constant ``tau_s``; the disc attitude's
+errors, :mod:`inference.attitude`) makes the correlation
+
+    rho(t_k, t_l) = (1 - f - f_s) delta_kl + f exp(-|dt| / tau) + f_s exp(-|dt| / tau_s),
+
+and the filter two-state: ``b_k = (b1_k, b2_k)``, ``F_k = diag(phi_k, phi_s,k)``,
+``Q_k = diag(f (1 - phi_k^2), f_s (1 - phi_s,k^2))``, ``e_k = b1_k + b2_k + w_k``, so
+``S_k = 1^T Pbar_k 1 + (1 - f - f_s)``, ``K_k = Pbar_k 1 / S_k``, ``P_k = Pbar_k - K_k K_k^T S_k``
+and ``nu_k = e_k - 1^T F_k bhat_{k-1}``: still O(n), gains once per set of times.
 """
 
 from __future__ import annotations
@@ -41,31 +51,51 @@ class ErrorCorrelation:
         ``f`` in [0, 1): the share of the error variance in the correlated part.
     tau : float
         Correlation time of that part, s (> 0).
+    slow_fraction : float
+        ``f_s``: the share of a second, slow correlated part (default 0: none); ``f + f_s < 1``.
+    slow_tau : float
+        Its correlation time, s (> 0).
     """
 
     fraction: float
     tau: float
+    slow_fraction: float = 0.0
+    slow_tau: float = 1.0
 
     def __post_init__(self) -> None:
         f, tau = float(self.fraction), float(self.tau)
-        if not (np.isfinite(f) and 0.0 <= f < 1.0):
-            raise ValueError(f"correlated error fraction must be in [0, 1), got {self.fraction!r} "
-                             "(1 would leave no white noise; give a value below 1)")
-        if f > 0 and not (np.isfinite(tau) and tau > 0):
-            raise ValueError(f"correlation time tau must be a positive number of seconds, got {self.tau!r}")
-        object.__setattr__(self, "fraction", f)
-        object.__setattr__(self, "tau", tau)
+        fs, tau_s = float(self.slow_fraction), float(self.slow_tau)
+        if not (np.isfinite(f) and np.isfinite(fs) and f >= 0.0 and fs >= 0.0 and f + fs < 1.0):
+            raise ValueError(f"correlated error fractions must be >= 0 with a sum below 1, got "
+                             f"{self.fraction!r} and {self.slow_fraction!r} (1 would leave no "
+                             "white noise; give values below 1)")
+        for share, name, value in ((f, "tau", tau), (fs, "slow_tau", tau_s)):
+            if share > 0 and not (np.isfinite(value) and value > 0):
+                raise ValueError(f"correlation time {name} must be a positive number of seconds, "
+                                 f"got {value!r}")
+        for name, value in (("fraction", f), ("tau", tau), ("slow_fraction", fs), ("slow_tau", tau_s)):
+            object.__setattr__(self, name, value)
+
+    @classmethod
+    def from_dict(cls, value: dict) -> ErrorCorrelation:
+        """From a ``track.json`` entry ``{"fraction", "tau_s"[, "slow_fraction", "slow_tau_s"]}``."""
+        return cls(float(value["fraction"]), float(value["tau_s"]),
+                   float(value.get("slow_fraction", 0.0)), float(value.get("slow_tau_s", 1.0)))
 
     @property
     def independent(self) -> bool:
-        """True when there is no correlated part (``f = 0``)."""
-        return self.fraction == 0.0
+        """True when there is no correlated part (``f = f_s = 0``)."""
+        return self.fraction == 0.0 and self.slow_fraction == 0.0
 
     def matrix(self, t: np.ndarray) -> np.ndarray:
         """Dense correlation matrix (m, m) at times ``t`` (s); for checks and small cases."""
         t = np.asarray(t, dtype=np.float64)
         dt = np.abs(t[:, None] - t[None, :])
-        return (1.0 - self.fraction) * np.eye(len(t)) + self.fraction * np.exp(-dt / self.tau)
+        white = 1.0 - self.fraction - self.slow_fraction
+        out = white * np.eye(len(t)) + self.fraction * np.exp(-dt / self.tau)
+        if self.slow_fraction > 0:
+            out += self.slow_fraction * np.exp(-dt / self.slow_tau)
+        return out
 
 
 class TemporalWhitener:
@@ -83,17 +113,20 @@ class TemporalWhitener:
         if t.size > 1 and not np.all(np.diff(t) > 0):
             raise ValueError("times must be strictly increasing")
         self.t, self.correlation = t, correlation
-        f, m = correlation.fraction, t.shape[0]
-        phi = np.zeros(m)
-        if f > 0 and m > 1:
-            phi[1:] = np.exp(-np.diff(t) / correlation.tau)
-        gain, s = np.empty(m), np.empty(m)
-        p = 0.0
+        c, m = correlation, t.shape[0]
+        share = np.array([c.fraction, c.slow_fraction])
+        phi = np.zeros((m, 2))
+        for j, tau in enumerate((c.tau, c.slow_tau)):
+            if share[j] > 0 and m > 1:
+                phi[1:, j] = np.exp(-np.diff(t) / tau)
+        gain, s = np.empty((m, 2)), np.empty(m)
+        p = np.zeros((2, 2))
         for k in range(m):
-            pbar = phi[k] ** 2 * p + f * (1.0 - phi[k] ** 2)   # P_0^- = f (phi_0 = 0)
-            s[k] = pbar + (1.0 - f)
-            gain[k] = pbar / s[k]
-            p = (1.0 - gain[k]) * pbar
+            # Pbar = F P F^T + Q (P_0^- = diag(f, f_s): phi_0 = 0)
+            pbar = phi[k][:, None] * p * phi[k][None, :] + np.diag(share * (1.0 - phi[k] ** 2))
+            s[k] = pbar.sum() + (1.0 - share.sum())
+            gain[k] = pbar.sum(axis=1) / s[k]
+            p = pbar - np.outer(gain[k], gain[k]) * s[k]
         self.phi, self.gain, self.s = phi, gain, s
         self._inv_sqrt_s = 1.0 / np.sqrt(s)
 
@@ -119,13 +152,17 @@ class TemporalWhitener:
 
 @nb.njit(cache=True, nogil=True)
 def _innovations(e, phi, gain, inv_sqrt_s, out):
-    """The scalar filter of the module docstring along axis 1 of ``e`` (n, m, k), into ``out``."""
+    """The filter of the module docstring along axis 1 of ``e`` (n, m, k), into ``out``
+    (``phi``, ``gain`` (m, 2): the fast and the slow part)."""
     n, m, k = e.shape
     for a in range(n):
         for j in range(k):
-            bhat = 0.0
+            b1 = 0.0
+            b2 = 0.0
             for i in range(m):
-                pred = phi[i] * bhat             # phi_k bhat_{k-1}
-                nu = e[a, i, j] - pred           # nu_k = e_k - phi_k bhat_{k-1}
-                bhat = pred + gain[i] * nu       # bhat_k = phi_k bhat_{k-1} + K_k nu_k
+                p1 = phi[i, 0] * b1              # F_k bhat_{k-1}
+                p2 = phi[i, 1] * b2
+                nu = e[a, i, j] - p1 - p2        # nu_k = e_k - 1^T F_k bhat_{k-1}
+                b1 = p1 + gain[i, 0] * nu        # bhat_k = F_k bhat_{k-1} + K_k nu_k
+                b2 = p2 + gain[i, 1] * nu
                 out[a, i, j] = nu * inv_sqrt_s[i]  # nu_k / sqrt(S_k)

@@ -292,11 +292,12 @@ def _has_columns(path: str | os.PathLike, columns: tuple[str, ...]) -> bool:
 
 
 def as_correlation(value: Any) -> ErrorCorrelation | None:
-    """``ErrorCorrelation`` from itself, a ``{"fraction", "tau_s"}`` mapping, or None."""
+    """``ErrorCorrelation`` from itself, a ``{"fraction", "tau_s"[, "slow_fraction",
+    "slow_tau_s"]}`` mapping, or None."""
     if value is None or isinstance(value, ErrorCorrelation):
         return value
     try:
-        return ErrorCorrelation(float(value["fraction"]), float(value["tau_s"]))
+        return ErrorCorrelation.from_dict(value)
     except (KeyError, TypeError):
         raise ValueError(f"raw_correlation must be an ErrorCorrelation or a mapping with 'fraction' "
                          f"and 'tau_s', got {value!r}") from None

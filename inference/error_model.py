@@ -79,7 +79,8 @@ def _profile(t: np.ndarray, u: np.ndarray, corr: ErrorCorrelation, m_eff: float
 
 
 def estimate_error_model(t: np.ndarray, u: np.ndarray, *, n_parameters: int = 0,
-                         start: ErrorCorrelation | None = None) -> ErrorModel:
+                         start: ErrorCorrelation | None = None,
+                         slow_tau: tuple[float, float] | None = None) -> ErrorModel:
     """Maximum-likelihood ``Sigma_u, f, tau`` of whitened residuals ``u`` (m, 3) at times ``t``.
 
     Parameters
@@ -94,6 +95,11 @@ def estimate_error_model(t: np.ndarray, u: np.ndarray, *, n_parameters: int = 0,
     start : ErrorCorrelation, optional
         Starting correlation of the search, e.g. the track's (default: f = 0.3, tau = 3
         sampling intervals).
+    slow_tau : (lo, hi), optional
+        Also estimate a second, slow exponential (``ErrorCorrelation.slow_fraction``,
+        ``slow_tau``) with its time constant in ``[lo, hi]`` s (capped at the span); the fast
+        one's is then at most ``lo``. Kept if it raises the log-likelihood by more than
+        ``LR_THRESHOLD`` over the fast one alone.
     """
     t = np.asarray(t, dtype=np.float64).reshape(-1)
     u = np.asarray(u, dtype=np.float64)
@@ -119,12 +125,38 @@ def estimate_error_model(t: np.ndarray, u: np.ndarray, *, n_parameters: int = 0,
     else:
         f0, tau0 = min(start.fraction, 0.9), start.tau
     z0 = np.array([np.log(f0 / (MAX_FRACTION - f0)), np.clip(np.log(tau0), lo_tau, hi_tau)])
-    best = minimize(nll, z0, method="Nelder-Mead",
-                    options={"xatol": 1e-3, "fatol": 1e-3, "maxiter": 400})
+    if slow_tau is not None:
+        lo_slow = np.log(min(slow_tau[0], t[-1] - t[0]))
+        hi_slow = max(np.log(min(slow_tau[1], t[-1] - t[0])), lo_slow)
+        hi_tau = max(min(hi_tau, lo_slow), lo_tau)
+        z0[1] = np.clip(z0[1], lo_tau, hi_tau)
+    options = {"xatol": 1e-3, "fatol": 1e-3, "maxiter": 400}
+    best = minimize(nll, z0, method="Nelder-Mead", options=options)
     corr = unpack(best.x)
     ll_white, _ = _profile(t, u, ErrorCorrelation(0.0, 1.0), m_eff)
     if -best.fun - ll_white <= LR_THRESHOLD:   # the independent model is as good: keep it
-        corr = ErrorCorrelation(0.0, 1.0)
+        corr, ll_best = ErrorCorrelation(0.0, 1.0), ll_white
+    else:
+        ll_best = -best.fun
+    if slow_tau is not None:
+        def unpack2(z: np.ndarray) -> ErrorCorrelation:
+            fs = MAX_FRACTION / (1.0 + np.exp(-z[2]))
+            f = (MAX_FRACTION - fs) / (1.0 + np.exp(-z[0]))
+            return ErrorCorrelation(f, np.exp(np.clip(z[1], lo_tau, hi_tau)), fs,
+                                    np.exp(np.clip(z[3], lo_slow, hi_slow)))
+
+        def nll2(z: np.ndarray) -> float:
+            ll, _ = _profile(t, u, unpack2(z), m_eff)
+            return -ll if np.isfinite(ll) else 1e300
+
+        f0 = min(max(corr.fraction, 0.05), 0.8)
+        fs0 = min(max(start.slow_fraction if start is not None else 0.0, 0.05), 0.9 - f0)
+        ts0 = start.slow_tau if start is not None and start.slow_fraction > 0 else 0.15
+        z0 = np.array([np.log(f0 / (MAX_FRACTION - fs0 - f0)), np.clip(np.log(corr.tau), lo_tau, hi_tau),
+                       np.log(fs0 / (MAX_FRACTION - fs0)), np.clip(np.log(ts0), lo_slow, hi_slow)])
+        best2 = minimize(nll2, z0, method="Nelder-Mead", options=options | {"maxiter": 800})
+        if -best2.fun - ll_best > LR_THRESHOLD:   # the slow part explains more than it costs
+            corr = unpack2(best2.x)
     _, sig = _profile(t, u, corr, m_eff)
     return ErrorModel(sigma_u=0.5 * (sig + sig.T), correlation=corr)
 

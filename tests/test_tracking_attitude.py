@@ -123,25 +123,30 @@ def test_compiled_filter_likelihood_is_the_dense_gaussian() -> None:
     f.set_linearisation(rng.normal(0, 0.05, (J, 2)), rng.normal(0, 1, (J, 2, 2)),
                         rng.normal(0, 0.02, (J, 2, 2)), basis)
     noise = AttitudeNoise(sigma=(0.01, 0.02), anisotropy=1.7, fraction=0.4, tau=0.015, q=50.0,
-                          q_squash=0.02)
+                          q_squash=0.02, slow_fraction=0.3, slow_tau=0.12)
     theta = f.pack(noise)
     ll = forward(theta, f.t, f.F6, f.Q6, f.gstart, f.use, f.camera, f.scale, f.z, f.H, f.basis,
                  f.x0, f._p0(), C, np.zeros(K), False, np.empty((1, 1)), np.empty((1, 1, 1)))
     # dense: x_0 ~ N(x0, P0); x_k = F_k x_{k-1} + w_k; z_j = H_j x_{k_j} + v_j (the blurs constant,
-    # the squashes a random walk)
+    # the squashes a random walk; fast and slow correlated errors)
     n = f.n
-    var_e = np.repeat(np.asarray(noise.sigma) ** 2, 2) * noise.fraction
-    var_e[1::2] *= noise.anisotropy**2
+    var = np.repeat(np.asarray(noise.sigma) ** 2, 2)
+    var[1::2] *= noise.anisotropy**2
+    var_e = var * (1 - noise.slow_fraction) * noise.fraction
+    var_s = var * noise.slow_fraction
+    ie, islow = np.arange(6, 6 + 2 * C), np.arange(6 + 2 * C, 6 + 4 * C)
     P0 = np.diag(f._p0())
-    P0[6:6 + 2 * C, 6:6 + 2 * C] = np.diag(var_e)
+    P0[ie, ie] = var_e
+    P0[islow, islow] = var_s
     Fs, Qs = [], []
     for i in range(1, K):
         F, Q = np.eye(n), np.zeros((n, n))
         phi = np.exp(-(t[i] - t[i - 1]) / noise.tau)
+        phis = np.exp(-(t[i] - t[i - 1]) / noise.slow_tau)
         F[:6, :6], Q[:6, :6] = f.F6[i - 1], noise.q * f.Q6[i - 1]
-        F[np.arange(6, 6 + 2 * C), np.arange(6, 6 + 2 * C)] = phi
-        Q[6:6 + 2 * C, 6:6 + 2 * C] = np.diag((1 - phi**2) * var_e)
-        sq = np.arange(6 + 3 * C, n)                                      # the squashes' random walk
+        F[ie, ie], F[islow, islow] = phi, phis
+        Q[ie, ie], Q[islow, islow] = (1 - phi**2) * var_e, (1 - phis**2) * var_s
+        sq = np.arange(6 + 5 * C, n)                                      # the squashes' random walk
         Q[sq, sq] = noise.q_squash * (t[i] - t[i - 1])
         Fs.append(F)
         Qs.append(Q)
@@ -163,7 +168,8 @@ def test_compiled_filter_likelihood_is_the_dense_gaussian() -> None:
     R = np.zeros((2 * J, 2 * J))
     for j in range(J):
         Hs[2 * j:2 * j + 2, k[j] * n:(k[j] + 1) * n] = f.H[j]
-        v = (1 - noise.fraction) * (noise.sigma[cam[j]] * scale[j]) ** 2 * np.array([1, noise.anisotropy**2])
+        v = ((1 - noise.slow_fraction) * (1 - noise.fraction) * (noise.sigma[cam[j]] * scale[j]) ** 2
+             * np.array([1, noise.anisotropy**2]))
         R[2 * j:2 * j + 2, 2 * j:2 * j + 2] = basis[j] @ np.diag(v) @ basis[j].T
     S = Hs @ Sx @ Hs.T + R
     r = f.z.reshape(-1) - Hs @ mx

@@ -36,7 +36,7 @@ as errors common to the clip (:func:`_with_mirror`; ``docs/attitude.md``).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -53,6 +53,7 @@ from .attitude_shape import (
 )
 from .camera import Camera
 from .disc_centroid import candidate_normals, choose_normals, ellipse_moments
+from .report import warning
 
 #: Relinearisations of the smoother, each with its noise estimated again (the attitude moves by
 #: << its sigma after the second; estimating the noise only in the first and last rounds left
@@ -105,6 +106,9 @@ class AttitudeResult:
         (one sigma of each held imaging parameter on each branch, weighted, and the spread
         between the branches, :func:`_with_mirror`), which ``raw_cov`` (and ``cov``, likewise)
         includes as ``sum_r c_r c_r^T``; None with two or more cameras.
+    noise_at_bounds : list of dict
+        The noise parameters the search left at an edge of their range
+        (:meth:`tracking.attitude_filter.AttitudeFilter.at_bounds`).
     """
 
     t: np.ndarray
@@ -120,6 +124,7 @@ class AttitudeResult:
     used: np.ndarray
     loglik: float
     common: np.ndarray | None = None
+    noise_at_bounds: list[dict[str, Any]] = field(default_factory=list)
 
     @property
     def sigma(self) -> np.ndarray:
@@ -139,8 +144,10 @@ class AttitudeResult:
             "detections_used": int(self.used.sum()), "detections_dropped": int((~self.used).sum()),
             "noise": {"sigma_shape": dict(zip(names, map(float, self.noise.sigma), strict=True)),
                       "anisotropy": self.noise.anisotropy, "fraction": self.noise.fraction,
-                      "tau_s": self.noise.tau, "q_rad2_s5": self.noise.q,
+                      "tau_s": self.noise.tau, "slow_fraction": self.noise.slow_fraction,
+                      "slow_tau_s": self.noise.slow_tau, "q_rad2_s5": self.noise.q,
                       "q_squash_per_s": self.noise.q_squash},
+            "noise_at_bounds": self.noise_at_bounds,
             "imaging": {n: {"blur_px2": float(v[0]), "blur_sigma_px2": float(e[0]),
                             "squash": float(v[1]), "squash_sigma": float(e[1])}
                         for n, v, e in zip(names, self.imaging, self.imaging_sigma, strict=True)},
@@ -149,6 +156,17 @@ class AttitudeResult:
             "median_raw_sigma_deg": {"phi": float(np.median(deg[:, 0])) if len(deg) else None,
                                      "theta": float(np.median(deg[:, 1])) if len(deg) else None},
         }
+
+
+def attitude_noise_warning(bounds: list[dict[str, Any]]) -> dict[str, Any]:
+    """The ``attitude_noise_at_bound`` warning (:func:`tracking.report.warning`) of an attitude
+    noise search that stopped at the edge of its range (``bounds`` as
+    :attr:`AttitudeResult.noise_at_bounds`)."""
+    text = "; ".join(f"{b['parameter']} at its {b['bound']} bound ({b['value']:.3g})" for b in bounds)
+    return warning("attitude_noise_at_bound",
+                   f"the attitude's noise fit stopped at the edge of its range: {text}: the shape "
+                   "noise model does not explain the ellipses (check the detections); the "
+                   "attitude's sigma may be wrong", parameters=bounds)
 
 
 def _without_blur(M_px: np.ndarray, blur: np.ndarray | float) -> np.ndarray:
@@ -329,7 +347,8 @@ def estimate_attitude(cameras: list[Camera], t: np.ndarray, positions: np.ndarra
     used[order] = filt.use
     return AttitudeResult(t=t.copy(), angles=ref, cov=cov, raw_t=t[groups], raw_angles=raw_angles,
                           raw_cov=raw_cov, raw_group=groups, noise=noise, imaging=imaging,
-                          imaging_sigma=imaging_sigma, used=used, loglik=ll, common=common)
+                          imaging_sigma=imaging_sigma, used=used, loglik=ll, common=common,
+                          noise_at_bounds=filt.at_bounds(noise))
 
 
 def _linearise(filt: AttitudeFilter, model: ShapeModel, w: np.ndarray, ref: np.ndarray,

@@ -1,12 +1,13 @@
 """Compiled (numba) forward pass of the linearised attitude filter (:mod:`tracking.attitude_filter`).
 
 One pass runs the Kalman filter of that module's state-space model for one row of log noise
-parameters ``(log sigma_c..., log g, logit f, log tau, log q)``:
+parameters ``(log sigma_c..., log g, logit f, log tau, log q, logit f_s, log tau_s)``:
 
-* predict ``x = F x``, ``P = F P F^T + Q``, ``F = blockdiag(F_ca(dt), phi I, I)``,
-  ``Q = blockdiag(q Q_ca(dt), (1 - phi^2) Sigma_e, 0, q_kappa dt I)``, ``phi = exp(-dt / tau)``
-  (the blurs constant, the squashes a random walk where a sixth parameter ``log q_kappa`` is
-  given);
+* predict ``x = F x``, ``P = F P F^T + Q``, ``F = blockdiag(F_ca(dt), phi I, phi_s I, I)``,
+  ``Q = blockdiag(q Q_ca(dt), (1 - phi^2) Sigma_e, (1 - phi_s^2) Sigma_s, 0, q_kappa dt I)``,
+  ``phi = exp(-dt / tau)``, ``phi_s = exp(-dt / tau_s)`` (the fast and the slow correlated
+  errors; the blurs constant, the squashes a random walk where a last parameter
+  ``log q_kappa`` is given);
 * update with every kept detection of the time stacked: ``S = H P H^T + R``, the innovation
   ``y = z - H x``, ``x += P H^T S^-1 y``, ``P -= P H^T S^-1 H P``;
 * the innovation log-likelihood ``-1/2 (y^T S^-1 y + log det S + m log 2 pi)`` from the
@@ -30,8 +31,9 @@ _LOG_2PI = math.log(2.0 * math.pi)
 
 
 @nb.njit(cache=True, error_model="numpy")
-def _left_multiply(F, phi, ne, A, out):
-    """``out = blockdiag(F, phi I_ne, I) A`` for the attitude state's transition (``F`` 6 x 6)."""
+def _left_multiply(F, phi, phis, ne, A, out):
+    """``out = blockdiag(F, phi I_ne, phis I_ne, I) A`` for the attitude state's transition
+    (``F`` 6 x 6)."""
     n = A.shape[0]
     for i in range(6):
         for j in range(n):
@@ -40,7 +42,7 @@ def _left_multiply(F, phi, ne, A, out):
                 s += F[i, a] * A[a, j]
             out[i, j] = s
     for i in range(6, n):
-        d = phi if i < 6 + ne else 1.0
+        d = phi if i < 6 + ne else (phis if i < 6 + 2 * ne else 1.0)
         for j in range(n):
             out[i, j] = d * A[i, j]
 
@@ -64,20 +66,27 @@ def forward(theta, t, F6, Q6, gstart, use, camera, scale, z, H, basis, x0, p0, n
     f = 1.0 / (1.0 + math.exp(-theta[nc + 1]))
     tau = math.exp(theta[nc + 2])
     q = math.exp(theta[nc + 3])
+    fs = 1.0 / (1.0 + math.exp(-theta[nc + 4]))
+    tau_s = math.exp(theta[nc + 5])
     # the squashes' random walk (estimated imaging parameters only; absent: constant)
-    q_squash = math.exp(theta[nc + 4]) if theta.shape[0] > nc + 4 else 0.0
+    q_squash = math.exp(theta[nc + 6]) if theta.shape[0] > nc + 6 else 0.0
     var_e = np.empty(ne)
+    var_s = np.empty(ne)
     var_w = np.empty(ne)
     for c in range(nc):
         s2 = math.exp(2.0 * theta[c])
-        var_e[2 * c], var_e[2 * c + 1] = f * s2, f * s2 * g * g
-        var_w[2 * c], var_w[2 * c + 1] = (1.0 - f) * s2, (1.0 - f) * s2 * g * g
+        for r in range(2):
+            v = s2 * (g * g if r == 1 else 1.0)
+            var_s[2 * c + r] = fs * v
+            var_e[2 * c + r] = (1.0 - fs) * f * v
+            var_w[2 * c + r] = (1.0 - fs) * (1.0 - f) * v
     x = x0.copy()
     P = np.zeros((n, n))
     for i in range(n):
         P[i, i] = p0[i]
     for i in range(ne):
         P[6 + i, 6 + i] = var_e[i]
+        P[6 + ne + i, 6 + ne + i] = var_s[i]
     mmax = 2
     for k in range(K):
         mmax = max(mmax, 2 * (gstart[k + 1] - gstart[k]))
@@ -90,8 +99,9 @@ def forward(theta, t, F6, Q6, gstart, use, camera, scale, z, H, basis, x0, p0, n
     ll = 0.0
     for k in range(K):
         if k > 0:
-            # F = blockdiag(F6, phi I, I): x <- F x, P <- F P F^T + Q
+            # F = blockdiag(F6, phi I, phi_s I, I): x <- F x, P <- F P F^T + Q
             phi = math.exp(-(t[k] - t[k - 1]) / tau)
+            phis = math.exp(-(t[k] - t[k - 1]) / tau_s)
             F = F6[k - 1]
             for i in range(6):
                 s = 0.0
@@ -101,16 +111,18 @@ def forward(theta, t, F6, Q6, gstart, use, camera, scale, z, H, basis, x0, p0, n
             x[:6] = xt
             for i in range(ne):
                 x[6 + i] *= phi
+                x[6 + ne + i] *= phis
             # F P F^T = F (F P)^T for a symmetric P
-            _left_multiply(F, phi, ne, P, T)
-            _left_multiply(F, phi, ne, T.T.copy(), P)
+            _left_multiply(F, phi, phis, ne, P, T)
+            _left_multiply(F, phi, phis, ne, T.T.copy(), P)
             for i in range(6):
                 for j in range(6):
                     P[i, j] += q * Q6[k - 1, i, j]
             for i in range(ne):
                 P[6 + i, 6 + i] += (1.0 - phi * phi) * var_e[i]
+                P[6 + ne + i, 6 + ne + i] += (1.0 - phis * phis) * var_s[i]
             for c in range(nc):
-                P[6 + 3 * nc + c, 6 + 3 * nc + c] += q_squash * (t[k] - t[k - 1])
+                P[6 + 5 * nc + c, 6 + 5 * nc + c] += q_squash * (t[k] - t[k - 1])
         m = 0
         for j in range(gstart[k], gstart[k + 1]):
             if use[j]:

@@ -1,9 +1,10 @@
 """Kalman/RTS smoothing of the disc's attitude from ellipse shapes, with its noise from the data.
 
-State (``n = 6 + 4 C`` for ``C`` cameras)::
+State (``n = 6 + 6 C`` for ``C`` cameras)::
 
     a = (phi, theta, dphi, dtheta, ddphi, ddtheta)    attitude (rad), rates, accelerations
-    e = (e_{c,r}, e_{c,t}) per camera                    correlated shape error (below)
+    e = (e_{c,r}, e_{c,t}) per camera                    fast correlated shape error (below)
+    e' = (e'_{c,r}, e'_{c,t}) per camera                 slow correlated shape error (below)
     b' per camera, then kappa per camera                 the imaging parameters (static)
 
 Motion: constant angular acceleration driven by white angular jerk of spectral density ``q``
@@ -17,16 +18,21 @@ of its roll. With two or more cameras the ellipses' directions fix the attitude 
 follows; a single camera holds both imaging parameters.
 
 Measurement of detection ``j`` (camera ``c``, time ``k``): its shape vector
-``w_j = h_j(a, b'_c, kappa_c) + s_j E_j e_c + v_j`` with ``h_j`` the shape predicted from the attitude,
+``w_j = h_j(a, b'_c, kappa_c) + s_j E_j (e_c + e'_c) + v_j`` with ``h_j`` the shape predicted
+from the attitude,
 ``E_j = [r_j t_j]`` the radial and tangential unit vectors of ``w`` (its size and its direction
 ``2 psi``), ``s_j`` the detection's size scale (the camera's median major axis over this
 one's: boundary errors shrink with the ellipse's size), white noise
-``v_j ~ N(0, (1 - f) sigma_c^2 s_j^2 E_j diag(1, g^2) E_j^T)`` and the correlated error
-``e_c`` a first-order Gauss-Markov process of stationary covariance ``f sigma_c^2 diag(1, g^2)``
-and time constant ``tau`` (the background and the codec under the disc change slowly: on
-rendered footage the errors' lag-1 correlation is 0.2-0.8). ``sigma_c`` per camera, the
-anisotropy ``g`` (tangential over radial), ``f``, ``tau`` and ``q`` maximise the innovation
-likelihood (:func:`tracking.noise_search.minimise`, the position smoother's search).
+``v_j ~ N(0, (1 - f_s)(1 - f) sigma_c^2 s_j^2 E_j diag(1, g^2) E_j^T)``, the fast correlated
+error ``e_c`` a first-order Gauss-Markov process of stationary covariance
+``(1 - f_s) f sigma_c^2 diag(1, g^2)`` and time constant ``tau`` (at most
+:data:`TAU_MAX_FRAMES` frames: the codec and the pixel phase; on rendered footage the errors'
+lag-1 correlation is 0.2-0.8), and the slow one ``e'_c`` another of stationary covariance
+``f_s sigma_c^2 diag(1, g^2)`` and time constant ``tau_s`` in :data:`SLOW_TAU_S` (how the
+detector weights the rim band as the background behind the disc changes: the minor axes carry
+errors of a few per cent that wander over 0.1-0.3 s). ``sigma_c`` per camera, the anisotropy
+``g`` (tangential over radial), ``f``, ``tau``, ``f_s``, ``tau_s`` and ``q`` maximise the
+innovation likelihood (:func:`tracking.noise_search.minimise`, the position smoother's search).
 
 ``h`` is nonlinear (and has two branches for one camera, :mod:`tracking.attitude`): it is
 linearised about a reference attitude, the filter and RTS smoother run on that linear model, and
@@ -57,8 +63,10 @@ LOG_ANISOTROPY = (np.log(0.2), np.log(5.0))
 LOGIT_FRACTION = (-9.0, float(np.log(49.0)))   # f in [1.2e-4, 0.98]
 LOG_Q = (np.log(1e-6), np.log(1e8))
 LOG_Q_SQUASH = (np.log(1e-7), np.log(10.0))
-#: Longest correlation time of the shape errors, frame intervals (see the module docstring).
+#: Longest correlation time of the fast shape errors, frame intervals (see the module docstring).
 TAU_MAX_FRAMES = 4.0
+#: Range of the slow shape errors' correlation time, s (capped at the clip's span).
+SLOW_TAU_S = (0.05, 0.5)
 
 
 @dataclass(frozen=True)
@@ -67,9 +75,10 @@ class AttitudeNoise:
 
     ``sigma`` per camera: total std of a shape-vector component along ``w`` (radial) at the
     camera's median ellipse size (dimensionless); ``anisotropy`` tangential over radial;
-    ``fraction`` the correlated share of the variance, ``tau`` its time constant (s); ``q`` the
-    angular jerk's spectral density (rad^2/s^5); ``q_squash`` the spectral density of the
-    squashes' random walk (1/s; estimated imaging parameters only).
+    ``slow_fraction`` the slow correlated share ``f_s`` of the variance, ``slow_tau`` its time
+    constant (s); ``fraction`` the fast correlated share ``f`` of the rest, ``tau`` its time
+    constant (s); ``q`` the angular jerk's spectral density (rad^2/s^5); ``q_squash`` the
+    spectral density of the squashes' random walk (1/s; estimated imaging parameters only).
     """
 
     sigma: tuple[float, ...]
@@ -78,12 +87,17 @@ class AttitudeNoise:
     tau: float = 0.02
     q: float = 100.0
     q_squash: float = 1e-3
+    slow_fraction: float = 0.1
+    slow_tau: float = 0.15
 
     def correlation(self) -> dict[str, float]:
-        """``{"fraction": f, "tau_s": tau}``: the temporal correlation of the raw attitudes' errors
-        (each is a weighted fit of shapes whose errors share it; as
-        :meth:`tracking.smoother.NoiseModel.raw_correlation`)."""
-        return {"fraction": float(min(self.fraction, 1.0 - 1e-6)), "tau_s": float(self.tau)}
+        """``{"fraction", "tau_s", "slow_fraction", "slow_tau_s"}``: the temporal correlation of
+        the raw attitudes' errors (each is a weighted fit of shapes whose errors share it; as
+        :meth:`tracking.smoother.NoiseModel.raw_correlation`), the fractions as shares of the
+        total variance (:class:`inference.correlated.ErrorCorrelation`)."""
+        fs = float(min(self.slow_fraction, 0.98))
+        return {"fraction": float(min((1.0 - fs) * self.fraction, 0.999 - fs)),
+                "tau_s": float(self.tau), "slow_fraction": fs, "slow_tau_s": float(self.slow_tau)}
 
 
 class AttitudeFilter:
@@ -117,9 +131,10 @@ class AttitudeFilter:
         self.camera = np.asarray(camera, dtype=int)
         self.nc = int(n_cameras)
         self.scale = np.asarray(scale, dtype=np.float64)
-        self.n = 6 + 4 * self.nc
-        self.ib = 6 + 2 * self.camera               # first correlated-error state per detection
-        self.istatic = 6 + 2 * self.nc              # the imaging parameters: b' ..., kappa ...
+        self.n = 6 + 6 * self.nc
+        self.ib = 6 + 2 * self.camera               # first fast correlated-error state per detection
+        self.islow = self.ib + 2 * self.nc          # and its slow one
+        self.istatic = 6 + 4 * self.nc              # the imaging parameters: b' ..., kappa ...
         self.iblur = self.istatic + self.camera      # blur state per detection (squash: + nc)
         self.gstart = np.searchsorted(self.k, np.arange(len(self.t) + 1))
         self.F6, self.Q6 = transition_ca(np.diff(self.t), axes=2)
@@ -156,15 +171,18 @@ class AttitudeFilter:
         H[rows, :, self.iblur + self.nc] = H_imaging[:, :, 1]
         H[rows, :, self.ib] = self.scale[:, None] * basis[:, :, 0]
         H[rows, :, self.ib + 1] = self.scale[:, None] * basis[:, :, 1]
+        H[rows, :, self.islow] = self.scale[:, None] * basis[:, :, 0]
+        H[rows, :, self.islow + 1] = self.scale[:, None] * basis[:, :, 1]
         self.z, self.H, self.basis = np.asarray(z, dtype=np.float64), H, basis
 
     # ------------------------------------------------------------------ parameters
     def pack(self, noise: AttitudeNoise) -> np.ndarray:
-        """Log parameters ``(log sigma_c..., log g, logit f, log tau, log q[, log q_squash])``
-        (the last with estimated imaging parameters)."""
+        """Log parameters ``(log sigma_c..., log g, logit f, log tau, log q, logit f_s,
+        log tau_s[, log q_squash])`` (the last with estimated imaging parameters)."""
         f = min(max(noise.fraction, 1e-4), 0.98)
+        fs = min(max(noise.slow_fraction, 1e-4), 0.98)
         out = [*np.log(noise.sigma), np.log(noise.anisotropy), np.log(f / (1 - f)),
-               np.log(noise.tau), np.log(noise.q)]
+               np.log(noise.tau), np.log(noise.q), np.log(fs / (1 - fs)), np.log(noise.slow_tau)]
         return np.array(out + ([np.log(noise.q_squash)] if self.free else []))
 
     def unpack(self, theta: np.ndarray) -> AttitudeNoise:
@@ -173,15 +191,48 @@ class AttitudeFilter:
         return AttitudeNoise(tuple(np.exp(theta[:c])), float(np.exp(theta[c])),
                              float(1.0 / (1.0 + np.exp(-theta[c + 1]))), float(np.exp(theta[c + 2])),
                              float(np.exp(theta[c + 3])),
-                             float(np.exp(theta[c + 4])) if self.free else 0.0)
+                             float(np.exp(theta[c + 6])) if self.free else 0.0,
+                             float(1.0 / (1.0 + np.exp(-theta[c + 4]))), float(np.exp(theta[c + 5])))
+
+    def names(self) -> list[str]:
+        """Names of the log parameters (:meth:`pack`'s order), camera ``c`` as ``sigma_shape[c]``."""
+        return ([f"sigma_shape[{c}]" for c in range(self.nc)]
+                + ["anisotropy", "fraction", "tau_s", "q_rad2_s5", "slow_fraction", "slow_tau_s"]
+                + (["q_squash_per_s"] if self.free else []))
+
+    def at_bounds(self, noise: AttitudeNoise) -> list[dict[str, float | str]]:
+        """The parameters of ``noise`` within 1e-3 (in log) of their search bounds: ``{"parameter",
+        "value", "bound": "lower"|"upper"}`` (the noise model could not explain the shapes inside
+        its range there; :func:`tracking.checks.track_warnings` likewise for the positions).
+        A correlated share at its lower bound is no such failure (that error is absent), and the
+        time constant of an absent share is not named either."""
+        lo, hi = self.bounds()
+        th = self.pack(noise)
+        value = {"fraction": noise.fraction, "slow_fraction": noise.slow_fraction}
+        absent = {"fraction": "tau_s", "slow_fraction": "slow_tau_s"}
+        skip = {absent[k] for k, v in value.items() if v < 1e-3}
+        out = []
+        for i, name in enumerate(self.names()):
+            for side, b in (("lower", lo[i]), ("upper", hi[i])):
+                if (name in value and side == "lower") or name in skip:
+                    continue
+                if abs(th[i] - b) < 1e-3 and hi[i] - lo[i] > 1e-3:
+                    out.append({"parameter": name, "bound": side,
+                                "value": float(value.get(name, np.exp(th[i])))})
+        return out
 
     def bounds(self) -> tuple[np.ndarray, np.ndarray]:
         c = self.nc
         lo_tau, _ = tau_bounds(self)
         dt = self.frame_interval()
-        hi_tau = float(np.log(min(max(float(self.t[-1] - self.t[0]), 2 * dt), TAU_MAX_FRAMES * dt)))
-        lo = [LOG_SIGMA[0]] * c + [LOG_ANISOTROPY[0], LOGIT_FRACTION[0], lo_tau, LOG_Q[0]]
-        hi = [LOG_SIGMA[1]] * c + [LOG_ANISOTROPY[1], LOGIT_FRACTION[1], hi_tau, LOG_Q[1]]
+        span = max(float(self.t[-1] - self.t[0]), 2 * dt)
+        hi_tau = float(np.log(min(span, TAU_MAX_FRAMES * dt)))
+        hi_slow = min(SLOW_TAU_S[1], span)
+        lo_slow = float(np.log(min(SLOW_TAU_S[0], hi_slow)))
+        lo = [LOG_SIGMA[0]] * c + [LOG_ANISOTROPY[0], LOGIT_FRACTION[0], lo_tau, LOG_Q[0],
+                                   LOGIT_FRACTION[0], lo_slow]
+        hi = [LOG_SIGMA[1]] * c + [LOG_ANISOTROPY[1], LOGIT_FRACTION[1], hi_tau, LOG_Q[1],
+                                   LOGIT_FRACTION[1], float(np.log(hi_slow))]
         if self.free:
             lo, hi = lo + [LOG_Q_SQUASH[0]], hi + [LOG_Q_SQUASH[1]]
         return np.array(lo), np.array(hi)
@@ -215,19 +266,25 @@ class AttitudeFilter:
         # RTS (Rauch-Tung-Striebel) backwards over the states that vary (held imaging ones do not)
         m = n if self.free else self.istatic
         ie = np.arange(6, 6 + 2 * nc)
+        islow = ie + 2 * nc
         isq = np.arange(self.istatic + nc, n) if self.free else np.arange(0)
-        var_e = np.repeat(np.asarray(noise.sigma) ** 2, 2) * noise.fraction
-        var_e[1::2] *= noise.anisotropy**2
+        var = np.repeat(np.asarray(noise.sigma) ** 2, 2)
+        var[1::2] *= noise.anisotropy**2
+        var_e = var * (1.0 - noise.slow_fraction) * noise.fraction
+        var_s = var * noise.slow_fraction
         xs, Pss = Xs.copy(), Ps.copy()
         F = np.eye(m)
         Q = np.zeros((m, m))
         for k in range(K - 2, -1, -1):
             dt = self.t[k + 1] - self.t[k]
             phi = float(np.exp(-dt / noise.tau))
+            phis = float(np.exp(-dt / noise.slow_tau))
             F[:6, :6] = self.F6[k]
             F[ie, ie] = phi
+            F[islow, islow] = phis
             Q[:6, :6] = noise.q * self.Q6[k]
             Q[ie, ie] = (1.0 - phi**2) * var_e
+            Q[islow, islow] = (1.0 - phis**2) * var_s
             Q[isq, isq] = noise.q_squash * dt
             Pk = Ps[k, :m, :m]
             FP = F @ Pk

@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from .attitude import track_attitude
+from .attitude import attitude_noise_warning, track_attitude
 from .checks import track_warnings
 from .detect_video import camera_shake, deblurred_axes, detect_video, direction_of
 from .disc_centroid import perspective_offsets
@@ -210,6 +210,8 @@ def smooth_measurements(meas: list[Measurement], rig: Rig, *,
     reproj = reprojection_errors(list(rig.cameras), groups, res.states[:, :3], res.used)
     att = track_attitude(meas, list(rig.cameras), rig.names, res.t, res.states, groups, res.used,
                          radius=0.5 * _disc_diameter()) if attitude else None
+    if att is not None and att.noise_at_bounds:
+        warnings.append(attitude_noise_warning(att.noise_at_bounds))
     return {"groups": groups, "result": res, "reprojection": reproj, "centroid_shifts": shifts,
             "warnings": warnings, "consistency": consistency, "attitude": att}
 
