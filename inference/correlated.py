@@ -120,13 +120,7 @@ class TemporalWhitener:
             if share[j] > 0 and m > 1:
                 phi[1:, j] = np.exp(-np.diff(t) / tau)
         gain, s = np.empty((m, 2)), np.empty(m)
-        p = np.zeros((2, 2))
-        for k in range(m):
-            # Pbar = F P F^T + Q (P_0^- = diag(f, f_s): phi_0 = 0)
-            pbar = phi[k][:, None] * p * phi[k][None, :] + np.diag(share * (1.0 - phi[k] ** 2))
-            s[k] = pbar.sum() + (1.0 - share.sum())
-            gain[k] = pbar.sum(axis=1) / s[k]
-            p = pbar - np.outer(gain[k], gain[k]) * s[k]
+        _gains(phi, share, gain, s)
         self.phi, self.gain, self.s = phi, gain, s
         self._inv_sqrt_s = 1.0 / np.sqrt(s)
 
@@ -148,6 +142,27 @@ class TemporalWhitener:
     def log_det(self) -> float:
         """``ln det C`` of the correlation matrix, ``sum_k ln S_k``."""
         return float(np.sum(np.log(self.s)))
+
+
+@nb.njit(cache=True, nogil=True)
+def _gains(phi, share, gain, s):
+    """Gains ``K_k`` (m, 2) and innovation variances ``S_k`` (m,) of the two-state filter of the
+    module docstring (``share = (f, f_s)``; ``phi`` (m, 2), ``phi_0 = 0``)."""
+    p11 = p12 = p22 = 0.0
+    white = 1.0 - share[0] - share[1]
+    for k in range(phi.shape[0]):
+        a, b = phi[k, 0], phi[k, 1]
+        # Pbar = F P F^T + Q   (P_0^- = diag(f, f_s))
+        q11 = a * a * p11 + share[0] * (1.0 - a * a)
+        q12 = a * b * p12
+        q22 = b * b * p22 + share[1] * (1.0 - b * b)
+        s[k] = q11 + 2.0 * q12 + q22 + white          # S = 1^T Pbar 1 + (1 - f - f_s)
+        g1 = (q11 + q12) / s[k]                       # K = Pbar 1 / S
+        g2 = (q12 + q22) / s[k]
+        gain[k, 0], gain[k, 1] = g1, g2
+        p11 = q11 - g1 * g1 * s[k]                    # P = Pbar - K K^T S
+        p12 = q12 - g1 * g2 * s[k]
+        p22 = q22 - g2 * g2 * s[k]
 
 
 @nb.njit(cache=True, nogil=True)

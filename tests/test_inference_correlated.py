@@ -51,6 +51,24 @@ def test_innovations_are_the_dense_cholesky_solve() -> None:
         w.whiten(e[..., :-1, :])
 
 
+def test_two_exponential_whitening_is_the_dense_cholesky_solve() -> None:
+    """White + fast + slow exponential (the attitude's errors): the two-state recursion gives
+    ``L^-1 e`` of the dense correlation and its log-determinant, gaps included."""
+    rng = np.random.default_rng(5)
+    t = _times(rng, 150)
+    corr = ErrorCorrelation(0.35, 0.012, 0.45, 0.2)
+    C = corr.matrix(t)
+    dt = np.abs(t[:, None] - t[None, :])
+    # the matrix is the sum of its three parts (independent of ErrorCorrelation.matrix's code)
+    np.testing.assert_allclose(C, 0.2 * np.eye(t.size) + 0.35 * np.exp(-dt / 0.012)
+                               + 0.45 * np.exp(-dt / 0.2), atol=1e-15)
+    L = np.linalg.cholesky(C)
+    w = TemporalWhitener(t, corr)
+    e = rng.standard_normal((3, t.size, 2))
+    np.testing.assert_allclose(w.whiten(e), np.einsum("ij,ajk->aik", np.linalg.inv(L), e), atol=1e-10)
+    assert w.log_det() == pytest.approx(np.linalg.slogdet(C)[1], abs=1e-10)
+
+
 def test_whitened_series_are_white() -> None:
     """Correlated draws (dense Cholesky) come out with unit variance and no lag correlation."""
     rng = np.random.default_rng(2)

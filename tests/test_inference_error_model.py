@@ -46,6 +46,23 @@ def test_estimator_recovers_covariance_and_correlation():
     assert 0.025 < em.correlation.tau < 0.065
 
 
+def test_estimator_recovers_a_slow_part():
+    """White + fast + slow exponential residuals (the attitude's, ``slow_tau``): the slow share
+    and time constant come back; without a slow part in the draws none is kept."""
+    rng = np.random.default_rng(6)
+    t = np.arange(1500) / 120.0
+    truth = ErrorCorrelation(0.3, 0.015, 0.4, 0.2)
+    u = np.linalg.cholesky(truth.matrix(t)) @ rng.standard_normal(t.size) * 1.3
+    em = estimate_error_model(t, u[:, None], slow_tau=(0.05, 0.5))
+    c = em.correlation
+    assert abs(c.slow_fraction - 0.4) < 0.1 and 0.13 < c.slow_tau < 0.3, c
+    assert abs(c.fraction - 0.3) < 0.1 and c.tau < 0.05, c
+    assert em.scales[0] == pytest.approx(1.3, rel=0.15)
+    fast = ErrorCorrelation(0.5, 0.015)
+    u = np.linalg.cholesky(fast.matrix(t)) @ rng.standard_normal(t.size)
+    assert estimate_error_model(t, u[:, None], slow_tau=(0.05, 0.5)).correlation.slow_fraction == 0.0
+
+
 def test_estimator_leaves_white_unit_noise_alone():
     rng = np.random.default_rng(4)
     t = np.arange(500) / 100.0
