@@ -65,22 +65,31 @@ class ErrorModel:
         return np.sqrt(np.diag(self.sigma_u))
 
 
-def _profile(t: np.ndarray, u: np.ndarray, corr: ErrorCorrelation, m_eff: float
-             ) -> tuple[float, np.ndarray]:
-    """Profile log-likelihood (Sigma_u at its optimum) and that Sigma_u."""
+def _profile(t: np.ndarray, u: np.ndarray, corr: ErrorCorrelation, m_eff: float,
+             design: np.ndarray | None = None) -> tuple[float, np.ndarray]:
+    """Profile log-likelihood (Sigma_u at its optimum) and that Sigma_u; with ``design`` (m, p)
+    the restricted (REML) one: ``-(m - p)/2 ln det Sigma_u - k/2 (ln det C + ln det X^T C^-1 X)``
+    (``X`` = ``design``), which counts the share of the errors the fitted parameters absorb."""
     tw = TemporalWhitener(t, corr)
     nu = tw.whiten(u)
     sig = nu.T @ nu / m_eff
     sign, logdet = np.linalg.slogdet(sig)
     if sign <= 0:
         return -np.inf, sig
-    m = u.shape[0]
-    return -0.5 * m * logdet - 0.5 * u.shape[1] * tw.log_det(), sig
+    k = u.shape[1]
+    if design is None:
+        return -0.5 * u.shape[0] * logdet - 0.5 * k * tw.log_det(), sig
+    xw = tw.whiten(design)
+    sign_x, logdet_x = np.linalg.slogdet(xw.T @ xw)
+    if sign_x <= 0:
+        return -np.inf, sig
+    return -0.5 * m_eff * logdet - 0.5 * k * (tw.log_det() + logdet_x), sig
 
 
 def estimate_error_model(t: np.ndarray, u: np.ndarray, *, n_parameters: int = 0,
                          start: ErrorCorrelation | None = None,
-                         slow_tau: tuple[float, float] | None = None) -> ErrorModel:
+                         slow_tau: tuple[float, float] | None = None,
+                         design: np.ndarray | None = None) -> ErrorModel:
     """Maximum-likelihood ``Sigma_u, f, tau`` of whitened residuals ``u`` (m, 3) at times ``t``.
 
     Parameters
@@ -100,13 +109,22 @@ def estimate_error_model(t: np.ndarray, u: np.ndarray, *, n_parameters: int = 0,
         ``slow_tau``) with its time constant in ``[lo, hi]`` s (capped at the span); the fast
         one's is then at most ``lo``. Kept if it raises the log-likelihood by more than
         ``LR_THRESHOLD`` over the fast one alone.
+    design : ndarray, shape (m, p), optional
+        The residuals' derivatives in the ``p`` fitted parameters (whitened like ``u``): the
+        correlation is then estimated by restricted maximum likelihood (REML: the errors' share
+        that the fitted parameters absorb, e.g. slow errors the free moments follow, is counted),
+        and ``m_eff = m - p``.
     """
     t = np.asarray(t, dtype=np.float64).reshape(-1)
     u = np.asarray(u, dtype=np.float64)
     m = t.shape[0]
     if u.ndim != 2 or u.shape[0] != m or m < 10 or not np.all(np.isfinite(u)):
         raise ValueError(f"need finite residuals of shape ({m}, k) with m >= 10, got {u.shape}")
-    m_eff = max(m - n_parameters / 3.0, 1.0)
+    if design is not None:
+        design = np.asarray(design, dtype=np.float64)
+        if design.ndim != 2 or design.shape[0] != m or not np.all(np.isfinite(design)):
+            raise ValueError(f"design must be finite with shape ({m}, p), got {design.shape}")
+    m_eff = max(m - (n_parameters / 3.0 if design is None else design.shape[1]), 1.0)
     dt = np.diff(t)
     lo_tau = np.log(0.5 * float(np.median(dt)))
     hi_tau = max(np.log(max(t[-1] - t[0], float(dt.min()))), lo_tau)
@@ -117,7 +135,7 @@ def estimate_error_model(t: np.ndarray, u: np.ndarray, *, n_parameters: int = 0,
         return ErrorCorrelation(f, tau)
 
     def nll(z: np.ndarray) -> float:
-        ll, _ = _profile(t, u, unpack(z), m_eff)
+        ll, _ = _profile(t, u, unpack(z), m_eff, design)
         return -ll if np.isfinite(ll) else 1e300
 
     if start is None or start.independent:
@@ -133,7 +151,7 @@ def estimate_error_model(t: np.ndarray, u: np.ndarray, *, n_parameters: int = 0,
     options = {"xatol": 1e-3, "fatol": 1e-3, "maxiter": 400}
     best = minimize(nll, z0, method="Nelder-Mead", options=options)
     corr = unpack(best.x)
-    ll_white, _ = _profile(t, u, ErrorCorrelation(0.0, 1.0), m_eff)
+    ll_white, _ = _profile(t, u, ErrorCorrelation(0.0, 1.0), m_eff, design)
     if -best.fun - ll_white <= LR_THRESHOLD:   # the independent model is as good: keep it
         corr, ll_best = ErrorCorrelation(0.0, 1.0), ll_white
     else:
@@ -146,7 +164,7 @@ def estimate_error_model(t: np.ndarray, u: np.ndarray, *, n_parameters: int = 0,
                                     np.exp(np.clip(z[3], lo_slow, hi_slow)))
 
         def nll2(z: np.ndarray) -> float:
-            ll, _ = _profile(t, u, unpack2(z), m_eff)
+            ll, _ = _profile(t, u, unpack2(z), m_eff, design)
             return -ll if np.isfinite(ll) else 1e300
 
         f0 = min(max(corr.fraction, 0.05), 0.8)
@@ -157,7 +175,7 @@ def estimate_error_model(t: np.ndarray, u: np.ndarray, *, n_parameters: int = 0,
         best2 = minimize(nll2, z0, method="Nelder-Mead", options=options | {"maxiter": 800})
         if -best2.fun - ll_best > LR_THRESHOLD:   # the slow part explains more than it costs
             corr = unpack2(best2.x)
-    _, sig = _profile(t, u, corr, m_eff)
+    _, sig = _profile(t, u, corr, m_eff, design)
     return ErrorModel(sigma_u=0.5 * (sig + sig.T), correlation=corr)
 
 
@@ -178,8 +196,17 @@ def refit_errors(logpost: LogPosterior, x: np.ndarray) -> tuple[LogPosterior, Er
     em = estimate_error_model(like.t, u, n_parameters=logpost.ndim, start=like.correlation)
     new_like = like.with_errors(em.sigma_u, em.correlation)
     if like.attitude is not None and len(like.attitude.t) >= 10:
-        # the attitudes' errors likewise, on their own (inference.attitude)
-        new_like = new_like.with_attitude(like.attitude.refit(att[0], n_parameters=logpost.ndim))
+        # the attitudes' errors likewise, on their own (inference.attitude), by REML with the
+        # model attitudes' derivatives in the parameters (central differences)
+        h = 1e-4 * np.maximum(np.abs(x), 1e-3)
+        steps = np.concatenate([x + np.diag(h), x - np.diag(h)])
+        _, att_h, ok_h = like.model(*logpost.space.unpack(steps))
+        design = None
+        if np.all(ok_h):
+            p = len(x)
+            design = np.moveaxis((att_h[:p] - att_h[p:]) / (2 * h)[:, None, None], 0, -1)
+        new_like = new_like.with_attitude(like.attitude.refit(att[0], n_parameters=logpost.ndim,
+                                                              design=design))
     return LogPosterior(logpost.space, logpost.priors, new_like), em
 
 
