@@ -68,21 +68,26 @@ class ErrorModel:
 def _profile(t: np.ndarray, u: np.ndarray, corr: ErrorCorrelation, m_eff: float,
              design: np.ndarray | None = None) -> tuple[float, np.ndarray]:
     """Profile log-likelihood (Sigma_u at its optimum) and that Sigma_u; with ``design`` (m, p)
-    the restricted (REML) one: ``-(m - p)/2 ln det Sigma_u - k/2 (ln det C + ln det X^T C^-1 X)``
-    (``X`` = ``design``), which counts the share of the errors the fitted parameters absorb."""
+    the restricted (REML) one, the likelihood of the residuals' part the fitted parameters cannot
+    produce: with ``X`` = ``design`` whitened in time, ``nu`` less its least-squares fit by ``X``
+    gives ``Sigma_u`` (over ``m - p``), and ``-(m - p)/2 ln det Sigma_u - k/2 (ln det C +
+    ln det X^T C^-1 X)``, which counts the share of the errors the parameters absorb."""
     tw = TemporalWhitener(t, corr)
     nu = tw.whiten(u)
+    xw = None
+    if design is not None:
+        xw = tw.whiten(design)
+        sign_x, logdet_x = np.linalg.slogdet(xw.T @ xw)
+        if sign_x <= 0:
+            return -np.inf, nu.T @ nu / m_eff
+        nu = nu - xw @ np.linalg.lstsq(xw, nu, rcond=None)[0]
     sig = nu.T @ nu / m_eff
     sign, logdet = np.linalg.slogdet(sig)
     if sign <= 0:
         return -np.inf, sig
     k = u.shape[1]
-    if design is None:
+    if xw is None:
         return -0.5 * u.shape[0] * logdet - 0.5 * k * tw.log_det(), sig
-    xw = tw.whiten(design)
-    sign_x, logdet_x = np.linalg.slogdet(xw.T @ xw)
-    if sign_x <= 0:
-        return -np.inf, sig
     return -0.5 * m_eff * logdet - 0.5 * k * (tw.log_det() + logdet_x), sig
 
 
@@ -107,7 +112,10 @@ def estimate_error_model(t: np.ndarray, u: np.ndarray, *, n_parameters: int = 0,
     slow_tau : (lo, hi), optional
         Also estimate a second, slow exponential (``ErrorCorrelation.slow_fraction``,
         ``slow_tau``) with its time constant in ``[lo, hi]`` s (capped at the span); the fast
-        one's is then at most ``lo``. Kept if it raises the log-likelihood by more than
+        one's is then at most ``lo``. Its share is at least ``start.slow_fraction`` (the
+        track's: errors along the fitted parameters' directions are absorbed by them and no
+        residual shows them, while the tracker sees them where the cameras disagree); where that
+        is 0, the slow part is kept only if it raises the log-likelihood by more than
         ``LR_THRESHOLD`` over the fast one alone.
     design : ndarray, shape (m, p), optional
         The residuals' derivatives in the ``p`` fitted parameters (whitened like ``u``): the
@@ -157,8 +165,10 @@ def estimate_error_model(t: np.ndarray, u: np.ndarray, *, n_parameters: int = 0,
     else:
         ll_best = -best.fun
     if slow_tau is not None:
+        fs_min = min(start.slow_fraction, 0.9) if start is not None else 0.0
+
         def unpack2(z: np.ndarray) -> ErrorCorrelation:
-            fs = MAX_FRACTION / (1.0 + np.exp(-z[2]))
+            fs = fs_min + (MAX_FRACTION - fs_min) / (1.0 + np.exp(-z[2]))
             f = (MAX_FRACTION - fs) / (1.0 + np.exp(-z[0]))
             return ErrorCorrelation(f, np.exp(np.clip(z[1], lo_tau, hi_tau)), fs,
                                     np.exp(np.clip(z[3], lo_slow, hi_slow)))
@@ -167,13 +177,13 @@ def estimate_error_model(t: np.ndarray, u: np.ndarray, *, n_parameters: int = 0,
             ll, _ = _profile(t, u, unpack2(z), m_eff, design)
             return -ll if np.isfinite(ll) else 1e300
 
-        f0 = min(max(corr.fraction, 0.05), 0.8)
-        fs0 = min(max(start.slow_fraction if start is not None else 0.0, 0.05), 0.9 - f0)
-        ts0 = start.slow_tau if start is not None and start.slow_fraction > 0 else 0.15
+        fs0 = min(fs_min + 0.05, 0.95)
+        f0 = min(max(corr.fraction, 0.05), 0.9 * (MAX_FRACTION - fs0))
+        ts0 = start.slow_tau if fs_min > 0 else 0.15
         z0 = np.array([np.log(f0 / (MAX_FRACTION - fs0 - f0)), np.clip(np.log(corr.tau), lo_tau, hi_tau),
-                       np.log(fs0 / (MAX_FRACTION - fs0)), np.clip(np.log(ts0), lo_slow, hi_slow)])
+                       np.log((fs0 - fs_min) / (MAX_FRACTION - fs0)), np.clip(np.log(ts0), lo_slow, hi_slow)])
         best2 = minimize(nll2, z0, method="Nelder-Mead", options=options | {"maxiter": 800})
-        if -best2.fun - ll_best > LR_THRESHOLD:   # the slow part explains more than it costs
+        if fs_min > 0 or -best2.fun - ll_best > LR_THRESHOLD:   # the slow part explains more than it costs
             corr = unpack2(best2.x)
     _, sig = _profile(t, u, corr, m_eff, design)
     return ErrorModel(sigma_u=0.5 * (sig + sig.T), correlation=corr)
