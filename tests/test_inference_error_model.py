@@ -63,6 +63,34 @@ def test_estimator_recovers_a_slow_part():
     assert estimate_error_model(t, u[:, None], slow_tau=(0.05, 0.5)).correlation.slow_fraction == 0.0
 
 
+def test_restricted_likelihood_is_that_of_the_residual_contrasts():
+    """With the fitted parameters' derivatives ``X`` the profile is the restricted (REML) one: up
+    to a constant, the likelihood of ``A^T u`` (``A`` an orthonormal basis of the complement of
+    ``X``, the part of the residuals no parameter can produce), scale profiled, for each
+    candidate correlation (white, fast, fast + slow)."""
+    from scipy.linalg import null_space
+
+    from inference.error_model import _profile
+
+    rng = np.random.default_rng(8)
+    t = np.arange(120) / 120.0
+    X = np.stack([t**i for i in range(4)], axis=1) + 0.01 * rng.standard_normal((t.size, 4))
+    u = np.linalg.cholesky(ErrorCorrelation(0.2, 0.01, 0.6, 0.3).matrix(t)) @ rng.standard_normal(t.size)
+    A = null_space(X.T)
+    m, p = X.shape
+
+    def dense(c: ErrorCorrelation) -> float:
+        B = A.T @ c.matrix(t) @ A
+        a = A.T @ u
+        return -0.5 * (m - p) * np.log(a @ np.linalg.solve(B, a) / (m - p)) - 0.5 * np.linalg.slogdet(B)[1]
+
+    cands = [ErrorCorrelation(0.0, 1.0), ErrorCorrelation(0.5, 0.02), ErrorCorrelation(0.2, 0.01, 0.6, 0.3),
+             ErrorCorrelation(0.1, 0.01, 0.8, 0.5)]
+    d = np.array([dense(c) for c in cands])
+    f = np.array([_profile(t, u[:, None], c, m - p, X)[0] for c in cands])
+    np.testing.assert_allclose(f - f[0], d - d[0], atol=1e-9)
+
+
 def test_estimator_leaves_white_unit_noise_alone():
     rng = np.random.default_rng(4)
     t = np.arange(500) / 100.0

@@ -177,6 +177,43 @@ def test_compiled_filter_likelihood_is_the_dense_gaussian() -> None:
     assert ll == pytest.approx(dense, rel=1e-9, abs=1e-8)
 
 
+def test_noise_search_recovers_the_slow_shape_error() -> None:
+    """Shapes of a still disc from two cameras with white, fast (12 ms) and slow (0.2 s)
+    Gauss-Markov errors drawn from their recursions: the innovation-likelihood search finds the
+    slow share and time constant, and the fast ones."""
+    rng = np.random.default_rng(11)
+    C, K = 2, 480
+    t = np.arange(K) / 120.0
+    k, cam = np.repeat(np.arange(K), C), np.tile(np.arange(C), K)
+    J = len(k)
+    truth = AttitudeNoise(sigma=(0.01, 0.015), anisotropy=1.5, fraction=0.5, tau=0.012, q=1e-6,
+                          q_squash=0.0, slow_fraction=0.4, slow_tau=0.2)
+    f = AttitudeFilter(t, k, cam, C, np.ones(J), np.zeros(6), np.tile([0.4, 1.0], (C, 1)), free=False)
+    basis = np.array([[[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]] for a in rng.uniform(0, 6, J)])
+    H = rng.normal(0, 1, (J, 2, 2))
+    # per camera and component: sigma^2 diag(1, g^2) split white / fast / slow
+    var = (np.array(truth.sigma)[:, None] * np.array([1.0, truth.anisotropy])) ** 2     # (C, 2)
+    shares = {"white": (1 - truth.slow_fraction) * (1 - truth.fraction),
+              "fast": (1 - truth.slow_fraction) * truth.fraction, "slow": truth.slow_fraction}
+    err = np.sqrt(shares["white"] * var) * rng.standard_normal((K, C, 2))
+    for name, tau in (("fast", truth.tau), ("slow", truth.slow_tau)):
+        phi = np.exp(-1 / 120.0 / tau)
+        e = np.zeros((K, C, 2))
+        e[0] = rng.standard_normal((C, 2))
+        for i in range(1, K):
+            e[i] = phi * e[i - 1] + np.sqrt(1 - phi**2) * rng.standard_normal((C, 2))
+        err += np.sqrt(shares[name] * var) * e
+    z = np.einsum("jab,jb->ja", basis, err[k, cam])                 # E_j (errors), still disc at 0
+    f.set_linearisation(z, H, np.zeros((J, 2, 2)), basis)
+    est, _ = f.estimate_noise(AttitudeNoise(sigma=(0.02, 0.02), anisotropy=1.0, fraction=0.3,
+                                            tau=0.02, q=100.0, q_squash=0.0))
+    assert 0.12 < est.slow_tau < 0.33, est
+    assert abs(est.slow_fraction - truth.slow_fraction) < 0.15, est
+    assert abs(est.fraction - truth.fraction) < 0.15 and 0.006 < est.tau < 0.025, est
+    np.testing.assert_allclose(est.sigma, truth.sigma, rtol=0.15)
+    assert est.anisotropy == pytest.approx(truth.anisotropy, rel=0.1)
+
+
 # ---------------------------------------------------------------- rendered footage
 
 
