@@ -149,7 +149,7 @@ def estimate_error_model(t: np.ndarray, u: np.ndarray, *, n_parameters: int = 0,
     if start is None or start.independent:
         f0, tau0 = 0.3, 3.0 * float(np.median(dt))
     else:
-        f0, tau0 = min(start.fraction, 0.9), start.tau
+        f0, tau0 = min(max(start.fraction, 0.05), 0.9), start.tau
     z0 = np.array([np.log(f0 / (MAX_FRACTION - f0)), np.clip(np.log(tau0), lo_tau, hi_tau)])
     if slow_tau is not None:
         lo_slow = np.log(min(slow_tau[0], t[-1] - t[0]))
