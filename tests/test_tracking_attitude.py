@@ -123,12 +123,12 @@ def test_compiled_filter_likelihood_is_the_dense_gaussian() -> None:
     f.set_linearisation(rng.normal(0, 0.05, (J, 2)), rng.normal(0, 1, (J, 2, 2)),
                         rng.normal(0, 0.02, (J, 2, 2)), basis)
     noise = AttitudeNoise(sigma=(0.01, 0.02), anisotropy=1.7, fraction=0.4, tau=0.015, q=50.0,
-                          q_squash=0.02, slow_fraction=0.3, slow_tau=0.12)
+                          slow_fraction=0.3, slow_tau=0.12)
     theta = f.pack(noise)
     ll = forward(theta, f.t, f.F6, f.Q6, f.gstart, f.use, f.camera, f.scale, f.z, f.H, f.basis,
                  f.x0, f._p0(), C, np.zeros(K), False, np.empty((1, 1)), np.empty((1, 1, 1)))
     # dense: x_0 ~ N(x0, P0); x_k = F_k x_{k-1} + w_k; z_j = H_j x_{k_j} + v_j (the blurs constant,
-    # the squashes a random walk; fast and slow correlated errors)
+    # the imaging parameters constant; fast and slow correlated errors)
     n = f.n
     var = np.repeat(np.asarray(noise.sigma) ** 2, 2)
     var[1::2] *= noise.anisotropy**2
@@ -146,8 +146,6 @@ def test_compiled_filter_likelihood_is_the_dense_gaussian() -> None:
         F[:6, :6], Q[:6, :6] = f.F6[i - 1], noise.q * f.Q6[i - 1]
         F[ie, ie], F[islow, islow] = phi, phis
         Q[ie, ie], Q[islow, islow] = (1 - phi**2) * var_e, (1 - phis**2) * var_s
-        sq = np.arange(6 + 5 * C, n)                                      # the squashes' random walk
-        Q[sq, sq] = noise.q_squash * (t[i] - t[i - 1])
         Fs.append(F)
         Qs.append(Q)
     # stacked state (K n): mean and covariance
@@ -187,7 +185,7 @@ def test_noise_search_recovers_the_slow_shape_error() -> None:
     k, cam = np.repeat(np.arange(K), C), np.tile(np.arange(C), K)
     J = len(k)
     truth = AttitudeNoise(sigma=(0.01, 0.015), anisotropy=1.5, fraction=0.5, tau=0.012, q=1e-6,
-                          q_squash=0.0, slow_fraction=0.4, slow_tau=0.2)
+                          slow_fraction=0.4, slow_tau=0.2)
     f = AttitudeFilter(t, k, cam, C, np.ones(J), np.zeros(6), np.tile([0.4, 1.0], (C, 1)), free=False)
     basis = np.array([[[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]] for a in rng.uniform(0, 6, J)])
     H = rng.normal(0, 1, (J, 2, 2))
@@ -206,7 +204,7 @@ def test_noise_search_recovers_the_slow_shape_error() -> None:
     z = np.einsum("jab,jb->ja", basis, err[k, cam])                 # E_j (errors), still disc at 0
     f.set_linearisation(z, H, np.zeros((J, 2, 2)), basis)
     est, _ = f.estimate_noise(AttitudeNoise(sigma=(0.02, 0.02), anisotropy=1.0, fraction=0.3,
-                                            tau=0.02, q=100.0, q_squash=0.0))
+                                            tau=0.02, q=100.0))
     assert 0.12 < est.slow_tau < 0.33, est
     assert abs(est.slow_fraction - truth.slow_fraction) < 0.15, est
     assert abs(est.fraction - truth.fraction) < 0.15 and 0.006 < est.tau < 0.025, est

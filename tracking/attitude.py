@@ -16,8 +16,8 @@ three steps:
    start the smoother.
 2. **Smoothing over time** (:mod:`tracking.attitude_filter`): a Kalman/RTS smoother of
    ``(phi, theta)`` with constant angular acceleration, every camera's shape vectors as
-   measurements, a correlated error per camera, and each camera's imaging parameters (a
-   constant blur, a slowly drifting squash) as states; all noise from the innovation
+   measurements, a fast and a slow correlated error per camera, and each camera's imaging parameters (a
+   constant blur and squash) as states; all noise from the innovation
    likelihood; relinearised about the smoothed attitude ``ROUNDS`` times. Detections whose
    shape is more than the gate (p = ``GATE_P``) from the smoothed prediction are dropped.
    Over time the flight's own motion carries the attitude through moments where one camera
@@ -145,8 +145,7 @@ class AttitudeResult:
             "noise": {"sigma_shape": dict(zip(names, map(float, self.noise.sigma), strict=True)),
                       "anisotropy": self.noise.anisotropy, "fraction": self.noise.fraction,
                       "tau_s": self.noise.tau, "slow_fraction": self.noise.slow_fraction,
-                      "slow_tau_s": self.noise.slow_tau, "q_rad2_s5": self.noise.q,
-                      "q_squash_per_s": self.noise.q_squash},
+                      "slow_tau_s": self.noise.slow_tau, "q_rad2_s5": self.noise.q},
             "noise_at_bounds": self.noise_at_bounds,
             "imaging": {n: {"blur_px2": float(v[0]), "blur_sigma_px2": float(e[0]),
                             "squash": float(v[1]), "squash_sigma": float(e[1])}
@@ -284,8 +283,7 @@ def estimate_attitude(cameras: list[Camera], t: np.ndarray, positions: np.ndarra
     imaging = np.tile([IMAGING_PRIOR[0][0], IMAGING_PRIOR[1][0]], (nc, 1))
     filt = AttitudeFilter(t, kk, cc, nc, scale, start, imaging, free=len(np.unique(cc)) >= 2)
     dt = filt.frame_interval()
-    noise = AttitudeNoise(sigma=(0.01,) * nc, anisotropy=1.5, fraction=0.3, tau=2 * dt, q=100.0,
-                          q_squash=1e-3 if filt.free else 0.0)
+    noise = AttitudeNoise(sigma=(0.01,) * nc, anisotropy=1.5, fraction=0.3, tau=2 * dt, q=100.0)
     hinv = None
     gate = chi2.ppf(1 - GATE_P, 2)
     # imaging parameters (and their std) of every detection at its time

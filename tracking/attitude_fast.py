@@ -4,10 +4,9 @@ One pass runs the Kalman filter of that module's state-space model for one row o
 parameters ``(log sigma_c..., log g, logit f, log tau, log q, logit f_s, log tau_s)``:
 
 * predict ``x = F x``, ``P = F P F^T + Q``, ``F = blockdiag(F_ca(dt), phi I, phi_s I, I)``,
-  ``Q = blockdiag(q Q_ca(dt), (1 - phi^2) Sigma_e, (1 - phi_s^2) Sigma_s, 0, q_kappa dt I)``,
+  ``Q = blockdiag(q Q_ca(dt), (1 - phi^2) Sigma_e, (1 - phi_s^2) Sigma_s, 0)``,
   ``phi = exp(-dt / tau)``, ``phi_s = exp(-dt / tau_s)`` (the fast and the slow correlated
-  errors; the blurs constant, the squashes a random walk where a last parameter
-  ``log q_kappa`` is given);
+  errors; the imaging parameters constant);
 * update with every kept detection of the time stacked: ``S = H P H^T + R``, the innovation
   ``y = z - H x``, ``x += P H^T S^-1 y``, ``P -= P H^T S^-1 H P``;
 * the innovation log-likelihood ``-1/2 (y^T S^-1 y + log det S + m log 2 pi)`` from the
@@ -68,8 +67,6 @@ def forward(theta, t, F6, Q6, gstart, use, camera, scale, z, H, basis, x0, p0, n
     q = math.exp(theta[nc + 3])
     fs = 1.0 / (1.0 + math.exp(-theta[nc + 4]))
     tau_s = math.exp(theta[nc + 5])
-    # the squashes' random walk (estimated imaging parameters only; absent: constant)
-    q_squash = math.exp(theta[nc + 6]) if theta.shape[0] > nc + 6 else 0.0
     var_e = np.empty(ne)
     var_s = np.empty(ne)
     var_w = np.empty(ne)
@@ -121,8 +118,6 @@ def forward(theta, t, F6, Q6, gstart, use, camera, scale, z, H, basis, x0, p0, n
             for i in range(ne):
                 P[6 + i, 6 + i] += (1.0 - phi * phi) * var_e[i]
                 P[6 + ne + i, 6 + ne + i] += (1.0 - phis * phis) * var_s[i]
-            for c in range(nc):
-                P[6 + 5 * nc + c, 6 + 5 * nc + c] += q_squash * (t[k] - t[k - 1])
         m = 0
         for j in range(gstart[k], gstart[k + 1]):
             if use[j]:

@@ -10,12 +10,12 @@ State (``n = 6 + 6 C`` for ``C`` cameras)::
 Motion: constant angular acceleration driven by white angular jerk of spectral density ``q``
 (rad^2/s^5), the position smoother's model in two axes (:func:`tracking.motion.transition_ca`).
 Each camera's imaging parameters, its blur ``b'`` and squash ``kappa``
-(:mod:`tracking.attitude_shape`), have the priors :data:`IMAGING_PRIOR`; the blur is constant,
-the squash a random walk of spectral density ``q_squash``: how the detector weights the disc's
-rim changes slowly with the background behind it and its pixel phase (on rendered footage by
-+-5 % over 0.1-0.3 s), which would otherwise be a slow error of how open the disc looks, i.e.
-of its roll. With two or more cameras the ellipses' directions fix the attitude and the squash
-follows; a single camera holds both imaging parameters.
+(:mod:`tracking.attitude_shape`), have the priors :data:`IMAGING_PRIOR` and are constant over
+the clip (how the detector weights the disc's rim also changes slowly with the background
+behind it and its pixel phase, by +-5 % over 0.1-0.3 s on rendered footage: that is the slow
+shape error below, a stationary process, not a drifting squash, which let the attitude wander
+with it). With two or more cameras the ellipses' directions fix the attitude and the imaging
+parameters follow; a single camera holds them.
 
 Measurement of detection ``j`` (camera ``c``, time ``k``): its shape vector
 ``w_j = h_j(a, b'_c, kappa_c) + s_j E_j (e_c + e'_c) + v_j`` with ``h_j`` the shape predicted
@@ -62,7 +62,6 @@ LOG_SIGMA = (np.log(1e-5), np.log(1.0))
 LOG_ANISOTROPY = (np.log(0.2), np.log(5.0))
 LOGIT_FRACTION = (-9.0, float(np.log(49.0)))   # f in [1.2e-4, 0.98]
 LOG_Q = (np.log(1e-6), np.log(1e8))
-LOG_Q_SQUASH = (np.log(1e-7), np.log(10.0))
 #: Longest correlation time of the fast shape errors, frame intervals (see the module docstring).
 TAU_MAX_FRAMES = 4.0
 #: Range of the slow shape errors' correlation time, s (capped at the clip's span).
@@ -77,8 +76,7 @@ class AttitudeNoise:
     camera's median ellipse size (dimensionless); ``anisotropy`` tangential over radial;
     ``slow_fraction`` the slow correlated share ``f_s`` of the variance, ``slow_tau`` its time
     constant (s); ``fraction`` the fast correlated share ``f`` of the rest, ``tau`` its time
-    constant (s); ``q`` the angular jerk's spectral density (rad^2/s^5); ``q_squash`` the
-    spectral density of the squashes' random walk (1/s; estimated imaging parameters only).
+    constant (s); ``q`` the angular jerk's spectral density (rad^2/s^5).
     """
 
     sigma: tuple[float, ...]
@@ -86,7 +84,6 @@ class AttitudeNoise:
     fraction: float = 0.3
     tau: float = 0.02
     q: float = 100.0
-    q_squash: float = 1e-3
     slow_fraction: float = 0.1
     slow_tau: float = 0.15
 
@@ -178,27 +175,25 @@ class AttitudeFilter:
     # ------------------------------------------------------------------ parameters
     def pack(self, noise: AttitudeNoise) -> np.ndarray:
         """Log parameters ``(log sigma_c..., log g, logit f, log tau, log q, logit f_s,
-        log tau_s[, log q_squash])`` (the last with estimated imaging parameters)."""
+        log tau_s)``."""
         f = min(max(noise.fraction, 1e-4), 0.98)
         fs = min(max(noise.slow_fraction, 1e-4), 0.98)
         out = [*np.log(noise.sigma), np.log(noise.anisotropy), np.log(f / (1 - f)),
                np.log(noise.tau), np.log(noise.q), np.log(fs / (1 - fs)), np.log(noise.slow_tau)]
-        return np.array(out + ([np.log(noise.q_squash)] if self.free else []))
+        return np.array(out)
 
     def unpack(self, theta: np.ndarray) -> AttitudeNoise:
         theta = np.asarray(theta, dtype=np.float64)
         c = self.nc
         return AttitudeNoise(tuple(np.exp(theta[:c])), float(np.exp(theta[c])),
                              float(1.0 / (1.0 + np.exp(-theta[c + 1]))), float(np.exp(theta[c + 2])),
-                             float(np.exp(theta[c + 3])),
-                             float(np.exp(theta[c + 6])) if self.free else 0.0,
-                             float(1.0 / (1.0 + np.exp(-theta[c + 4]))), float(np.exp(theta[c + 5])))
+                             float(np.exp(theta[c + 3])), float(1.0 / (1.0 + np.exp(-theta[c + 4]))),
+                             float(np.exp(theta[c + 5])))
 
     def names(self) -> list[str]:
         """Names of the log parameters (:meth:`pack`'s order), camera ``c`` as ``sigma_shape[c]``."""
         return ([f"sigma_shape[{c}]" for c in range(self.nc)]
-                + ["anisotropy", "fraction", "tau_s", "q_rad2_s5", "slow_fraction", "slow_tau_s"]
-                + (["q_squash_per_s"] if self.free else []))
+                + ["anisotropy", "fraction", "tau_s", "q_rad2_s5", "slow_fraction", "slow_tau_s"])
 
     def at_bounds(self, noise: AttitudeNoise) -> list[dict[str, float | str]]:
         """The parameters of ``noise`` within 1e-3 (in log) of their search bounds: ``{"parameter",
@@ -233,8 +228,6 @@ class AttitudeFilter:
                                    LOGIT_FRACTION[0], lo_slow]
         hi = [LOG_SIGMA[1]] * c + [LOG_ANISOTROPY[1], LOGIT_FRACTION[1], hi_tau, LOG_Q[1],
                                    LOGIT_FRACTION[1], float(np.log(hi_slow))]
-        if self.free:
-            lo, hi = lo + [LOG_Q_SQUASH[0]], hi + [LOG_Q_SQUASH[1]]
         return np.array(lo), np.array(hi)
 
     # ------------------------------------------------------------------ filter
@@ -267,7 +260,6 @@ class AttitudeFilter:
         m = n if self.free else self.istatic
         ie = np.arange(6, 6 + 2 * nc)
         islow = ie + 2 * nc
-        isq = np.arange(self.istatic + nc, n) if self.free else np.arange(0)
         var = np.repeat(np.asarray(noise.sigma) ** 2, 2)
         var[1::2] *= noise.anisotropy**2
         var_e = var * (1.0 - noise.slow_fraction) * noise.fraction
@@ -285,7 +277,6 @@ class AttitudeFilter:
             Q[:6, :6] = noise.q * self.Q6[k]
             Q[ie, ie] = (1.0 - phi**2) * var_e
             Q[islow, islow] = (1.0 - phis**2) * var_s
-            Q[isq, isq] = noise.q_squash * dt
             Pk = Ps[k, :m, :m]
             FP = F @ Pk
             Pp = FP @ F.T + Q
