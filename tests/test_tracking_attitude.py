@@ -9,6 +9,7 @@ measurements stacked for the compiled filter's likelihood; and the render's ``tr
 from __future__ import annotations
 
 import csv
+import dataclasses
 import shutil
 import subprocess
 from pathlib import Path
@@ -23,7 +24,7 @@ from inference import TrackData
 from synthetic_video import render_throw, single_rig, stereo_rig
 from synthetic_video.disc_image import pixel_truth
 from tracking import Track, track
-from tracking.attitude import mirror_angles
+from tracking.attitude import attitude_noise_warning, mirror_angles
 from tracking.attitude_fast import forward
 from tracking.attitude_filter import AttitudeFilter, AttitudeNoise
 from tracking.attitude_shape import ShapeModel, disc_normal, measured_shape, normal_angles, shape_vector
@@ -210,6 +211,11 @@ def test_noise_search_recovers_the_slow_shape_error() -> None:
     assert abs(est.fraction - truth.fraction) < 0.15 and 0.006 < est.tau < 0.025, est
     np.testing.assert_allclose(est.sigma, truth.sigma, rtol=0.15)
     assert est.anisotropy == pytest.approx(truth.anisotropy, rel=0.1)
+    # inside its range nothing is named; the slow time constant at its edge is, in the warning too
+    assert f.at_bounds(est) == []
+    edge = f.at_bounds(dataclasses.replace(est, slow_tau=0.5))
+    assert [(b["parameter"], b["side"]) for b in edge] == [("slow_tau_s", "upper")]
+    assert "slow_tau_s 0.5 at its upper bound" in attitude_noise_warning(edge)["message"]
 
 
 # ---------------------------------------------------------------- rendered footage

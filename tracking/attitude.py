@@ -161,7 +161,7 @@ def attitude_noise_warning(bounds: list[dict[str, Any]]) -> dict[str, Any]:
     """The ``attitude_noise_at_bound`` warning (:func:`tracking.report.warning`) of an attitude
     noise search that stopped at the edge of its range (``bounds`` as
     :attr:`AttitudeResult.noise_at_bounds`)."""
-    text = "; ".join(f"{b['parameter']} at its {b['bound']} bound ({b['value']:.3g})" for b in bounds)
+    text = "; ".join(f"{b['parameter']} {b['value']:.3g} at its {b['side']} bound" for b in bounds)
     return warning("attitude_noise_at_bound",
                    f"the attitude's noise fit stopped at the edge of its range: {text}: the shape "
                    "noise model does not explain the ellipses (check the detections); the "

@@ -66,6 +66,9 @@ LOG_Q = (np.log(1e-6), np.log(1e8))
 TAU_MAX_FRAMES = 4.0
 #: Range of the slow shape errors' correlation time, s (capped at the clip's span).
 SLOW_TAU_S = (0.05, 0.5)
+#: (parameter, side) of bounds that are no sign of trouble (:meth:`AttitudeFilter.at_bounds`).
+QUIET_BOUNDS = {("tau_s", "lower"), ("tau_s", "upper"), ("fraction", "lower"), ("fraction", "upper"),
+                ("slow_fraction", "lower"), ("q_rad2_s5", "lower")}
 
 
 @dataclass(frozen=True)
@@ -195,26 +198,29 @@ class AttitudeFilter:
         return ([f"sigma_shape[{c}]" for c in range(self.nc)]
                 + ["anisotropy", "fraction", "tau_s", "q_rad2_s5", "slow_fraction", "slow_tau_s"])
 
-    def at_bounds(self, noise: AttitudeNoise) -> list[dict[str, float | str]]:
-        """The parameters of ``noise`` within 1e-3 (in log) of their search bounds: ``{"parameter",
-        "value", "bound": "lower"|"upper"}`` (the noise model could not explain the shapes inside
-        its range there; :func:`tracking.checks.track_warnings` likewise for the positions).
-        A correlated share at its lower bound is no such failure (that error is absent), and the
-        time constant of an absent share is not named either."""
+    def at_bounds(self, noise: AttitudeNoise, *, tol: float = 1e-2) -> list[dict[str, float | str]]:
+        """The parameters of ``noise`` on a bound that signals trouble (within ``tol`` in log, as
+        :func:`tracking.noise_fit.at_bounds` for the positions): ``{"parameter", "value",
+        "bound", "side"}`` (``side`` ``"lower"`` or ``"upper"``). Not named (:data:`QUIET_BOUNDS`):
+        the fast time constant at either end, a correlated share at its lower end (that error is
+        absent) and the fast one at its upper end (no white noise beside it), the angular jerk at
+        its lower end (a steady attitude), and the slow time constant of an absent slow share."""
         lo, hi = self.bounds()
         th = self.pack(noise)
-        value = {"fraction": noise.fraction, "slow_fraction": noise.slow_fraction}
-        absent = {"fraction": "tau_s", "slow_fraction": "slow_tau_s"}
-        skip = {absent[k] for k, v in value.items() if v < 1e-3}
-        out = []
-        for i, name in enumerate(self.names()):
-            for side, b in (("lower", lo[i]), ("upper", hi[i])):
-                if (name in value and side == "lower") or name in skip:
-                    continue
-                if abs(th[i] - b) < 1e-3 and hi[i] - lo[i] > 1e-3:
-                    out.append({"parameter": name, "bound": side,
-                                "value": float(value.get(name, np.exp(th[i])))})
+        quiet = QUIET_BOUNDS | ({("slow_tau_s", "lower"), ("slow_tau_s", "upper")}
+                                if noise.slow_fraction < 1e-3 else set())
+        out: list[dict[str, float | str]] = []
+        for name, x, a, b in zip(self.names(), th, lo, hi, strict=True):
+            for side, edge in (("lower", a), ("upper", b)):
+                if abs(x - edge) <= tol and b - a > tol and (name, side) not in quiet:
+                    out.append({"parameter": name, "value": self._natural(name, x),
+                                "bound": self._natural(name, edge), "side": side})
         return out
+
+    @staticmethod
+    def _natural(name: str, x: float) -> float:
+        """A searched log (or logit, for the shares) parameter in its natural units."""
+        return float(1.0 / (1.0 + np.exp(-x)) if name.endswith("fraction") else np.exp(x))
 
     def bounds(self) -> tuple[np.ndarray, np.ndarray]:
         c = self.nc
