@@ -68,7 +68,7 @@ TAU_MAX_FRAMES = 4.0
 SLOW_TAU_S = (0.05, 0.5)
 #: (parameter, side) of bounds that are no sign of trouble (:meth:`AttitudeFilter.at_bounds`).
 QUIET_BOUNDS = {("tau_s", "lower"), ("tau_s", "upper"), ("fraction", "lower"), ("fraction", "upper"),
-                ("slow_fraction", "lower"), ("q_rad2_s5", "lower")}
+                ("slow_fraction", "lower"), ("slow_tau_s", "lower"), ("q_rad2_s5", "lower")}
 
 
 @dataclass(frozen=True)
@@ -202,9 +202,12 @@ class AttitudeFilter:
         """The parameters of ``noise`` on a bound that signals trouble (within ``tol`` in log, as
         :func:`tracking.noise_fit.at_bounds` for the positions): ``{"parameter", "value",
         "bound", "side"}`` (``side`` ``"lower"`` or ``"upper"``). Not named (:data:`QUIET_BOUNDS`):
-        the fast time constant at either end, a correlated share at its lower end (that error is
-        absent) and the fast one at its upper end (no white noise beside it), the angular jerk at
-        its lower end (a steady attitude), and the slow time constant of an absent slow share."""
+        the fast time constant at either end, the slow one at its lower end (where it meets the
+        fast range), a correlated share at its lower end (that error is absent) and the fast one
+        at its upper end (no white noise beside it), the angular jerk at its lower end (a steady
+        attitude), and the slow time constant of an absent slow share. Named: the slow time
+        constant at its upper end (an error slower than the range, nearly a bias of the clip),
+        the slow share at its upper end, the per-camera sigmas and the anisotropy at either."""
         lo, hi = self.bounds()
         th = self.pack(noise)
         quiet = QUIET_BOUNDS | ({("slow_tau_s", "lower"), ("slow_tau_s", "upper")}
