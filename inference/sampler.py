@@ -221,7 +221,8 @@ def _tau(sampler: emcee.EnsembleSampler) -> np.ndarray:
 def not_converged_message(steps: int, tau: np.ndarray) -> str:
     """The warning of a chain that did not converge after ``steps`` steps (tau per parameter)."""
     return (f"emcee chain not converged after {steps} steps (tau = "
-            f"{np.array2string(np.asarray(tau), precision=1)}; need > 50 tau and a stable tau); "
+            f"{np.array2string(np.asarray(tau), precision=1, max_line_width=10**6)}; need > 50 tau "
+            "and a stable tau); "
             "run longer (steps / max_steps)")
 
 
