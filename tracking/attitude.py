@@ -42,6 +42,8 @@ from typing import Any
 import numpy as np
 from scipy.stats import chi2
 
+from dynamics.userwarnings import warning
+
 from .attitude_filter import IMAGING_PRIOR, AttitudeFilter, AttitudeNoise
 from .attitude_shape import (
     ShapeModel,
@@ -53,7 +55,6 @@ from .attitude_shape import (
 )
 from .camera import Camera
 from .disc_centroid import candidate_normals, choose_normals, ellipse_moments
-from .report import warning
 
 #: Relinearisations of the smoother, each with its noise estimated again (the attitude moves by
 #: << its sigma after the second; estimating the noise only in the first and last rounds left
@@ -158,7 +159,7 @@ class AttitudeResult:
 
 
 def attitude_noise_warning(bounds: list[dict[str, Any]]) -> dict[str, Any]:
-    """The ``attitude_noise_at_bound`` warning (:func:`tracking.report.warning`) of an attitude
+    """The ``attitude_noise_at_bound`` warning (:func:`dynamics.userwarnings.warning`) of an attitude
     noise search that stopped at the edge of its range (``bounds`` as
     :attr:`AttitudeResult.noise_at_bounds`)."""
     text = "; ".join(f"{b['parameter']} {b['value']:.3g} at its {b['side']} bound" for b in bounds)
