@@ -9,6 +9,7 @@ measurements stacked for the compiled filter's likelihood; and the render's ``tr
 from __future__ import annotations
 
 import csv
+import dataclasses
 import shutil
 import subprocess
 from pathlib import Path
@@ -23,7 +24,7 @@ from inference import TrackData
 from synthetic_video import render_throw, single_rig, stereo_rig
 from synthetic_video.disc_image import pixel_truth
 from tracking import Track, track
-from tracking.attitude import mirror_angles
+from tracking.attitude import attitude_noise_warning, mirror_angles
 from tracking.attitude_fast import forward
 from tracking.attitude_filter import AttitudeFilter, AttitudeNoise
 from tracking.attitude_shape import ShapeModel, disc_normal, measured_shape, normal_angles, shape_vector
@@ -123,26 +124,29 @@ def test_compiled_filter_likelihood_is_the_dense_gaussian() -> None:
     f.set_linearisation(rng.normal(0, 0.05, (J, 2)), rng.normal(0, 1, (J, 2, 2)),
                         rng.normal(0, 0.02, (J, 2, 2)), basis)
     noise = AttitudeNoise(sigma=(0.01, 0.02), anisotropy=1.7, fraction=0.4, tau=0.015, q=50.0,
-                          q_squash=0.02)
+                          slow_fraction=0.3, slow_tau=0.12)
     theta = f.pack(noise)
     ll = forward(theta, f.t, f.F6, f.Q6, f.gstart, f.use, f.camera, f.scale, f.z, f.H, f.basis,
                  f.x0, f._p0(), C, np.zeros(K), False, np.empty((1, 1)), np.empty((1, 1, 1)))
     # dense: x_0 ~ N(x0, P0); x_k = F_k x_{k-1} + w_k; z_j = H_j x_{k_j} + v_j (the blurs constant,
-    # the squashes a random walk)
+    # the imaging parameters constant; fast and slow correlated errors)
     n = f.n
-    var_e = np.repeat(np.asarray(noise.sigma) ** 2, 2) * noise.fraction
-    var_e[1::2] *= noise.anisotropy**2
+    var = np.repeat(np.asarray(noise.sigma) ** 2, 2)
+    var[1::2] *= noise.anisotropy**2
+    var_e = var * (1 - noise.slow_fraction) * noise.fraction
+    var_s = var * noise.slow_fraction
+    ie, islow = np.arange(6, 6 + 2 * C), np.arange(6 + 2 * C, 6 + 4 * C)
     P0 = np.diag(f._p0())
-    P0[6:6 + 2 * C, 6:6 + 2 * C] = np.diag(var_e)
+    P0[ie, ie] = var_e
+    P0[islow, islow] = var_s
     Fs, Qs = [], []
     for i in range(1, K):
         F, Q = np.eye(n), np.zeros((n, n))
         phi = np.exp(-(t[i] - t[i - 1]) / noise.tau)
+        phis = np.exp(-(t[i] - t[i - 1]) / noise.slow_tau)
         F[:6, :6], Q[:6, :6] = f.F6[i - 1], noise.q * f.Q6[i - 1]
-        F[np.arange(6, 6 + 2 * C), np.arange(6, 6 + 2 * C)] = phi
-        Q[6:6 + 2 * C, 6:6 + 2 * C] = np.diag((1 - phi**2) * var_e)
-        sq = np.arange(6 + 3 * C, n)                                      # the squashes' random walk
-        Q[sq, sq] = noise.q_squash * (t[i] - t[i - 1])
+        F[ie, ie], F[islow, islow] = phi, phis
+        Q[ie, ie], Q[islow, islow] = (1 - phi**2) * var_e, (1 - phis**2) * var_s
         Fs.append(F)
         Qs.append(Q)
     # stacked state (K n): mean and covariance
@@ -163,12 +167,55 @@ def test_compiled_filter_likelihood_is_the_dense_gaussian() -> None:
     R = np.zeros((2 * J, 2 * J))
     for j in range(J):
         Hs[2 * j:2 * j + 2, k[j] * n:(k[j] + 1) * n] = f.H[j]
-        v = (1 - noise.fraction) * (noise.sigma[cam[j]] * scale[j]) ** 2 * np.array([1, noise.anisotropy**2])
+        v = ((1 - noise.slow_fraction) * (1 - noise.fraction) * (noise.sigma[cam[j]] * scale[j]) ** 2
+             * np.array([1, noise.anisotropy**2]))
         R[2 * j:2 * j + 2, 2 * j:2 * j + 2] = basis[j] @ np.diag(v) @ basis[j].T
     S = Hs @ Sx @ Hs.T + R
     r = f.z.reshape(-1) - Hs @ mx
     dense = -0.5 * (r @ np.linalg.solve(S, r) + np.linalg.slogdet(S)[1] + len(r) * np.log(2 * np.pi))
     assert ll == pytest.approx(dense, rel=1e-9, abs=1e-8)
+
+
+def test_noise_search_recovers_the_slow_shape_error() -> None:
+    """Shapes of a still disc from two cameras with white, fast (12 ms) and slow (0.2 s)
+    Gauss-Markov errors drawn from their recursions: the innovation-likelihood search finds the
+    slow share and time constant, and the fast ones."""
+    rng = np.random.default_rng(11)
+    C, K = 2, 480
+    t = np.arange(K) / 120.0
+    k, cam = np.repeat(np.arange(K), C), np.tile(np.arange(C), K)
+    J = len(k)
+    truth = AttitudeNoise(sigma=(0.01, 0.015), anisotropy=1.5, fraction=0.5, tau=0.012, q=1e-6,
+                          slow_fraction=0.4, slow_tau=0.2)
+    f = AttitudeFilter(t, k, cam, C, np.ones(J), np.zeros(6), np.tile([0.4, 1.0], (C, 1)), free=False)
+    basis = np.array([[[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]] for a in rng.uniform(0, 6, J)])
+    H = rng.normal(0, 1, (J, 2, 2))
+    # per camera and component: sigma^2 diag(1, g^2) split white / fast / slow
+    var = (np.array(truth.sigma)[:, None] * np.array([1.0, truth.anisotropy])) ** 2     # (C, 2)
+    shares = {"white": (1 - truth.slow_fraction) * (1 - truth.fraction),
+              "fast": (1 - truth.slow_fraction) * truth.fraction, "slow": truth.slow_fraction}
+    err = np.sqrt(shares["white"] * var) * rng.standard_normal((K, C, 2))
+    for name, tau in (("fast", truth.tau), ("slow", truth.slow_tau)):
+        phi = np.exp(-1 / 120.0 / tau)
+        e = np.zeros((K, C, 2))
+        e[0] = rng.standard_normal((C, 2))
+        for i in range(1, K):
+            e[i] = phi * e[i - 1] + np.sqrt(1 - phi**2) * rng.standard_normal((C, 2))
+        err += np.sqrt(shares[name] * var) * e
+    z = np.einsum("jab,jb->ja", basis, err[k, cam])                 # E_j (errors), still disc at 0
+    f.set_linearisation(z, H, np.zeros((J, 2, 2)), basis)
+    est, _ = f.estimate_noise(AttitudeNoise(sigma=(0.02, 0.02), anisotropy=1.0, fraction=0.3,
+                                            tau=0.02, q=100.0))
+    assert 0.12 < est.slow_tau < 0.33, est
+    assert abs(est.slow_fraction - truth.slow_fraction) < 0.15, est
+    assert abs(est.fraction - truth.fraction) < 0.15 and 0.006 < est.tau < 0.025, est
+    np.testing.assert_allclose(est.sigma, truth.sigma, rtol=0.15)
+    assert est.anisotropy == pytest.approx(truth.anisotropy, rel=0.1)
+    # inside its range nothing is named; the slow time constant at its edge is, in the warning too
+    assert f.at_bounds(est) == []
+    edge = f.at_bounds(dataclasses.replace(est, slow_tau=0.5))
+    assert [(b["parameter"], b["side"]) for b in edge] == [("slow_tau_s", "upper")]
+    assert "slow_tau_s 0.5 at its upper bound" in attitude_noise_warning(edge)["message"]
 
 
 # ---------------------------------------------------------------- rendered footage

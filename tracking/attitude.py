@@ -16,8 +16,8 @@ three steps:
    start the smoother.
 2. **Smoothing over time** (:mod:`tracking.attitude_filter`): a Kalman/RTS smoother of
    ``(phi, theta)`` with constant angular acceleration, every camera's shape vectors as
-   measurements, a correlated error per camera, and each camera's imaging parameters (a
-   constant blur, a slowly drifting squash) as states; all noise from the innovation
+   measurements, a fast and a slow correlated error per camera, and each camera's imaging parameters (a
+   constant blur and squash) as states; all noise from the innovation
    likelihood; relinearised about the smoothed attitude ``ROUNDS`` times. Detections whose
    shape is more than the gate (p = ``GATE_P``) from the smoothed prediction are dropped.
    Over time the flight's own motion carries the attitude through moments where one camera
@@ -36,11 +36,13 @@ as errors common to the clip (:func:`_with_mirror`; ``docs/attitude.md``).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 from scipy.stats import chi2
+
+from dynamics.userwarnings import warning
 
 from .attitude_filter import IMAGING_PRIOR, AttitudeFilter, AttitudeNoise
 from .attitude_shape import (
@@ -105,6 +107,9 @@ class AttitudeResult:
         (one sigma of each held imaging parameter on each branch, weighted, and the spread
         between the branches, :func:`_with_mirror`), which ``raw_cov`` (and ``cov``, likewise)
         includes as ``sum_r c_r c_r^T``; None with two or more cameras.
+    noise_at_bounds : list of dict
+        The noise parameters the search left at an edge of their range
+        (:meth:`tracking.attitude_filter.AttitudeFilter.at_bounds`).
     """
 
     t: np.ndarray
@@ -120,6 +125,7 @@ class AttitudeResult:
     used: np.ndarray
     loglik: float
     common: np.ndarray | None = None
+    noise_at_bounds: list[dict[str, Any]] = field(default_factory=list)
 
     @property
     def sigma(self) -> np.ndarray:
@@ -139,8 +145,9 @@ class AttitudeResult:
             "detections_used": int(self.used.sum()), "detections_dropped": int((~self.used).sum()),
             "noise": {"sigma_shape": dict(zip(names, map(float, self.noise.sigma), strict=True)),
                       "anisotropy": self.noise.anisotropy, "fraction": self.noise.fraction,
-                      "tau_s": self.noise.tau, "q_rad2_s5": self.noise.q,
-                      "q_squash_per_s": self.noise.q_squash},
+                      "tau_s": self.noise.tau, "slow_fraction": self.noise.slow_fraction,
+                      "slow_tau_s": self.noise.slow_tau, "q_rad2_s5": self.noise.q},
+            "noise_at_bounds": self.noise_at_bounds,
             "imaging": {n: {"blur_px2": float(v[0]), "blur_sigma_px2": float(e[0]),
                             "squash": float(v[1]), "squash_sigma": float(e[1])}
                         for n, v, e in zip(names, self.imaging, self.imaging_sigma, strict=True)},
@@ -149,6 +156,17 @@ class AttitudeResult:
             "median_raw_sigma_deg": {"phi": float(np.median(deg[:, 0])) if len(deg) else None,
                                      "theta": float(np.median(deg[:, 1])) if len(deg) else None},
         }
+
+
+def attitude_noise_warning(bounds: list[dict[str, Any]]) -> dict[str, Any]:
+    """The ``attitude_noise_at_bound`` warning (:func:`dynamics.userwarnings.warning`) of an attitude
+    noise search that stopped at the edge of its range (``bounds`` as
+    :attr:`AttitudeResult.noise_at_bounds`)."""
+    text = "; ".join(f"{b['parameter']} {b['value']:.3g} at its {b['side']} bound" for b in bounds)
+    return warning("attitude_noise_at_bound",
+                   f"the attitude's noise fit stopped at the edge of its range: {text}: the shape "
+                   "noise model does not explain the ellipses (check the detections); the "
+                   "attitude's sigma may be wrong", parameters=bounds)
 
 
 def _without_blur(M_px: np.ndarray, blur: np.ndarray | float) -> np.ndarray:
@@ -266,8 +284,7 @@ def estimate_attitude(cameras: list[Camera], t: np.ndarray, positions: np.ndarra
     imaging = np.tile([IMAGING_PRIOR[0][0], IMAGING_PRIOR[1][0]], (nc, 1))
     filt = AttitudeFilter(t, kk, cc, nc, scale, start, imaging, free=len(np.unique(cc)) >= 2)
     dt = filt.frame_interval()
-    noise = AttitudeNoise(sigma=(0.01,) * nc, anisotropy=1.5, fraction=0.3, tau=2 * dt, q=100.0,
-                          q_squash=1e-3 if filt.free else 0.0)
+    noise = AttitudeNoise(sigma=(0.01,) * nc, anisotropy=1.5, fraction=0.3, tau=2 * dt, q=100.0)
     hinv = None
     gate = chi2.ppf(1 - GATE_P, 2)
     # imaging parameters (and their std) of every detection at its time
@@ -329,7 +346,8 @@ def estimate_attitude(cameras: list[Camera], t: np.ndarray, positions: np.ndarra
     used[order] = filt.use
     return AttitudeResult(t=t.copy(), angles=ref, cov=cov, raw_t=t[groups], raw_angles=raw_angles,
                           raw_cov=raw_cov, raw_group=groups, noise=noise, imaging=imaging,
-                          imaging_sigma=imaging_sigma, used=used, loglik=ll, common=common)
+                          imaging_sigma=imaging_sigma, used=used, loglik=ll, common=common,
+                          noise_at_bounds=filt.at_bounds(noise))
 
 
 def _linearise(filt: AttitudeFilter, model: ShapeModel, w: np.ndarray, ref: np.ndarray,
