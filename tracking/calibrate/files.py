@@ -17,8 +17,9 @@ from typing import Any
 
 import numpy as np
 
+from dynamics.userwarnings import warning
+
 from ..camera import Camera
-from ..report import warning
 from .covariance import field_std, image_grid
 from .pose import HEIGHT_M, projection_std_px, seen_volume
 
