@@ -44,3 +44,19 @@ def test_gated_measurements_do_not_count_and_one_camera_has_no_stretches():
     assert s["samples"] == 15 and np.isclose(s["t_start"], 10 / FPS)
     sm1, res1 = _case({0: t})
     assert single_view_stretches(sm1, res1) == []
+
+
+def test_shared_with_another_at_mixed_frame_rates():
+    """A 240 fps camera beside a 120 fps one: every second 240 fps sample coincides with a 120 fps
+    one, the others lie half a 120 fps frame from one (within 0.75 frames: shared); a stretch
+    where the 120 fps camera has nothing is not."""
+    from tracking.checks import shared_with_another
+
+    t0 = np.arange(48) / 240.0
+    t1 = np.arange(12) / 120.0  # up to 0.092 s; cam0 runs on to 0.196 s
+    t = np.concatenate([t0, t1])
+    cam = np.array([0] * len(t0) + [1] * len(t1))
+    shared = shared_with_another(t, cam, 120.0)
+    assert shared[len(t0):].all()
+    late = t0 > t1[-1] + 0.75 / 120.0
+    assert not shared[:len(t0)][late].any() and shared[:len(t0)][~late].all()

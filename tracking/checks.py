@@ -46,6 +46,8 @@ NEES_OUTSIDE_MAX = 0.15
 REPROJECTION_RATIO_MAX = 2.0
 #: longest stretch of a multi-camera track seen by one camera alone without a warning, s
 SINGLE_VIEW_MAX_S = 0.1
+#: two cameras' measurements this many frame intervals apart or less are of one time
+SHARED_FRAMES = 0.75
 
 _PARAMETER_TEXT = {"sigma_px": "white pixel noise", "q": "jerk density",
                    "sigma_bias": "correlated pixel error", "sigma_size": "size noise",
@@ -83,10 +85,29 @@ def reprojection_ratio(sm: TrackSmoother, res: SmoothResult) -> float:
     return float(np.sqrt(np.mean(np.square(r)))) if r else float("nan")
 
 
+def shared_with_another(t: np.ndarray, camera: np.ndarray, fps: float) -> np.ndarray:
+    """For each measurement (time ``t``, s; ``camera`` any label), whether another camera has one
+    within :data:`SHARED_FRAMES` frame intervals (``fps``: the slowest camera's rate): the two
+    are of one time (unsynchronised cameras are at most half a frame apart)."""
+    t, camera = np.asarray(t, dtype=np.float64), np.asarray(camera)
+    tol = SHARED_FRAMES / fps
+    out = np.zeros(len(t), bool)
+    for c in np.unique(camera):
+        mine = camera == c
+        other = np.sort(t[~mine])
+        if not len(other):
+            continue
+        k = np.searchsorted(other, t[mine])
+        before = np.abs(t[mine] - other[np.clip(k - 1, 0, len(other) - 1)])
+        after = np.abs(other[np.clip(k, 0, len(other) - 1)] - t[mine])
+        out[mine] = np.minimum(before, after) <= tol
+    return out
+
+
 def single_view_stretches(sm: TrackSmoother, res: SmoothResult) -> list[dict[str, Any]]:
     """Stretches of a multi-camera track where one camera alone measured the disc.
 
-    A kept measurement is *shared* if another camera has a kept measurement within 1.5 frame
+    A kept measurement is *shared* if another camera has a kept measurement within 0.75 frame
     intervals of it (unsynchronised cameras included); a stretch is a run of consecutive kept
     measurement times with none shared. Returns one dict per stretch, in time order:
     ``{"camera", "t_start", "t_end", "seconds", "samples"}`` (times in s of flight); empty
@@ -98,10 +119,9 @@ def single_view_stretches(sm: TrackSmoother, res: SmoothResult) -> list[dict[str
             for o, u in zip(g, used, strict=True) if u]
     if not kept:
         return []
-    tol = 0.75 / min(c.fps for c in sm.cameras)  # unsynchronised: at most half a frame apart
     t = np.array([k[0] for k in kept])
     cam = np.array([k[1] for k in kept])
-    shared = np.array([np.any((np.abs(t - ti) <= tol) & (cam != ci)) for ti, ci in kept])
+    shared = shared_with_another(t, cam, min(c.fps for c in sm.cameras))
     times = np.unique(t)
     alone = np.array([not np.any(shared[t == ti]) for ti in times])
     out: list[dict[str, Any]] = []

@@ -21,7 +21,7 @@ import numpy as np
 from dynamics.userwarnings import warning
 
 from .attitude import attitude_noise_warning, track_attitude
-from .checks import track_warnings
+from .checks import shared_with_another, track_warnings
 from .detect_video import camera_shake, deblurred_axes, detect_video, direction_of
 from .disc_centroid import perspective_offsets
 from .noise_fit import SIGMA_RIG_RANGE, fit_noise
@@ -219,12 +219,10 @@ def smooth_measurements(meas: list[Measurement], rig: Rig, *,
 
 
 def shares_a_time(meas: list[Measurement], rig: Rig) -> bool:
-    """True if two cameras' measurements lie within 0.75 frame intervals of each other somewhere
-    (unsynchronised cameras are at most half a frame apart; ``tracking.checks`` counts a time
-    seen by two the same way)."""
-    tol = 0.75 / min(c.fps for c in rig)
-    times = sorted((m.t, m.camera) for m in meas)
-    return any(b[0] - a[0] <= tol and a[1] != b[1] for a, b in zip(times, times[1:], strict=False))
+    """True if two cameras measured the disc at one time somewhere
+    (:func:`tracking.checks.shared_with_another`)."""
+    return bool(np.any(shared_with_another([m.t for m in meas], [m.camera for m in meas],
+                                           min(c.fps for c in rig))))
 
 
 def one_camera_fallback(meas: list[Measurement], rig: Rig, *, size_systematic: float,
