@@ -122,8 +122,8 @@ def single_view_stretches(sm: TrackSmoother, res: SmoothResult) -> list[dict[str
     t = np.array([k[0] for k in kept])
     cam = np.array([k[1] for k in kept])
     shared = shared_with_another(t, cam, min(c.fps for c in sm.cameras))
-    times = np.unique(t)
-    alone = np.array([not np.any(shared[t == ti]) for ti in times])
+    times, at = np.unique(t, return_inverse=True)
+    alone = np.bincount(at, weights=shared, minlength=len(times)) == 0  # no time of it shared
     out: list[dict[str, Any]] = []
     k = 0
     while k < len(times):
