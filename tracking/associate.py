@@ -70,6 +70,8 @@ KEY_DETECTIONS = 5  # detections whose median own colour is the colour key
 SEARCH_MISSES = 1  # frames a search hypothesis may go without a blob (the disc unmeasured)
 JUNK_FRAMES = 12  # frames a place where something failed to fly is measured last
 JUNK_PX = 6.0  # px: the least radius of such a place
+KEY_BRIDGE_PX = 11  # px: the last keyed look closes its outline over gaps this wide (a thin
+# disc in front of the thrower's forearm, where the background model's envelope is wide)
 
 
 @functools.lru_cache(maxsize=64)
@@ -376,14 +378,14 @@ class DiscAssociator:
         self._last_frame = (index, t)
 
     def _blobs(self, fg: Foreground, box, *, size_range=None, sensitivity: float = 1.0,
-               split: bool = False, key=None) -> list[Blob]:
+               split: bool = False, key=None, bridge: int = 0) -> list[Blob]:
         """Measured blobs in ``box`` within the per-frame budget, border blobs left out."""
         if self._budget <= 0:
             self.result.skipped_candidates += 1
             return []
         lo, hi = size_range or self.size_range
         blobs = measure_blobs(fg, box, min_major=lo, max_major=hi, max_blobs=self._budget,
-                              sensitivity=sensitivity, split=split, key=key)
+                              sensitivity=sensitivity, split=split, key=key, bridge=bridge)
         self._budget -= len(blobs)
         good = [b for b in blobs if not b.touches_border]
         self.result.rejected_blobs += len(blobs) - len(good)
@@ -423,14 +425,19 @@ class DiscAssociator:
         ref = h.major
         size = (ref * math.exp(-SIZE_TOL), ref * math.exp(SIZE_TOL)) if math.isfinite(ref) else None
         key = h.chroma()
-        passes = [(1.0, None), (LOCKED_SENSITIVITY, None)] + ([(LOCKED_SENSITIVITY, key)] if key else [])
-        for n, (sensitivity, k) in enumerate(passes):
+        passes = [(1.0, None, 0), (LOCKED_SENSITIVITY, None, 0)]
+        if key:
+            passes.append((LOCKED_SENSITIVITY, key, 0))
+            passes.append((LOCKED_SENSITIVITY, key, KEY_BRIDGE_PX))
+        for n, (sensitivity, k, bridge) in enumerate(passes):
             # a faint disc (its contrast near the threshold) is looked for again with lower
             # thresholds: in the small region where it is expected, a few false pixels are
-            # harmless; then by its learned colour alone (beside a hand of another colour).
-            # These second looks take only a blob inside the gate and close to the track's size
+            # harmless; then by its learned colour alone (beside a hand of another colour),
+            # last with the keyed outline closed over gaps of KEY_BRIDGE_PX (the disc cut in
+            # two in front of the thrower's forearm). These second looks take only a blob
+            # inside the gate and close to the track's size
             blobs = self._blobs(fg, box_around(u, v, half), size_range=size,
-                                sensitivity=sensitivity, split=True, key=k)
+                                sensitivity=sensitivity, split=True, key=k, bridge=bridge)
             if n:
                 blobs = [b for b in blobs if h.size_ok(b, tol=FALLBACK_SIZE_TOL)]
             best = self._choose(h, blobs, manoeuvre=manoeuvre and n == 0)

@@ -102,7 +102,7 @@ class Blob:
 def measure_blobs(fg: Foreground, box: tuple[int, int, int, int], *, min_major: float = 3.0,
                   max_major: float = 1e9, max_blobs: int | None = None,
                   sensitivity: float = 1.0, split: bool = False,
-                  key: tuple[float, float, float] | None = None) -> list[Blob]:
+                  key: tuple[float, float, float] | None = None, bridge: int = 0) -> list[Blob]:
     """Find and measure the ellipse-like blobs inside a full-resolution box.
 
     Parameters
@@ -128,6 +128,11 @@ def measure_blobs(fg: Foreground, box: tuple[int, int, int, int], *, min_major: 
         and measure only the foreground that is a mix of that colour and the background
         (:func:`key_coverage`; the disc among a hand and a sleeve of other colours), its
         centre and axes from that coverage alone (``Blob.keyed``).
+    bridge : int
+        With ``key``: close the keyed outline with a ``bridge`` x ``bridge`` px square (0 or
+        up to 3: the usual 3 px), joining the pieces of a thin disc cut where it passes in
+        front of something the background model saw move (the thrower's forearm: there the
+        model's envelope is wide and the disc's pixels are not foreground).
 
     Returns
     -------
@@ -151,6 +156,8 @@ def measure_blobs(fg: Foreground, box: tuple[int, int, int, int], *, min_major: 
         colour = colour & (cover >= KEY_MIN_COVER).astype(np.uint8)
     closed = [cv2.morphologyEx(m, cv2.MORPH_CLOSE, np.ones((3, 3), np.uint8))
               for m in (patch.luma if key is None else colour, colour)]
+    if key is not None and bridge > 3:
+        closed[1] = cv2.morphologyEx(colour, cv2.MORPH_CLOSE, np.ones((bridge, bridge), np.uint8))
     strong = LUMA_STRONG * sensitivity * fg.bg.thr_y
     shapes = []
     for c in cv2.findContours(closed[1], cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)[0]:
