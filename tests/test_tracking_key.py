@@ -115,3 +115,43 @@ def test_a_track_followed_back_into_the_hand_starts_at_the_flight():
     held[:3, 0] += 6.0
     assert flight_start(t, held, major) == 3
     assert flight_start(t, held, np.full(len(t), 100.0)) == 0  # 6 px is within 8 % of 100
+
+
+def _swung_through(base: np.ndarray, rng: np.random.Generator, width: int):
+    """A background model whose samples saw the held disc swing through a vertical band at the
+    disc's centre (an orange bar ``width`` px wide in 4 of its 7 samples, 1 px further right
+    each time): there its envelope includes the orange."""
+    samples = []
+    for i in range(7):
+        img = base.copy()
+        if i % 2 == 0:
+            x = int(CENTRE[0]) + i - 3
+            cv2.rectangle(img, (x - width // 2, 60), (x + width // 2, 140), ORANGE, -1)
+        samples.append(_noisy(img, rng))
+    return model(samples)
+
+
+def test_a_disc_cut_where_the_model_saw_it_swing_is_bridged(scene):
+    """Where the background model's samples held the swinging disc (the thrower's forearm and
+    hand, field scene cam1 after the release), the flying disc's pixels in front of that band
+    are inside the model's envelope and not foreground: its keyed outline is cut in two halves
+    (no blob of its size). Closed over 11 px (``bridge``) it is one blob, centred within 0.5 px
+    of the drawn disc, its length within 5 % of the whole disc's; a disc not cut is measured
+    the same with or without the bridge."""
+    base, _, rng, blob = scene
+    img = _noisy(draw_disc(base, CENTRE, AXES, ANGLE, ORANGE), rng)
+
+    def near(bg, bridge: int) -> list:
+        return [b for b in measure(bg, img, key=_key(blob), sensitivity=0.5, split=True, bridge=bridge)
+                if math.hypot(b.u - CENTRE[0], b.v - CENTRE[1]) < 20]
+
+    cut = _swung_through(base, rng, 9)
+    assert all(abs(math.log(b.major / blob.major)) > 0.25 for b in near(cut, 0))
+    joined = near(cut, 11)
+    assert len(joined) == 1 and joined[0].keyed, joined
+    b = joined[0]
+    assert math.hypot(b.u - CENTRE[0], b.v - CENTRE[1]) < 0.5, (b.u, b.v)
+    assert abs(b.major - blob.major) < 0.05 * blob.major, (b.major, blob.major)
+    whole = _swung_through(base, rng, 3)
+    (a,), (c,) = near(whole, 0), near(whole, 11)
+    assert math.hypot(a.u - c.u, a.v - c.v) < 0.01 and abs(a.major - c.major) < 0.01
