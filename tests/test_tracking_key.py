@@ -118,9 +118,9 @@ def test_a_track_followed_back_into_the_hand_starts_at_the_flight():
 
 
 def _swung_through(base: np.ndarray, rng: np.random.Generator, width: int):
-    """A background model whose samples saw the held disc swing through a vertical band at the
-    disc's centre (an orange bar ``width`` px wide in 4 of its 7 samples, 1 px further right
-    each time): there its envelope includes the orange."""
+    """A background model whose samples saw the held disc in a vertical band at the disc's
+    centre (an orange bar ``width`` px wide in 4 of its 7 samples, 1 px further right each
+    time): there its envelope includes the orange."""
     samples = []
     for i in range(7):
         img = base.copy()
@@ -132,12 +132,12 @@ def _swung_through(base: np.ndarray, rng: np.random.Generator, width: int):
 
 
 def test_a_disc_cut_where_the_model_saw_it_swing_is_bridged(scene):
-    """Where the background model's samples held the swinging disc (the thrower's forearm and
-    hand, field scene cam1 after the release), the flying disc's pixels in front of that band
-    are inside the model's envelope and not foreground: its keyed outline is cut in two halves
-    (no blob of its size). Closed over 11 px (``bridge``) it is one blob, centred within 0.5 px
-    of the drawn disc, its length within 5 % of the whole disc's; a disc not cut is measured
-    the same with or without the bridge."""
+    """Where the background model's samples saw the disc held (field scene, 1080p seed 8 cam1:
+    frames 0-14 hold it at u 1719-1732, where it flies back through in frames 46-50), the
+    flying disc's pixels there are inside the model's envelope and not foreground: its keyed
+    outline is cut in two (no blob of its size). Closed over 11 px (``bridge``) it is one
+    blob, centred within 0.5 px of the drawn disc, its length within 5 % of the whole disc's;
+    a disc not cut is measured the same with or without the bridge."""
     base, _, rng, blob = scene
     img = _noisy(draw_disc(base, CENTRE, AXES, ANGLE, ORANGE), rng)
 

@@ -71,7 +71,7 @@ SEARCH_MISSES = 1  # frames a search hypothesis may go without a blob (the disc 
 JUNK_FRAMES = 12  # frames a place where something failed to fly is measured last
 JUNK_PX = 6.0  # px: the least radius of such a place
 KEY_BRIDGE_PX = 11  # px: the last keyed look closes its outline over gaps this wide (a thin
-# disc in front of the thrower's forearm, where the background model's envelope is wide)
+# disc flying back through where it was held while the background model's samples were taken)
 
 
 @functools.lru_cache(maxsize=64)
@@ -434,7 +434,7 @@ class DiscAssociator:
             # thresholds: in the small region where it is expected, a few false pixels are
             # harmless; then by its learned colour alone (beside a hand of another colour),
             # last with the keyed outline closed over gaps of KEY_BRIDGE_PX (the disc cut in
-            # two in front of the thrower's forearm). These second looks take only a blob
+            # two where the background model saw it held). These second looks take only a blob
             # inside the gate and close to the track's size
             blobs = self._blobs(fg, box_around(u, v, half), size_range=size,
                                 sensitivity=sensitivity, split=True, key=k, bridge=bridge)

@@ -130,9 +130,9 @@ def measure_blobs(fg: Foreground, box: tuple[int, int, int, int], *, min_major: 
         centre and axes from that coverage alone (``Blob.keyed``).
     bridge : int
         With ``key``: close the keyed outline with a ``bridge`` x ``bridge`` px square (0 or
-        up to 3: the usual 3 px), joining the pieces of a thin disc cut where it passes in
-        front of something the background model saw move (the thrower's forearm: there the
-        model's envelope is wide and the disc's pixels are not foreground).
+        up to 3: the usual 3 px), joining the pieces of a thin disc cut where the background
+        model's samples saw the disc itself (held there by the thrower while they were taken:
+        the model's envelope includes its colour and those pixels are not foreground).
 
     Returns
     -------
