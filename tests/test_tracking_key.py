@@ -131,7 +131,7 @@ def _swung_through(base: np.ndarray, rng: np.random.Generator, width: int):
     return model(samples)
 
 
-def test_a_disc_cut_where_the_model_saw_it_swing_is_bridged(scene):
+def test_a_disc_cut_where_the_model_saw_it_held_is_bridged(scene):
     """Where the background model's samples saw the disc held (field scene, 1080p seed 8 cam1:
     frames 0-14 hold it at u 1719-1732, where it flies back through in frames 46-50), the
     flying disc's pixels there are inside the model's envelope and not foreground: its keyed
