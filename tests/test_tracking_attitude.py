@@ -124,7 +124,7 @@ def test_compiled_filter_likelihood_is_the_dense_gaussian() -> None:
     f.set_linearisation(rng.normal(0, 0.05, (J, 2)), rng.normal(0, 1, (J, 2, 2)),
                         rng.normal(0, 0.02, (J, 2, 2)), basis)
     noise = AttitudeNoise(sigma=(0.01, 0.02), anisotropy=1.7, fraction=0.4, tau=0.015, q=50.0,
-                          slow_fraction=0.3, slow_tau=0.12)
+                          slow_fraction=0.3, slow_tau=0.12, slow_fraction_tangential=0.1)
     theta = f.pack(noise)
     ll = forward(theta, f.t, f.F6, f.Q6, f.gstart, f.use, f.camera, f.scale, f.z, f.H, f.basis,
                  f.x0, f._p0(), C, np.zeros(K), False, np.empty((1, 1)), np.empty((1, 1, 1)))
@@ -133,8 +133,9 @@ def test_compiled_filter_likelihood_is_the_dense_gaussian() -> None:
     n = f.n
     var = np.repeat(np.asarray(noise.sigma) ** 2, 2)
     var[1::2] *= noise.anisotropy**2
-    var_e = var * (1 - noise.slow_fraction) * noise.fraction
-    var_s = var * noise.slow_fraction
+    fs = np.tile([noise.slow_fraction, noise.slow_fraction_tangential], C)   # radial, tangential
+    var_e = var * (1 - fs) * noise.fraction
+    var_s = var * fs
     ie, islow = np.arange(6, 6 + 2 * C), np.arange(6 + 2 * C, 6 + 4 * C)
     P0 = np.diag(f._p0())
     P0[ie, ie] = var_e
@@ -167,7 +168,7 @@ def test_compiled_filter_likelihood_is_the_dense_gaussian() -> None:
     R = np.zeros((2 * J, 2 * J))
     for j in range(J):
         Hs[2 * j:2 * j + 2, k[j] * n:(k[j] + 1) * n] = f.H[j]
-        v = ((1 - noise.slow_fraction) * (1 - noise.fraction) * (noise.sigma[cam[j]] * scale[j]) ** 2
+        v = ((1 - fs[:2]) * (1 - noise.fraction) * (noise.sigma[cam[j]] * scale[j]) ** 2
              * np.array([1, noise.anisotropy**2]))
         R[2 * j:2 * j + 2, 2 * j:2 * j + 2] = basis[j] @ np.diag(v) @ basis[j].T
     S = Hs @ Sx @ Hs.T + R
@@ -178,22 +179,23 @@ def test_compiled_filter_likelihood_is_the_dense_gaussian() -> None:
 
 def test_noise_search_recovers_the_slow_shape_error() -> None:
     """Shapes of a still disc from two cameras with white, fast (12 ms) and slow (0.2 s)
-    Gauss-Markov errors drawn from their recursions: the innovation-likelihood search finds the
-    slow share and time constant, and the fast ones."""
+    Gauss-Markov errors drawn from their recursions, the slow share 0.4 of the radial component
+    and 0.05 of the tangential one: the innovation-likelihood search finds both slow shares and
+    the time constant, and the fast ones."""
     rng = np.random.default_rng(11)
     C, K = 2, 480
     t = np.arange(K) / 120.0
     k, cam = np.repeat(np.arange(K), C), np.tile(np.arange(C), K)
     J = len(k)
     truth = AttitudeNoise(sigma=(0.01, 0.015), anisotropy=1.5, fraction=0.5, tau=0.012, q=1e-6,
-                          slow_fraction=0.4, slow_tau=0.2)
+                          slow_fraction=0.4, slow_tau=0.2, slow_fraction_tangential=0.05)
     f = AttitudeFilter(t, k, cam, C, np.ones(J), np.zeros(6), np.tile([0.4, 1.0], (C, 1)), free=False)
     basis = np.array([[[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]] for a in rng.uniform(0, 6, J)])
     H = rng.normal(0, 1, (J, 2, 2))
     # per camera and component: sigma^2 diag(1, g^2) split white / fast / slow
     var = (np.array(truth.sigma)[:, None] * np.array([1.0, truth.anisotropy])) ** 2     # (C, 2)
-    shares = {"white": (1 - truth.slow_fraction) * (1 - truth.fraction),
-              "fast": (1 - truth.slow_fraction) * truth.fraction, "slow": truth.slow_fraction}
+    fs = truth.slow_shares()                                                         # (2,)
+    shares = {"white": (1 - fs) * (1 - truth.fraction), "fast": (1 - fs) * truth.fraction, "slow": fs}
     err = np.sqrt(shares["white"] * var) * rng.standard_normal((K, C, 2))
     for name, tau in (("fast", truth.tau), ("slow", truth.slow_tau)):
         phi = np.exp(-1 / 120.0 / tau)
@@ -208,6 +210,7 @@ def test_noise_search_recovers_the_slow_shape_error() -> None:
                                             tau=0.02, q=100.0))
     assert 0.12 < est.slow_tau < 0.33, est
     assert abs(est.slow_fraction - truth.slow_fraction) < 0.15, est
+    assert est.slow_fraction_tangential < 0.15, est
     assert abs(est.fraction - truth.fraction) < 0.15 and 0.006 < est.tau < 0.025, est
     np.testing.assert_allclose(est.sigma, truth.sigma, rtol=0.15)
     assert est.anisotropy == pytest.approx(truth.anisotropy, rel=0.1)

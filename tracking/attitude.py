@@ -146,6 +146,7 @@ class AttitudeResult:
             "noise": {"sigma_shape": dict(zip(names, map(float, self.noise.sigma), strict=True)),
                       "anisotropy": self.noise.anisotropy, "fraction": self.noise.fraction,
                       "tau_s": self.noise.tau, "slow_fraction": self.noise.slow_fraction,
+                      "slow_fraction_tangential": self.noise.slow_fraction_tangential,
                       "slow_tau_s": self.noise.slow_tau, "q_rad2_s5": self.noise.q},
             "noise_at_bounds": self.noise_at_bounds,
             "imaging": {n: {"blur_px2": float(v[0]), "blur_sigma_px2": float(e[0]),

@@ -1,7 +1,8 @@
 """Compiled (numba) forward pass of the linearised attitude filter (:mod:`tracking.attitude_filter`).
 
 One pass runs the Kalman filter of that module's state-space model for one row of log noise
-parameters ``(log sigma_c..., log g, logit f, log tau, log q, logit f_s, log tau_s)``:
+parameters ``(log sigma_c..., log g, logit f, log tau, log q, logit f_s, log tau_s, logit f_st)``
+(``f_s`` the slow share of the radial shape component, ``f_st`` of the tangential one):
 
 * predict ``x = F x``, ``P = F P F^T + Q``, ``F = blockdiag(F_ca(dt), phi I, phi_s I, I)``,
   ``Q = blockdiag(q Q_ca(dt), (1 - phi^2) Sigma_e, (1 - phi_s^2) Sigma_s, 0)``,
@@ -65,8 +66,9 @@ def forward(theta, t, F6, Q6, gstart, use, camera, scale, z, H, basis, x0, p0, n
     f = 1.0 / (1.0 + math.exp(-theta[nc + 1]))
     tau = math.exp(theta[nc + 2])
     q = math.exp(theta[nc + 3])
-    fs = 1.0 / (1.0 + math.exp(-theta[nc + 4]))
+    fs_r = 1.0 / (1.0 + math.exp(-theta[nc + 4]))
     tau_s = math.exp(theta[nc + 5])
+    fs_t = 1.0 / (1.0 + math.exp(-theta[nc + 6]))
     var_e = np.empty(ne)
     var_s = np.empty(ne)
     var_w = np.empty(ne)
@@ -74,6 +76,7 @@ def forward(theta, t, F6, Q6, gstart, use, camera, scale, z, H, basis, x0, p0, n
         s2 = math.exp(2.0 * theta[c])
         for r in range(2):
             v = s2 * (g * g if r == 1 else 1.0)
+            fs = fs_t if r == 1 else fs_r
             var_s[2 * c + r] = fs * v
             var_e[2 * c + r] = (1.0 - fs) * f * v
             var_w[2 * c + r] = (1.0 - fs) * (1.0 - f) * v

@@ -28,11 +28,17 @@ error ``e_c`` a first-order Gauss-Markov process of stationary covariance
 ``(1 - f_s) f sigma_c^2 diag(1, g^2)`` and time constant ``tau`` (at most
 :data:`TAU_MAX_FRAMES` frames: the codec and the pixel phase; on rendered footage the errors'
 lag-1 correlation is 0.2-0.8), and the slow one ``e'_c`` another of stationary covariance
-``f_s sigma_c^2 diag(1, g^2)`` and time constant ``tau_s`` in :data:`SLOW_TAU_S` (how the
+``sigma_c^2 diag(f_s, f_st g^2)`` and time constant ``tau_s`` in :data:`SLOW_TAU_S` (how the
 detector weights the rim band as the background behind the disc changes: the minor axes carry
-errors of a few per cent that wander over 0.1-0.3 s). ``sigma_c`` per camera, the anisotropy
-``g`` (tangential over radial), ``f``, ``tau``, ``f_s``, ``tau_s`` and ``q`` maximise the
-innovation likelihood (:func:`tracking.noise_search.minimise`, the position smoother's search).
+errors of a few per cent that wander over 0.1-0.3 s). The slow share has its own value per
+component, ``f_s`` radial (how open the ellipse is) and ``f_st`` tangential (its direction):
+on rendered footage with the disc 5-18 deg open the radial errors keep a lag-8 correlation of
+0.4-0.5 where the tangential ones have none, and one share for both made the pitch's sigma
+(mostly from the directions) up to ~2.5x too wide. The white and fast shares above are of the
+rest of each component's variance (``1 - f_s`` or ``1 - f_st``). ``sigma_c`` per camera, the
+anisotropy ``g`` (tangential over radial), ``f``, ``tau``, ``f_s``, ``f_st``, ``tau_s`` and ``q``
+maximise the innovation likelihood (:func:`tracking.noise_search.minimise`, the position
+smoother's search).
 
 ``h`` is nonlinear (and has two branches for one camera, :mod:`tracking.attitude`): it is
 linearised about a reference attitude, the filter and RTS smoother run on that linear model, and
@@ -68,7 +74,8 @@ TAU_MAX_FRAMES = 4.0
 SLOW_TAU_S = (0.05, 0.5)
 #: (parameter, side) of bounds that are no sign of trouble (:meth:`AttitudeFilter.at_bounds`).
 QUIET_BOUNDS = {("tau_s", "lower"), ("tau_s", "upper"), ("fraction", "lower"), ("fraction", "upper"),
-                ("slow_fraction", "lower"), ("slow_tau_s", "lower"), ("q_rad2_s5", "lower")}
+                ("slow_fraction", "lower"), ("slow_fraction_tangential", "lower"),
+                ("slow_tau_s", "lower"), ("q_rad2_s5", "lower")}
 
 
 @dataclass(frozen=True)
@@ -77,7 +84,8 @@ class AttitudeNoise:
 
     ``sigma`` per camera: total std of a shape-vector component along ``w`` (radial) at the
     camera's median ellipse size (dimensionless); ``anisotropy`` tangential over radial;
-    ``slow_fraction`` the slow correlated share ``f_s`` of the variance, ``slow_tau`` its time
+    ``slow_fraction`` the slow correlated share ``f_s`` of the radial component's variance,
+    ``slow_fraction_tangential`` (``f_st``) that of the tangential one, ``slow_tau`` their time
     constant (s); ``fraction`` the fast correlated share ``f`` of the rest, ``tau`` its time
     constant (s); ``q`` the angular jerk's spectral density (rad^2/s^5).
     """
@@ -89,13 +97,20 @@ class AttitudeNoise:
     q: float = 100.0
     slow_fraction: float = 0.1
     slow_tau: float = 0.15
+    slow_fraction_tangential: float = 0.1
+
+    def slow_shares(self) -> np.ndarray:
+        """The slow shares ``(f_s, f_st)`` of the radial and tangential components."""
+        return np.array([self.slow_fraction, self.slow_fraction_tangential])
 
     def correlation(self) -> dict[str, float]:
         """``{"fraction", "tau_s", "slow_fraction", "slow_tau_s"}``: the temporal correlation of
         the raw attitudes' errors (each is a weighted fit of shapes whose errors share it; as
         :meth:`tracking.smoother.NoiseModel.raw_correlation`), the fractions as shares of the
-        total variance (:class:`inference.correlated.ErrorCorrelation`)."""
-        fs = float(min(self.slow_fraction, 0.98))
+        total variance (:class:`inference.correlated.ErrorCorrelation`). One correlation serves
+        both angles, so the slow share is the larger of the two components' (the fit holds its
+        slow shares at least at this one)."""
+        fs = float(min(max(self.slow_fraction, self.slow_fraction_tangential), 0.98))
         return {"fraction": float(min((1.0 - fs) * self.fraction, 0.999 - fs)),
                 "tau_s": float(self.tau), "slow_fraction": fs, "slow_tau_s": float(self.slow_tau)}
 
@@ -178,11 +193,12 @@ class AttitudeFilter:
     # ------------------------------------------------------------------ parameters
     def pack(self, noise: AttitudeNoise) -> np.ndarray:
         """Log parameters ``(log sigma_c..., log g, logit f, log tau, log q, logit f_s,
-        log tau_s)``."""
-        f = min(max(noise.fraction, 1e-4), 0.98)
-        fs = min(max(noise.slow_fraction, 1e-4), 0.98)
+        log tau_s, logit f_st)``."""
+        f, fs, fst = (min(max(x, 1e-4), 0.98) for x in
+                      (noise.fraction, noise.slow_fraction, noise.slow_fraction_tangential))
         out = [*np.log(noise.sigma), np.log(noise.anisotropy), np.log(f / (1 - f)),
-               np.log(noise.tau), np.log(noise.q), np.log(fs / (1 - fs)), np.log(noise.slow_tau)]
+               np.log(noise.tau), np.log(noise.q), np.log(fs / (1 - fs)), np.log(noise.slow_tau),
+               np.log(fst / (1 - fst))]
         return np.array(out)
 
     def unpack(self, theta: np.ndarray) -> AttitudeNoise:
@@ -191,12 +207,13 @@ class AttitudeFilter:
         return AttitudeNoise(tuple(np.exp(theta[:c])), float(np.exp(theta[c])),
                              float(1.0 / (1.0 + np.exp(-theta[c + 1]))), float(np.exp(theta[c + 2])),
                              float(np.exp(theta[c + 3])), float(1.0 / (1.0 + np.exp(-theta[c + 4]))),
-                             float(np.exp(theta[c + 5])))
+                             float(np.exp(theta[c + 5])), float(1.0 / (1.0 + np.exp(-theta[c + 6]))))
 
     def names(self) -> list[str]:
         """Names of the log parameters (:meth:`pack`'s order), camera ``c`` as ``sigma_shape[c]``."""
         return ([f"sigma_shape[{c}]" for c in range(self.nc)]
-                + ["anisotropy", "fraction", "tau_s", "q_rad2_s5", "slow_fraction", "slow_tau_s"])
+                + ["anisotropy", "fraction", "tau_s", "q_rad2_s5", "slow_fraction", "slow_tau_s",
+                   "slow_fraction_tangential"])
 
     def at_bounds(self, noise: AttitudeNoise, *, tol: float = 1e-2) -> list[dict[str, float | str]]:
         """The parameters of ``noise`` on a bound that signals trouble (within ``tol`` in log, as
@@ -205,13 +222,13 @@ class AttitudeFilter:
         the fast time constant at either end, the slow one at its lower end (where it meets the
         fast range), a correlated share at its lower end (that error is absent) and the fast one
         at its upper end (no white noise beside it), the angular jerk at its lower end (a steady
-        attitude), and the slow time constant of an absent slow share. Named: the slow time
+        attitude), and the slow time constant of absent slow shares. Named: the slow time
         constant at its upper end (an error slower than the range, nearly a bias of the clip),
-        the slow share at its upper end, the per-camera sigmas and the anisotropy at either."""
+        a slow share at its upper end, the per-camera sigmas and the anisotropy at either."""
         lo, hi = self.bounds()
         th = self.pack(noise)
         quiet = QUIET_BOUNDS | ({("slow_tau_s", "lower"), ("slow_tau_s", "upper")}
-                                if noise.slow_fraction < 1e-3 else set())
+                                if noise.slow_shares().max() < 1e-3 else set())
         out: list[dict[str, float | str]] = []
         for name, x, a, b in zip(self.names(), th, lo, hi, strict=True):
             for side, edge in (("lower", a), ("upper", b)):
@@ -234,9 +251,9 @@ class AttitudeFilter:
         hi_slow = min(SLOW_TAU_S[1], span)
         lo_slow = float(np.log(min(SLOW_TAU_S[0], hi_slow)))
         lo = [LOG_SIGMA[0]] * c + [LOG_ANISOTROPY[0], LOGIT_FRACTION[0], lo_tau, LOG_Q[0],
-                                   LOGIT_FRACTION[0], lo_slow]
+                                   LOGIT_FRACTION[0], lo_slow, LOGIT_FRACTION[0]]
         hi = [LOG_SIGMA[1]] * c + [LOG_ANISOTROPY[1], LOGIT_FRACTION[1], hi_tau, LOG_Q[1],
-                                   LOGIT_FRACTION[1], float(np.log(hi_slow))]
+                                   LOGIT_FRACTION[1], float(np.log(hi_slow)), LOGIT_FRACTION[1]]
         return np.array(lo), np.array(hi)
 
     # ------------------------------------------------------------------ filter
@@ -271,8 +288,9 @@ class AttitudeFilter:
         islow = ie + 2 * nc
         var = np.repeat(np.asarray(noise.sigma) ** 2, 2)
         var[1::2] *= noise.anisotropy**2
-        var_e = var * (1.0 - noise.slow_fraction) * noise.fraction
-        var_s = var * noise.slow_fraction
+        fs = np.tile(noise.slow_shares(), nc)
+        var_e = var * (1.0 - fs) * noise.fraction
+        var_s = var * fs
         xs, Pss = Xs.copy(), Ps.copy()
         F = np.eye(m)
         Q = np.zeros((m, m))
