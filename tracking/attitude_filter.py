@@ -34,7 +34,7 @@ errors of a few per cent that wander over 0.1-0.3 s). The slow share has its own
 component, ``f_s`` radial (how open the ellipse is) and ``f_st`` tangential (its direction):
 on rendered footage with the disc 5-18 deg open the radial errors keep a lag-8 correlation of
 0.4-0.5 where the tangential ones have none, and one share for both made the pitch's sigma
-(mostly from the directions) up to ~2.5x too wide. The white and fast shares above are of the
+(mostly from the directions) 2-3x too wide. The white and fast shares above are of the
 rest of each component's variance (``1 - f_s`` or ``1 - f_st``). ``sigma_c`` per camera, the
 anisotropy ``g`` (tangential over radial), ``f``, ``tau``, ``f_s``, ``f_st``, ``tau_s`` and ``q``
 maximise the innovation likelihood (:func:`tracking.noise_search.minimise`, the position
