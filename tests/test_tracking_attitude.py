@@ -177,6 +177,24 @@ def test_compiled_filter_likelihood_is_the_dense_gaussian() -> None:
     assert ll == pytest.approx(dense, rel=1e-9, abs=1e-8)
 
 
+def _shape_errors(rng: np.random.Generator, noise: AttitudeNoise, K: int, C: int) -> np.ndarray:
+    """Shape errors (K, C, 2) (radial, tangential) at 120 Hz of ``C`` cameras drawn from the
+    model's recursions: per camera and component ``sigma^2 diag(1, g^2)`` split into white, fast
+    and slow Gauss-Markov parts."""
+    var = (np.array(noise.sigma)[:, None] * np.array([1.0, noise.anisotropy])) ** 2     # (C, 2)
+    fs = noise.slow_shares()                                                         # (2,)
+    shares = {"white": (1 - fs) * (1 - noise.fraction), "fast": (1 - fs) * noise.fraction, "slow": fs}
+    err = np.sqrt(shares["white"] * var) * rng.standard_normal((K, C, 2))
+    for name, tau in (("fast", noise.tau), ("slow", noise.slow_tau)):
+        phi = np.exp(-1 / 120.0 / tau)
+        e = np.zeros((K, C, 2))
+        e[0] = rng.standard_normal((C, 2))
+        for i in range(1, K):
+            e[i] = phi * e[i - 1] + np.sqrt(1 - phi**2) * rng.standard_normal((C, 2))
+        err += np.sqrt(shares[name] * var) * e
+    return err
+
+
 def test_noise_search_recovers_the_slow_shape_error() -> None:
     """Shapes of a still disc from two cameras with white, fast (12 ms) and slow (0.2 s)
     Gauss-Markov errors drawn from their recursions, the slow share 0.4 of the radial component
@@ -192,19 +210,7 @@ def test_noise_search_recovers_the_slow_shape_error() -> None:
     f = AttitudeFilter(t, k, cam, C, np.ones(J), np.zeros(6), np.tile([0.4, 1.0], (C, 1)), free=False)
     basis = np.array([[[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]] for a in rng.uniform(0, 6, J)])
     H = rng.normal(0, 1, (J, 2, 2))
-    # per camera and component: sigma^2 diag(1, g^2) split white / fast / slow
-    var = (np.array(truth.sigma)[:, None] * np.array([1.0, truth.anisotropy])) ** 2     # (C, 2)
-    fs = truth.slow_shares()                                                         # (2,)
-    shares = {"white": (1 - fs) * (1 - truth.fraction), "fast": (1 - fs) * truth.fraction, "slow": fs}
-    err = np.sqrt(shares["white"] * var) * rng.standard_normal((K, C, 2))
-    for name, tau in (("fast", truth.tau), ("slow", truth.slow_tau)):
-        phi = np.exp(-1 / 120.0 / tau)
-        e = np.zeros((K, C, 2))
-        e[0] = rng.standard_normal((C, 2))
-        for i in range(1, K):
-            e[i] = phi * e[i - 1] + np.sqrt(1 - phi**2) * rng.standard_normal((C, 2))
-        err += np.sqrt(shares[name] * var) * e
-    z = np.einsum("jab,jb->ja", basis, err[k, cam])                 # E_j (errors), still disc at 0
+    z = np.einsum("jab,jb->ja", basis, _shape_errors(rng, truth, K, C)[k, cam])  # still disc at 0
     f.set_linearisation(z, H, np.zeros((J, 2, 2)), basis)
     est, _ = f.estimate_noise(AttitudeNoise(sigma=(0.02, 0.02), anisotropy=1.0, fraction=0.3,
                                             tau=0.02, q=100.0))
@@ -219,6 +225,41 @@ def test_noise_search_recovers_the_slow_shape_error() -> None:
     edge = f.at_bounds(dataclasses.replace(est, slow_tau=0.5))
     assert [(b["parameter"], b["side"]) for b in edge] == [("slow_tau_s", "upper")]
     assert "slow_tau_s 0.5 at its upper bound" in attitude_noise_warning(edge)["message"]
+
+
+def test_smoothed_sigma_is_honest_under_the_noise_model() -> None:
+    """Shapes of a still disc (attitude 0) from two steady views, roll moving them radially and
+    pitch tangentially, the radial error mostly slow and the tangential one white and fast, 40
+    draws: smoothed with the true noise, the attitude's normalised errors have an RMS of 1 in
+    both angles. Smoothed as if the slow share were the
+    same for both components (their mean) roll's sigma is too narrow and pitch's too wide;
+    without the slow error roll's is too narrow."""
+    rng = np.random.default_rng(3)
+    C, K, R = 2, 72, 40
+    t = np.arange(K) / 120.0
+    k, cam = np.repeat(np.arange(K), C), np.tile(np.arange(C), K)
+    J = len(k)
+    truth = AttitudeNoise(sigma=(0.006, 0.008), anisotropy=1.2, fraction=0.5, tau=0.01, q=1e-6,
+                          slow_fraction=0.7, slow_tau=0.3, slow_fraction_tangential=0.0)
+    shared = dataclasses.replace(truth, slow_fraction=0.35, slow_fraction_tangential=0.35)
+    absent = dataclasses.replace(truth, slow_fraction=0.0)
+    f = AttitudeFilter(t, k, cam, C, np.ones(J), np.zeros(6), np.tile([0.4, 1.0], (C, 1)), free=False)
+    z = {"truth": [], "shared": [], "absent": []}
+    for _ in range(R):
+        # a steady view per camera: roll moves the shape radially (how open), pitch tangentially
+        views = np.array([[[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]] for a in rng.uniform(0, 6, C)])
+        basis = views[cam]
+        H = basis * rng.uniform(0.5, 1.5, (C, 2))[cam][:, None, :]     # columns: d w / d(phi, theta)
+        f.set_linearisation(np.einsum("jab,jb->ja", basis, _shape_errors(rng, truth, K, C)[k, cam]),
+                            H, np.zeros((J, 2, 2)), basis)
+        for name, noise in (("truth", truth), ("shared", shared), ("absent", absent)):
+            xs, Ps, _ = f.smooth(noise)
+            z[name].append(xs[:, :2] / np.sqrt(np.einsum("kii->ki", Ps[:, :2, :2])))
+    rms = {n: np.sqrt(np.mean(np.concatenate(v) ** 2, axis=0)) for n, v in z.items()}
+    print("smoothed z RMS (phi, theta):", rms)
+    assert np.all((rms["truth"] > 0.8) & (rms["truth"] < 1.2)), rms
+    assert rms["shared"][0] > 1.1 and rms["shared"][1] < 0.7, rms    # roll narrow, pitch wide
+    assert rms["absent"][0] > 1.5, rms
 
 
 # ---------------------------------------------------------------- rendered footage
