@@ -22,6 +22,7 @@ from dynamics.userwarnings import warning
 
 from .attitude import attitude_noise_warning, track_attitude
 from .checks import shared_with_another, track_warnings
+from .clock import check_clocks
 from .detect_video import camera_shake, deblurred_axes, detect_video, direction_of
 from .disc_centroid import perspective_offsets
 from .noise_fit import SIGMA_RIG_RANGE, fit_noise
@@ -382,9 +383,19 @@ def track(videos: Sequence[str | os.PathLike] = (), *, rig: Rig | str | os.PathL
                                   recording=recording)
         return tr
 
-    # the least rig error in sigma: the option's, or the one the rig's calibration states
+    # the rig's clocks against the detections: a wrong one is warned, and the measured offset
+    # used with its uncertainty in sigma (tracking.clock)
+    clock = check_clocks(meas, rig) if len(rig) >= 2 else None
+    if clock is not None:
+        meas, rig = clock.measurements, clock.rig
+        summary["warnings"].extend(clock.warnings)
+    # the least rig error in sigma: the option's, the one the rig's calibration states, or that
+    # with a measured clock's uncertainty added (each camera in quadrature, RMS over cameras)
     from_rig = min(rig.stated_rig_error, SIGMA_RIG_RANGE[1]) if len(rig) >= 2 else 0.0
-    floor = max(rig_error, from_rig)
+    from_clock = min(float(np.sqrt(np.mean([math.hypot(c.rig_error_px, clock.clock_px[c.name])**2
+                                            for c in rig]))), SIGMA_RIG_RANGE[1]) \
+        if clock is not None and clock.applied else 0.0
+    floor = max(rig_error, from_rig, from_clock)
     try:
         if len(rig) >= 2 and not shares_a_time(meas, rig):
             raise NoConsistentViewsError("no two cameras measured the disc at the same time")
@@ -394,9 +405,10 @@ def track(videos: Sequence[str | os.PathLike] = (), *, rig: Rig | str | os.PathL
         if len(rig) < 2:
             raise
         sm, used = one_camera_fallback(meas, rig, size_systematic=size_systematic)
-        floor = from_rig = 0.0
+        floor = from_rig = from_clock = 0.0
     summary["warnings"] = summary["warnings"] + sm["warnings"]  # rig sanity, detection, track
-    summary["consistency"] = sm["consistency"]
+    summary["consistency"] = {**sm["consistency"],
+                              "time_offset": None if clock is None else clock.summary()}
     res, groups, reproj = sm["result"], sm["groups"], sm["reprojection"]
     raw_corr = res.noise.raw_correlation() if len(used) >= 2 else None
     sh, cam = sm["centroid_shifts"], np.array([m.camera for m in meas])
@@ -450,11 +462,13 @@ def track(videos: Sequence[str | os.PathLike] = (), *, rig: Rig | str | os.PathL
         "rig_error": {"sigma_px": res.noise.sigma_rig, "tau_s": res.noise.tau_rig,
                       "stated_px": floor,
                       # where stated_px came from: "option" (--rig-error / rig_error), "rig"
-                      # (the RMS over cameras of the rig file's rig_error_px), or None
-                      "stated_from": None if floor == 0 else "option" if rig_error >= from_rig
-                      else "rig",
+                      # (the RMS over cameras of the rig file's rig_error_px), "clock" (that
+                      # with a measured clock's uncertainty, clock_px), or None
+                      "stated_from": None if floor == 0 else "option" if rig_error >= floor
+                      else "rig" if from_rig >= floor else "clock",
                       "option_px": rig_error,
                       "rig_px": {c.name: c.rig_error_px for c in rig}, "rig_rms_px": from_rig,
+                      "clock_px": None if clock is None else clock.clock_px,
                       "model": "each camera coordinate's image of the disc is displaced by a "
                                "Gauss-Markov error of std sigma_px and correlation time tau_s, "
                                "independent between cameras and coordinates (tracking.noise_fit)"}

@@ -105,19 +105,25 @@ class ImageTrack:
         return float(1.4826 * np.median(np.abs(d2 - np.median(d2))) / math.sqrt(6.0))
 
 
-def image_tracks(rig: Rig, measurements: Sequence[Any]) -> dict[str, ImageTrack]:
+def image_tracks(rig: Rig, measurements: Sequence[Any], *, shifts: np.ndarray | None = None
+                 ) -> dict[str, ImageTrack]:
     """Per-camera :class:`ImageTrack` from 2D measurements (``t`` flight time under ``rig``, ``u``, ``v``).
 
     The frame time of a measurement is ``t - camera.time_offset``; repeated frames keep the first.
     Centres with an ellipse (``major, minor, angle``) are moved to the image of the disc's centre
     first (:func:`tracking.pipeline.centroid_shifts`: the perspective shift of the centroid,
     hundredths of a pixel, but the same sign all through a clip, where the offset's own signal
-    is ~0.05 px per ms).
+    is ~0.05 px per ms). ``shifts`` (k, 2), px, aligned with ``measurements``, gives those
+    shifts where the caller has them (``track`` does).
     """
     from ..pipeline import centroid_shifts
 
-    measurements = [m for m in measurements if m.camera in rig.names]
-    shifts = centroid_shifts(measurements, rig)
+    if shifts is None:
+        measurements = [m for m in measurements if m.camera in rig.names]
+        shifts = centroid_shifts(measurements, rig)
+    else:
+        mine = [i for i, m in enumerate(measurements) if m.camera in rig.names]
+        measurements, shifts = [measurements[i] for i in mine], np.asarray(shifts)[mine]
     out = {}
     for cam in rig:
         rows = sorted((m.t - cam.time_offset, m.u - du, m.v - dv)
@@ -176,6 +182,10 @@ class PairOffset:
         The part from the detections' scatter, s.
     std_poses : float
         The part from the poses' uncertainty, s (``nan`` without pose covariances).
+    sensitivity_px_s : float
+        RMS over the pairs of the Sampson distance's derivative in the offset, px/s: how far a
+        change of the offset moves the pairs across the epipolar lines (an error of ``b`` px
+        common to the pairs moves the offset by up to ``b / sensitivity_px_s`` s).
     """
 
     camera: str
@@ -189,6 +199,7 @@ class PairOffset:
     epipolar: np.ndarray = field(repr=False, default_factory=lambda: np.zeros((0, 2)))
     std_data: float = float("nan")
     std_poses: float = float("nan")
+    sensitivity_px_s: float = float("nan")
 
 
 def _pairs(a: ImageTrack, a_off: float, segs: list, b_off: float) -> tuple[np.ndarray, np.ndarray]:
@@ -270,7 +281,8 @@ def estimate_offset(rig: Rig, tracks: dict[str, ImageTrack], camera: str, *, ref
                       shift=o - cb.time_offset, pairs=int(ok.sum()), rms_px=rms,
                       curve=np.column_stack([grid, costs]),
                       epipolar=np.column_stack([sub.tau[ok] + ca.time_offset, r[ok]]),
-                      std_data=std_data, std_poses=std_poses)
+                      std_data=std_data, std_poses=std_poses,
+                      sensitivity_px_s=float(np.sqrt(np.mean(slope[ok] ** 2))))
 
 
 def _pose_std(sub: ImageTrack, ca: Camera, cb: Camera, segs: list, f: float, o: float,
@@ -370,8 +382,8 @@ def _fine(sub: ImageTrack, a_off: float, segs: list, E: np.ndarray, f: float, o0
 
 
 def estimate_time_offsets(rig: Rig, measurements: Sequence[Any], *, reference: str | None = None,
-                          max_offset: float = 2.0, pose_cov: dict[str, np.ndarray] | None = None
-                          ) -> tuple[Rig, list[PairOffset]]:
+                          max_offset: float = 2.0, pose_cov: dict[str, np.ndarray] | None = None,
+                          shifts: np.ndarray | None = None) -> tuple[Rig, list[PairOffset]]:
     """Every camera's ``time_offset`` against ``reference`` (default: the rig's first camera).
 
     Parameters
@@ -387,6 +399,8 @@ def estimate_time_offsets(rig: Rig, measurements: Sequence[Any], *, reference: s
         Search half-width around each camera's current offset, s.
     pose_cov : dict, optional
         Covariance (6, 6) of each camera's ``(rvec, t)``, see :func:`estimate_offset`.
+    shifts : (k, 2) array, optional
+        The centroids' perspective shifts of ``measurements``, px (see :func:`image_tracks`).
 
     Returns
     -------
@@ -400,7 +414,7 @@ def estimate_time_offsets(rig: Rig, measurements: Sequence[Any], *, reference: s
         raise ValueError(f"reference camera {reference!r} is not in the rig ({', '.join(rig.names)})")
     if not (math.isfinite(max_offset) and max_offset > 0):
         raise ValueError(f"max_offset must be > 0 s, got {max_offset}")
-    tracks = image_tracks(rig, measurements)
+    tracks = image_tracks(rig, measurements, shifts=shifts)
     results = [estimate_offset(rig, tracks, name, reference=reference, max_offset=max_offset,
                                pose_cov=pose_cov) for name in rig.names if name != reference]
     new = {r.camera: r.time_offset for r in results}

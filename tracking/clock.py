@@ -1,0 +1,173 @@
+"""The rig's clocks checked against the disc's image tracks, inside ``track``.
+
+A camera's ``time_offset`` that is wrong by ``e`` s moves its image of the disc by ``e`` times
+the image speed along the motion. Where the motion crosses the cameras' epipolar lines (the
+flight rises and falls across a horizontal baseline) that shows as an epipolar distance, so
+one clip measures the offset: :func:`tracking.calibrate.time_offset.estimate_time_offsets`
+(the ``calibrate time-offset`` estimate, Sampson distances, coarse grid + Brent), run on the
+measurements ``track`` already has, each camera against the rig's first.
+
+Its standard deviation from the detections' scatter (``std_data``) misses an error of the disc's
+image centres common to the clip that moves the pairs across the epipolar lines (the
+centroid's perspective shift, blur, the codec). On nine right-rig renders (640x360 to 1080p,
+the disc 12-35 px across) it moved the offset by ``b / sensitivity_px_s`` with ``b`` 0.002-0.078
+px, larger for a smaller disc: ``b`` times the disc's apparent diameter ``D`` (px, the median
+over both cameras' detections) has RMS 0.51 px^2, so ``b = SYSTEMATIC_PX2 / D`` (0.04 px for a
+disc 12 px across, 0.015 px at 35 px; :data:`SYSTEMATIC_PX` without sizes). That is 2.4 ms at
+640x360, 0.6 ms at 720p and 0.3 ms at 1080p for the standard sideline rig, whose flight runs
+nearly along the epipolar lines. The offset's uncertainty is
+``S = hypot(std_data, b / sensitivity_px_s)``.
+
+The perspective shifts the estimate's centres are corrected by take the disc's normal from the
+cameras' detections at one time; for the estimate, detections within half a frame of each
+other count as one time (a clock off by a fraction of a frame would otherwise leave each camera
+alone at its times, and its normal guessed, which moved the estimate by up to 0.5 ms).
+
+Where the estimate differs from the rig's offset by more than ``SIGNIFICANCE`` S and more than
+``FLOOR_FRAMES`` frame intervals, the rig's clock is wrong: ``track`` warns
+(``rig_time_offset``), re-times that camera's measurements with the measured offset, and
+carries the measured offset's own uncertainty into sigma as that camera's clock error in
+pixels (``clock_px``: ``S`` times the disc's image speed, / sqrt 2 per coordinate, as
+``calibrate time-offset`` adds ``time_px`` to ``rig_error_px``). Elsewhere the rig's offset is
+kept and nothing changes.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+import numpy as np
+
+from dynamics.userwarnings import warning
+
+from .calibrate.files import image_speed_px_s
+from .calibrate.time_offset import estimate_time_offsets
+from .rig import Rig
+
+#: the image centres' clip-common error across the epipolar lines times the disc's apparent
+#: diameter, px^2 (RMS over right-rig renders, see the module docstring)
+SYSTEMATIC_PX2 = 0.5
+#: that error where the detections have no sizes, px (the largest of those renders)
+SYSTEMATIC_PX = 0.08
+#: an offset this many standard deviations from the rig's is a wrong clock
+SIGNIFICANCE = 3.0
+#: and at least this many frame intervals from it
+FLOOR_FRAMES = 0.1
+#: search half-width around the rig's offset, s
+MAX_OFFSET_S = 0.1
+
+
+@dataclass
+class ClockCheck:
+    """The clocks of a rig against a clip's measurements.
+
+    Attributes
+    ----------
+    measurements : list
+        The measurements, those of a camera whose offset was applied re-timed (``t`` + shift).
+    rig : Rig
+        The rig with the applied offsets.
+    cameras : dict
+        Per camera but the reference: ``estimate_s, std_s, std_data_s, std_systematic_s,
+        rig_s, shift_s, applied, clock_px, pairs, rms_px, sensitivity_px_ms`` (or ``error``
+        where no estimate could be made), for ``track.json``'s ``consistency.time_offset``.
+    warnings : list of dict
+        ``rig_time_offset`` entries.
+    clock_px : dict
+        Per camera, the applied offset's uncertainty as an image error, px per coordinate (0
+        where nothing was applied).
+    """
+
+    measurements: list
+    rig: Rig
+    cameras: dict[str, dict[str, Any]] = field(default_factory=dict)
+    warnings: list[dict] = field(default_factory=list)
+    clock_px: dict[str, float] = field(default_factory=dict)
+
+    @property
+    def applied(self) -> bool:
+        """True if any camera's offset was replaced by the measured one."""
+        return any(c.get("applied") for c in self.cameras.values())
+
+    def summary(self) -> dict[str, Any]:
+        """``consistency.time_offset`` of ``track.json``."""
+        return {"reference": self.rig.names[0], "cameras": self.cameras,
+                "systematic_px2": SYSTEMATIC_PX2, "significance": SIGNIFICANCE,
+                "floor_frames": FLOOR_FRAMES}
+
+
+def _systematic_px(meas: Sequence[Any], cameras: tuple[str, str]) -> float:
+    """The centres' clip-common error across the epipolar lines for a camera pair, px:
+    :data:`SYSTEMATIC_PX2` over the mean of the two cameras' median apparent diameters."""
+    sizes = []
+    for name in cameras:
+        s = np.array([m.apparent_size for m in meas if m.camera == name], dtype=np.float64)
+        s = s[np.isfinite(s) & (s > 0)]
+        if not len(s):
+            return SYSTEMATIC_PX
+        sizes.append(float(np.median(s)))
+    return SYSTEMATIC_PX2 / float(np.mean(sizes))
+
+
+def check_clocks(meas: Sequence[Any], rig: Rig) -> ClockCheck:
+    """Each camera's time offset against the rig's first camera, from the measurements.
+
+    Parameters
+    ----------
+    meas : sequence of Measurement
+        2D detections, ``t`` flight time under ``rig``, s.
+    rig : Rig
+        Two or more cameras.
+
+    Returns
+    -------
+    ClockCheck
+        ``measurements`` and ``rig`` unchanged where every clock agrees (see the module
+        docstring).
+    """
+    from .pipeline import centroid_shifts
+
+    out = ClockCheck(measurements=list(meas), rig=rig, clock_px={c.name: 0.0 for c in rig})
+    ref = rig.names[0]
+    fps = min(c.fps for c in rig)
+    # detections within half a frame share the disc's normal for the perspective shift
+    shifts = centroid_shifts([replace(m, t=round(m.t * fps) / fps) for m in meas], rig)
+    try:
+        _, results = estimate_time_offsets(rig, meas, reference=ref, max_offset=MAX_OFFSET_S,
+                                           shifts=shifts)
+    except ValueError as e:  # too few detections that pair up: nothing to check
+        out.cameras = {c: {"error": str(e)} for c in rig.names[1:]}
+        return out
+    new = {}
+    for r in results:
+        cam = rig[r.camera]
+        sens = r.sensitivity_px_s
+        b = _systematic_px(meas, (ref, r.camera))
+        std_sys = b / sens if sens > 0 else math.inf
+        std = math.hypot(r.std_data, std_sys)
+        applied = bool(abs(r.shift) > SIGNIFICANCE * std and abs(r.shift) > FLOOR_FRAMES / cam.fps)
+        clock = image_speed_px_s(meas, r.camera) * std / math.sqrt(2.0) if applied else 0.0
+        out.cameras[r.camera] = {
+            "estimate_s": r.time_offset, "std_s": std, "std_data_s": r.std_data,
+            "std_systematic_s": std_sys, "systematic_px": b, "rig_s": cam.time_offset,
+            "shift_s": r.shift, "applied": applied, "clock_px": clock, "pairs": r.pairs,
+            "rms_px": r.rms_px, "sensitivity_px_ms": sens / 1000.0}
+        if applied:
+            new[r.camera] = r.shift
+            out.clock_px[r.camera] = clock
+            out.warnings.append(warning(
+                "rig_time_offset",
+                f"{r.camera}'s clock looks {1000 * r.shift:+.1f} +- {1000 * std:.1f} ms off the "
+                f"rig's (time_offset {cam.time_offset:+.5f} s, measured {r.time_offset:+.5f} s "
+                f"against {ref}): run calibrate time-offset; the track uses the measured offset, "
+                f"sigma includes its uncertainty ({clock:.2g} px)",
+                camera=r.camera, shift_s=r.shift, std_s=std, time_offset_s=r.time_offset,
+                rig_time_offset_s=cam.time_offset, clock_px=clock))
+    if new:
+        out.measurements = [replace(m, t=m.t + new[m.camera]) if m.camera in new else m for m in meas]
+        out.rig = Rig(tuple(c.with_(time_offset=c.time_offset + new.get(c.name, 0.0)) for c in rig),
+                      base_dir=rig.base_dir)
+    return out
