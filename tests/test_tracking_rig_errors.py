@@ -125,6 +125,34 @@ def test_a_turned_camera_is_warned_and_carried_into_sigma(clip, deg, axis):
     assert_no_silent_bound(tr)
 
 
+def test_a_wrong_clock_is_measured_warned_and_tracked_with_the_measured_offset(clip):
+    """cam1's clock one frame (8.3 ms) late in the rig: its image moves along the flight, across
+    the epipolar lines as the disc rises, and ``track`` measures the offset from the detections
+    (the render's true offset is 0), warns, re-times cam1 and carries the offset's uncertainty
+    into sigma. A quarter frame (2.1 ms) is within the uncertainty at 640x360 (2.5 ms,
+    docs/rig_errors.md): kept, not warned, and it gives the same estimate (the estimate does
+    not depend on where within a frame the rig's offset puts cam1). The right rig is not
+    warned (its track is unchanged: test_right_rig_tracks_without_rig_term_or_warnings)."""
+    rig, right, _ = clip
+    late = retrack(clip, rig[1].with_(time_offset=1.0 / FPS))
+    c = late.summary["consistency"]["time_offset"]["cameras"]["cam1"]
+    w = [w for w in late.warnings if w["code"] == "rig_time_offset"]
+    assert len(w) == 1 and w[0]["camera"] == "cam1" and "calibrate time-offset" in w[0]["message"]
+    assert c["applied"] and abs(c["estimate_s"] - 0.0) <= 3 * c["std_s"], c
+    assert abs(c["shift_s"] + 1.0 / FPS) <= 3 * c["std_s"]
+    assert late.summary["rig_error"]["stated_from"] == "clock"
+    assert late.summary["noise"]["sigma_rig_px"] >= late.summary["rig_error"]["stated_px"] > 0
+    z = rig_errors.figures(late)["z"]  # cam1 re-timed: no simultaneous frames, no raw points
+    assert z <= 1.5, z
+    quarter = retrack(clip, rig[1].with_(time_offset=0.25 / FPS))
+    q = quarter.summary["consistency"]["time_offset"]["cameras"]["cam1"]
+    assert not q["applied"] and "rig_time_offset" not in codes(quarter)
+    assert abs(q["estimate_s"] - c["estimate_s"]) < 1e-5
+    r = right.summary["consistency"]["time_offset"]["cameras"]["cam1"]
+    assert not r["applied"] and "rig_time_offset" not in codes(right)
+    assert abs(r["estimate_s"] - q["estimate_s"]) < 1e-5  # the detections' clock, wherever the rig's
+
+
 def test_a_stated_rig_error_covers_what_the_data_cannot_show(clip):
     """A pan of cam1 moves its image along the epipolar lines: the cameras still agree (the
     triangulation residuals grow by ~1/30 of the shift), the point moves along cam0's ray by

@@ -23,8 +23,19 @@ cameras' detections at one time; for the estimate, detections within half a fram
 other count as one time (a clock off by a fraction of a frame would otherwise leave each camera
 alone at its times, and its normal guessed, which moved the estimate by up to 0.5 ms).
 
-Where the estimate differs from the rig's offset by more than ``SIGNIFICANCE`` S and more than
-``FLOOR_FRAMES`` frame intervals, the rig's clock is wrong: ``track`` warns
+A turned camera or a focal length also moves its image across the epipolar lines, and the
+offset absorbs much of that (a 0.2 deg tilt reads as tens of ms), but not all of it: only a
+clock leaves the pairs as close to their epipolar lines as the detections allow. The offset is
+taken as the explanation only where the RMS distance at it is at most ``RESIDUAL_MAX`` times
+the detections' scatter ``f hypot(sigma_A, sigma_B)`` (each camera's
+:meth:`~tracking.calibrate.time_offset.ImageTrack.noise`): on the right rigs and wrong clocks
+of three renders (640x360, 720p, 1080p) that ratio was 0.53-0.74; a 0.2-1 deg turn of cam1 or
+its focal length 1-3 % off gave 1.1-29 (a pan or focal error that gave less than 1.4 left the
+offset within its uncertainty).
+
+Where the estimate explains the disagreement, differs from the rig's offset by more than
+``SIGNIFICANCE`` S and by more than ``FLOOR_FRAMES`` frame intervals, the rig's clock is wrong:
+``track`` warns
 (``rig_time_offset``), re-times that camera's measurements with the measured offset, and
 carries the measured offset's own uncertainty into sigma as that camera's clock error in
 pixels (``clock_px``: ``S`` times the disc's image speed, / sqrt 2 per coordinate, as
@@ -44,7 +55,7 @@ import numpy as np
 from dynamics.userwarnings import warning
 
 from .calibrate.files import image_speed_px_s
-from .calibrate.time_offset import estimate_time_offsets
+from .calibrate.time_offset import estimate_offset, image_tracks
 from .rig import Rig
 
 #: the image centres' clip-common error across the epipolar lines times the disc's apparent
@@ -58,6 +69,9 @@ SIGNIFICANCE = 3.0
 FLOOR_FRAMES = 0.1
 #: search half-width around the rig's offset, s
 MAX_OFFSET_S = 0.1
+#: the largest RMS epipolar distance at the measured offset, over the detections' noise, for
+#: which the offset explains the cameras' disagreement (see the module docstring)
+RESIDUAL_MAX = 1.0
 
 
 @dataclass
@@ -135,26 +149,31 @@ def check_clocks(meas: Sequence[Any], rig: Rig) -> ClockCheck:
     fps = min(c.fps for c in rig)
     # detections within half a frame share the disc's normal for the perspective shift
     shifts = centroid_shifts([replace(m, t=round(m.t * fps) / fps) for m in meas], rig)
-    try:
-        _, results = estimate_time_offsets(rig, meas, reference=ref, max_offset=MAX_OFFSET_S,
-                                           shifts=shifts)
-    except ValueError as e:  # too few detections that pair up: nothing to check
-        out.cameras = {c: {"error": str(e)} for c in rig.names[1:]}
-        return out
+    tracks = image_tracks(rig, meas, shifts=shifts)
     new = {}
-    for r in results:
-        cam = rig[r.camera]
+    for cam in rig.cameras[1:]:
+        try:
+            r = estimate_offset(rig, tracks, cam.name, reference=ref, max_offset=MAX_OFFSET_S)
+        except ValueError as e:  # too few detections that pair up: nothing to check
+            out.cameras[cam.name] = {"error": str(e)}
+            continue
         sens = r.sensitivity_px_s
         b = _systematic_px(meas, (ref, r.camera))
         std_sys = b / sens if sens > 0 else math.inf
         std = math.hypot(r.std_data, std_sys)
-        applied = bool(abs(r.shift) > SIGNIFICANCE * std and abs(r.shift) > FLOOR_FRAMES / cam.fps)
+        # the detections' own epipolar scatter, px (camera B's focal length, as the distances)
+        noise = 0.5 * (cam.K[0, 0] + cam.K[1, 1]) * math.hypot(tracks[ref].noise(rig[ref].fps),
+                                                               tracks[cam.name].noise(cam.fps))
+        explained = bool(r.rms_px <= RESIDUAL_MAX * noise)
+        applied = bool(explained and abs(r.shift) > SIGNIFICANCE * std
+                       and abs(r.shift) > FLOOR_FRAMES / cam.fps)
         clock = image_speed_px_s(meas, r.camera) * std / math.sqrt(2.0) if applied else 0.0
         out.cameras[r.camera] = {
             "estimate_s": r.time_offset, "std_s": std, "std_data_s": r.std_data,
             "std_systematic_s": std_sys, "systematic_px": b, "rig_s": cam.time_offset,
             "shift_s": r.shift, "applied": applied, "clock_px": clock, "pairs": r.pairs,
-            "rms_px": r.rms_px, "sensitivity_px_ms": sens / 1000.0}
+            "rms_px": r.rms_px, "noise_px": noise, "explained": explained,
+            "sensitivity_px_ms": sens / 1000.0}
         if applied:
             new[r.camera] = r.shift
             out.clock_px[r.camera] = clock

@@ -382,8 +382,8 @@ def _fine(sub: ImageTrack, a_off: float, segs: list, E: np.ndarray, f: float, o0
 
 
 def estimate_time_offsets(rig: Rig, measurements: Sequence[Any], *, reference: str | None = None,
-                          max_offset: float = 2.0, pose_cov: dict[str, np.ndarray] | None = None,
-                          shifts: np.ndarray | None = None) -> tuple[Rig, list[PairOffset]]:
+                          max_offset: float = 2.0, pose_cov: dict[str, np.ndarray] | None = None
+                          ) -> tuple[Rig, list[PairOffset]]:
     """Every camera's ``time_offset`` against ``reference`` (default: the rig's first camera).
 
     Parameters
@@ -399,9 +399,6 @@ def estimate_time_offsets(rig: Rig, measurements: Sequence[Any], *, reference: s
         Search half-width around each camera's current offset, s.
     pose_cov : dict, optional
         Covariance (6, 6) of each camera's ``(rvec, t)``, see :func:`estimate_offset`.
-    shifts : (k, 2) array, optional
-        The centroids' perspective shifts of ``measurements``, px (see :func:`image_tracks`).
-
     Returns
     -------
     (Rig, list of PairOffset)
@@ -414,7 +411,7 @@ def estimate_time_offsets(rig: Rig, measurements: Sequence[Any], *, reference: s
         raise ValueError(f"reference camera {reference!r} is not in the rig ({', '.join(rig.names)})")
     if not (math.isfinite(max_offset) and max_offset > 0):
         raise ValueError(f"max_offset must be > 0 s, got {max_offset}")
-    tracks = image_tracks(rig, measurements, shifts=shifts)
+    tracks = image_tracks(rig, measurements)
     results = [estimate_offset(rig, tracks, name, reference=reference, max_offset=max_offset,
                                pose_cov=pose_cov) for name in rig.names if name != reference]
     new = {r.camera: r.time_offset for r in results}
