@@ -1,19 +1,20 @@
 """The perturbation table of ``docs/rig_errors.md``: a clip tracked with deliberately wrong rigs.
 
 Renders a 0.5 s stereo clip (the default sideline rig at 640x360, 120 fps, sensor noise and
-blur, seed 21) and a 35-frame clip of a 640x480 rig with strong radial distortion (k1 -0.32,
-k2 0.10, seed 31), tracks each with its own rig, then re-tracks the detections (by frame index,
-so each camera's ``time_offset`` applies) with wrong rigs: cam1 turned about its own axes, its
-focal length off, the baseline off, a quarter-frame time offset, another calibration's
-distortion. For each: the wrong camera's pixel shift (its projection of the true flight
-against the true camera's, RMS per coordinate), the disagreement the data show (the rig error
-measured, px), the smoothed RMSE (mm), the RMS of the normalised errors against the true flight
-(smoothed and raw), the largest distance of the smoothed track from a raw point in units of
-``sqrt(raw var + smoothed var)``, the warnings, and the same with the pixel shift stated as
-``rig_error``. Prints a markdown table.
+blur, seed 21) and a 35-frame clip of a 640x480 rig with strong radial distortion (k1 -0.32, k2
+0.10, seed 31), and takes the built-in example (720p, 2.5 s), tracks each with its own rig,
+then re-tracks the detections (by frame index, so each camera's ``time_offset`` applies) with
+wrong rigs: cam1 turned about its own axes, its focal length off, the baseline off, its clock a
+quarter, a half and one frame late, another calibration's distortion. For each: the wrong
+camera's pixel shift (its projection of the true flight against the true camera's, RMS per
+coordinate), the disagreement the data show (the rig error measured, px), the clock's shift
+``track`` measured (ms, ``(used)`` where it re-timed the camera), the smoothed RMSE (mm), the
+RMS of the normalised errors against the true flight (smoothed and raw), the largest distance
+of the smoothed track from a raw point in units of ``sqrt(raw var + smoothed var)``, the
+warnings, and the same with the pixel shift stated as ``rig_error``. Prints a markdown table.
 
-Usage: ``python scripts/rig_errors.py [--work DIR]`` (renders are kept in DIR, default a
-temporary folder).
+Usage: ``python scripts/rig_errors.py [--work DIR]`` (renders and tracks are kept in DIR, default
+a temporary folder).
 """
 
 from __future__ import annotations
@@ -27,7 +28,7 @@ import cv2
 import numpy as np
 
 from dynamics import REFERENCE_THROW
-from synthetic_video import render_throw, stereo_rig
+from synthetic_video import example_dir, render_throw, stereo_rig
 from synthetic_video.timing import FlightSampler
 from tracking import Camera, Rig, load_rig, track
 
@@ -58,8 +59,14 @@ def cases(rig: Rig) -> dict[str, Rig]:
     c0, c1 = rig[0].center, rig[1].center
     for e in (0.02, 0.05):
         out[f"baseline +{e:.0%}"] = Rig((rig[0], rig[1].with_(t=-rig[1].R @ (c1 + e * (c1 - c0)))))
-    out["cam1 time +1/4 frame"] = Rig((rig[0], rig[1].with_(time_offset=0.25 / rig[1].fps)))
+    out.update(clock_cases(rig))
     return out
+
+
+def clock_cases(rig: Rig) -> dict[str, Rig]:
+    """cam1's clock a quarter, a half and one frame late."""
+    return {f"cam1 time +{label} frame": Rig((rig[0], rig[1].with_(time_offset=k / rig[1].fps)))
+            for label, k in (("1/4", 0.25), ("1/2", 0.5), ("1", 1.0))}
 
 
 def distorted_rig() -> Rig:
@@ -115,16 +122,18 @@ def shift_px(true: Rig, wrong: Rig, fps: float, n: int) -> float:
                for a, b in zip(true, wrong, strict=True))
 
 
-def table(clip: Path, variants: dict[str, Rig], n: int) -> list[str]:
+def table(clip: Path, variants: dict[str, Rig], n: int, *, work: Path | None = None) -> list[str]:
     rig = load_rig(clip / "rig.json")
     fps = rig[0].fps
-    ref = track([], rig=clip / "rig.json", out=clip.parent / f"{clip.name}_track", recording=False,
+    work = work or clip.parent
+    ref = track([], rig=clip / "rig.json", out=work / f"{clip.name}_track", recording=False,
                 overwrite=True)
-    det = frame_detections(clip.parent / f"{clip.name}_track" / "measurements.csv",
-                           clip.parent / f"{clip.name}_frames.csv")
+    det = frame_detections(work / f"{clip.name}_track" / "measurements.csv",
+                           work / f"{clip.name}_frames.csv")
     rows = []
     for name, wrong in variants.items():
-        tr = track(detections=det, rig=wrong, fps=fps, recording=False) if name != "right rig" else ref
+        tr = ref if name.startswith("right rig") else track(detections=det, rig=wrong, fps=fps,
+                                                            recording=False)
         f = figures(tr)
         shift = shift_px(rig, wrong, fps, n)
         shown = (tr.summary["consistency"]["rig_test"] or {}).get("disagreement_px")
@@ -135,7 +144,10 @@ def table(clip: Path, variants: dict[str, Rig], n: int) -> list[str]:
         else:
             stated = "- | -"
         shown_txt = "-" if shown is None or not np.isfinite(shown) else f"{shown:.2f}"
-        rows.append(f"| {name} | {shift:.2f} | {shown_txt} | {f['rmse_mm']:.1f} | {f['z']:.2f} "
+        c = (tr.summary["consistency"]["time_offset"] or {}).get("cameras", {}).get(wrong[1].name, {})
+        clock = (f"{1000 * c['shift_s']:+.1f} ± {1000 * c['std_s']:.1f}" + (" (used)" if c["applied"] else "")
+                 if "shift_s" in c else "-")
+        rows.append(f"| {name} | {shift:.2f} | {shown_txt} | {clock} | {f['rmse_mm']:.1f} | {f['z']:.2f} "
                     f"| {f['z_raw']:.2f} | {f['raw_3']:.2f} | {warn} | {stated} |")
         print(rows[-1], flush=True)
     return rows
@@ -155,13 +167,17 @@ def main() -> None:
     if not distorted.exists():
         render_throw(REFERENCE_THROW, distorted_rig(), distorted, duration=35 / 120, noise=2.0, blur=True,
                      seed=31, write_rrd=False)
-    print("| perturbation | wrong camera's shift, px | disagreement shown, px | RMSE, mm | z RMS | "
-          "raw z RMS | max smoothed-raw / sigma | warnings | stated: RMSE, mm | stated: z RMS |")
-    print("|---|---|---|---|---|---|---|---|---|---|")
+    print("| perturbation | wrong camera's shift, px | disagreement shown, px | clock measured, ms | "
+          "RMSE, mm | z RMS | raw z RMS | max smoothed-raw / sigma | warnings | stated: RMSE, mm | "
+          "stated: z RMS |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
     table(stereo, cases(load_rig(stereo / "rig.json")), 60)
     variants = distorted_cases(load_rig(distorted / "rig.json"))
     variants = {("right rig" if k.endswith("right rig") else k): v for k, v in variants.items()}
     table(distorted, variants, 35)
+    example = Path(example_dir())  # the built-in example: 720p, 2.5 s
+    table(example, {"right rig (example, 1280x720)": load_rig(example / "rig.json"),
+                    **clock_cases(load_rig(example / "rig.json"))}, 300, work=work)
 
 
 if __name__ == "__main__":

@@ -9,13 +9,15 @@ measurements ``track`` already has, each camera against the rig's first.
 
 Its standard deviation from the detections' scatter (``std_data``) misses an error of the disc's
 image centres common to the clip that moves the pairs across the epipolar lines (the
-centroid's perspective shift, blur, the codec). On nine right-rig renders (640x360 to 1080p,
-the disc 12-35 px across) it moved the offset by ``b / sensitivity_px_s`` with ``b`` 0.002-0.078
-px, larger for a smaller disc: ``b`` times the disc's apparent diameter ``D`` (px, the median
-over both cameras' detections) has RMS 0.51 px^2, so ``b = SYSTEMATIC_PX2 / D`` (0.04 px for a
-disc 12 px across, 0.015 px at 35 px; :data:`SYSTEMATIC_PX` without sizes). That is 2.4 ms at
-640x360, 0.6 ms at 720p and 0.3 ms at 1080p for the standard sideline rig, whose flight runs
-nearly along the epipolar lines. The offset's uncertainty is
+centroid's perspective shift, blur, the codec, a textured background). On twelve right-rig
+renders (the plain scene at 640x360, 720p and 1080p, the built-in example, the field scene at
+720p and 1080p) it moved the offset by ``b / sensitivity_px_s`` with ``b`` 0.002-0.19 px,
+larger where the detections scatter more: ``b`` over the detections' epipolar scatter
+``noise_px = f hypot(sigma_A, sigma_B)`` (each camera's
+:meth:`~tracking.calibrate.time_offset.ImageTrack.noise`, ``f`` camera B's focal length) was
+0.04-0.87, RMS 0.41, so ``b = SYSTEMATIC_RATIO noise_px``. For the standard sideline rig,
+whose flight runs nearly along the epipolar lines, that is 2.5 ms at 640x360, 1.3 ms on the
+720p example, 0.6 ms at 1080p and ~4 ms on the field scene. The offset's uncertainty is
 ``S = hypot(std_data, b / sensitivity_px_s)``.
 
 The perspective shifts the estimate's centres are corrected by take the disc's normal from the
@@ -27,8 +29,7 @@ A turned camera or a focal length also moves its image across the epipolar lines
 offset absorbs much of that (a 0.2 deg tilt reads as tens of ms), but not all of it: only a
 clock leaves the pairs as close to their epipolar lines as the detections allow. The offset is
 taken as the explanation only where the RMS distance at it is at most ``RESIDUAL_MAX`` times
-the detections' scatter ``f hypot(sigma_A, sigma_B)`` (each camera's
-:meth:`~tracking.calibrate.time_offset.ImageTrack.noise`): on the right rigs and wrong clocks
+``noise_px``: on the right rigs and wrong clocks
 of three renders (640x360, 720p, 1080p) that ratio was 0.53-0.74; a 0.2-1 deg turn of cam1 or
 its focal length 1-3 % off gave 1.1-29 (a pan or focal error that gave less than 1.4 left the
 offset within its uncertainty).
@@ -50,19 +51,15 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any
 
-import numpy as np
-
 from dynamics.userwarnings import warning
 
 from .calibrate.files import image_speed_px_s
 from .calibrate.time_offset import estimate_offset, image_tracks
 from .rig import Rig
 
-#: the image centres' clip-common error across the epipolar lines times the disc's apparent
-#: diameter, px^2 (RMS over right-rig renders, see the module docstring)
-SYSTEMATIC_PX2 = 0.5
-#: that error where the detections have no sizes, px (the largest of those renders)
-SYSTEMATIC_PX = 0.08
+#: the image centres' clip-common error across the epipolar lines over the detections'
+#: epipolar scatter (RMS over right-rig renders, see the module docstring)
+SYSTEMATIC_RATIO = 0.4
 #: an offset this many standard deviations from the rig's is a wrong clock
 SIGNIFICANCE = 3.0
 #: and at least this many frame intervals from it
@@ -109,21 +106,8 @@ class ClockCheck:
     def summary(self) -> dict[str, Any]:
         """``consistency.time_offset`` of ``track.json``."""
         return {"reference": self.rig.names[0], "cameras": self.cameras,
-                "systematic_px2": SYSTEMATIC_PX2, "significance": SIGNIFICANCE,
+                "systematic_ratio": SYSTEMATIC_RATIO, "significance": SIGNIFICANCE,
                 "floor_frames": FLOOR_FRAMES}
-
-
-def _systematic_px(meas: Sequence[Any], cameras: tuple[str, str]) -> float:
-    """The centres' clip-common error across the epipolar lines for a camera pair, px:
-    :data:`SYSTEMATIC_PX2` over the mean of the two cameras' median apparent diameters."""
-    sizes = []
-    for name in cameras:
-        s = np.array([m.apparent_size for m in meas if m.camera == name], dtype=np.float64)
-        s = s[np.isfinite(s) & (s > 0)]
-        if not len(s):
-            return SYSTEMATIC_PX
-        sizes.append(float(np.median(s)))
-    return SYSTEMATIC_PX2 / float(np.mean(sizes))
 
 
 def check_clocks(meas: Sequence[Any], rig: Rig) -> ClockCheck:
@@ -157,13 +141,13 @@ def check_clocks(meas: Sequence[Any], rig: Rig) -> ClockCheck:
         except ValueError as e:  # too few detections that pair up: nothing to check
             out.cameras[cam.name] = {"error": str(e)}
             continue
-        sens = r.sensitivity_px_s
-        b = _systematic_px(meas, (ref, r.camera))
-        std_sys = b / sens if sens > 0 else math.inf
-        std = math.hypot(r.std_data, std_sys)
         # the detections' own epipolar scatter, px (camera B's focal length, as the distances)
-        noise = 0.5 * (cam.K[0, 0] + cam.K[1, 1]) * math.hypot(tracks[ref].noise(rig[ref].fps),
+        noise = float(0.5 * (cam.K[0, 0] + cam.K[1, 1])) * math.hypot(tracks[ref].noise(rig[ref].fps),
                                                                tracks[cam.name].noise(cam.fps))
+        sens = r.sensitivity_px_s
+        b = SYSTEMATIC_RATIO * noise
+        std_sys = b / sens if sens > 0 and math.isfinite(b) else math.inf
+        std = math.hypot(r.std_data, std_sys)
         explained = bool(r.rms_px <= RESIDUAL_MAX * noise)
         applied = bool(explained and abs(r.shift) > SIGNIFICANCE * std
                        and abs(r.shift) > FLOOR_FRAMES / cam.fps)
