@@ -8,7 +8,8 @@ wrong rigs: cam1 turned about its own axes, its focal length off, the baseline o
 quarter, a half and one frame late, another calibration's distortion. For each: the wrong
 camera's pixel shift (its projection of the true flight against the true camera's, RMS per
 coordinate), the disagreement the data show (the rig error measured, px), the clock's shift
-``track`` measured (ms, ``(used)`` where it re-timed the camera), the smoothed RMSE (mm), the
+``track`` measured (ms; ``(used)`` where it re-timed the camera, ``(not a clock)`` where the
+offset did not explain the cameras' disagreement), the smoothed RMSE (mm), the
 RMS of the normalised errors against the true flight (smoothed and raw), the largest distance
 of the smoothed track from a raw point in units of ``sqrt(raw var + smoothed var)``, the
 warnings, and the same with the pixel shift stated as ``rig_error``. Prints a markdown table.
@@ -145,8 +146,8 @@ def table(clip: Path, variants: dict[str, Rig], n: int, *, work: Path | None = N
             stated = "- | -"
         shown_txt = "-" if shown is None or not np.isfinite(shown) else f"{shown:.2f}"
         c = (tr.summary["consistency"]["time_offset"] or {}).get("cameras", {}).get(wrong[1].name, {})
-        clock = (f"{1000 * c['shift_s']:+.1f} ± {1000 * c['std_s']:.1f}" + (" (used)" if c["applied"] else "")
-                 if "shift_s" in c else "-")
+        note = " (used)" if c.get("applied") else "" if c.get("explained") else " (not a clock)"
+        clock = f"{1000 * c['shift_s']:+.1f} ± {1000 * c['std_s']:.1f}{note}" if "shift_s" in c else "-"
         rows.append(f"| {name} | {shift:.2f} | {shown_txt} | {clock} | {f['rmse_mm']:.1f} | {f['z']:.2f} "
                     f"| {f['z_raw']:.2f} | {f['raw_3']:.2f} | {warn} | {stated} |")
         print(rows[-1], flush=True)

@@ -153,6 +153,41 @@ def test_a_wrong_clock_is_measured_warned_and_tracked_with_the_measured_offset(c
     assert abs(r["estimate_s"] - q["estimate_s"]) < 1e-5  # the detections' clock, wherever the rig's
 
 
+def test_clock_check_on_projected_flights_against_known_offsets():
+    """The standard 1080p rig's images of the true flight (0.6 s, 120 fps, pixel noise 0.05 px):
+    a rig that puts cam1 a quarter frame late is found out (the offset within 3 sigma of the
+    truth, 0), the right rig is not, and a 0.2 deg tilt of cam1 (whose epipolar distances an
+    offset of tens of ms would mostly absorb) is not taken for a clock."""
+    from tracking.clock import check_clocks
+    from tracking.pipeline import Measurement
+
+    rig = stereo_rig(resolution=(1920, 1080))
+    rng = np.random.default_rng(7)
+    frames = np.arange(72)
+    meas = [Measurement(t=k / FPS, camera=c.name, frame=int(k), u=u, v=v)
+            for c in rig for k, (u, v) in zip(frames, c.project(TRUTH.positions(frames / FPS))
+                                               + rng.normal(0.0, 0.05, (72, 2)), strict=True)]
+
+    def check(cam1: Camera):
+        late = cam1.time_offset - rig[1].time_offset  # cam1's measurement times under that rig
+        m = [Measurement(**{**vars(x), "t": x.t + late}) if x.camera == "cam1" else x for x in meas]
+        return check_clocks(m, Rig((rig[0], cam1)))
+
+    quarter = check(rig[1].with_(time_offset=0.25 / FPS))
+    c = quarter.cameras["cam1"]
+    assert c["applied"] and c["explained"] and abs(c["estimate_s"]) <= 3 * c["std_s"], c
+    assert [w["code"] for w in quarter.warnings] == ["rig_time_offset"]
+    assert quarter.rig["cam1"].time_offset == pytest.approx(c["estimate_s"])
+    moved = [m.t for m in quarter.measurements if m.camera == "cam1"]
+    np.testing.assert_allclose(moved, frames / FPS + c["estimate_s"], atol=1e-12)
+    assert quarter.clock_px["cam1"] > 0 and quarter.clock_px["cam0"] == 0
+    right = check(rig[1])
+    assert not right.applied and right.warnings == [] and right.measurements == meas
+    tilted = check(rotated(rig[1], 0.2, 0))
+    t = tilted.cameras["cam1"]
+    assert abs(t["shift_s"]) > 3 * t["std_s"] and not t["explained"] and not tilted.applied
+
+
 def test_a_stated_rig_error_covers_what_the_data_cannot_show(clip):
     """A pan of cam1 moves its image along the epipolar lines: the cameras still agree (the
     triangulation residuals grow by ~1/30 of the shift), the point moves along cam0's ray by
