@@ -5,6 +5,7 @@ from .attitude_filter import AttitudeFilter, AttitudeNoise
 from .attitude_shape import ShapeModel, disc_normal, normal_angles
 from .background import BackgroundModel, Foreground
 from .camera import Camera
+from .clock import ClockCheck, check_clocks
 from .detect import Blob, measure_blobs
 from .pipeline import DiscNotFoundError, Measurement, track
 from .rig import Rig, check_rig, load_rig, save_rig
@@ -22,6 +23,7 @@ __all__ = [
     "BackgroundModel",
     "Blob",
     "Camera",
+    "ClockCheck",
     "DiscNotFoundError",
     "Foreground",
     "Frame",
@@ -34,6 +36,7 @@ __all__ = [
     "TRACK_HEADER",
     "Track",
     "TrackSmoother",
+    "check_clocks",
     "check_rig",
     "VideoInfo",
     "disc_normal",

@@ -399,6 +399,7 @@ def estimate_time_offsets(rig: Rig, measurements: Sequence[Any], *, reference: s
         Search half-width around each camera's current offset, s.
     pose_cov : dict, optional
         Covariance (6, 6) of each camera's ``(rvec, t)``, see :func:`estimate_offset`.
+
     Returns
     -------
     (Rig, list of PairOffset)
