@@ -3,9 +3,9 @@
 A camera's ``time_offset`` that is wrong by ``e`` s moves its image of the disc by ``e`` times
 the image speed along the motion. Where the motion crosses the cameras' epipolar lines (the
 flight rises and falls across a horizontal baseline) that shows as an epipolar distance, so
-one clip measures the offset: :func:`tracking.calibrate.time_offset.estimate_time_offsets`
-(the ``calibrate time-offset`` estimate, Sampson distances, coarse grid + Brent), run on the
-measurements ``track`` already has, each camera against the rig's first.
+one clip measures the offset: :func:`tracking.calibrate.time_offset.estimate_offset` (the
+``calibrate time-offset`` estimate: Sampson distances, coarse grid + Brent) on the measurements
+``track`` already has, each camera against the rig's first.
 
 Its standard deviation from the detections' scatter (``std_data``) misses an error of the disc's
 image centres common to the clip that moves the pairs across the epipolar lines (the
@@ -20,28 +20,29 @@ whose flight runs nearly along the epipolar lines, that is 2.5 ms at 640x360, 1.
 720p example, 0.6 ms at 1080p and ~4 ms on the field scene. The offset's uncertainty is
 ``S = hypot(std_data, b / sensitivity_px_s)``.
 
-The perspective shifts the estimate's centres are corrected by take the disc's normal from the
+The perspective shifts that correct the estimate's centres take the disc's normal from the
 cameras' detections at one time; for the estimate, detections within half a frame of each
 other count as one time (a clock off by a fraction of a frame would otherwise leave each camera
-alone at its times, and its normal guessed, which moved the estimate by up to 0.5 ms).
+alone at its times, its normal guessed, which moved the estimate by up to 0.5 ms).
 
 A turned camera or a focal length also moves its image across the epipolar lines, and the
-offset absorbs much of that (a 0.2 deg tilt reads as tens of ms), but not all of it: only a
-clock leaves the pairs as close to their epipolar lines as the detections allow. The offset is
-taken as the explanation only where the RMS distance at it is at most ``RESIDUAL_MAX`` times
-``noise_px``: on the right rigs and wrong clocks
-of three renders (640x360, 720p, 1080p) that ratio was 0.53-0.74; a 0.2-1 deg turn of cam1 or
-its focal length 1-3 % off gave 1.1-29 (a pan or focal error that gave less than 1.4 left the
-offset within its uncertainty).
+offset absorbs much of that (a 0.2 deg tilt reads as tens of ms), but not all: only a clock
+leaves the pairs as close to their epipolar lines as the detections allow. The offset is taken
+as the explanation only where the RMS distance at it is at most ``RESIDUAL_MAX`` times
+``noise_px``. On the right rigs and wrong clocks of three renders (640x360, 720p, 1080p) that
+ratio was 0.53-0.74; a 0.2-1 deg turn of cam1 or its focal length 3 % off gave 1.1-29, a focal
+length 1 % off 0.89-1.85 (below 1 its offset stayed within ``S``).
 
-Where the estimate explains the disagreement, differs from the rig's offset by more than
-``SIGNIFICANCE`` S and by more than ``FLOOR_FRAMES`` frame intervals, the rig's clock is wrong:
-``track`` warns
-(``rig_time_offset``), re-times that camera's measurements with the measured offset, and
-carries the measured offset's own uncertainty into sigma as that camera's clock error in
-pixels (``clock_px``: ``S`` times the disc's image speed, / sqrt 2 per coordinate, as
-``calibrate time-offset`` adds ``time_px`` to ``rig_error_px``). Elsewhere the rig's offset is
-kept and nothing changes.
+Where the estimate explains the disagreement and differs from the rig's offset by more than
+``SIGNIFICANCE`` S and more than ``FLOOR_FRAMES`` frame intervals, the rig's clock is wrong:
+``track`` warns (``rig_time_offset``), re-times that camera's measurements with the measured
+offset, and carries the measured offset's own uncertainty into sigma as that camera's clock
+error in pixels (``clock_px``: ``S`` times the disc's image speed, / sqrt 2 per coordinate, as
+``calibrate time-offset`` adds ``time_px`` to ``rig_error_px``). The measured offset, not the
+rig's, because the rig's is off by many ``S`` (its error would stay in the track as a bias
+sigma does not hold); its remaining error is one number for the clip, which the rig error
+term's slowly varying states (:mod:`tracking.noise_fit`) carry as a correlated error. Elsewhere
+the rig's offset is kept and nothing changes.
 """
 
 from __future__ import annotations
@@ -82,9 +83,10 @@ class ClockCheck:
     rig : Rig
         The rig with the applied offsets.
     cameras : dict
-        Per camera but the reference: ``estimate_s, std_s, std_data_s, std_systematic_s,
-        rig_s, shift_s, applied, clock_px, pairs, rms_px, sensitivity_px_ms`` (or ``error``
-        where no estimate could be made), for ``track.json``'s ``consistency.time_offset``.
+        Per camera but the reference: ``estimate_s, std_s`` (``S``, s), ``std_data_s,
+        std_systematic_s, systematic_px, rig_s, shift_s, applied, explained, clock_px, pairs,
+        rms_px, noise_px, sensitivity_px_ms`` (or ``error`` where no estimate could be made),
+        for ``track.json``'s ``consistency.time_offset``.
     warnings : list of dict
         ``rig_time_offset`` entries.
     clock_px : dict
