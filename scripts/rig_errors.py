@@ -2,17 +2,18 @@
 
 Renders a 0.5 s stereo clip (the default sideline rig at 640x360, 120 fps, sensor noise and
 blur, seed 21) and a 35-frame clip of a 640x480 rig with strong radial distortion (k1 -0.32, k2
-0.10, seed 31), and takes the built-in example (720p, 2.5 s), tracks each with its own rig,
-then re-tracks the detections (by frame index, so each camera's ``time_offset`` applies) with
-wrong rigs: cam1 turned about its own axes, its focal length off, the baseline off, its clock a
-quarter, a half and one frame late, another calibration's distortion. For each: the wrong
-camera's pixel shift (its projection of the true flight against the true camera's, RMS per
-coordinate), the disagreement the data show (the rig error measured, px), the clock's shift
-``track`` measured (ms; ``(used)`` where it re-timed the camera, ``(not a clock)`` where the
-offset did not explain the cameras' disagreement), the smoothed RMSE (mm), the
-RMS of the normalised errors against the true flight (smoothed and raw), the largest distance
-of the smoothed track from a raw point in units of ``sqrt(raw var + smoothed var)``, the
-warnings, and the same with the pixel shift stated as ``rig_error``. Prints a markdown table.
+0.10, seed 31), and takes the built-in example (720p, 2.5 s), and renders a 0.6 s 1080p clip
+(seed 11) for the clock rows, tracks each with its own rig, then re-tracks the detections (by
+frame index, so each camera's ``time_offset`` applies) with wrong rigs: cam1 turned about its
+own axes, its focal length off, the baseline off, its clock a quarter, a half and one frame
+late, another calibration's distortion. For each: the wrong camera's pixel shift (its
+projection of the true flight against the true camera's, RMS per coordinate), the disagreement
+the data show (the rig error measured, px), the clock's shift ``track`` measured (ms;
+``(used)`` where it re-timed the camera, ``(not a clock)`` where the offset did not explain the
+cameras' disagreement), the smoothed RMSE (mm), the RMS of the normalised errors against the
+true flight (smoothed and raw), the largest distance of the smoothed track from a raw point in
+units of ``sqrt(raw var + smoothed var)``, the warnings, and the same with the pixel shift
+stated as ``rig_error``. Prints a markdown table.
 
 Usage: ``python scripts/rig_errors.py [--work DIR]`` (renders and tracks are kept in DIR, default
 a temporary folder).
@@ -179,6 +180,17 @@ def main() -> None:
     example = Path(example_dir())  # the built-in example: 720p, 2.5 s
     table(example, {"right rig (example, 1280x720)": load_rig(example / "rig.json"),
                     **clock_cases(load_rig(example / "rig.json"))}, 300, work=work)
+    table(stereo1080(work), {"right rig (1920x1080)": load_rig(work / "stereo1080" / "rig.json"),
+                             **clock_cases(load_rig(work / "stereo1080" / "rig.json"))}, 72)
+
+
+def stereo1080(work: Path) -> Path:
+    """A 0.6 s clip of the default sideline rig at 1080p (sensor noise 2, blur, seed 11)."""
+    clip = work / "stereo1080"
+    if not clip.exists():
+        render_throw(REFERENCE_THROW, stereo_rig(), clip, duration=0.6, noise=2.0, blur=True, seed=11,
+                     write_rrd=False)
+    return clip
 
 
 if __name__ == "__main__":
