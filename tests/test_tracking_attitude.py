@@ -225,6 +225,14 @@ def test_noise_search_recovers_the_slow_shape_error() -> None:
     edge = f.at_bounds(dataclasses.replace(est, slow_tau=0.5))
     assert [(b["parameter"], b["side"]) for b in edge] == [("slow_tau_s", "upper")]
     assert "slow_tau_s 0.5 at its upper bound" in attitude_noise_warning(edge)["message"]
+    # on a clip shorter than the range the cap is the clip's span: an error constant over the
+    # clip, not named; its lower edge still follows the range
+    short = AttitudeFilter(t[:48], k[:96], cam[:96], C, np.ones(96), np.zeros(6),
+                           np.tile([0.4, 1.0], (C, 1)), free=False)
+    span = float(t[47] - t[0])
+    assert short.at_bounds(dataclasses.replace(est, slow_tau=span)) == []
+    assert [(b["parameter"], b["side"]) for b in short.at_bounds(
+        dataclasses.replace(est, sigma=(1.0, 0.015), slow_tau=span))] == [("sigma_shape[0]", "upper")]
 
 
 def test_smoothed_sigma_is_honest_under_the_noise_model() -> None:

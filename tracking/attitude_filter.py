@@ -224,11 +224,16 @@ class AttitudeFilter:
         at its upper end (no white noise beside it), the angular jerk at its lower end (a steady
         attitude), and the slow time constant of absent slow shares. Named: the slow time
         constant at its upper end (an error slower than the range, nearly a bias of the clip),
-        a slow share at its upper end, the per-camera sigmas and the anisotropy at either."""
+        a slow share at its upper end, the per-camera sigmas and the anisotropy at either. The
+        slow time constant at an upper end that is the clip's span (shorter than
+        :data:`SLOW_TAU_S`'s) is not named: an error constant over the clip is what the model
+        then holds."""
         lo, hi = self.bounds()
         th = self.pack(noise)
         quiet = QUIET_BOUNDS | ({("slow_tau_s", "lower"), ("slow_tau_s", "upper")}
                                 if noise.slow_shares().max() < 1e-3 else set())
+        if hi[self.names().index("slow_tau_s")] < np.log(SLOW_TAU_S[1]) - tol:
+            quiet = quiet | {("slow_tau_s", "upper")}  # capped by the clip's span
         out: list[dict[str, float | str]] = []
         for name, x, a, b in zip(self.names(), th, lo, hi, strict=True):
             for side, edge in (("lower", a), ("upper", b)):
