@@ -1,8 +1,9 @@
 """The colour background model and blob measurement against drawn truth, and bounded cost.
 
 Frames are drawn with OpenCV at 8x sub-pixel precision (anti-aliased ellipses with known
-centres) and compressed to 4:2:0 like video (chroma averaged over 2x2 blocks); truth is the
-drawn geometry, never the detector's output.
+centres), or by the renderer's disc painter (body and rim, motion blur), and compressed to
+4:2:0 like video (chroma averaged over 2x2 blocks); truth is the drawn geometry, never the
+detector's output.
 """
 
 from __future__ import annotations
@@ -13,9 +14,15 @@ import cv2
 import numpy as np
 import pytest
 
-from tracking.associate import MAX_MEASURED, DiscAssociator
+from dynamics import Disc
+from synthetic_video import DiscPainter, render_background
+from synthetic_video.disc_image import pixel_truth
+from synthetic_video.timing import subframe_offsets
+from tracking import Camera
+from tracking.associate import MAX_MEASURED, CameraTrack, DiscAssociator, Detection
 from tracking.background import BackgroundModel
 from tracking.detect import measure_blobs
+from tracking.detect_video import deblurred_axes
 
 W, H = 320, 192
 SHIFT = 3  # fractional bits of the drawing coordinates
@@ -177,3 +184,54 @@ def test_cost_per_frame_is_bounded_whatever_the_clutter():
     assert res.measured <= 12 * MAX_MEASURED
     assert res.skipped_candidates > 12 * 10  # most candidates were never measured
     assert res.lookback_measured == 0 and not res.detections
+
+
+@pytest.mark.parametrize("turn", [45.0, -45.0])
+def test_blur_correction_keeps_a_moving_discs_direction(turn):
+    """The renderer's disc (bright body, orange rim band), tilted ~60 deg to the line of sight
+    (19 x 9 px), moving 4 px per exposure at ``turn`` deg to its major axis: after
+    ``deblurred_axes`` (image velocity from the neighbouring frames) its major axis points
+    within 0.25 deg of the truth ellipse's, as the sharp disc's does, and its axes are the sharp
+    disc's within 0.5 %. The coverage is linear in the image, so blur adds exactly
+    ``l l^T / 12`` to its moments; normalising each rim pixel by its nearest core pixel (which
+    blur mixes with the rim) turned it by 1.7-2.4 deg here."""
+    cam = Camera.look_at("c", position=(0.0, -9.0, 4.0), target=(0.0, 0.0, 1.5), hfov_deg=40,
+                         image_size=(480, 320), exposure=1 / 250)
+    dt, diameter = 1 / 120, Disc().diameter
+    back = render_background(cam, seed=0)
+    y, c = to_yuv420(back)
+    bg = BackgroundModel([y] * 5, chroma=[c] * 5)
+    state = np.zeros(12)
+    state[:3], state[6], state[7] = (0.0, 0.0, 1.5), 0.25, -0.15
+    truth = pixel_truth(cam, state[None], diameter)
+    major_dir = (truth["angle"][0] - 90.0) % 180.0
+    # world velocity in the x-z plane whose image velocity is 1000 px/s along major_dir + turn
+    jac = np.column_stack([(cam.project((state[:3] + 1e-4 * e)[None])[0]
+                            - cam.project(state[None, :3])[0]) / 1e-4 for e in np.eye(3)[[0, 2]]])
+    a = math.radians(major_dir + turn)
+    wx, wz = np.linalg.solve(jac, 1000.0 * np.array([math.cos(a), math.sin(a)]))
+    painter = DiscPainter(cam, diameter)
+
+    def blob(t: float, offsets: np.ndarray):
+        states = np.repeat(state[None], len(offsets), axis=0)
+        states[:, [0, 2]] += (t + offsets)[:, None] * [wx, wz]
+        img = back.copy()
+        (x0, y0, x1, y1), pix = painter.paint(back, states)
+        img[y0:y1, x0:x1] = pix
+        found = measure_blobs(bg.compare(*to_yuv420(img), register=False), (0, 0, 480, 320),
+                              min_major=4)
+        assert len(found) == 1
+        return found[0]
+
+    blurred = [Detection(frame=k, t=k * dt, blob=blob(k * dt, subframe_offsets(cam.exposure, 32)))
+               for k in (-1, 0, 1)]
+    major, minor, angle, _ = deblurred_axes(CameraTrack("c", detections=blurred), cam.exposure)[1]
+    sharp = blob(0.0, np.zeros(1))
+
+    def off(deg: float) -> float:
+        return abs((deg - major_dir + 90.0) % 180.0 - 90.0)
+
+    assert off(blurred[1].blob.angle) > 1.0  # the blur turns the measured ellipse
+    assert off(sharp.angle) < 0.25 and off(angle) < 0.25, (off(sharp.angle), off(angle))
+    assert major == pytest.approx(sharp.major, rel=0.005)
+    assert minor == pytest.approx(sharp.minor, rel=0.005)

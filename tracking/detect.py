@@ -7,12 +7,20 @@ Blobs: external contours of the foreground in a full-resolution box; each is mea
 * the sub-pixel centre and axes come from intensity-weighted moments of the coverage
   ``alpha``, the fraction of each pixel the disc covers: with ``d(p) = I(p) - B(p)`` the
   difference from the background, a pixel covering a fraction ``alpha`` of a disc whose local
-  colour differs by ``d(q)`` differs by ``alpha d(q)``, so ``alpha = d(p) / d(q)`` with ``q``
-  the nearest fully covered pixel. Luma gives it where the disc's local luma contrast is
-  usable (> 8 DN), else the colour difference vector does, ``alpha = <d(p), d(q)> / |d(q)|^2``
-  (a disc whose luma matches the background's, or one whose contrast changes sign across it).
-  This handles anti-aliased edges exactly: a filled ellipse with semi-axes ``a, b`` has second
-  central moments ``a^2/4, b^2/4`` along its axes, so ``a = 2 sqrt(lambda_max)``;
+  colour differs by ``d(q)`` differs by ``alpha d(q)``, so ``alpha = d(p) / d(q)``. For the
+  centre and the axes (``Blob.u, v, major, minor, angle``), ``q`` is the nearest fully
+  covered pixel (a disc of several colours, or with a print or holes, weighs its whole core
+  fully). For the moments motion blur is removed from (``Blob.m_uu, m_uv, m_vv``), ``d(q) =
+  C - B(p)`` with ``C`` one colour for the blob (the core's median) and ``B(p)`` the pixel's
+  own background: that coverage is linear in the image, so blur (the sharp image averaged
+  along the disc's path) blurs it the same way and adds exactly the path's ``l l^T / 12`` to
+  its moments (:func:`tracking.detect_video.deblurred_axes`); a band of another colour (the
+  rim) is weighted by its contrast against the body's in both. Luma gives ``alpha`` where the
+  reference's luma contrast is usable (> 8 DN), else the colour difference vector does,
+  ``alpha = <d(p), d(q)> / |d(q)|^2`` (a disc whose luma matches the background's, or one
+  whose contrast changes sign across it). This handles anti-aliased edges exactly: a filled
+  ellipse with semi-axes ``a, b`` has second central moments ``a^2/4, b^2/4`` along its axes,
+  so ``a = 2 sqrt(lambda_max)``;
 * the apparent size (``size``, single-camera depth) comes from the second moments of the filled
   outline (the foreground blob): a band of the disc whose luma is close to the background's
   (a coloured rim on grass) counts fully there, where the coverage weights it by its contrast
@@ -53,7 +61,9 @@ class Blob:
     angle : float
         Direction of the major axis, degrees from +u towards +v, in [0, 180).
     m_uu, m_uv, m_vv : float
-        Coverage-weighted second central moments, px^2 (kept for motion-blur correction).
+        Second central moments of the coverage linear in the image (one reference colour,
+        see the module docstring), px^2: motion blur adds exactly its path's ``l l^T / 12``
+        to them (:func:`tracking.detect_video.deblurred_axes`).
     size : float
         Full major axis of the ellipse with the filled outline's second moments, px: the
         apparent diameter (see the module docstring).
@@ -204,6 +214,7 @@ def measure_blobs(fg: Foreground, box: tuple[int, int, int, int], *, min_major: 
 
 
 LUMA_REF_DN = 8.0  # a fully covered pixel's contrast below which its luma cannot give coverage
+ALPHA_MAX = 1.5  # coverage clip: above 1 where the disc is brighter than its median (noise, shading)
 LUMA_STRONG = 3.0  # luma thresholds a blob's strongest luma contrast reaches to be outlined by luma
 MOMENTS_MARGIN = 4  # px of a blob's surroundings its coverage reads (rim zone 3 px, key ring 4)
 KEY_MIN_COVER = 0.25  # key coverage a pixel needs to be part of a keyed blob's outline
@@ -295,11 +306,12 @@ def _moments(diff: np.ndarray, frame: np.ndarray, contour: np.ndarray, x0: int, 
              thr_c: float = 0.0) -> dict | None:
     """Coverage-weighted centroid and second moments of one blob (see the module docstring).
 
-    Coverage ``alpha`` is 1 on the blob's core (the filled contour eroded by 2 px); in the rim
-    zone (3 px outside to 2 px inside the contour) it is ``d(p) / d(q)`` with ``q`` the nearest
-    core pixel (luma where ``|d_Y(q)| > 8`` DN, else the colour vector's projection; where
-    neither has contrast, the filled mask). This keeps the edge unbiased for discs of several
-    colours (body and rim), over backgrounds of several colours and for motion-blur ramps.
+    The centroid, area and axes come from :func:`_local_coverage` (1 on the blob's core, the
+    filled contour eroded by 2 px; in the rim zone, 3 px outside to 2 px inside the contour,
+    each pixel's contrast over its nearest core pixel's), the moments ``m_uu, m_uv, m_vv``
+    from :func:`_linear_coverage` (one reference colour, the core's median, over the zone):
+    blur adds the path's ``l l^T / 12`` to those. Both keep the edge unbiased for discs of
+    several colours (body and rim) and over backgrounds of several colours.
 
     ``diff`` is (h, w, C): luma difference first, then (optionally) chroma; ``frame`` the
     frame's own values in the same channels (the blob's mean ``colour``). With ``key`` (the
@@ -328,33 +340,15 @@ def _moments(diff: np.ndarray, frame: np.ndarray, contour: np.ndarray, x0: int, 
         core = cv2.erode(filled, np.ones((3, 3), np.uint8), iterations=1)
     zone = cv2.dilate(filled, np.ones((3, 3), np.uint8), iterations=3).astype(bool)
     alpha = np.zeros((ph, pw), np.float32)
+    linear = None  # the coverage the second moments come from, if not alpha
     if key is not None:
         back = frame - diff
         cover = mix_coverage(frame, _local_background(frame, back, diff, filled, thr_c), key,
                              thr_y=thr_y)
         alpha[zone] = cover[zone]
     elif int(core.sum()) >= 3:
-        src = (core == 0).astype(np.uint8)
-        _, labels = cv2.distanceTransformWithLabels(src, cv2.DIST_L2, 5,
-                                                    labelType=cv2.DIST_LABEL_PIXEL)
-        idx = np.clip(labels - 1, 0, None)  # label k <-> k-th core pixel in row-major order
-        ring = zone & (core == 0)
-        ref = dy[core > 0][idx]
-        ok = ring & (np.abs(ref) > LUMA_REF_DN)
-        alpha[ok] = np.clip(dy[ok] / ref[ok], -0.5, 1.0)
-        rest = ring & ~ok
-        if diff.shape[2] > 1 and np.any(rest):
-            # the disc's luma is close to the background's there: its colour difference
-            refc = diff[core > 0][idx[rest]]  # (k, C)
-            dc = diff[rest]
-            nn = np.einsum("ij,ij->i", refc, refc)
-            good = nn > LUMA_REF_DN ** 2
-            a = np.where(good, np.einsum("ij,ij->i", dc, refc) / np.maximum(nn, 1e-6), 0.0)
-            a = np.where(good, np.clip(a, -0.5, 1.0), filled[rest])
-            alpha[rest] = a
-        else:  # no contrast to normalise by: the mask
-            alpha[rest] = filled[rest]
-        alpha[core > 0] = 1.0
+        alpha = _local_coverage(diff, filled, core, zone)
+        linear = _linear_coverage(diff, frame, filled, core, zone)
     else:  # a blob too thin for a core (edge-on, far): contrast of its strongest pixel
         d_in = diff[inside]
         c = d_in[int(np.argmax(np.abs(d_in[:, 0])))]
@@ -373,6 +367,10 @@ def _moments(diff: np.ndarray, frame: np.ndarray, contour: np.ndarray, x0: int, 
         return None
     cu, cv = m["m10"] / m["m00"], m["m01"] / m["m00"]
     muu, muv, mvv = m["mu20"] / m["m00"], m["mu11"] / m["m00"], m["mu02"] / m["m00"]
+    # the moments motion blur adds l l^T / 12 to (Blob.m_uu ..., tracking.detect_video)
+    ml = m if linear is None else cv2.moments(_placed(linear, region, oy, ox), binaryImage=False)
+    ml = ml if ml["m00"] > 1.0 else m
+    luu, luv, lvv = ml["mu20"] / ml["m00"], ml["mu11"] / ml["m00"], ml["mu02"] / ml["m00"]
     # the filled outline's moments: the foreground region, whose boundary sits where the
     # coverage exceeds threshold / contrast; outlined by colour, whose half-resolution chroma
     # spreads the threshold's boundary outwards, where half the pixel is covered
@@ -384,7 +382,7 @@ def _moments(diff: np.ndarray, frame: np.ndarray, contour: np.ndarray, x0: int, 
         # Thin blob: no pixel is fully covered, so the coverage cannot be normalised by the
         # disc's local colour (body and rim differ) and the faint tapered tips are
         # under-weighted. Its extent is taken from the outline instead.
-        muu, muv, mvv = suu, suv, svv
+        muu, muv, mvv = luu, luv, lvv = suu, suv, svv
     major, minor, angle = axes_from_moments(muu, muv, mvv)
     d_in = diff[inside]
     contrast = float(np.mean(np.sqrt(np.einsum("ij,ij->i", d_in, d_in))))
@@ -396,10 +394,71 @@ def _moments(diff: np.ndarray, frame: np.ndarray, contour: np.ndarray, x0: int, 
         top = cc >= np.quantile(cc, 0.75)
         key_colour = tuple(float(x) for x in frame[inside][top].mean(axis=0))
     return {"u": cu + x0, "v": cv + y0, "major": major, "minor": minor, "angle": angle,
-            "m_uu": muu, "m_uv": muv, "m_vv": mvv, "area": float(m["m00"]),
+            "m_uu": luu, "m_uv": luv, "m_vv": lvv, "area": float(m["m00"]),
             "size": axes_from_moments(suu, suv, svv)[0], "s_uu": suu, "s_uv": suv, "s_vv": svv,
             "contrast": contrast, "colour": tuple(float(x) for x in frame[inside].mean(axis=0)),
             "key_colour": key_colour}
+
+
+def _local_coverage(diff: np.ndarray, filled: np.ndarray, core: np.ndarray,
+                    zone: np.ndarray) -> np.ndarray:
+    """Coverage (h, w) of a blob with a core: 1 on the ``core``; in the rest of the ``zone``
+    ``d(p) / d(q)`` with ``q`` the nearest core pixel (luma where ``|d_Y(q)| > 8`` DN, else
+    the colour vector's projection; where neither has contrast, the ``filled`` mask). The
+    centroid's: a disc of several colours, or with holes or a print, has its core whole."""
+    dy = diff[..., 0]
+    alpha = np.zeros(dy.shape, np.float32)
+    _, labels = cv2.distanceTransformWithLabels((core == 0).astype(np.uint8), cv2.DIST_L2, 5,
+                                                labelType=cv2.DIST_LABEL_PIXEL)
+    idx = np.clip(labels - 1, 0, None)  # label k <-> k-th core pixel in row-major order
+    ring = zone & (core == 0)
+    ref = dy[core > 0][idx]
+    ok = ring & (np.abs(ref) > LUMA_REF_DN)
+    alpha[ok] = np.clip(dy[ok] / ref[ok], -0.5, 1.0)
+    rest = ring & ~ok
+    if diff.shape[2] > 1 and np.any(rest):
+        # the disc's luma is close to the background's there: its colour difference
+        alpha[rest] = _projected(diff[rest], diff[core > 0][idx[rest]], filled[rest], 1.0)
+    else:  # no contrast to normalise by: the mask
+        alpha[rest] = filled[rest]
+    alpha[core > 0] = 1.0
+    return alpha
+
+
+def _linear_coverage(diff: np.ndarray, frame: np.ndarray, filled: np.ndarray, core: np.ndarray,
+                     zone: np.ndarray) -> np.ndarray:
+    """Coverage (h, w) linear in the image, the second moments': ``d(p) / (C - B(p))`` over the
+    ``zone``, ``C`` the core's median colour, ``B(p)`` each pixel's background (luma where
+    ``|C_Y - B_Y(p)| > 8`` DN, else the colour vector's projection; where neither has
+    contrast, the ``filled`` mask), clipped to [-0.5, :data:`ALPHA_MAX`].
+
+    Motion blur averages the sharp image along the disc's path, and so this coverage: its
+    moments gain exactly the path's ``l l^T / 12`` (:func:`tracking.detect_video.deblurred_axes`).
+    :func:`_local_coverage` is not linear (blur mixes its core's edge, forced to 1 and the
+    reference of the pixels outside it, with the rim): its moments gained up to twice that
+    along the motion, turning the ellipse of a disc moving obliquely to its axes (1.7-2.4 deg
+    at 4 px of blur, ``tests/test_tracking_foreground.py``).
+    """
+    nc = diff.shape[2]
+    ref = np.median(frame[..., :nc][core > 0], axis=0) - (frame[..., :nc] - diff)
+    alpha = np.zeros(diff.shape[:2], np.float32)
+    ok = zone & (np.abs(ref[..., 0]) > LUMA_REF_DN)
+    alpha[ok] = np.clip(diff[..., 0][ok] / ref[..., 0][ok], -0.5, ALPHA_MAX)
+    rest = zone & ~ok
+    if nc > 1 and np.any(rest):
+        alpha[rest] = _projected(diff[rest], ref[rest], filled[rest], ALPHA_MAX)
+    else:
+        alpha[rest] = filled[rest]
+    return alpha
+
+
+def _projected(d: np.ndarray, ref: np.ndarray, fallback: np.ndarray, hi: float) -> np.ndarray:
+    """Coverage ``<d, ref> / |ref|^2`` (k,) of differences ``d`` (k, C) by references ``ref``
+    (k, C), clipped to [-0.5, ``hi``]; ``fallback`` where ``|ref|`` <= 8 DN."""
+    nn = np.einsum("ij,ij->i", ref, ref)
+    good = nn > LUMA_REF_DN ** 2
+    a = np.einsum("ij,ij->i", d, ref) / np.maximum(nn, 1e-6)
+    return np.where(good, np.clip(a, -0.5, hi), fallback)
 
 
 def _placed(img: np.ndarray, shape: tuple[int, int], y0: int, x0: int) -> np.ndarray:
