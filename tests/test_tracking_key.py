@@ -136,8 +136,9 @@ def test_a_disc_cut_where_the_model_saw_it_held_is_bridged(scene):
     frames 0-14 hold it at u 1719-1732, where it flies back through in frames 46-50), the
     flying disc's pixels there are inside the model's envelope and not foreground: its keyed
     outline is cut in two (no blob of its size). Closed over 11 px (``bridge``) it is one
-    blob, centred within 0.5 px of the drawn disc, its length within 5 % of the whole disc's;
-    a disc not cut is measured the same with or without the bridge."""
+    blob, centred within 0.5 px of the drawn disc, its length within 5 % of the whole disc's,
+    flagged ``bridged`` (its outline joined from pieces: ``track`` takes its centre only); a
+    disc not cut is measured the same with or without the bridge, and not flagged."""
     base, _, rng, blob = scene
     img = _noisy(draw_disc(base, CENTRE, AXES, ANGLE, ORANGE), rng)
 
@@ -148,10 +149,11 @@ def test_a_disc_cut_where_the_model_saw_it_held_is_bridged(scene):
     cut = _swung_through(base, rng, 9)
     assert all(abs(math.log(b.major / blob.major)) > 0.25 for b in near(cut, 0))
     joined = near(cut, 11)
-    assert len(joined) == 1 and joined[0].keyed, joined
+    assert len(joined) == 1 and joined[0].keyed and joined[0].bridged, joined
     b = joined[0]
     assert math.hypot(b.u - CENTRE[0], b.v - CENTRE[1]) < 0.5, (b.u, b.v)
     assert abs(b.major - blob.major) < 0.05 * blob.major, (b.major, blob.major)
     whole = _swung_through(base, rng, 3)
     (a,), (c,) = near(whole, 0), near(whole, 11)
     assert math.hypot(a.u - c.u, a.v - c.v) < 0.01 and abs(a.major - c.major) < 0.01
+    assert not a.bridged and not c.bridged  # nothing joined: its outline is whole

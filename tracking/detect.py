@@ -70,6 +70,14 @@ class Blob:
         without colour.
     keyed : bool
         Whether the blob was outlined and measured by a colour key (``measure_blobs(key=)``).
+    bridged : bool
+        Whether its keyed outline was joined from pieces by ``measure_blobs(bridge=)``.
+    partial : bool
+        Whether its outline may not hold the whole disc: bridged, or keyed with more than
+        half (:data:`KEY_BESIDE`) of the ring :data:`KEY_RING` px outside it foreground (the
+        thrower's hand or shirt: the part of the disc in front of them is not a mix of the key
+        and the background model and is not outlined). Its centre is measured from the key's
+        coverage as any keyed blob's; its ``size`` is not the disc's (``track`` takes none).
     area : float
         Coverage sum, px^2 (equals the ellipse area ``pi a b`` for a clean disc).
     solidity : float
@@ -97,6 +105,8 @@ class Blob:
     colour: tuple[float, ...] = ()
     key_colour: tuple[float, ...] = ()
     keyed: bool = False
+    bridged: bool = False
+    partial: bool = False
 
 
 def measure_blobs(fg: Foreground, box: tuple[int, int, int, int], *, min_major: float = 3.0,
@@ -132,7 +142,8 @@ def measure_blobs(fg: Foreground, box: tuple[int, int, int, int], *, min_major: 
         With ``key``: close the keyed outline with a ``bridge`` x ``bridge`` px square (0 or
         up to 3: the usual 3 px), joining the pieces of a thin disc cut where the background
         model's samples saw the disc itself (held there by the thrower while they were taken:
-        the model's envelope includes its colour and those pixels are not foreground).
+        the model's envelope includes its colour and those pixels are not foreground). A
+        blob whose outline joins two or more pieces of the usual outline is ``Blob.bridged``.
 
     Returns
     -------
@@ -156,6 +167,7 @@ def measure_blobs(fg: Foreground, box: tuple[int, int, int, int], *, min_major: 
         colour = colour & (cover >= KEY_MIN_COVER).astype(np.uint8)
     closed = [cv2.morphologyEx(m, cv2.MORPH_CLOSE, np.ones((3, 3), np.uint8))
               for m in (patch.luma if key is None else colour, colour)]
+    plain = closed[1]  # the usual outline (what a bridged blob's pieces are counted in)
     if key is not None and bridge > 3:
         closed[1] = cv2.morphologyEx(colour, cv2.MORPH_CLOSE, np.ones((bridge, bridge), np.uint8))
     strong = LUMA_STRONG * sensitivity * fg.bg.thr_y
@@ -199,9 +211,36 @@ def measure_blobs(fg: Foreground, box: tuple[int, int, int, int], *, min_major: 
         blob["v"] -= dv
         bx, by, bw, bh = cv2.boundingRect(c)
         touches = bool(bx + x0 <= 1 or by + y0 <= 1 or bx + x0 + bw >= w - 1 or by + y0 + bh >= h - 1)
-        out.append(Blob(**blob, solidity=solidity, touches_border=touches, keyed=cover is not None))
+        bridged = plain is not closed[1] and _joins_pieces(plain, c, bx, by, bw, bh)
+        beside = cover is not None and _ring_foreground(diff, c, sensitivity * fg.bg.thr_c) > KEY_BESIDE
+        out.append(Blob(**blob, solidity=solidity, touches_border=touches, keyed=cover is not None,
+                        bridged=bridged, partial=bridged or beside))
     return out
 
+
+def _joins_pieces(plain: np.ndarray, contour: np.ndarray, bx: int, by: int, bw: int, bh: int) -> bool:
+    """Whether the filled ``contour`` (bounding box ``bx, by, bw, bh`` in the patch) covers two
+    or more connected pieces of the ``plain`` outline mask: a bridged outline's join."""
+    region = np.zeros((bh, bw), np.uint8)
+    cv2.drawContours(region, [contour], -1, 1, thickness=-1, offset=(-bx, -by))
+    n, _ = cv2.connectedComponents(plain[by:by + bh, bx:bx + bw] & region, connectivity=8)
+    return n - 1 > 1
+
+
+def _ring_foreground(diff: np.ndarray, contour: np.ndarray, thr_c: float) -> float:
+    """Share of the ring :data:`KEY_RING` px outside the filled ``contour`` (patch coordinates)
+    whose chroma is foreground (off the background model by more than ``thr_c`` DN)."""
+    filled = np.zeros(diff.shape[:2], np.uint8)
+    cv2.drawContours(filled, [contour], -1, 1, thickness=-1)
+    outer = cv2.dilate(filled, np.ones((3, 3), np.uint8), iterations=KEY_RING[1])
+    inner = cv2.dilate(filled, np.ones((3, 3), np.uint8), iterations=KEY_RING[0])
+    ring = (outer > 0) & (inner == 0)
+    if not np.any(ring):
+        return 0.0
+    return float(np.mean(np.max(np.abs(diff[..., 1:]), axis=-1)[ring] > thr_c))
+
+
+KEY_BESIDE = 0.5  # share of a keyed blob's ring that is foreground beyond which it is partial
 
 LUMA_REF_DN = 8.0  # a fully covered pixel's contrast below which its luma cannot give coverage
 LUMA_STRONG = 3.0  # luma thresholds a blob's strongest luma contrast reaches to be outlined by luma

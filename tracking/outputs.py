@@ -109,7 +109,8 @@ def read_detections(path: str | os.PathLike, *, rig: Rig, fps: float | None) -> 
 
     Required columns: ``camera, u, v`` and ``t`` (s of flight) or ``frame`` (with ``fps``;
     ``t = time_offset + frame / fps``). Optional: ``major, minor, angle`` and ``size`` (the
-    apparent diameter for a single camera's depth; ``major`` where empty). ``camera`` is a rig
+    apparent diameter for a single camera's depth; ``major`` where the file has no ``size``
+    column, none where its cell is empty). ``camera`` is a rig
     camera name or a 0-based index. Rows with empty ``u``/``v`` are skipped.
     """
     from .pipeline import Measurement
@@ -157,7 +158,7 @@ def read_detections(path: str | os.PathLike, *, rig: Rig, fps: float | None) -> 
                     return float(row[k]) if row.get(k) not in (None, "") else float("nan")
 
                 vals = [t, float(row["u"]), float(row["v"]), opt("major"), opt("minor"), opt("angle"),
-                        opt("size")]
+                        opt("size" if "size" in cols else "major")]
                 if not all(math.isfinite(x) for x in vals[:3]):
                     raise ValueError("t, u, v must be finite numbers")
             except (ValueError, KeyError) as exc:

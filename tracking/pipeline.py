@@ -46,7 +46,8 @@ class Measurement:
     the minor axis, degrees from +u towards +v in [0, 180) (the major axis is at angle - 90).
     ``major, minor, angle`` are the ellipse of the moments the centre was measured with (the
     centroid's perspective shift follows them); ``size`` is the apparent diameter (px) that a
-    single camera's depth comes from (the outline's major axis; ``major`` where not given).
+    single camera's depth comes from (the outline's major axis; NaN where the outline may not
+    hold the whole disc, :attr:`tracking.detect.Blob.partial`: that detection gives no depth).
     """
 
     t: float
@@ -61,8 +62,8 @@ class Measurement:
 
     @property
     def apparent_size(self) -> float:
-        """The apparent diameter for depth from size, px: ``size``, else ``major``."""
-        return self.size if math.isfinite(self.size) else self.major
+        """The apparent diameter for depth from size, px: ``size`` (NaN: none)."""
+        return self.size
 
 
 def _disc_diameter() -> float:
@@ -126,6 +127,8 @@ def detect_all(paths: list[Path], rig: Rig | None, *, progress: bool = False,
                 bar.close()
         axes = deblurred_axes(ct, cam.exposure if cam is not None else 0.0)
         for d, (major, minor, major_dir, size) in zip(ct.detections, axes, strict=True):
+            if d.blob.partial:  # its outline may miss part of the disc: no size for depth
+                size = float("nan")
             meas.append(Measurement(t=d.t, camera=name, frame=d.frame, u=d.blob.u, v=d.blob.v,
                                     major=major, minor=minor, angle=(major_dir + 90.0) % 180.0,
                                     size=size))
@@ -183,7 +186,7 @@ def make_smoother(meas: list[Measurement], rig: Rig, *, shifts: np.ndarray | Non
         obs.append(Observation(t=m.t, camera=index[m.camera], u=m.u - du, v=m.v - dv, major=major,
                                direction=direction, frame=m.frame))
     if use_size and not any(np.isfinite(o.major) for o in obs):
-        raise ValueError("a single camera needs the disc's apparent size (a 'major' column) for depth")
+        raise ValueError("a single camera needs the disc's apparent size (a 'size' or 'major' column) for depth")
     groups = group_observations(obs)
     return TrackSmoother(list(rig.cameras), groups, diameter=diameter, use_size=use_size), groups
 

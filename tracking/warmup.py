@@ -77,7 +77,7 @@ def _synthetic_measurements(rig: Rig) -> list:
             major = cam.K[0, 0] * diameter / depth + rng.normal(0.0, 0.3)
             meas.append(Measurement(t=k * DT + cam.time_offset, camera=cam.name, frame=k,
                                     u=float(uv[0]), v=float(uv[1]), major=major,
-                                    minor=0.5 * major, angle=0.0))
+                                    minor=0.5 * major, angle=0.0, size=major))
     return meas
 
 
