@@ -157,3 +157,46 @@ def test_a_disc_cut_where_the_model_saw_it_held_is_bridged(scene):
     (a,), (c,) = near(whole, 0), near(whole, 11)
     assert math.hypot(a.u - c.u, a.v - c.v) < 0.01 and abs(a.major - c.major) < 0.01
     assert not a.bridged and not c.bridged  # nothing joined: its outline is whole
+
+
+def test_a_keyed_disc_beside_other_foreground_is_partial(scene):
+    """A keyed blob whose surroundings are mostly foreground (the disc crossing in front of a
+    shirt: what is behind it is not the background model, and a part of the disc in front of
+    such a thing may be missing from its outline) is ``partial``, its size not trusted for a
+    single camera's depth; the same disc on the grass is not, and neither is any blob measured
+    without the key."""
+    base, bg, rng, blob = scene
+
+    def keyed(img: np.ndarray, **kw) -> list:
+        return [b for b in measure(bg, img, sensitivity=0.5, split=True, **kw)
+                if math.hypot(b.u - CENTRE[0], b.v - CENTRE[1]) < 10]
+
+    alone = _noisy(draw_disc(base, CENTRE, AXES, ANGLE, ORANGE), rng)
+    (a,) = keyed(alone, key=_key(blob))
+    assert a.keyed and not a.partial
+    shirt = base.copy()
+    cv2.rectangle(shirt, (int(CENTRE[0]) - 40, 70), (int(CENTRE[0]) + 40, 125), SHIRT, -1)
+    img = _noisy(draw_disc(shirt, CENTRE, AXES, ANGLE, ORANGE), rng)
+    front = keyed(img, key=_key(blob))
+    assert front and all(b.keyed and b.partial for b in front), front
+    assert not any(b.partial for b in keyed(img)) and not any(b.partial for b in keyed(alone))
+
+
+def test_a_detection_without_size_gives_no_depth(tmp_path):
+    """measurements.csv's empty ``size`` (a partial blob's) reads back as no size, and a single
+    camera's observation of it carries no apparent size (centre only); a file without a
+    ``size`` column takes ``major`` as the size."""
+    from synthetic_video import single_rig
+    from tracking.outputs import read_detections
+    from tracking.pipeline import make_smoother
+
+    rig = single_rig(resolution=(640, 360))
+    rows = ["t,camera,u,v,major,minor,angle,size"] + [
+        f"{k / 120:.6f},cam0,{300 + 3 * k},{150 + k},20,5,90,{'' if k == 2 else 21}" for k in range(6)]
+    (tmp_path / "with.csv").write_text("\n".join(rows) + "\n")
+    (tmp_path / "without.csv").write_text("\n".join(r.rsplit(",", 1)[0] for r in rows) + "\n")
+    meas = read_detections(tmp_path / "with.csv", rig=rig, fps=None)
+    assert [math.isnan(m.size) for m in meas] == [k == 2 for k in range(6)]
+    obs = [o for group in make_smoother(meas, rig)[1] for o in group]
+    assert [math.isnan(o.major) for o in obs] == [k == 2 for k in range(6)]
+    assert all(m.size == m.major == 20 for m in read_detections(tmp_path / "without.csv", rig=rig, fps=None))

@@ -232,15 +232,21 @@ def _ring_foreground(diff: np.ndarray, contour: np.ndarray, thr_c: float) -> flo
     whose chroma is foreground (off the background model by more than ``thr_c`` DN)."""
     filled = np.zeros(diff.shape[:2], np.uint8)
     cv2.drawContours(filled, [contour], -1, 1, thickness=-1)
+    ring = _key_ring(filled)
+    return float(np.mean(_chroma_foreground(diff, thr_c)[ring])) if np.any(ring) else 0.0
+
+
+def _key_ring(filled: np.ndarray) -> np.ndarray:
+    """The ring :data:`KEY_RING` px outside a filled blob mask (bool, same shape)."""
     outer = cv2.dilate(filled, np.ones((3, 3), np.uint8), iterations=KEY_RING[1])
     inner = cv2.dilate(filled, np.ones((3, 3), np.uint8), iterations=KEY_RING[0])
-    ring = (outer > 0) & (inner == 0)
-    if not np.any(ring):
-        return 0.0
-    return float(np.mean(np.max(np.abs(diff[..., 1:]), axis=-1)[ring] > thr_c))
+    return (outer > 0) & (inner == 0)
 
 
-KEY_BESIDE = 0.5  # share of a keyed blob's ring that is foreground beyond which it is partial
+def _chroma_foreground(diff: np.ndarray, thr_c: float) -> np.ndarray:
+    """Where a pixel's chroma is off the background model by more than ``thr_c`` DN (bool)."""
+    return np.max(np.abs(diff[..., 1:]), axis=-1) > thr_c
+
 
 LUMA_REF_DN = 8.0  # a fully covered pixel's contrast below which its luma cannot give coverage
 LUMA_STRONG = 3.0  # luma thresholds a blob's strongest luma contrast reaches to be outlined by luma
@@ -249,6 +255,7 @@ KEY_MIN_COVER = 0.25  # key coverage a pixel needs to be part of a keyed blob's 
 KEY_LUMA_TOL = 2.0  # luma thresholds a keyed pixel may be off the disc-background mix
 KEY_CHROMA_C = 8.0  # DN: least chroma contrast of the key against the background to key on it
 KEY_RING = (2, 4)  # px: the ring outside a keyed blob whose colours are what is behind it
+KEY_BESIDE = 0.5  # share of a keyed blob's ring that is foreground beyond which it is partial
 
 
 def key_coverage(patch: Patch, key: tuple[float, float, float, float], *, thr_y: float) -> np.ndarray:
@@ -286,13 +293,10 @@ def _local_background(frame: np.ndarray, back: np.ndarray, diff: np.ndarray, fil
     """What is behind each pixel near a keyed blob: the colour of the nearest pixel of a ring
     :data:`KEY_RING` px outside it (the frame's where it is foreground: the hand, the shirt
     the disc is in front of; else the background model's), (h, w, 3) DN."""
-    outer = cv2.dilate(filled, np.ones((3, 3), np.uint8), iterations=KEY_RING[1])
-    inner = cv2.dilate(filled, np.ones((3, 3), np.uint8), iterations=KEY_RING[0])
-    ring = (outer > 0) & (inner == 0)
+    ring = _key_ring(filled)
     if not np.any(ring):
         return back
-    fgnd = np.max(np.abs(diff[..., 1:]), axis=-1) > thr_c
-    src = np.where(fgnd[..., None], frame, back)
+    src = np.where(_chroma_foreground(diff, thr_c)[..., None], frame, back)
     _, labels = cv2.distanceTransformWithLabels((~ring).astype(np.uint8), cv2.DIST_L2, 5,
                                                 labelType=cv2.DIST_LABEL_PIXEL)
     return src[ring][np.clip(labels - 1, 0, None)]

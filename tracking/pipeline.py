@@ -186,7 +186,8 @@ def make_smoother(meas: list[Measurement], rig: Rig, *, shifts: np.ndarray | Non
         obs.append(Observation(t=m.t, camera=index[m.camera], u=m.u - du, v=m.v - dv, major=major,
                                direction=direction, frame=m.frame))
     if use_size and not any(np.isfinite(o.major) for o in obs):
-        raise ValueError("a single camera needs the disc's apparent size (a 'size' or 'major' column) for depth")
+        raise ValueError("a single camera needs the disc's apparent size (a 'size' or 'major' column) "
+                         "for depth")
     groups = group_observations(obs)
     return TrackSmoother(list(rig.cameras), groups, diameter=diameter, use_size=use_size), groups
 
