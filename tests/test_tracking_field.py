@@ -15,7 +15,8 @@ What is asserted (figures per clip in docs/detection.md):
   the release;
 * the share of frames with the disc in view and unoccluded where it is found (a floor: the
   issue's 95 % is not reached next to the thrower's hand right after the release);
-* stereo: the 3D track's error and honesty against the truth.
+* stereo: the 3D track's error and honesty against the truth; mono: its error, with no depth
+  taken from the outlines of partial (keyed beside the hand) detections.
 """
 
 from __future__ import annotations
@@ -112,6 +113,21 @@ def test_stereo_3d_accuracy_and_honesty(clip):
     # the files say the same
     back = Track.from_csv(out / "track.csv")
     np.testing.assert_allclose(back.positions, tr.positions, atol=1e-8)
+
+
+def test_mono_depth_is_not_taken_from_partial_outlines(clip):
+    """Single camera: the depth comes from the apparent size, and a keyed disc beside the hand
+    right after the release is outlined short (0.84-0.98 of its length on seed 5): those
+    detections (``Blob.partial``) give no size, and the track is within 0.25 m rms (0.08 m
+    measured; 0.43 m with their sizes)."""
+    name, truth, meas, _, tr, _ = clip
+    if not name.startswith("mono"):
+        pytest.skip("stereo: the depth is triangulated")
+    assert any(m["size"] == "" for m in meas) and any(m["size"] != "" for m in meas)
+    by_t = {round(float(r["t"]), 6): [float(r[k]) for k in "xyz"] for r in truth}
+    e = np.array([by_t[round(float(t), 6)] for t in tr.t]) - tr.positions
+    rmse = float(np.sqrt(np.mean(np.sum(e**2, axis=1))))
+    assert rmse <= 0.25, rmse
 
 
 def test_a_stretch_seen_by_one_camera_is_warned(clip):
