@@ -43,6 +43,8 @@ CLIPS = {  # name: (rig maker, resolution, seed)
     "stereo1080-5": (stereo_rig, (1920, 1080), 5),
     "mono1080-5": (single_rig, (1920, 1080), 5),
     "mono720-3": (single_rig, (1280, 720), 3),
+    "mono720-7": (single_rig, (1280, 720), 7),
+    "mono1080-8": (single_rig, (1920, 1080), 8),
 }
 
 
