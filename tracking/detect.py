@@ -80,6 +80,14 @@ class Blob:
         without colour.
     keyed : bool
         Whether the blob was outlined and measured by a colour key (``measure_blobs(key=)``).
+    bridged : bool
+        Whether its keyed outline was joined from pieces by ``measure_blobs(bridge=)``.
+    partial : bool
+        Whether its outline may not hold the whole disc: bridged, or keyed with more than
+        half (:data:`KEY_BESIDE`) of the ring :data:`KEY_RING` px outside it foreground (the
+        thrower's hand or shirt: the part of the disc in front of them is not a mix of the key
+        and the background model and is not outlined). Its centre is measured from the key's
+        coverage as any keyed blob's; its ``size`` is not the disc's (``track`` takes none).
     area : float
         Coverage sum, px^2 (equals the ellipse area ``pi a b`` for a clean disc).
     solidity : float
@@ -107,6 +115,8 @@ class Blob:
     colour: tuple[float, ...] = ()
     key_colour: tuple[float, ...] = ()
     keyed: bool = False
+    bridged: bool = False
+    partial: bool = False
 
 
 def measure_blobs(fg: Foreground, box: tuple[int, int, int, int], *, min_major: float = 3.0,
@@ -142,7 +152,8 @@ def measure_blobs(fg: Foreground, box: tuple[int, int, int, int], *, min_major: 
         With ``key``: close the keyed outline with a ``bridge`` x ``bridge`` px square (0 or
         up to 3: the usual 3 px), joining the pieces of a thin disc cut where the background
         model's samples saw the disc itself (held there by the thrower while they were taken:
-        the model's envelope includes its colour and those pixels are not foreground).
+        the model's envelope includes its colour and those pixels are not foreground). A
+        blob whose outline joins two or more pieces of the usual outline is ``Blob.bridged``.
 
     Returns
     -------
@@ -166,6 +177,7 @@ def measure_blobs(fg: Foreground, box: tuple[int, int, int, int], *, min_major: 
         colour = colour & (cover >= KEY_MIN_COVER).astype(np.uint8)
     closed = [cv2.morphologyEx(m, cv2.MORPH_CLOSE, np.ones((3, 3), np.uint8))
               for m in (patch.luma if key is None else colour, colour)]
+    plain = closed[1]  # the usual outline (what a bridged blob's pieces are counted in)
     if key is not None and bridge > 3:
         closed[1] = cv2.morphologyEx(colour, cv2.MORPH_CLOSE, np.ones((bridge, bridge), np.uint8))
     strong = LUMA_STRONG * sensitivity * fg.bg.thr_y
@@ -209,8 +221,41 @@ def measure_blobs(fg: Foreground, box: tuple[int, int, int, int], *, min_major: 
         blob["v"] -= dv
         bx, by, bw, bh = cv2.boundingRect(c)
         touches = bool(bx + x0 <= 1 or by + y0 <= 1 or bx + x0 + bw >= w - 1 or by + y0 + bh >= h - 1)
-        out.append(Blob(**blob, solidity=solidity, touches_border=touches, keyed=cover is not None))
+        bridged = plain is not closed[1] and _joins_pieces(plain, c, bx, by, bw, bh)
+        beside = cover is not None and _ring_foreground(diff, c, sensitivity * fg.bg.thr_c) > KEY_BESIDE
+        out.append(Blob(**blob, solidity=solidity, touches_border=touches, keyed=cover is not None,
+                        bridged=bridged, partial=bridged or beside))
     return out
+
+
+def _joins_pieces(plain: np.ndarray, contour: np.ndarray, bx: int, by: int, bw: int, bh: int) -> bool:
+    """Whether the filled ``contour`` (bounding box ``bx, by, bw, bh`` in the patch) covers two
+    or more connected pieces of the ``plain`` outline mask: a bridged outline's join."""
+    region = np.zeros((bh, bw), np.uint8)
+    cv2.drawContours(region, [contour], -1, 1, thickness=-1, offset=(-bx, -by))
+    n, _ = cv2.connectedComponents(plain[by:by + bh, bx:bx + bw] & region, connectivity=8)
+    return n - 1 > 1
+
+
+def _ring_foreground(diff: np.ndarray, contour: np.ndarray, thr_c: float) -> float:
+    """Share of the ring :data:`KEY_RING` px outside the filled ``contour`` (patch coordinates)
+    whose chroma is foreground (off the background model by more than ``thr_c`` DN)."""
+    filled = np.zeros(diff.shape[:2], np.uint8)
+    cv2.drawContours(filled, [contour], -1, 1, thickness=-1)
+    ring = _key_ring(filled)
+    return float(np.mean(_chroma_foreground(diff, thr_c)[ring])) if np.any(ring) else 0.0
+
+
+def _key_ring(filled: np.ndarray) -> np.ndarray:
+    """The ring :data:`KEY_RING` px outside a filled blob mask (bool, same shape)."""
+    outer = cv2.dilate(filled, np.ones((3, 3), np.uint8), iterations=KEY_RING[1])
+    inner = cv2.dilate(filled, np.ones((3, 3), np.uint8), iterations=KEY_RING[0])
+    return (outer > 0) & (inner == 0)
+
+
+def _chroma_foreground(diff: np.ndarray, thr_c: float) -> np.ndarray:
+    """Where a pixel's chroma is off the background model by more than ``thr_c`` DN (bool)."""
+    return np.max(np.abs(diff[..., 1:]), axis=-1) > thr_c
 
 
 LUMA_REF_DN = 8.0  # a fully covered pixel's contrast below which its luma cannot give coverage
@@ -221,6 +266,7 @@ KEY_MIN_COVER = 0.25  # key coverage a pixel needs to be part of a keyed blob's 
 KEY_LUMA_TOL = 2.0  # luma thresholds a keyed pixel may be off the disc-background mix
 KEY_CHROMA_C = 8.0  # DN: least chroma contrast of the key against the background to key on it
 KEY_RING = (2, 4)  # px: the ring outside a keyed blob whose colours are what is behind it
+KEY_BESIDE = 0.5  # share of a keyed blob's ring that is foreground beyond which it is partial
 
 
 def key_coverage(patch: Patch, key: tuple[float, float, float, float], *, thr_y: float) -> np.ndarray:
@@ -258,13 +304,10 @@ def _local_background(frame: np.ndarray, back: np.ndarray, diff: np.ndarray, fil
     """What is behind each pixel near a keyed blob: the colour of the nearest pixel of a ring
     :data:`KEY_RING` px outside it (the frame's where it is foreground: the hand, the shirt
     the disc is in front of; else the background model's), (h, w, 3) DN."""
-    outer = cv2.dilate(filled, np.ones((3, 3), np.uint8), iterations=KEY_RING[1])
-    inner = cv2.dilate(filled, np.ones((3, 3), np.uint8), iterations=KEY_RING[0])
-    ring = (outer > 0) & (inner == 0)
+    ring = _key_ring(filled)
     if not np.any(ring):
         return back
-    fgnd = np.max(np.abs(diff[..., 1:]), axis=-1) > thr_c
-    src = np.where(fgnd[..., None], frame, back)
+    src = np.where(_chroma_foreground(diff, thr_c)[..., None], frame, back)
     _, labels = cv2.distanceTransformWithLabels((~ring).astype(np.uint8), cv2.DIST_L2, 5,
                                                 labelType=cv2.DIST_LABEL_PIXEL)
     return src[ring][np.clip(labels - 1, 0, None)]
