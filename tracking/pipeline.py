@@ -396,9 +396,11 @@ def track(videos: Sequence[str | os.PathLike] = (), *, rig: Rig | str | os.PathL
     # the least rig error in sigma: the option's, the one the rig's calibration states, or that
     # with a measured clock's uncertainty added (each camera in quadrature, RMS over cameras)
     from_rig = min(rig.stated_rig_error, SIGMA_RIG_RANGE[1]) if len(rig) >= 2 else 0.0
-    from_clock = min(float(np.sqrt(np.mean([math.hypot(c.rig_error_px, clock.clock_px[c.name])**2
-                                            for c in rig]))), SIGMA_RIG_RANGE[1]) \
-        if clock is not None and clock.applied else 0.0
+    from_clock = 0.0
+    if clock is not None and clock.applied:
+        clocked = replace(rig, cameras=tuple(
+            c.with_(rig_error_px=math.hypot(c.rig_error_px, clock.clock_px[c.name])) for c in rig))
+        from_clock = min(clocked.stated_rig_error, SIGMA_RIG_RANGE[1])
     floor = max(rig_error, from_rig, from_clock)
     try:
         if len(rig) >= 2 and not shares_a_time(meas, rig):
