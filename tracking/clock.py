@@ -54,7 +54,7 @@ from typing import Any
 
 from dynamics.userwarnings import warning
 
-from .calibrate.files import image_speed_px_s
+from .calibrate.files import time_error_px
 from .calibrate.time_offset import estimate_offset, image_tracks
 from .rig import Rig
 
@@ -153,7 +153,7 @@ def check_clocks(meas: Sequence[Any], rig: Rig) -> ClockCheck:
         explained = bool(r.rms_px <= RESIDUAL_MAX * noise)
         applied = bool(explained and abs(r.shift) > SIGNIFICANCE * std
                        and abs(r.shift) > FLOOR_FRAMES / cam.fps)
-        clock = image_speed_px_s(meas, r.camera) * std / math.sqrt(2.0) if applied else 0.0
+        clock = time_error_px(meas, r.camera, std) if applied else 0.0
         out.cameras[r.camera] = {
             "estimate_s": r.time_offset, "std_s": std, "std_data_s": r.std_data,
             "std_systematic_s": std_sys, "systematic_px": b, "rig_s": cam.time_offset,

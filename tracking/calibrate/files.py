@@ -189,18 +189,24 @@ def image_speed_px_s(meas, camera: str) -> float:
     return float(np.median(np.hypot(*np.diff(a[:, 1:], axis=0)[ok].T) / dt[ok]))
 
 
+def time_error_px(meas, camera: str, std_s: float) -> float:
+    """The image error, px per coordinate, of a clock known to ``std_s`` (s): the disc's image
+    speed in ``camera`` (:func:`image_speed_px_s`) times ``std_s``, / sqrt 2 (the motion's
+    error shared by the two image coordinates)."""
+    return image_speed_px_s(meas, camera) * float(std_s) / math.sqrt(2.0)
+
+
 def offset_error(meas, result, camera: Camera, report: dict[str, Any]) -> dict[str, Any]:
     """A camera's ``rig_error_px`` with its time offset's std added (the report's
     ``time_offset.cameras.<camera>.rig_error_px``).
 
-    ``time_px``: the offset's std times the disc's image speed in that camera
-    (:func:`image_speed_px_s`), / sqrt 2 per coordinate; ``before_px``: the pose step's
+    ``time_px``: the offset's std as an image error (:func:`time_error_px`); ``before_px``: the pose step's
     ``total_px`` from the report (the camera's own ``rig_error_px`` where the report has no pose
     of it); ``total_px``: the two in quadrature (``before_px`` alone where the offset's std is
     not finite; ``time_px`` is then null).
     """
     speed = image_speed_px_s(meas, result.camera)
-    time_px = speed * float(result.std) / math.sqrt(2.0)
+    time_px = time_error_px(meas, result.camera, result.std)
     pose = report.get("pose", {}).get(result.camera, {}).get("rig_error_px")
     before = float(pose["total_px"]) if pose is not None else camera.rig_error_px
     total = math.hypot(before, time_px) if math.isfinite(time_px) else before
