@@ -221,7 +221,9 @@ def _shape_cov(noise: AttitudeNoise, camera: np.ndarray, scale: np.ndarray, basi
 def estimate_attitude(cameras: list[Camera], t: np.ndarray, positions: np.ndarray,
                       velocities: np.ndarray, k: np.ndarray, camera: np.ndarray, uv: np.ndarray,
                       major: np.ndarray, minor: np.ndarray, angle: np.ndarray, *,
-                      radius: float) -> AttitudeResult:
+                      radius: float,
+                      imaging_prior: tuple[tuple[float, float], tuple[float, float]] = IMAGING_PRIOR
+                      ) -> AttitudeResult:
     """The disc's attitude over a clip from its detections' ellipses.
 
     Parameters
@@ -244,6 +246,12 @@ def estimate_attitude(cameras: list[Camera], t: np.ndarray, positions: np.ndarra
         :class:`tracking.pipeline.Measurement` (blur removed); NaN where unknown (not used).
     radius : float
         Disc radius, m.
+    imaging_prior : ((float, float), (float, float))
+        ``((b', sigma), (kappa, sigma))``: the prior of every camera's blur (px^2) and squash
+        (default :data:`tracking.attitude_filter.IMAGING_PRIOR`). With two or more cameras the
+        data estimate them from it; a single camera holds them at the centres and counts the
+        sigmas as errors common to the clip (a camera whose imaging parameters were measured,
+        e.g. in a stereo session, may pass them with their uncertainty).
 
     Returns
     -------
@@ -252,8 +260,10 @@ def estimate_attitude(cameras: list[Camera], t: np.ndarray, positions: np.ndarra
     Raises
     ------
     ValueError
-        No detection has a usable ellipse.
+        No detection has a usable ellipse, or ``imaging_prior`` has a sigma that is not
+        positive and finite.
     """
+    (blur0, blur_sd), (squash0, squash_sd) = _checked_prior(imaging_prior)
     t = np.asarray(t, dtype=np.float64)
     k, camera = np.asarray(k, dtype=int), np.asarray(camera, dtype=int)
     major, minor, angle = (np.asarray(a, dtype=np.float64) for a in (major, minor, angle))
@@ -277,20 +287,21 @@ def estimate_attitude(cameras: list[Camera], t: np.ndarray, positions: np.ndarra
         if sel.any():
             scale[sel] = np.median(major[order][sel]) / major[order][sel]
     M_px = ellipse_moments(major[order], minor[order], angle[order])
-    ref = start_attitude(cameras, t, kk, cc, uvs, M_px, velocities)
+    ref = start_attitude(cameras, t, kk, cc, uvs, M_px, velocities, blur=blur0)
     model = ShapeModel(cameras, cc, positions[kk], radius)
     start = np.zeros(6)
     start[:2] = ref[0]
     nc = len(cameras)
-    imaging = np.tile([IMAGING_PRIOR[0][0], IMAGING_PRIOR[1][0]], (nc, 1))
-    filt = AttitudeFilter(t, kk, cc, nc, scale, start, imaging, free=len(np.unique(cc)) >= 2)
+    imaging = np.tile([blur0, squash0], (nc, 1))
+    filt = AttitudeFilter(t, kk, cc, nc, scale, start, imaging, free=len(np.unique(cc)) >= 2,
+                          prior_sigma=(blur_sd, squash_sd))
     dt = filt.frame_interval()
     noise = AttitudeNoise(sigma=(0.01,) * nc, anisotropy=1.5, fraction=0.3, tau=2 * dt, q=100.0)
     hinv = None
     gate = chi2.ppf(1 - GATE_P, 2)
     # imaging parameters (and their std) of every detection at its time
     im_det = imaging[cc]
-    im_sd = np.tile([IMAGING_PRIOR[0][1], IMAGING_PRIOR[1][1]], (len(kk), 1))
+    im_sd = np.tile([blur_sd, squash_sd], (len(kk), 1))
     for _ in range(ROUNDS):
         basis, Ji = _linearise(filt, model, w, ref, im_det)
         noise, hinv = filt.estimate_noise(noise, hinv=hinv)
@@ -310,7 +321,7 @@ def estimate_attitude(cameras: list[Camera], t: np.ndarray, positions: np.ndarra
                                                  noise)
     imaging = filt.imaging(xs[-1]).copy()
     imaging_sigma = (np.sqrt(filt.imaging(np.diagonal(Ps[-1]))) if filt.free else
-                     np.tile([IMAGING_PRIOR[0][1], IMAGING_PRIOR[1][1]], (nc, 1)))
+                     np.tile([blur_sd, squash_sd], (nc, 1)))
     common = None
     if not filt.free:
         # One camera. Its held imaging parameters' prior uncertainties are errors common to the
@@ -349,6 +360,19 @@ def estimate_attitude(cameras: list[Camera], t: np.ndarray, positions: np.ndarra
                           raw_cov=raw_cov, raw_group=groups, noise=noise, imaging=imaging,
                           imaging_sigma=imaging_sigma, used=used, loglik=ll, common=common,
                           noise_at_bounds=filt.at_bounds(noise))
+
+
+def _checked_prior(imaging_prior: Any) -> tuple[tuple[float, float], tuple[float, float]]:
+    """``imaging_prior`` as ``((blur, sigma), (squash, sigma))`` floats; ValueError unless all
+    are finite and both sigmas positive."""
+    try:
+        (b, sb), (q, sq) = ((float(x), float(y)) for x, y in imaging_prior)
+    except (TypeError, ValueError):
+        b = sb = q = sq = float("nan")
+    if not (np.isfinite([b, sb, q, sq]).all() and sb > 0 and sq > 0):
+        raise ValueError("imaging_prior must be ((blur px^2, sigma), (squash, sigma)) with finite "
+                         f"values and sigmas > 0, got {imaging_prior!r}")
+    return (b, sb), (q, sq)
 
 
 def _linearise(filt: AttitudeFilter, model: ShapeModel, w: np.ndarray, ref: np.ndarray,
@@ -428,14 +452,18 @@ def _with_mirror(angles: np.ndarray, cov: np.ndarray, held: np.ndarray, rays: np
 
 def track_attitude(meas: list, cameras: list[Camera], names: list[str], t: np.ndarray,
                    states: np.ndarray, groups: list, used: list[list[bool]], *,
-                   radius: float) -> AttitudeResult | None:
+                   radius: float,
+                   imaging_prior: tuple[tuple[float, float], tuple[float, float]] = IMAGING_PRIOR
+                   ) -> AttitudeResult | None:
     """:func:`estimate_attitude` of a position track's measurements (``tracking.track``'s step).
 
     ``meas`` the 2D measurements (:class:`tracking.pipeline.Measurement`), ``cameras`` and
     ``names`` the rig's, ``t`` (K,) and ``states`` (K, >= 6) the smoothed position track (m,
     m/s), ``groups`` its observations per sample and ``used`` their kept flags: a detection the
-    position smoother dropped is not used here either. None if no kept detection has an ellipse.
+    position smoother dropped is not used here either; ``imaging_prior`` as
+    :func:`estimate_attitude`'s. None if no kept detection has an ellipse.
     """
+    _checked_prior(imaging_prior)
     index = {n: i for i, n in enumerate(names)}
     sample = {(o.camera, round(o.t, 9)): (k, bool(u))
               for k, (g, uk) in enumerate(zip(groups, used, strict=True))
@@ -450,7 +478,7 @@ def track_attitude(meas: list, cameras: list[Camera], names: list[str], t: np.nd
             cameras, t, states[:, 0:3], states[:, 3:6], np.array([k for _, k in rows]),
             np.array([index[m.camera] for m in ms]), np.array([[m.u, m.v] for m in ms]),
             np.array([m.major for m in ms]), np.array([m.minor for m in ms]),
-            np.array([m.angle for m in ms]), radius=radius)
+            np.array([m.angle for m in ms]), radius=radius, imaging_prior=imaging_prior)
     except ValueError:
         return None
 

@@ -134,13 +134,17 @@ class AttitudeFilter:
     imaging : (C, 2) float
         The cameras' imaging parameters ``(b', kappa)`` the filter starts from.
     free : bool
-        Estimate them (priors of width :data:`IMAGING_PRIOR`); False: hold them at ``imaging``.
-        A single camera cannot tell them from how open the disc is (all change the minor axis
-        alone), so it holds them.
+        Estimate them (priors about ``imaging`` of width ``prior_sigma``); False: hold them at
+        ``imaging``. A single camera cannot tell them from how open the disc is (all change the
+        minor axis alone), so it holds them.
+    prior_sigma : (2,) float
+        Prior standard deviations of ``(b' px^2, kappa)`` (default :data:`IMAGING_PRIOR`'s).
     """
 
     def __init__(self, t: np.ndarray, k: np.ndarray, camera: np.ndarray, n_cameras: int,
-                 scale: np.ndarray, start: np.ndarray, imaging: np.ndarray, *, free: bool) -> None:
+                 scale: np.ndarray, start: np.ndarray, imaging: np.ndarray, *, free: bool,
+                 prior_sigma: tuple[float, float] = (IMAGING_PRIOR[0][1], IMAGING_PRIOR[1][1])
+                 ) -> None:
         self.t = np.asarray(t, dtype=np.float64)
         self.k = np.asarray(k, dtype=int)
         self.camera = np.asarray(camera, dtype=int)
@@ -157,6 +161,7 @@ class AttitudeFilter:
         self.x0[:6] = start
         self.x0[self.istatic:] = np.asarray(imaging, dtype=np.float64).T.reshape(-1)
         self.free = bool(free)
+        self.prior_sigma = (float(prior_sigma[0]), float(prior_sigma[1]))
         self.use = np.ones(len(self.k), dtype=bool)
 
     def frame_interval(self) -> float:
@@ -268,7 +273,7 @@ class AttitudeFilter:
         p0 = np.zeros(self.n)
         p0[:6] = np.repeat(START_SIGMA, 2) ** 2
         if self.free:
-            p0[self.istatic:] = np.repeat([IMAGING_PRIOR[0][1], IMAGING_PRIOR[1][1]], self.nc) ** 2
+            p0[self.istatic:] = np.repeat(self.prior_sigma, self.nc) ** 2
         return p0
 
     def forward(self, thetas: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -1,0 +1,75 @@
+"""A single camera's held imaging parameters (``tracking.attitude``, ``imaging_prior``).
+
+One camera holds its blur and squash at a prior and counts each one-sigma effect as an error
+common to the clip. Truth: the render's ``truth.csv`` attitude, and the render's own imaging
+parameters fitted to its measured ellipses with that attitude
+(``scripts/attitude_held_prior.py``). Held priors are drawn about them as the prior's sigma
+says, so the clip-common error is a real draw of the size the sigma claims.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from dynamics import REFERENCE_THROW
+from synthetic_video import render_throw, single_rig
+from tracking import estimate_attitude, track_attitude
+from tracking.attitude_filter import IMAGING_PRIOR
+
+_spec = importlib.util.spec_from_file_location(
+    "attitude_held_prior", Path(__file__).resolve().parents[1] / "scripts" / "attitude_held_prior.py")
+held_prior = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(held_prior)
+
+
+@pytest.fixture(scope="module")
+def open_mono(tmp_path_factory):
+    """The standard single camera raised to 7 m (the disc 16-25 deg open), 960x540, 0.4 s."""
+    clip = tmp_path_factory.mktemp("att_held") / "clip"
+    render_throw(REFERENCE_THROW, single_rig(resolution=(960, 540), height=7.0), clip,
+                 duration=0.4, noise=2.0, blur=True, seed=5, write_rrd=False)
+    inp = held_prior.clip_inputs(clip)
+    return inp, held_prior.render_imaging(inp)
+
+
+def test_bad_imaging_prior_is_refused() -> None:
+    one = np.zeros(1)
+    for bad in (((0.4, 0.0), (1.0, 0.05)), ((0.4, 0.4), (np.nan, 0.05)), (0.4, 1.0)):
+        with pytest.raises(ValueError, match="imaging_prior"):
+            estimate_attitude([], one, np.zeros((1, 3)), np.zeros((1, 3)), one.astype(int),
+                              one.astype(int), np.zeros((1, 2)), one + 10, one + 5, one,
+                              radius=0.1, imaging_prior=bad)
+
+
+def test_held_imaging_errors_are_the_size_the_common_terms_say(open_mono):
+    """Held priors centred on the render's own values plus offsets drawn from the prior's sigma:
+    each clip's mean raw error (against truth) over the common terms' sigma of that mean is
+    N(0, 1) over the draws (RMS in [0.55, 1.5] for 8 draws), and no sample is overconfident
+    (pooled normalised RMS <= 1.4)."""
+    inp, imaging = open_mono
+    rig, sm, truth = inp["rig"], inp["sm"], inp["truth"]
+    res = sm["result"]
+    # the renderer's values are in the range the prior is for
+    assert 0.0 < imaging[0] < 1.2 and 0.9 < imaging[1] < 1.1
+    sd = np.array([IMAGING_PRIOR[0][1], IMAGING_PRIOR[1][1]])
+    rng = np.random.default_rng(11)
+    zmean, zall = [], []
+    for _ in range(8):
+        c = imaging + rng.standard_normal(2) * sd
+        att = track_attitude(inp["meas"], list(rig.cameras), rig.names, res.t, res.states,
+                             sm["groups"], res.used, radius=inp["radius"],
+                             imaging_prior=((c[0], sd[0]), (c[1], sd[1])))
+        assert att.common is not None and att.common.shape[2] >= 2   # blur and squash
+        e = att.raw_angles - np.array([truth[round(float(x), 6)] for x in att.raw_t])
+        cbar = att.common.mean(axis=0)                                  # (2, r): the mean's
+        zmean.append(e.mean(axis=0) / np.sqrt(np.sum(cbar**2, axis=1)))
+        zall.append(e / att.raw_sigma)
+    rms = np.sqrt(np.mean(np.array(zmean) ** 2, axis=0))
+    rms_all = np.sqrt(np.mean(np.concatenate(zall) ** 2, axis=0))
+    print("clip-mean z RMS (phi, theta):", rms, "per sample:", rms_all)
+    assert np.all((rms > 0.55) & (rms < 1.5)), rms
+    assert np.all(rms_all <= 1.4), rms_all
