@@ -3,8 +3,9 @@
 One camera holds its blur and squash at a prior and counts each one-sigma effect as an error
 common to the clip. Truth: the render's ``truth.csv`` attitude, and the render's own imaging
 parameters fitted to its measured ellipses with that attitude
-(``scripts/attitude_held_prior.py``). Held priors are drawn about them as the prior's sigma
-says, so the clip-common error is a real draw of the size the sigma claims.
+(``scripts/attitude_held_prior.py``). Held priors are set about them as the prior's sigma
+says, so the clip-common error has the size the prior claims, not the near-zero one of a
+render whose values sit near the prior's centre.
 """
 
 from __future__ import annotations
@@ -46,30 +47,36 @@ def test_bad_imaging_prior_is_refused() -> None:
 
 
 def test_held_imaging_errors_are_the_size_the_common_terms_say(open_mono):
-    """Held priors centred on the render's own values plus offsets drawn from the prior's sigma:
-    each clip's mean raw error (against truth) over the common terms' sigma of that mean is
-    N(0, 1) over the draws (RMS in [0.55, 1.5] for 8 draws), and no sample is overconfident
-    (pooled normalised RMS <= 1.4)."""
+    """Held priors centred on the render's own values plus a prior's worth of offsets (the four
+    points +-sqrt(2) sigma along each parameter: their second moments are the prior's): each
+    clip's mean raw error (against truth) over the common terms' sigma of that mean has an RMS
+    near 1 over the four (0.6-1.3: the blur's effect is not linear far below its value, and a
+    held blur far above it mixes in the other branch), and no sample is overconfident (pooled
+    normalised RMS <= 1.4). Held at the prior's centre, the same clip's errors are well inside
+    sigma (the renders' values are near the centre)."""
     inp, imaging = open_mono
     rig, sm, truth = inp["rig"], inp["sm"], inp["truth"]
     res = sm["result"]
     # the renderer's values are in the range the prior is for
     assert 0.0 < imaging[0] < 1.2 and 0.9 < imaging[1] < 1.1
     sd = np.array([IMAGING_PRIOR[0][1], IMAGING_PRIOR[1][1]])
-    rng = np.random.default_rng(11)
-    zmean, zall = [], []
-    for _ in range(8):
-        c = imaging + rng.standard_normal(2) * sd
+
+    def mean_z(offset: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        c = imaging + offset * sd
         att = track_attitude(inp["meas"], list(rig.cameras), rig.names, res.t, res.states,
                              sm["groups"], res.used, radius=inp["radius"],
                              imaging_prior=((c[0], sd[0]), (c[1], sd[1])))
         assert att.common is not None and att.common.shape[2] >= 2   # blur and squash
         e = att.raw_angles - np.array([truth[round(float(x), 6)] for x in att.raw_t])
         cbar = att.common.mean(axis=0)                                  # (2, r): the mean's
-        zmean.append(e.mean(axis=0) / np.sqrt(np.sum(cbar**2, axis=1)))
-        zall.append(e / att.raw_sigma)
+        return e.mean(axis=0) / np.sqrt(np.sum(cbar**2, axis=1)), e / att.raw_sigma
+
+    design = np.sqrt(2.0) * np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]])
+    zmean, zall = zip(*(mean_z(d) for d in design), strict=True)
     rms = np.sqrt(np.mean(np.array(zmean) ** 2, axis=0))
     rms_all = np.sqrt(np.mean(np.concatenate(zall) ** 2, axis=0))
-    print("clip-mean z RMS (phi, theta):", rms, "per sample:", rms_all)
-    assert np.all((rms > 0.55) & (rms < 1.5)), rms
+    centred = np.abs(mean_z(np.array([0.4, 1.0]) / sd - imaging / sd)[0])
+    print("clip-mean z RMS (phi, theta):", rms, "per sample:", rms_all, "at the prior:", centred)
+    assert np.all((rms > 0.6) & (rms < 1.3)), rms
     assert np.all(rms_all <= 1.4), rms_all
+    assert np.all(centred < 1.0), centred
