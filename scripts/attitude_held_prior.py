@@ -9,7 +9,8 @@ render's own ``(b', kappa)`` (fitted to the measured ellipses with the *true* at
 tracked positions, :func:`render_imaging`), then ``--draws`` priors whose centres are that
 value plus an offset drawn from the prior's sigma (the same as a truth drawn about a fixed
 centre, to first order), each tracked, and the normalised errors ``(estimate - truth)/sigma``
-pooled over draws and clips. Usage::
+pooled over draws and clips (and, for comparison, those of the same clips held at the
+prior's centre). Usage::
 
     python scripts/attitude_held_prior.py --keep /tmp/att_acc --draws 12 single:7:1080:1 ...
 
@@ -68,9 +69,16 @@ def render_imaging(inp: dict) -> np.ndarray:
     return fit.x
 
 
-def drawn_errors(inp: dict, imaging: np.ndarray, draws: int, seed: int) -> dict:
+#: Offsets (in prior sigmas of blur, squash) whose second moments are the prior's: the four
+#: points +-sqrt(2) along each parameter (no luck of the draw; ``--quadrature``).
+QUADRATURE = np.sqrt(2.0) * np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]])
+
+
+def drawn_errors(inp: dict, imaging: np.ndarray, draws: int, seed: int, *,
+                 quadrature: bool = False) -> dict:
     """Normalised errors (smoothed and raw, phi and theta) of ``draws`` tracks, each with the
-    held imaging parameters' centres at ``imaging`` plus an offset drawn from the prior."""
+    held imaging parameters' centres at ``imaging`` plus an offset drawn from the prior (or of
+    the :data:`QUADRATURE` offsets)."""
     from tracking import track_attitude
     from tracking.attitude_filter import IMAGING_PRIOR
 
@@ -79,8 +87,7 @@ def drawn_errors(inp: dict, imaging: np.ndarray, draws: int, seed: int) -> dict:
     rig, sm, truth = inp["rig"], inp["sm"], inp["truth"]
     res = sm["result"]
     out: dict[str, list] = {"smoothed": [], "raw": [], "offsets": []}
-    for _ in range(draws):
-        d = rng.standard_normal(2)
+    for d in (QUADRATURE if quadrature else rng.standard_normal((draws, 2))):
         prior = ((imaging[0] + d[0] * sb, sb), (imaging[1] + d[1] * sq, sq))
         att = track_attitude(inp["meas"], list(rig.cameras), rig.names, res.t, res.states,
                              sm["groups"], res.used, radius=inp["radius"], imaging_prior=prior)
@@ -145,18 +152,23 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--keep", required=True, help="renders' folder (reused)")
     ap.add_argument("--draws", type=int, default=12, help="held priors drawn per clip")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--quadrature", action="store_true",
+                    help="the four offsets +-sqrt(2) sigma per parameter instead of random draws")
     args = ap.parse_args(argv)
     root = Path(args.keep)
     groups: dict[str, list] = {}
     for i, case in enumerate(args.cases):
-        run_case(case, root)
+        base = run_case(case, root)
         inp = clip_inputs(root / case.replace(":", "_"))
         imaging = render_imaging(inp)
-        r = drawn_errors(inp, imaging, args.draws, args.seed + 1000 * i)
+        r = drawn_errors(inp, imaging, args.draws, args.seed + 1000 * i,
+                         quadrature=args.quadrature)
         cfg = " ".join(case.split(":")[:3])
-        g = groups.setdefault(cfg, {"smoothed": [], "raw": []})
+        g = groups.setdefault(cfg, {"smoothed": [], "raw": [], "smoothed at the prior": [],
+                                    "raw at the prior": []})
         for kind in ("smoothed", "raw"):
             g[kind].extend(r[kind])
+            g[f"{kind} at the prior"].append((np.array(base[kind]["e"]), np.array(base[kind]["s"])))
         sc = shift_check(inp, imaging)
         print(f"{case:20s} render b' {imaging[0]:.3f} px^2, kappa {imaging[1]:.3f} | smoothed "
               f"{pooled(r['smoothed'])} | raw {pooled(r['raw'])}", flush=True)
@@ -167,7 +179,8 @@ def main(argv: list[str] | None = None) -> int:
               flush=True)
     print("pooled over clips and draws (phi, theta):")
     for cfg, g in groups.items():
-        print(f"{cfg:16s} smoothed {pooled(g['smoothed'])} | raw {pooled(g['raw'])}")
+        for kind, pairs in g.items():
+            print(f"{cfg:16s} {kind:22s} {pooled(pairs)}")
     return 0
 
 

@@ -71,8 +71,7 @@ def test_held_imaging_errors_are_the_size_the_common_terms_say(open_mono):
         cbar = att.common.mean(axis=0)                                  # (2, r): the mean's
         return e.mean(axis=0) / np.sqrt(np.sum(cbar**2, axis=1)), e / att.raw_sigma
 
-    design = np.sqrt(2.0) * np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]])
-    zmean, zall = zip(*(mean_z(d) for d in design), strict=True)
+    zmean, zall = zip(*(mean_z(d) for d in held_prior.QUADRATURE), strict=True)
     rms = np.sqrt(np.mean(np.array(zmean) ** 2, axis=0))
     rms_all = np.sqrt(np.mean(np.concatenate(zall) ** 2, axis=0))
     centred = np.abs(mean_z(np.array([0.4, 1.0]) / sd - imaging / sd)[0])
