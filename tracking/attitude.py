@@ -30,8 +30,9 @@ three steps:
    ``RAW_SIGMA_MAX^2``, i.e. no information, never a confident wrong angle. Their errors are
    correlated in time as :meth:`AttitudeNoise.correlation` says.
 
-A single camera holds its imaging parameters and counts their uncertainty and its two branches
-as errors common to the clip (:func:`_with_mirror`; ``docs/attitude.md``).
+A single camera holds its imaging parameters (at ``imaging_prior``'s centres) and counts their
+uncertainty and its two branches as errors common to the clip (:func:`_with_mirror`;
+``docs/attitude.md``, which also scores that sigma with the held values drawn from the prior).
 """
 
 from __future__ import annotations
@@ -461,7 +462,8 @@ def track_attitude(meas: list, cameras: list[Camera], names: list[str], t: np.nd
     ``names`` the rig's, ``t`` (K,) and ``states`` (K, >= 6) the smoothed position track (m,
     m/s), ``groups`` its observations per sample and ``used`` their kept flags: a detection the
     position smoother dropped is not used here either; ``imaging_prior`` as
-    :func:`estimate_attitude`'s. None if no kept detection has an ellipse.
+    :func:`estimate_attitude`'s (a bad one raises ValueError). None if no kept detection has an
+    ellipse.
     """
     _checked_prior(imaging_prior)
     index = {n: i for i, n in enumerate(names)}
