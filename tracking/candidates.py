@@ -15,6 +15,7 @@ import math
 from dataclasses import dataclass
 
 import cv2
+import numpy as np
 
 from .background import Foreground
 
@@ -72,7 +73,7 @@ def coarse_candidates(fg: Foreground, *, size_range: tuple[float, float] = (4.0,
     """
     s = fg.bg.low_scale
     mask = fg.coarse_mask()
-    n, _, stats, cents = cv2.connectedComponentsWithStats(mask, connectivity=8)
+    n, stats, cents = components(mask)
     lo, hi = size_range
     ranked = []
     for i in range(1, n):
@@ -94,6 +95,31 @@ def coarse_candidates(fg: Foreground, *, size_range: tuple[float, float] = (4.0,
                        Candidate(box, u, v, float(extent), fill)))
     ranked.sort(key=lambda r: r[0])
     return [c for _, c in ranked[:max_candidates]], len(ranked)
+
+
+def components(mask: np.ndarray) -> tuple[int, np.ndarray, np.ndarray]:
+    """``cv2.connectedComponentsWithStats(mask, connectivity=8)``'s count, stats and centroids
+    (rows 1.. the components; row 0, the background's, is not filled in), labelled in the
+    bounding box of the mask's non-zero pixels only.
+
+    Same values to the last bit: OpenCV's centroids are exact integer coordinate sums divided
+    by the area, so the box's centroids are turned back into sums (exact below 2^50), moved
+    by the box's corner and divided again. A sparse coarse mask (1/4 resolution: a few
+    moving things) costs ~0.1 ms instead of ~1 ms (the statistics pass runs over the whole
+    label image). The order of the labels may differ from the whole image's (OpenCV's
+    parallel labelling numbers them in any order too).
+    """
+    x0, y0, w, h = cv2.boundingRect(mask)
+    stats = np.zeros((1, 5), np.int32)
+    cents = np.zeros((1, 2), np.float64)
+    if w == 0:
+        return 1, stats, cents
+    n, _, st, ce = cv2.connectedComponentsWithStats(mask[y0:y0 + h, x0:x0 + w], connectivity=8)
+    st[:, 0] += x0
+    st[:, 1] += y0
+    area = st[:, 4:5].astype(np.float64)
+    ce = (np.rint(ce * area) + area * np.array([x0, y0], np.float64)) / area
+    return n, np.vstack([stats, st[1:]]), np.vstack([cents, ce[1:]])
 
 
 def box_around(u: float, v: float, half: float) -> tuple[int, int, int, int]:
