@@ -42,6 +42,8 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from . import patch_fast
+
 LOW_SCALE = 4  # coarse image = luma / 4 (chroma / 2) per axis
 GAIN_DEADBAND = 0.01  # |gain - 1| below this: no gain correction
 SHIFT_DEADBAND_PX = 0.1  # full-resolution px; below this: no registration
@@ -489,8 +491,9 @@ class Foreground:
         self.bg, self.image, self.chroma, self.low = bg, image, chroma, low
         self.gain, self.shift = gain, shift
         self._mask: np.ndarray | None = None
-        self._cache: dict[tuple[int, int, int, int], list[tuple[np.ndarray, ...]]] = {}
-        self._fixed: dict[tuple[int, int, int, int], tuple] = {}
+        self._cache: dict[tuple[int, int, int, int], list[tuple[np.ndarray, np.ndarray]]] = {}
+        self._fixed: dict[tuple[tuple[int, int, int, int], bool], tuple] = {}
+        self._zero = np.zeros((0, 0), np.float32)
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -532,79 +535,106 @@ class Foreground:
         return cv2.warpAffine(img, M, (img.shape[1], img.shape[0]), flags=cv2.INTER_LINEAR,
                               borderMode=cv2.BORDER_REPLICATE)
 
-    def patch(self, box: tuple[int, int, int, int], *, sensitivity: float = 1.0) -> Patch:
+    def patch(self, box: tuple[int, int, int, int], *, sensitivity: float = 1.0,
+              compiled: bool = True) -> Patch:
         """Difference, foreground masks and frame values at full resolution inside ``box``
         (``x0, y0, x1, y1``, px, inside the image); see :class:`Patch`.
 
         ``sensitivity`` scales the thresholds (< 1 where the disc is expected: a small region
-        where a few false pixels are harmless).
+        where a few false pixels are harmless). ``compiled`` does a colour model's per-pixel
+        work in :mod:`tracking.patch_fast` (equal to the numpy reference, ``False``, to the bit).
         """
         bg = self.bg
         planes = self._planes(box)
-        img, med, lo, hi = planes[0]
-        g = self.gain
-        if box not in self._fixed:
-            self._fixed[box] = self._box_constants(box, planes)
-        diff, values, slack, shadow, devs = self._fixed[box]
+        compiled = compiled and len(planes) > 1
+        key = (box, compiled)
+        if key not in self._fixed:
+            self._fixed[key] = self._box_constants(box, planes, compiled=compiled)
+        diff, values, slack, shadow, devs = self._fixed[key]
         t = sensitivity * bg.thr_y
+        if compiled:
+            tc = sensitivity * bg.thr_c
+            (img, y), (u, us), (v, vs) = planes
+            luma, colour = patch_fast.box_masks(
+                img, y, u, us, v, vs, self._zeros(img.shape) if slack is None else slack,
+                np.float32(t), np.float32(self.gain), np.float32(tc), np.float32(0.5 * tc),
+                shadow, devs)
+            return Patch(diff, luma, colour, values)
+        (img, y), *chroma = planes
         if slack is not None:  # its registration's error moves edges: widen the band there
             t = t + slack
-        luma = _outside_band(img, med, lo, hi, t, g)
-        if len(planes) == 1:
+        luma = _outside_band(img, y[..., 0], y[..., 1], y[..., 2], t, self.gain)
+        if not chroma:
             m = luma.astype(np.uint8)
             return Patch(diff, m, m, values)
         colour = luma.copy()
         tc = sensitivity * bg.thr_c
-        for (plane, cmed, clo, chi), dev in zip(planes[1:], devs, strict=True):
-            colour |= _outside_band(plane, cmed, clo, chi, tc)
+        for (plane, c), dev in zip(chroma, devs, strict=True):
+            colour |= _outside_band(plane, c[..., 0], c[..., 1], c[..., 2], tc)
             shadow = shadow & (dev < 0.5 * tc)
         luma &= ~shadow
         colour &= ~shadow
         return Patch(diff, luma.astype(np.uint8), colour.astype(np.uint8), values)
 
-    def _box_constants(self, box: tuple[int, int, int, int], planes: list[tuple[np.ndarray, ...]]
+    def _zeros(self, shape: tuple[int, int]) -> np.ndarray:
+        """A read-only float32 zero image of ``shape`` (no registration slack), shared."""
+        z = self._zero
+        if z.shape[0] < shape[0] or z.shape[1] < shape[1]:
+            z = self._zero = np.zeros((max(shape[0], z.shape[0]), max(shape[1], z.shape[1])),
+                                      np.float32)
+        return z[:shape[0], :shape[1]]
+
+    def _box_constants(self, box: tuple[int, int, int, int], planes: list[tuple[np.ndarray, ...]],
+                       *, compiled: bool
                        ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None,
-                                  list[np.ndarray]]:
+                                  np.ndarray | list]:
         """What :meth:`patch` needs of a box whatever its thresholds: the difference and
         frame stacks, the registration's slack of the luma threshold (None unregistered), and
         for colour the shadow test's luma part and each chroma plane's distance from a shade
         of the background (DN)."""
-        img, med = planes[0][:2]
+        img, y = planes[0]
         g = self.gain
-        diff_y = img - g * med
         slack = None
         if self.registered:
             slack = REGISTRATION_ERROR_PX * _sample(self.bg.image, *box, *self.shift, 1,
                                                     read=self.bg.y_grad)
-        if len(planes) == 1:
-            return diff_y[..., None], img[..., None], slack, None, []
-        # a shadow: darker by a factor r in SHADOW_RATIO, the background's colour scaled by r
-        # (in gamma-encoded YCbCr a shade scales luma and the chroma's offset from neutral)
-        ratio = img / np.maximum(g * med, 1.0)
-        shadow = (ratio > SHADOW_RATIO[0]) & (ratio < SHADOW_RATIO[1])
-        devs = [np.abs(plane - 128.0 - ratio * (cmed - 128.0)) for plane, cmed, _, _ in planes[1:]]
-        diff = np.stack([diff_y] + [plane - cmed for plane, cmed, _, _ in planes[1:]], axis=-1)
-        values = np.stack([img] + [p[0] for p in planes[1:]], axis=-1)
+        if compiled:
+            (u, us), (v, vs) = planes[1:]
+            diff, values, shadow, devs = patch_fast.box_constants(
+                img, y, u, us, v, vs, np.float32(g), np.float32(SHADOW_RATIO[0]),
+                np.float32(SHADOW_RATIO[1]))
+        else:
+            med = y[..., 0]
+            diff_y = img - g * med
+            if len(planes) == 1:
+                return diff_y[..., None], img[..., None], slack, None, []
+            # a shadow: darker by a factor r in SHADOW_RATIO, the background's colour scaled by
+            # r (in gamma-encoded YCbCr a shade scales luma and the chroma's offset from neutral)
+            ratio = img / np.maximum(g * med, 1.0)
+            shadow = (ratio > SHADOW_RATIO[0]) & (ratio < SHADOW_RATIO[1])
+            devs = [np.abs(plane - 128.0 - ratio * (c[..., 0] - 128.0)) for plane, c in planes[1:]]
+            diff = np.stack([diff_y] + [plane - c[..., 0] for plane, c in planes[1:]], axis=-1)
+            values = np.stack([img] + [plane for plane, _ in planes[1:]], axis=-1)
         for a in (diff, values):  # shared by the box's patches
             a.setflags(write=False)
         return diff, values, slack, shadow, devs
 
-    def _planes(self, box: tuple[int, int, int, int]) -> list[tuple[np.ndarray, ...]]:
-        """Per channel: the frame, the background's median and envelope at the box's pixels
-        (float32; the background moved by the frame's shift, chroma up-sampled), cached for
-        the frame (a box is looked at again with other thresholds)."""
+    def _planes(self, box: tuple[int, int, int, int]) -> list[tuple[np.ndarray, np.ndarray]]:
+        """Per channel: the frame and the background's median, ``lo`` and ``hi`` as the
+        channels of one (h, w, 3) array at the box's pixels (float32; the background moved by
+        the frame's shift, chroma up-sampled), cached for the frame (a box is looked at again
+        with other thresholds)."""
         if box in self._cache:
             return self._cache[box]
         x0, y0, x1, y1 = box
         bg = self.bg
         du, dv = self.shift
-        y = _sample(bg.y.stacked, x0, y0, x1, y1, du, dv, 1)
-        out = [(self.image[y0:y1, x0:x1].astype(np.float32), y[..., 0], y[..., 1], y[..., 2])]
+        out = [(self.image[y0:y1, x0:x1].astype(np.float32),
+                _sample(bg.y.stacked, x0, y0, x1, y1, du, dv, 1))]
         if self.chroma is not None and bg.c is not None:
             for k, ch in enumerate(bg.c):
-                c = _sample(ch.stacked, x0, y0, x1, y1, du, dv, 2)
                 out.append((_sample(self.chroma[k], x0, y0, x1, y1, 0.0, 0.0, 2),
-                            c[..., 0], c[..., 1], c[..., 2]))
+                            _sample(ch.stacked, x0, y0, x1, y1, du, dv, 2)))
         self._cache[box] = out
         return out
 
