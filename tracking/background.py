@@ -42,7 +42,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from . import patch_fast
+from . import background_fast
 
 LOW_SCALE = 4  # coarse image = luma / 4 (chroma / 2) per axis
 GAIN_DEADBAND = 0.01  # |gain - 1| below this: no gain correction
@@ -394,15 +394,16 @@ class BackgroundModel:
         g = float(np.median(f / self._gain_b))
         return g if abs(g - 1.0) > GAIN_DEADBAND else 1.0
 
-    def _shift(self, low: np.ndarray, gain: float, *, deadband: float = SHIFT_DEADBAND_PX
-               ) -> tuple[float, float]:
+    def _shift(self, low: np.ndarray, gain: float, *, deadband: float = SHIFT_DEADBAND_PX,
+               compiled: bool = True) -> tuple[float, float]:
         """Translation (du, dv) of the frame against the background, full-resolution px.
 
         Lucas-Kanade on the coarse luma, both smoothed (:func:`_smooth`): ``f(x) = g b(x - d)``,
         linearised, ``r = f - g b(x - d) ~ -g grad b . delta``, solved by least squares over
         the best-textured tenth of the pixels away from anything that moves, iterated on the
         resampled background. Accurate to ~0.05 px on rendered and real frames shifted by
-        known amounts.
+        known amounts. ``compiled`` takes each step's sums in one compiled pass
+        (:func:`tracking.background_fast.lk_sums`, equal to the numpy reference's to the bit).
         """
         f = _smooth(low)
         d = np.zeros(2)
@@ -412,22 +413,28 @@ class BackgroundModel:
         # leave out what moves: points off the background by more than a threshold
         still = np.abs(r) < self.low_thr_y
         for it in range(LK_ITERATIONS):
+            if it > 0:
+                r = fp - gain * b
             # float64 sums in numpy's own (pairwise, single-threaded) order: a threaded BLAS
             # dot product's rounding depends on the threads it gets, and the dead band is sharp
-            if it == 0:  # the points unmoved: all still ones, the model's products
-                ok = still
-                a, c, aa, ac, cc = (x[ok] for x in self._lk_first)
-                rv = r[ok].astype(np.float64)
+            if compiled:
+                saa, sac, scc, sar, scr = background_fast.lk_sums(still, gx, gy, r,
+                                                                  np.float32(self.low_thr_y))
             else:
-                r = fp - gain * b
-                ok = still & (np.abs(r) < self.low_thr_y)
-                a, c, rv = (x[ok].astype(np.float64) for x in (gx, gy, r))
-                aa, ac, cc = a * a, a * c, c * c
-            saa, sac, scc = float(np.sum(aa)), float(np.sum(ac)), float(np.sum(cc))
+                if it == 0:  # the points unmoved: all still ones, the model's products
+                    ok = still
+                    a, c, aa, ac, cc = (x[ok] for x in self._lk_first)
+                    rv = r[ok].astype(np.float64)
+                else:
+                    ok = still & (np.abs(r) < self.low_thr_y)
+                    a, c, rv = (x[ok].astype(np.float64) for x in (gx, gy, r))
+                    aa, ac, cc = a * a, a * c, c * c
+                saa, sac, scc = float(np.sum(aa)), float(np.sum(ac)), float(np.sum(cc))
+                sar, scr = np.sum(a * rv), np.sum(c * rv)
             A = gain * gain * np.array([[saa, sac], [sac, scc]])
             if not A[0, 0] > 0 or np.linalg.det(A) < 1e-6 * A[0, 0] * A[1, 1]:
                 return (0.0, 0.0)  # no texture to register on
-            step = -np.linalg.solve(A, gain * np.array([np.sum(a * rv), np.sum(c * rv)]))
+            step = -np.linalg.solve(A, gain * np.array([sar, scr]))
             d += step
             if np.hypot(*d) * self.low_scale < deadband:
                 return (0.0, 0.0)
@@ -542,7 +549,7 @@ class Foreground:
 
         ``sensitivity`` scales the thresholds (< 1 where the disc is expected: a small region
         where a few false pixels are harmless). ``compiled`` does a colour model's per-pixel
-        work in :mod:`tracking.patch_fast` (equal to the numpy reference, ``False``, to the bit).
+        work in :mod:`tracking.background_fast` (equal to the numpy reference, ``False``, to the bit).
         """
         bg = self.bg
         planes = self._planes(box)
@@ -555,7 +562,7 @@ class Foreground:
         if compiled:
             tc = sensitivity * bg.thr_c
             (img, y), (u, us), (v, vs) = planes
-            luma, colour = patch_fast.box_masks(
+            luma, colour = background_fast.box_masks(
                 img, y, u, us, v, vs, self._zeros(img.shape) if slack is None else slack,
                 np.float32(t), np.float32(self.gain), np.float32(tc), np.float32(0.5 * tc),
                 shadow, devs)
@@ -600,7 +607,7 @@ class Foreground:
                                                     read=self.bg.y_grad)
         if compiled:
             (u, us), (v, vs) = planes[1:]
-            diff, values, shadow, devs = patch_fast.box_constants(
+            diff, values, shadow, devs = background_fast.box_constants(
                 img, y, u, us, v, vs, np.float32(g), np.float32(SHADOW_RATIO[0]),
                 np.float32(SHADOW_RATIO[1]))
         else:

@@ -111,3 +111,83 @@ def box_masks(img, y, u, us, v, vs, slack, t, g, tc, tc_half, shadow, devs):
             luma[i, j] = out_y and not shade
             colour[i, j] = out_c and not shade
     return luma, colour
+
+
+@nb.njit(cache=True)
+def _block_sum(a, start, n):
+    """numpy's pairwise sum of at most 128 values: 8 accumulators, then the rest in turn."""
+    if n < 8:
+        res = 0.0
+        for i in range(n):
+            res += a[start + i]
+        return res
+    r = np.empty(8)
+    for j in range(8):
+        r[j] = a[start + j]
+    i = 8
+    while i < n - n % 8:
+        for j in range(8):
+            r[j] += a[start + i + j]
+        i += 8
+    res = ((r[0] + r[1]) + (r[2] + r[3])) + ((r[4] + r[5]) + (r[6] + r[7]))
+    while i < n:
+        res += a[start + i]
+        i += 1
+    return res
+
+
+@nb.njit(cache=True)
+def pairwise_sum(a, start, n):
+    """``numpy.sum`` of ``a[start:start + n]`` (float64, contiguous) in numpy's own order
+    (numpy's ``pairwise_sum``): halves (the first a multiple of 8 long) summed apart down to
+    blocks of at most 128 values, :func:`_block_sum`. The recursion runs on an explicit
+    stack (numba's cache does not keep recursive functions)."""
+    if n <= 128:
+        return _block_sum(a, start, n)
+    todo = np.empty((128, 3), np.int64)  # (start, length, 1: add the two values on top)
+    vals = np.empty(128)
+    top, nv = 1, 0
+    todo[0, 0], todo[0, 1], todo[0, 2] = start, n, 0
+    while top > 0:
+        top -= 1
+        s, m, join = todo[top, 0], todo[top, 1], todo[top, 2]
+        if join:
+            vals[nv - 2] = vals[nv - 2] + vals[nv - 1]
+            nv -= 1
+        elif m <= 128:
+            vals[nv] = _block_sum(a, s, m)
+            nv += 1
+        else:
+            m2 = m // 2
+            m2 -= m2 % 8
+            todo[top, 0], todo[top, 1], todo[top, 2] = s, m, 1
+            todo[top + 1, 0], todo[top + 1, 1], todo[top + 1, 2] = s + m2, m - m2, 0
+            todo[top + 2, 0], todo[top + 2, 1], todo[top + 2, 2] = s, m2, 0
+            top += 3
+    return vals[0]
+
+
+@nb.njit(cache=True)
+def lk_sums(still, gx, gy, r, thr):
+    """The normal equations' sums of one Lucas-Kanade step of
+    :meth:`tracking.background.BackgroundModel._shift`, float64, in numpy's summation order.
+
+    Over the points that are ``still`` and whose residual ``|r| < thr`` (float32: a point
+    off the background by more than the coarse threshold is something moving), with the
+    background's gradients ``a = gx``, ``c = gy`` (DN / px) and residuals ``r`` (DN) as
+    float64: ``(sum a a, sum a c, sum c c, sum a r, sum c r)``.
+    """
+    n = 0
+    for i in range(r.shape[0]):
+        n += still[i] and abs(r[i]) < thr
+    prods = np.empty((5, n))
+    k = 0
+    for i in range(r.shape[0]):
+        if still[i] and abs(r[i]) < thr:
+            a, c, rv = np.float64(gx[i]), np.float64(gy[i]), np.float64(r[i])
+            prods[0, k], prods[1, k], prods[2, k] = a * a, a * c, c * c
+            prods[3, k], prods[4, k] = a * rv, c * rv
+            k += 1
+    return (pairwise_sum(prods[0], 0, n), pairwise_sum(prods[1], 0, n),
+            pairwise_sum(prods[2], 0, n), pairwise_sum(prods[3], 0, n),
+            pairwise_sum(prods[4], 0, n))
