@@ -87,6 +87,10 @@ def test_compiled_patch_and_registration_equal_the_numpy_reference(seed, shift, 
                 np.testing.assert_array_equal(x, y, err_msg=f"{k} {box} {s}")
             kinds |= 1 * bool(a.luma.any()) | 2 * bool((a.colour > a.luma).any())
     assert kinds == 3  # luma foreground and colour-only foreground were both compared
+    mask = fg.coarse_mask()
+    fg._mask = None  # the frame keeps its mask: compute the reference's afresh
+    np.testing.assert_array_equal(mask, fg.coarse_mask(compiled=False))
+    assert 0 < mask.mean() < 0.5
     # the shadow test takes part: the shaded rectangle is not foreground at full sensitivity
     shaded = fg.patch((44, 62, 66, 83)).luma
     assert shaded.mean() < 0.05

@@ -510,20 +510,26 @@ class Foreground:
     def registered(self) -> bool:
         return self.shift != (0.0, 0.0)
 
-    def coarse_mask(self) -> np.ndarray:
+    def coarse_mask(self, *, compiled: bool = True) -> np.ndarray:
         """Foreground of the coarse image, (h / s, w / s) uint8 0/1: any channel outside its
         envelope by more than its coarse threshold (luma after gain; the background moved by
-        the frame's shift when registered). Frame pixel coordinates."""
+        the frame's shift when registered). Frame pixel coordinates. ``compiled`` tests the
+        luma in one compiled pass (:func:`tracking.background_fast.coarse_outside`, the same
+        mask as the numpy reference's); the mask is kept for the frame."""
         if self._mask is not None:
             return self._mask
         bg = self.bg
         s = bg.low_scale
         lo_t, hi_t = (self._moved(b, s) for b in bg.low_bounds(self.gain))
-        if self.registered:  # its registration's error moves edges: widen the band there
-            slack = self._moved(bg._low_grad, s)
-            lo_t = np.clip(lo_t - slack, 0, 255).astype(np.uint8)
-            hi_t = np.clip(hi_t + slack, 0, 255).astype(np.uint8)
-        mask = _outside(self.low, lo_t, hi_t)
+        # a registered frame's registration error moves edges: the band is widened there
+        slack = self._moved(bg._low_grad, s) if self.registered else self._zeros((0, 0))
+        if compiled:
+            mask = background_fast.coarse_outside(self.low, lo_t, hi_t, slack)
+        else:
+            if self.registered:
+                lo_t = np.clip(lo_t - slack, 0, 255).astype(np.uint8)
+                hi_t = np.clip(hi_t + slack, 0, 255).astype(np.uint8)
+            mask = _outside(self.low, lo_t, hi_t)
         if self.chroma is not None and bg._low_c is not None:
             for k, ch in enumerate(bg._low_c):
                 clo, chi = ch.lower, ch.upper

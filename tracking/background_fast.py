@@ -191,3 +191,24 @@ def lk_sums(still, gx, gy, r, thr):
     return (pairwise_sum(prods[0], 0, n), pairwise_sum(prods[1], 0, n),
             pairwise_sum(prods[2], 0, n), pairwise_sum(prods[3], 0, n),
             pairwise_sum(prods[4], 0, n))
+
+
+@nb.njit(cache=True)
+def coarse_outside(low, lo, hi, slack):
+    """Coarse luma foreground, (h, w) uint8 0/1: ``low`` below ``lo - slack`` or above ``hi +
+    slack``, each bound clipped to [0, 255] and truncated to an integer as numpy's
+    ``np.clip(lo - slack, 0, 255).astype(np.uint8)`` does (``slack`` float32, DN; an empty
+    (0, 0) ``slack``: the bounds as they are)."""
+    h, w = low.shape
+    mask = np.empty((h, w), np.uint8)
+    zero, full = np.float32(0.0), np.float32(255.0)
+    widen = slack.shape[0] > 0
+    for i in range(h):
+        for j in range(w):
+            a, b = lo[i, j], hi[i, j]
+            if widen:
+                a = np.uint8(min(max(np.float32(a) - slack[i, j], zero), full))
+                b = np.uint8(min(max(np.float32(b) + slack[i, j], zero), full))
+            x = low[i, j]
+            mask[i, j] = x < a or x > b
+    return mask
