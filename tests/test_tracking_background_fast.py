@@ -107,5 +107,6 @@ def test_components_in_the_foreground_box_equal_the_whole_images():
         n, _, stats, cents = cv2.connectedComponentsWithStats(m, connectivity=8)
         n2, stats2, cents2 = components(m)
         assert n2 == n
-        assert (sorted(zip(map(tuple, stats[1:].tolist()), map(tuple, cents[1:].tolist())))
-                == sorted(zip(map(tuple, stats2[1:].tolist()), map(tuple, cents2[1:].tolist()))))
+        # the same components (their labels' order may differ), to the last bit
+        assert sorted(zip(stats[1:].tolist(), cents[1:].tolist(), strict=True)) == sorted(
+            zip(stats2[1:].tolist(), cents2[1:].tolist(), strict=True))

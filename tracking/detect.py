@@ -175,7 +175,7 @@ def measure_blobs(fg: Foreground, box: tuple[int, int, int, int], *, min_major: 
             return []
         cover = key_coverage(patch, key, thr_y=sensitivity * fg.bg.thr_y)
         colour = colour & (cover >= KEY_MIN_COVER).astype(np.uint8)
-    closed = [cv2.morphologyEx(m, cv2.MORPH_CLOSE, np.ones((3, 3), np.uint8))
+    closed = [cv2.morphologyEx(m, cv2.MORPH_CLOSE, _K3)
               for m in (patch.luma if key is None else colour, colour)]
     plain = closed[1]  # the usual outline (what a bridged blob's pieces are counted in)
     if key is not None and bridge > 3:
@@ -248,8 +248,8 @@ def _ring_foreground(diff: np.ndarray, contour: np.ndarray, thr_c: float) -> flo
 
 def _key_ring(filled: np.ndarray) -> np.ndarray:
     """The ring :data:`KEY_RING` px outside a filled blob mask (bool, same shape)."""
-    outer = cv2.dilate(filled, np.ones((3, 3), np.uint8), iterations=KEY_RING[1])
-    inner = cv2.dilate(filled, np.ones((3, 3), np.uint8), iterations=KEY_RING[0])
+    outer = cv2.dilate(filled, _K3, iterations=KEY_RING[1])
+    inner = cv2.dilate(filled, _K3, iterations=KEY_RING[0])
     return (outer > 0) & (inner == 0)
 
 
@@ -258,6 +258,7 @@ def _chroma_foreground(diff: np.ndarray, thr_c: float) -> np.ndarray:
     return np.max(np.abs(diff[..., 1:]), axis=-1) > thr_c
 
 
+_K3 = np.ones((3, 3), np.uint8)  # the 3 x 3 structuring element of the closings, erosions, dilations
 LUMA_REF_DN = 8.0  # a fully covered pixel's contrast below which its luma cannot give coverage
 ALPHA_MAX = 1.5  # coverage clip: above 1 where the disc is brighter than its median (noise, shading)
 LUMA_STRONG = 3.0  # luma thresholds a blob's strongest luma contrast reaches to be outlined by luma
@@ -378,10 +379,10 @@ def _moments(diff: np.ndarray, frame: np.ndarray, contour: np.ndarray, x0: int, 
     if n_in == 0:
         return None
     dy = diff[..., 0]
-    core = cv2.erode(filled, np.ones((3, 3), np.uint8), iterations=2)
+    core = cv2.erode(filled, _K3, iterations=2)
     if int(core.sum()) < 3:
-        core = cv2.erode(filled, np.ones((3, 3), np.uint8), iterations=1)
-    zone = cv2.dilate(filled, np.ones((3, 3), np.uint8), iterations=3).astype(bool)
+        core = cv2.erode(filled, _K3, iterations=1)
+    zone = cv2.dilate(filled, _K3, iterations=3).astype(bool)
     alpha = np.zeros((ph, pw), np.float32)
     linear = None  # the coverage the second moments come from, if not alpha
     if key is not None:
@@ -505,8 +506,11 @@ def _projected(d: np.ndarray, ref: np.ndarray, fallback: np.ndarray, hi: float) 
 
 
 def _placed(img: np.ndarray, shape: tuple[int, int], y0: int, x0: int) -> np.ndarray:
-    """``img`` at offset ``(x0, y0)`` in zeros of ``shape``."""
-    out = np.zeros(shape, img.dtype)
+    """``img`` at offset ``(x0, y0)`` in zeros of ``shape``, the zeros after it left out:
+    ``cv2.moments`` sums in 32 px tiles from the top left corner, and zeros add nothing to a
+    tile's sums, so the moments are those of the whole ``shape`` to the bit."""
+    out = np.zeros((min(shape[0], y0 + img.shape[0]), min(shape[1], x0 + img.shape[1])),
+                   img.dtype)
     out[y0:y0 + img.shape[0], x0:x0 + img.shape[1]] = img
     return out
 
