@@ -590,7 +590,8 @@ class Foreground:
         return Patch(diff, luma.astype(np.uint8), colour.astype(np.uint8), values)
 
     def _zeros(self, shape: tuple[int, int]) -> np.ndarray:
-        """A read-only float32 zero image of ``shape`` (no registration slack), shared."""
+        """A float32 zero image of ``shape`` (no registration slack), shared by the frame's
+        boxes: read only (writable, so that the kernels see one array type)."""
         z = self._zero
         if z.shape[0] < shape[0] or z.shape[1] < shape[1]:
             z = self._zero = np.zeros((max(shape[0], z.shape[0]), max(shape[1], z.shape[1])),
