@@ -1,21 +1,25 @@
-"""Compiled (numba) per-pixel work of :meth:`tracking.background.Foreground.patch`.
+"""Compiled (numba) per-pixel work of :mod:`tracking.background`, equal to its numpy paths to the bit.
 
 A box's patch is a dozen array operations per channel on a few hundred pixels (most boxes are
 16-30 px: specks, limbs, the disc): numpy's fixed cost per call, not the pixels, was most of
-it. These kernels do the same float32 arithmetic in the same order, one pass per box:
+it. These kernels do the same arithmetic in the same order, one pass each:
 
-* :func:`box_constants`, the box's threshold-free arrays: ``d_Y = I - g B``, the chroma
+* :func:`box_constants`, a colour box's threshold-free arrays: ``d_Y = I - g B``, the chroma
   differences ``I_c - B_c``, the frame values, and the shadow test's parts, ``r = I / max(g B,
   1)`` in :data:`tracking.background.SHADOW_RATIO` and each chroma plane's distance from the
   background's shade ``|I_c - 128 - r (B_c - 128)|``;
-* :func:`box_masks`, the foreground masks at given thresholds: a channel outside its band
+* :func:`box_masks`, its foreground masks at given thresholds: a channel outside its band
   ``[min(m - t, lo - t/2), max(m + t, hi + t/2)]`` (luma: times the gain ``g``, ``t`` widened
   by the registration's slack), shadows (both shadow parts below half the chroma threshold)
-  excepted.
+  excepted (:meth:`tracking.background.Foreground.patch`);
+* :func:`lk_sums`, a registration step's normal-equation sums, added in numpy's pairwise
+  order (:func:`pairwise_sum`) (:meth:`tracking.background.BackgroundModel._shift`);
+* :func:`coarse_outside`, the coarse luma test with the registration slack
+  (:meth:`tracking.background.Foreground.coarse_mask`).
 
 Every scalar enters as float32, as numpy's own promotion of a Python float against float32
-arrays does: the results equal :meth:`Foreground._box_constants_numpy` and
-:func:`tracking.background._outside_band`'s to the bit (``tests/test_tracking_patch_fast.py``).
+arrays does; each method's ``compiled=False`` is the numpy reference
+(``tests/test_tracking_background_fast.py`` checks them against each other to the bit).
 Pixel values are DN.
 """
 
