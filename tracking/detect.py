@@ -217,6 +217,14 @@ def measure_blobs(fg: Foreground, box: tuple[int, int, int, int], *, min_major: 
                         thr_c=sensitivity * fg.bg.thr_c)
         if blob is None:
             continue
+        if not blob["key_colour"] and diff.shape[2] > 1:
+            # outlined and measured by luma: its own colour still keys the locked track's
+            # colour looks (the disc in front of a person, beside a hand)
+            bx, by, bw, bh = cv2.boundingRect(c)
+            region = np.zeros((bh, bw), np.uint8)
+            cv2.drawContours(region, [c], -1, 1, thickness=-1, offset=(-bx, -by))
+            inside, box = region > 0, np.s_[by:by + bh, bx:bx + bw]
+            blob["key_colour"] = _key_colour(diff[box][inside], patch.frame[box][inside])
         blob["u"] -= du
         blob["v"] -= dv
         bx, by, bw, bh = cv2.boundingRect(c)
@@ -226,6 +234,16 @@ def measure_blobs(fg: Foreground, box: tuple[int, int, int, int], *, min_major: 
         out.append(Blob(**blob, solidity=solidity, touches_border=touches, keyed=cover is not None,
                         bridged=bridged, partial=bridged or beside))
     return out
+
+
+def _key_colour(d_in: np.ndarray, f_in: np.ndarray) -> tuple[float, ...]:
+    """A blob's own colour (Y, U, V, DN): the mean frame value of its most coloured quarter of
+    pixels (``d_in``, ``f_in``: the differences from the background and the frame values of
+    its pixels, one row each; a thin disc's edge samples mix its colour with the
+    background's)."""
+    cc = np.einsum("ij,ij->i", d_in[:, 1:], d_in[:, 1:])
+    top = cc >= np.quantile(cc, 0.75)
+    return tuple(float(x) for x in f_in[top].mean(axis=0))
 
 
 def _joins_pieces(plain: np.ndarray, contour: np.ndarray, bx: int, by: int, bw: int, bh: int) -> bool:
@@ -429,13 +447,7 @@ def _moments(diff: np.ndarray, frame: np.ndarray, contour: np.ndarray, x0: int, 
     major, minor, angle = axes_from_moments(muu, muv, mvv)
     d_in = diff[inside]
     contrast = float(np.mean(np.sqrt(np.einsum("ij,ij->i", d_in, d_in))))
-    key_colour: tuple[float, ...] = ()
-    if diff.shape[2] > 1:
-        # the disc's own colour: its most coloured quarter of pixels (a thin disc's edge
-        # samples mix it with the background's)
-        cc = np.einsum("ij,ij->i", d_in[:, 1:], d_in[:, 1:])
-        top = cc >= np.quantile(cc, 0.75)
-        key_colour = tuple(float(x) for x in frame[inside][top].mean(axis=0))
+    key_colour = _key_colour(d_in, frame[inside]) if diff.shape[2] > 1 else ()
     return {"u": cu + x0, "v": cv + y0, "major": major, "minor": minor, "angle": angle,
             "m_uu": luu, "m_uv": luv, "m_vv": lvv, "area": float(m["m00"]),
             "size": axes_from_moments(suu, suv, svv)[0], "s_uu": suu, "s_uv": suv, "s_vv": svv,
