@@ -47,6 +47,19 @@ def test_the_key_is_the_discs_own_colour_not_its_diluted_mean(scene):
     assert own < 8.0 and mean > own + 8.0, (blob.key_colour, blob.colour, yuv)
 
 
+def test_a_disc_outlined_by_luma_has_its_colour_key(scene):
+    """A disc far brighter than the grass is outlined and measured by luma; its key is still
+    its own colour (else a locked track on it never takes the colour looks)."""
+    base, bg, rng, _ = scene
+    bright = (250, 190, 40)  # ~80 DN of luma above the grass
+    blob = max(measure(bg, _noisy(draw_disc(base, CENTRE, AXES, ANGLE, bright), rng)),
+               key=lambda b: b.area)
+    yuv = cv2.cvtColor(np.array([[bright]], np.uint8), cv2.COLOR_RGB2YUV)[0, 0].astype(float)
+    assert not blob.keyed and len(blob.key_colour) == 3
+    assert math.hypot(blob.key_colour[1] - yuv[1], blob.key_colour[2] - yuv[2]) < 8.0, (blob.key_colour, yuv)
+    assert abs(blob.key_colour[0] - yuv[0]) < 12.0
+
+
 @pytest.mark.parametrize("other, bound", [("hand", 0.5), ("shirt", 1.5)])
 def test_a_keyed_disc_is_measured_without_what_touches_it(scene, other, bound):
     """A hand (bright skin, chroma 40 DN from the orange's) touching the disc's end: the keyed

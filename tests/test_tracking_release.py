@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from tracking.release import free_flight_start
-from tracking.tracklets import flight_chain
+from tracking.tracklets import drop_stopped, flight_chain
 
 F_OVER_Z = 830 / 8.0  # px per m at the disc
 RADIUS, V0, SWING = 0.7, 10.0, 0.29  # m, m/s, s
@@ -106,3 +106,22 @@ def test_the_flights_tracklets_are_chained_and_a_stray_one_dropped():
     # a longer stray tracklet that does not continue the flight still loses to the chain
     long_stray = _piece(range(0, 38), fps, (900.0, 600.0), (150.0, 20.0))
     assert flight_chain([long_stray, flight_a, flight_b]) == flight_a + flight_b
+
+
+def test_an_arm_that_stopped_is_not_the_flight_that_came_later():
+    """The arm's swing confirmed while the disc is held, its lock dropped when it slowed
+    (stopped): a later flight elsewhere, even a shorter one, is the disc (720p seed 7 cam1 of
+    the field scene: 12 arm detections in frames 4-24, the disc's 8 in 88-95)."""
+    fps = 120.0
+    arm = _piece(range(4, 25), fps, (1095.0, 324.0), (-60.0, 330.0))
+    disc = _piece(range(88, 96), fps, (1024.0, 330.0), (-390.0, -40.0))
+    assert flight_chain([arm, disc]) == arm  # the most detections win the chain
+    assert flight_chain(drop_stopped([arm, disc], [True, False])) == disc
+    # not stopped, or no flight after it: kept (a disc slowing along a line of sight)
+    assert drop_stopped([arm, disc], [False, False]) == [arm, disc]
+    assert drop_stopped([disc], [True]) == [disc]
+    # a stopped lock that a later tracklet continues is the flight's (a person hid it)
+    fly = _piece(range(40, 60), fps, (100.0, 400.0), (900.0, -200.0))
+    on = _piece(range(66, 90), fps, (100.0 + 900.0 * 26 / fps, 400.0 - 200.0 * 26 / fps), (900.0, -200.0))
+    assert drop_stopped([fly, on], [True, False]) == [fly, on]
+

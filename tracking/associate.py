@@ -48,7 +48,7 @@ from .candidates import BLUR_ALLOWANCE, box_around, coarse_candidates
 from .detect import Blob, measure_blobs
 from .motion import transition_ca
 from .release import MAX_ACCEL_LENGTHS, driven, flight_start, free_flight_start
-from .tracklets import drop_jumps, flight_chain, links
+from .tracklets import drop_jumps, drop_stopped, flight_chain
 
 GATE_CHI2 = 16.0  # 2-dof chi-square at p = 3.4e-4
 WIDE_GATE_CHI2 = 100.0  # locked: a lone blob of the disc's size and colour within 10 sigma
@@ -598,12 +598,7 @@ class DiscAssociator:
             major = _median([d.blob.major for d in piece[k:]])
             if not driven(t[k:], uv[k:], major, accel_lengths=self.max_accel):
                 flights.append(piece[k:])
-        # a lock dropped because what it followed stopped flying, and a later flight that
-        # does not continue it: what stopped was not the disc (the thrower's arm at the end
-        # of its swing, confirmed while the disc was held)
-        flights = [p for p in flights
-                   if not (p[0].tracklet in self._stopped
-                           and any(q[0].frame > p[-1].frame and not links(p, q) for q in flights))]
+        flights = drop_stopped(flights, [p[0].tracklet in self._stopped for p in flights])
         kept = drop_jumps(flight_chain(flights))
         self.result.dropped_tracklets = len(dets) - len(kept) - len(self.result.held)
         self.result.detections = kept

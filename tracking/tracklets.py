@@ -92,6 +92,17 @@ def flight_chain(tracklets: Sequence[Sequence[_Det]]) -> list[_Det]:
     return chain
 
 
+def drop_stopped(tracklets: Sequence[Sequence[_Det]], stopped: Sequence[bool]) -> list[Sequence[_Det]]:
+    """The tracklets without those whose lock was dropped because what it followed stopped
+    flying (``stopped``, one flag per tracklet) when a later tracklet, after its end, does not
+    continue it (:func:`links`): the disc flew on elsewhere, so what stopped was not the disc
+    (the thrower's arm at the end of its swing, confirmed while the disc was held). A stopped
+    tracklet with no later flight is kept (a disc flying along a camera's line of sight slows
+    in its image)."""
+    return [a for a, stop in zip(tracklets, stopped, strict=True)
+            if not (stop and any(b[0].frame > a[-1].frame and not links(a, b) for b in tracklets))]
+
+
 JUMP_WINDOW = 4  # detections each side fitted to judge one
 JUMP_SIGMAS = 6.0  # robust spreads of the residuals beyond which a detection is a jump
 
