@@ -124,4 +124,3 @@ def test_an_arm_that_stopped_is_not_the_flight_that_came_later():
     fly = _piece(range(40, 60), fps, (100.0, 400.0), (900.0, -200.0))
     on = _piece(range(66, 90), fps, (100.0 + 900.0 * 26 / fps, 400.0 - 200.0 * 26 / fps), (900.0, -200.0))
     assert drop_stopped([fly, on], [True, False]) == [fly, on]
-

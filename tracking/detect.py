@@ -217,17 +217,16 @@ def measure_blobs(fg: Foreground, box: tuple[int, int, int, int], *, min_major: 
                         thr_c=sensitivity * fg.bg.thr_c)
         if blob is None:
             continue
-        if not blob["key_colour"] and diff.shape[2] > 1:
-            # outlined and measured by luma: its own colour still keys the locked track's
-            # colour looks (the disc in front of a person, beside a hand)
-            bx, by, bw, bh = cv2.boundingRect(c)
-            region = np.zeros((bh, bw), np.uint8)
-            cv2.drawContours(region, [c], -1, 1, thickness=-1, offset=(-bx, -by))
-            inside, box = region > 0, np.s_[by:by + bh, bx:bx + bw]
-            blob["key_colour"] = _key_colour(diff[box][inside], patch.frame[box][inside])
         blob["u"] -= du
         blob["v"] -= dv
         bx, by, bw, bh = cv2.boundingRect(c)
+        if not blob["key_colour"] and diff.shape[2] > 1:
+            # outlined and measured by luma: its own colour still keys the locked track's
+            # colour looks (the disc in front of a person, beside a hand)
+            region = np.zeros((bh, bw), np.uint8)
+            cv2.drawContours(region, [c], -1, 1, thickness=-1, offset=(-bx, -by))
+            inside, cut = region > 0, np.s_[by:by + bh, bx:bx + bw]
+            blob["key_colour"] = _key_colour(diff[cut][inside], patch.frame[cut][inside])
         touches = bool(bx + x0 <= 1 or by + y0 <= 1 or bx + x0 + bw >= w - 1 or by + y0 + bh >= h - 1)
         bridged = plain is not closed[1] and _joins_pieces(plain, c, bx, by, bw, bh)
         beside = cover is not None and _ring_foreground(diff, c, sensitivity * fg.bg.thr_c) > KEY_BESIDE

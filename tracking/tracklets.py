@@ -7,6 +7,10 @@ tracklet on something else (a person's hand confirmed during the wind-up) starts
 the flight's motion does not lead to. The chain with the most detections whose consecutive
 tracklets link is kept; the rest are dropped.
 
+A tracklet whose lock was dropped because what it followed stopped flying is not the flight
+when a later tracklet does not continue it (:func:`drop_stopped`: the thrower's arm confirmed
+during the swing, a shorter flight of the disc after it).
+
 Then single detections off the flight (a jump to the thrower's hand beside the released disc,
 to a person over a half-hidden disc) are dropped: :func:`drop_jumps`.
 
