@@ -7,6 +7,10 @@ tracklet on something else (a person's hand confirmed during the wind-up) starts
 the flight's motion does not lead to. The chain with the most detections whose consecutive
 tracklets link is kept; the rest are dropped.
 
+A tracklet whose lock was dropped because what it followed stopped flying is not the flight
+when a later tracklet does not continue it (:func:`drop_stopped`: the thrower's arm confirmed
+during the swing, a shorter flight of the disc after it).
+
 Then single detections off the flight (a jump to the thrower's hand beside the released disc,
 to a person over a half-hidden disc) are dropped: :func:`drop_jumps`.
 
@@ -90,6 +94,17 @@ def flight_chain(tracklets: Sequence[Sequence[_Det]]) -> list[_Det]:
         chain[:0] = list(tracklets[j])
         j = prev[j]
     return chain
+
+
+def drop_stopped(tracklets: Sequence[Sequence[_Det]], stopped: Sequence[bool]) -> list[Sequence[_Det]]:
+    """The tracklets without those whose lock was dropped because what it followed stopped
+    flying (``stopped``, one flag per tracklet) when a later tracklet, after its end, does not
+    continue it (:func:`links`): the disc flew on elsewhere, so what stopped was not the disc
+    (the thrower's arm at the end of its swing, confirmed while the disc was held). A stopped
+    tracklet with no later flight is kept (a disc flying along a camera's line of sight slows
+    in its image)."""
+    return [a for a, stop in zip(tracklets, stopped, strict=True)
+            if not (stop and any(b[0].frame > a[-1].frame and not links(a, b) for b in tracklets))]
 
 
 JUMP_WINDOW = 4  # detections each side fitted to judge one
