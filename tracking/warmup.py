@@ -139,12 +139,23 @@ def backend_kernels() -> tuple:
             attitude_fast.forward, attitude_fast.forward_many)
 
 
+def frontend_kernels() -> tuple:
+    """The compiled (numba) kernels the detection runs (:mod:`tracking.background_fast`): they
+    compile in the main thread at the first frame (~5 s of CPU on a fresh install)."""
+    from . import background_fast
+
+    return (background_fast.box_constants, background_fast.box_masks, background_fast.lk_sums,
+            background_fast.coarse_outside)
+
+
 def announce_first_compile() -> bool:
-    """Print one line on stderr if the back end's kernels are not in numba's cache yet (the
-    first run of a fresh install compiles them); returns whether it did."""
+    """Print one line on stderr if the tracker's kernels (:func:`backend_kernels`,
+    :func:`frontend_kernels`) are not in numba's cache yet (the first run of a fresh install
+    compiles them); returns whether it did."""
     from dynamics.jitcache import announce_compile
 
-    return announce_compile(backend_kernels(), "the tracker's filter kernels", seconds="30 s")
+    return announce_compile((*frontend_kernels(), *backend_kernels()),
+                            "the tracker's detection and filter kernels", seconds="35 s")
 
 
 def start_warmup(rig: Rig) -> threading.Thread | None:
