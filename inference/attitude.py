@@ -32,7 +32,7 @@ from typing import Any
 import numpy as np
 
 from .common_scale import ScaleMarginal
-from .correlated import ErrorCorrelation, TemporalWhitener
+from .correlated import ErrorCorrelation, TemporalWhitener, correlation_summary
 
 #: Height of the track's centre (m) at and below which the disc counts as landed.
 LANDED_Z = 0.05
@@ -271,11 +271,7 @@ class AttitudeTerm:
             "samples": int(len(self.t)), "t_range_s": [float(self.t[0]), float(self.t[-1])],
             "median_sigma_deg": {"phi": float(np.median(deg[:, 0])), "theta": float(np.median(deg[:, 1]))},
             # per whitened component (roll, then pitch given roll)
-            "correlation": [{"fraction": 0.0 if c is None else c.fraction,
-                             "tau_s": None if c is None or c.fraction == 0 else c.tau,
-                             "slow_fraction": 0.0 if c is None else c.slow_fraction,
-                             "slow_tau_s": None if c is None or c.slow_fraction == 0 else c.slow_tau}
-                            for c in corr],
+            "correlation": [correlation_summary(c) for c in corr],
             "common_directions": len(self._marginals)}
         if stated is not None:
             Li = stated._winv[0]

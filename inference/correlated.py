@@ -97,6 +97,14 @@ class ErrorCorrelation:
             out += self.slow_fraction * np.exp(-dt / self.slow_tau)
         return out
 
+def correlation_summary(corr: ErrorCorrelation | None) -> dict:
+    """``{"fraction", "tau_s", "slow_fraction", "slow_tau_s"}`` of a correlation (None: white;
+    a time constant is None where its share is 0)."""
+    return {"fraction": 0.0 if corr is None else corr.fraction,
+            "tau_s": None if corr is None or corr.fraction == 0 else corr.tau,
+            "slow_fraction": 0.0 if corr is None else corr.slow_fraction,
+            "slow_tau_s": None if corr is None or corr.slow_fraction == 0 else corr.slow_tau}
+
 
 class TemporalWhitener:
     """Whitening ``C^-1/2`` (the Kalman innovation form) of series sampled at times ``t``.

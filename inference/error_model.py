@@ -36,7 +36,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import minimize
 
-from .correlated import ErrorCorrelation, TemporalWhitener
+from .correlated import ErrorCorrelation, TemporalWhitener, correlation_summary
 from .likelihood import TrackLikelihood
 from .posterior import LogPosterior
 
@@ -52,12 +52,12 @@ class ErrorModel:
     ----------
     sigma_u : ndarray, shape (3, 3)
         Covariance of the stated-covariance-whitened residuals (identity: the stated model).
-    correlation : ErrorCorrelation
-        Temporal correlation of the errors.
+    correlation : ErrorCorrelation or tuple of them
+        Temporal correlation of the errors (one for all components, or one each).
     """
 
     sigma_u: np.ndarray
-    correlation: ErrorCorrelation
+    correlation: ErrorCorrelation | tuple[ErrorCorrelation, ...]
 
     @property
     def scales(self) -> np.ndarray:
@@ -65,18 +65,32 @@ class ErrorModel:
         return np.sqrt(np.diag(self.sigma_u))
 
 
+def column_basis(design: np.ndarray) -> np.ndarray:
+    """Orthonormal basis (m, r) of the columns of ``design`` (m, p), without the directions the
+    columns do not span: zero columns (a parameter the series does not depend on, e.g. ``x0``
+    for the ``y`` positions) and, of the unit-normed columns, singular values below 1e-9 of the
+    largest. It spans what the columns span, so the REML terms differ from the columns' by a
+    constant only."""
+    norm = np.linalg.norm(design, axis=0)
+    x = design[:, norm > 0] / norm[norm > 0]            # unit columns: units do not matter
+    U, S, _ = np.linalg.svd(x, full_matrices=False)
+    return U[:, S > 1e-9 * S[0]] if S.size else U
+
+
 def _profile(t: np.ndarray, u: np.ndarray, corr: ErrorCorrelation, m_eff: float,
-             design: np.ndarray | None = None) -> tuple[float, np.ndarray]:
-    """Profile log-likelihood (Sigma_u at its optimum) and that Sigma_u; with ``design`` (m, p)
-    the restricted (REML) one, the likelihood of the residuals' part the fitted parameters cannot
-    produce: with ``X`` = ``design`` whitened in time, ``nu`` less its least-squares fit by ``X``
-    gives ``Sigma_u`` (over ``m - p``), and ``-(m - p)/2 ln det Sigma_u - k/2 (ln det C +
-    ln det X^T C^-1 X)``, which counts the share of the errors the parameters absorb."""
+             basis: np.ndarray | None = None) -> tuple[float, np.ndarray]:
+    """Profile log-likelihood (Sigma_u at its optimum) and that Sigma_u; with ``basis`` (m, r),
+    the span of the fitted parameters' derivatives (:func:`column_basis`), the restricted (REML)
+    one, the likelihood of the residuals' part the fitted parameters cannot produce: with ``X``
+    the basis whitened in time, ``nu`` less its least-squares fit by ``X`` gives ``Sigma_u``
+    (over ``m_eff``), and ``-m_eff/2 ln det Sigma_u - k/2 (ln det C + ln det X^T C^-1 X)``,
+    which counts the share of the errors the parameters absorb."""
     tw = TemporalWhitener(t, corr)
     nu = tw.whiten(u)
-    xw = None
-    if design is not None:
-        xw = tw.whiten(design)
+    k = u.shape[1]
+    logdet_x = 0.0
+    if basis is not None and basis.shape[1]:
+        xw = tw.whiten(basis)
         sign_x, logdet_x = np.linalg.slogdet(xw.T @ xw)
         if sign_x <= 0:
             return -np.inf, nu.T @ nu / m_eff
@@ -85,8 +99,7 @@ def _profile(t: np.ndarray, u: np.ndarray, corr: ErrorCorrelation, m_eff: float,
     sign, logdet = np.linalg.slogdet(sig)
     if sign <= 0:
         return -np.inf, sig
-    k = u.shape[1]
-    if xw is None:
+    if basis is None:
         return -0.5 * u.shape[0] * logdet - 0.5 * k * tw.log_det(), sig
     return -0.5 * m_eff * logdet - 0.5 * k * (tw.log_det() + logdet_x), sig
 
@@ -120,19 +133,21 @@ def estimate_error_model(t: np.ndarray, u: np.ndarray, *, n_parameters: int = 0,
     design : ndarray, shape (m, p), optional
         The residuals' derivatives in the ``p`` fitted parameters (whitened like ``u``): the
         correlation is then estimated by restricted maximum likelihood (REML: the errors' share
-        that the fitted parameters absorb, e.g. slow errors the free moments follow, is counted),
-        and ``m_eff = m - p``.
+        that the fitted parameters absorb, e.g. slow errors the free moments follow, is
+        counted), and ``m_eff = m - r``, ``r`` the rank of the derivatives (:func:`column_basis`).
     """
     t = np.asarray(t, dtype=np.float64).reshape(-1)
     u = np.asarray(u, dtype=np.float64)
     m = t.shape[0]
     if u.ndim != 2 or u.shape[0] != m or m < 10 or not np.all(np.isfinite(u)):
         raise ValueError(f"need finite residuals of shape ({m}, k) with m >= 10, got {u.shape}")
+    basis = None
     if design is not None:
         design = np.asarray(design, dtype=np.float64)
         if design.ndim != 2 or design.shape[0] != m or not np.all(np.isfinite(design)):
             raise ValueError(f"design must be finite with shape ({m}, p), got {design.shape}")
-    m_eff = max(m - (n_parameters / 3.0 if design is None else design.shape[1]), 1.0)
+        basis = column_basis(design)
+    m_eff = max(m - (n_parameters / 3.0 if design is None else basis.shape[1]), 1.0)
     dt = np.diff(t)
     lo_tau = np.log(0.5 * float(np.median(dt)))
     hi_tau = max(np.log(max(t[-1] - t[0], float(dt.min()))), lo_tau)
@@ -143,7 +158,7 @@ def estimate_error_model(t: np.ndarray, u: np.ndarray, *, n_parameters: int = 0,
         return ErrorCorrelation(f, tau)
 
     def nll(z: np.ndarray) -> float:
-        ll, _ = _profile(t, u, unpack(z), m_eff, design)
+        ll, _ = _profile(t, u, unpack(z), m_eff, basis)
         return -ll if np.isfinite(ll) else 1e300
 
     if start is None or start.independent:
@@ -159,7 +174,7 @@ def estimate_error_model(t: np.ndarray, u: np.ndarray, *, n_parameters: int = 0,
     options = {"xatol": 1e-3, "fatol": 1e-3, "maxiter": 400}
     best = minimize(nll, z0, method="Nelder-Mead", options=options)
     corr = unpack(best.x)
-    ll_white, _ = _profile(t, u, ErrorCorrelation(0.0, 1.0), m_eff, design)
+    ll_white, _ = _profile(t, u, ErrorCorrelation(0.0, 1.0), m_eff, basis)
     if -best.fun - ll_white <= LR_THRESHOLD:   # the independent model is as good: keep it
         corr, ll_best = ErrorCorrelation(0.0, 1.0), ll_white
     else:
@@ -174,7 +189,7 @@ def estimate_error_model(t: np.ndarray, u: np.ndarray, *, n_parameters: int = 0,
                                     np.exp(np.clip(z[3], lo_slow, hi_slow)))
 
         def nll2(z: np.ndarray) -> float:
-            ll, _ = _profile(t, u, unpack2(z), m_eff, design)
+            ll, _ = _profile(t, u, unpack2(z), m_eff, basis)
             return -ll if np.isfinite(ll) else 1e300
 
         fs0 = min(fs_min + 0.05, 0.95)
@@ -185,50 +200,79 @@ def estimate_error_model(t: np.ndarray, u: np.ndarray, *, n_parameters: int = 0,
         best2 = minimize(nll2, z0, method="Nelder-Mead", options=options | {"maxiter": 800})
         if fs_min > 0 or -best2.fun - ll_best > LR_THRESHOLD:   # the slow part explains more than it costs
             corr = unpack2(best2.x)
-    _, sig = _profile(t, u, corr, m_eff, design)
+    _, sig = _profile(t, u, corr, m_eff, basis)
     return ErrorModel(sigma_u=0.5 * (sig + sig.T), correlation=corr)
 
 
 def refit_errors(logpost: LogPosterior, x: np.ndarray) -> tuple[LogPosterior, ErrorModel]:
     """The posterior with its error model re-estimated from the residuals at ``x``.
 
+    Two steps: the covariance ``Sigma_u`` of the per-sample whitened residuals (scale and
+    shape, with one white + exponential correlation for the three components), then, in the
+    frame that whitens, each component's own scale and temporal correlation by restricted
+    maximum likelihood (REML, with the model positions' derivatives in the parameters): the
+    components' errors have different time scales (on rendered footage the height's are
+    correlated over 50-500 ms, the ground plane's over 10-30 ms), and one correlation for all
+    understates the slow ones, which the free parameters then follow.
+
     Returns ``(new LogPosterior, ErrorModel)``; the model's ``sigma_u`` is relative to the
-    covariances ``logpost`` used. An attitude term (:mod:`inference.attitude`) is re-estimated
-    from its own residuals (:meth:`inference.attitude.AttitudeTerm.refit`). A
-    marginalised common scale (:mod:`inference.common_scale`) is not re-estimated: its
-    conditional mean is out of the residuals it looks at, and it is kept.
+    covariances ``logpost`` used, its ``correlation`` one per component. An attitude term
+    (:mod:`inference.attitude`) is re-estimated from its own residuals
+    (:meth:`inference.attitude.AttitudeTerm.refit`). A marginalised common scale
+    (:mod:`inference.common_scale`) is not re-estimated: its conditional mean is out of the
+    residuals it looks at, and it is kept.
     """
     like = logpost.likelihood
-    pos, att, ok = like.model(*logpost.space.unpack(np.asarray(x, dtype=np.float64)[None, :]))
+    x = np.asarray(x, dtype=np.float64)
+    pos, att, ok = like.model(*logpost.space.unpack(x[None, :]))
     if not ok[0]:
         raise ValueError("the flight at the optimum failed; cannot re-estimate the error model")
+    p = len(x)
+    # the model's derivatives in the parameters (central differences), for REML
+    h = 1e-4 * np.maximum(np.abs(x), 1e-3)
+    pos_h, att_h, ok_h = like.model(*logpost.space.unpack(np.concatenate([x + np.diag(h), x - np.diag(h)])))
     u = like.sample_whitened(pos)[0]
-    em = estimate_error_model(like.t, u, n_parameters=logpost.ndim, start=like.correlation)
-    new_like = like.with_errors(em.sigma_u, em.correlation)
+    start = like.correlation if isinstance(like.correlation, ErrorCorrelation) else None
+    joint = estimate_error_model(like.t, u, n_parameters=logpost.ndim, start=start)
+    shaped = like.with_errors(joint.sigma_u, joint.correlation)
+    u = shaped.sample_whitened(pos)[0]
+    design = None
+    if np.all(ok_h):      # (m, 3, p): the whitened residuals' derivatives
+        du = shaped.sample_whitened(pos_h[:p]) - shaped.sample_whitened(pos_h[p:])
+        design = np.moveaxis(du / (2 * h)[:, None, None], 0, -1)
+    starts = like.correlation if isinstance(like.correlation, tuple) else (joint.correlation,) * 3
+    ems = [estimate_error_model(like.t, u[:, j:j + 1], n_parameters=logpost.ndim, start=starts[j],
+                                design=None if design is None else design[:, j])
+           for j in range(3)]
+    scales = np.diag([em.sigma_u[0, 0] for em in ems])
+    corr = tuple(em.correlation for em in ems)
+    new_like = shaped.with_errors(scales, corr)
+    lc = np.linalg.cholesky(joint.sigma_u)
+    total = ErrorModel(sigma_u=lc @ scales @ lc.T, correlation=corr)
     if like.attitude is not None and len(like.attitude.t) >= 10:
-        # the attitudes' errors likewise, on their own (inference.attitude), by REML with the
-        # model attitudes' derivatives in the parameters (central differences)
-        h = 1e-4 * np.maximum(np.abs(x), 1e-3)
-        steps = np.concatenate([x + np.diag(h), x - np.diag(h)])
-        _, att_h, ok_h = like.model(*logpost.space.unpack(steps))
-        design = None
+        # the attitudes' errors likewise, on their own (inference.attitude)
+        design_att = None
         if np.all(ok_h):
-            p = len(x)
-            design = np.moveaxis((att_h[:p] - att_h[p:]) / (2 * h)[:, None, None], 0, -1)
+            design_att = np.moveaxis((att_h[:p] - att_h[p:]) / (2 * h)[:, None, None], 0, -1)
         new_like = new_like.with_attitude(like.attitude.refit(att[0], n_parameters=logpost.ndim,
-                                                              design=design))
-    return LogPosterior(logpost.space, logpost.priors, new_like), em
+                                                              design=design_att))
+    return LogPosterior(logpost.space, logpost.priors, new_like), total
 
 
 def error_model_summary(stated: TrackLikelihood, used: TrackLikelihood) -> dict:
     """What the fit used relative to the track's stated errors: the covariance ``Sigma_u`` of the
     residuals whitened by the stated covariances (Cholesky order: x, then y given x, then z given
-    x and y; identity if unchanged), its per-component scales, and the temporal correlation."""
+    x and y; identity if unchanged), its per-component scales, and the temporal correlation:
+    ``components`` one per whitened component (or one for all), ``fraction`` the largest
+    correlated share, ``tau_s`` the longest correlation time of a correlated component."""
     L0 = (np.linalg.cholesky(stated.cov[0]) if stated.cov is not None else np.diag(stated.sigma[0]))
     S1 = used.cov[0] if used.cov is not None else np.diag(used.sigma[0] ** 2)
     Li = np.linalg.inv(L0)
     sig = Li @ S1 @ Li.T
-    corr = used.correlation
+    corr = used.correlation if isinstance(used.correlation, tuple) else (used.correlation,)
+    comps = [correlation_summary(c) for c in corr]
+    taus = [c["tau_s"] for c in comps if c["tau_s"] is not None]
     return {"sigma_u": (0.5 * (sig + sig.T)).tolist(), "scales": np.sqrt(np.diag(sig)).tolist(),
-            "fraction": 0.0 if corr is None else corr.fraction,
-            "tau_s": None if corr is None or corr.independent else corr.tau}
+            "fraction": max(c["fraction"] for c in comps), "tau_s": max(taus) if taus else None,
+            "components": comps}
+

@@ -25,6 +25,7 @@ from dynamics.state import DGAMMA, THETA
 
 from .attitude import AttitudeTerm
 from .checks import FitWarning, assess_errors, prior_edge_warnings, track_warnings, warning
+from .correlated import correlation_summary
 from .data import TrackData
 from .error_model import error_model_summary, refit_errors
 from .initial import START_SPIN, START_THETA, footage_priors
@@ -330,9 +331,11 @@ def fit(data: TrackData | Any, *, initial_state: InitialState | dict | np.ndarra
                          if space.footage else None),
         "t0": logpost.likelihood.t0,
         "likelihood": which,
+        # per whitened position component where the errors were refitted
         "error_correlation": (None if logpost.likelihood.correlation is None else
-                              {"fraction": logpost.likelihood.correlation.fraction,
-                               "tau_s": logpost.likelihood.correlation.tau}),
+                              [correlation_summary(c) for c in logpost.likelihood.correlation]
+                              if isinstance(logpost.likelihood.correlation, tuple) else
+                              correlation_summary(logpost.likelihood.correlation)),
         "errors": errors,
         "error_model": error_model_summary(stated, logpost.likelihood),
         # one camera: the depth scale's clip-common error, marginalised (inference.common_scale)

@@ -80,8 +80,9 @@ class TrackLikelihood:
     simulator : callable, optional
         The batch integrator, with the signature of :func:`dynamics.simulate_batch` (default:
         it at ``MODEL_RTOL`` / ``MODEL_ATOL``); benchmarks swap in the scipy reference.
-    correlation : ErrorCorrelation, optional
-        Temporal correlation of the (per-sample whitened) errors; None: independent samples.
+    correlation : ErrorCorrelation or a tuple of three, optional
+        Temporal correlation of the (per-sample whitened) errors: one for the three components,
+        or one each (x, y given x, z given x and y); None: independent samples.
     scale : CommonScale, optional
         A relative scale error about a point shared by every sample, marginalised; ``sigma`` /
         ``cov`` are then the other errors only (:meth:`CommonScale.remove_from`).
@@ -92,7 +93,7 @@ class TrackLikelihood:
     def __init__(self, t: np.ndarray, positions: np.ndarray, sigma: np.ndarray,
                  cov: np.ndarray | None = None, *, t0: float, disc: Disc | None = None,
                  ground: float = 0.0, simulator: Callable[..., BatchResult] | None = None,
-                 correlation: ErrorCorrelation | None = None,
+                 correlation: ErrorCorrelation | tuple[ErrorCorrelation, ...] | None = None,
                  scale: CommonScale | None = None, attitude: AttitudeTerm | None = None) -> None:
         self.simulator = (partial(simulate_batch, rtol=MODEL_RTOL, atol=MODEL_ATOL)
                           if simulator is None else simulator)
@@ -123,15 +124,19 @@ class TrackLikelihood:
         else:
             self._winv = np.linalg.inv(np.linalg.cholesky(self.cov))   # L_i^-1, (m, 3, 3)
         self.correlation = correlation
-        self._temporal = (None if correlation is None or correlation.independent
-                          else TemporalWhitener(self.t, correlation))
+        # one temporal correlation for the three whitened components, or one each
+        corr = correlation if isinstance(correlation, tuple) else (correlation,)
+        self._temporal = [None if c is None or c.independent else TemporalWhitener(self.t, c)
+                          for c in corr]
         self.scale = scale
         self._marginal = None
         if scale is not None and scale.fraction > 0:
             self._scale_dir = self._per_sample((self.y - scale.centre)[None])   # L_i^-1 (y_i - C)
             self._marginal = ScaleMarginal(self._in_time(self._scale_dir)[0], scale.fraction)
 
-    def with_errors(self, sigma_u: np.ndarray, correlation: ErrorCorrelation) -> TrackLikelihood:
+    def with_errors(self, sigma_u: np.ndarray,
+                    correlation: ErrorCorrelation | tuple[ErrorCorrelation, ...] | None
+                    ) -> TrackLikelihood:
         """The same data and model with covariances ``L_i sigma_u L_i^T`` and ``correlation``.
 
         ``sigma_u`` (3, 3) is the covariance of the residuals whitened by the current
@@ -208,8 +213,12 @@ class TrackLikelihood:
 
     def _in_time(self, u: np.ndarray) -> np.ndarray:
         """``C^-1/2`` in time of per-sample whitened ``u`` (n, m, 3), flattened to (n, 3 m)."""
-        if self._temporal is not None:
-            u = self._temporal.whiten(u)
+        if len(self._temporal) == 1:
+            if self._temporal[0] is not None:
+                u = self._temporal[0].whiten(u)
+        else:
+            u = np.concatenate([u[..., j:j + 1] if tw is None else tw.whiten(u[..., j:j + 1])
+                                for j, tw in enumerate(self._temporal)], axis=-1)
         return u.reshape(u.shape[0], -1)
 
     def sample_whitened(self, model_positions: np.ndarray) -> np.ndarray:

@@ -28,8 +28,9 @@ def cramer_rao(t: np.ndarray, sigma: float, *, coefficients: str = "seed", free=
         Per-axis error standard deviation, m.
     coefficients : str
         The true coefficient set.
-    correlation : inference.ErrorCorrelation, optional
-        Temporal correlation of each axis' errors; None: independent samples.
+    correlation : inference.ErrorCorrelation or a tuple of three, optional
+        Temporal correlation of each axis' errors (one for all, or one per axis x, y, z);
+        None: independent samples.
     """
     base = resolve_coefficients(coefficients).to_array()
     idx = [COEFFICIENT_NAMES.index(n) for n in free]
@@ -45,8 +46,9 @@ def cramer_rao(t: np.ndarray, sigma: float, *, coefficients: str = "seed", free=
     after = np.arange(t.size)[None, :] >= res.n_valid[:, None]
     pos = np.where(after[:, :, None], res.landing_state[:, None, :3], pos)
     J = np.stack([(pos[2 * j] - pos[2 * j + 1]) / (2 * h[j]) for j in range(k)], axis=-1)  # (m,3,k)
-    cinv = np.eye(t.size) if correlation is None else np.linalg.inv(correlation.matrix(t))
-    fisher = sum(J[:, a, :].T @ cinv @ J[:, a, :] for a in range(3)) / sigma**2
+    per_axis = correlation if isinstance(correlation, tuple) else (correlation,) * 3
+    cinv = [np.eye(t.size) if c is None else np.linalg.inv(c.matrix(t)) for c in per_axis]
+    fisher = sum(J[:, a, :].T @ cinv[a] @ J[:, a, :] for a in range(3)) / sigma**2
     cov = np.linalg.inv(fisher)
     s = np.sqrt(np.diag(cov))
     return s, cov / np.outer(s, s)

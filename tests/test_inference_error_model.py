@@ -70,7 +70,7 @@ def test_restricted_likelihood_is_that_of_the_residual_contrasts():
     candidate correlation (white, fast, fast + slow)."""
     from scipy.linalg import null_space
 
-    from inference.error_model import _profile
+    from inference.error_model import _profile, column_basis
 
     rng = np.random.default_rng(8)
     t = np.arange(120) / 120.0
@@ -87,7 +87,7 @@ def test_restricted_likelihood_is_that_of_the_residual_contrasts():
     cands = [ErrorCorrelation(0.0, 1.0), ErrorCorrelation(0.5, 0.02), ErrorCorrelation(0.2, 0.01, 0.6, 0.3),
              ErrorCorrelation(0.1, 0.01, 0.8, 0.5)]
     d = np.array([dense(c) for c in cands])
-    f = np.array([_profile(t, u[:, None], c, m - p, X)[0] for c in cands])
+    f = np.array([_profile(t, u[:, None], c, m - p, column_basis(X))[0] for c in cands])
     np.testing.assert_allclose(f - f[0], d - d[0], atol=1e-9)
 
 
@@ -164,13 +164,19 @@ def test_refit_makes_wrong_stated_errors_honest(case):
         as_stated = fit(data, errors="track", **common)
     with pytest.warns(FitWarning, match="does not fit the track within its stated errors"):
         refit = fit(data, **common)
-    assert [w["code"] for w in as_stated.warnings] == ["residuals_inconsistent"]
-    assert [w["code"] for w in refit.warnings] == ["misfit"]
+    # (the chains' convergence is not what this checks: 2,500 steps are ~50 tau)
+    def codes(post):
+        return [w["code"] for w in post.warnings if w["code"] != "not_converged"]
+
+    assert codes(as_stated) == ["residuals_inconsistent"]
+    assert codes(refit) == ["misfit"]
     crb, _ = cramer_rao(t, true_sigma, correlation=corr)
     ratio_stated = as_stated.std[:4] / crb
     ratio_refit = refit.std[:4] / crb
     assert np.all(ratio_stated < 0.75), ratio_stated
-    assert np.all((ratio_refit > 0.8) & (ratio_refit < 1.25)), ratio_refit
+    # each component's correlation is estimated from its own residuals (~20 correlation times
+    # here): its scale to ~15 %
+    assert np.all((ratio_refit > 0.75) & (ratio_refit < 1.33)), ratio_refit
     em = refit.settings["error_model"]
     assert refit.settings["errors"] == "refit"
     if case == "sigma_too_small":
@@ -179,6 +185,32 @@ def test_refit_makes_wrong_stated_errors_honest(case):
     else:
         assert abs(em["fraction"] - 0.8) < 0.1 and 0.03 < em["tau_s"] < 0.1
     assert np.all(np.abs((refit.mean[:4] - TRUTH) / refit.std[:4]) < 3.5)
+
+
+def test_refit_gives_each_component_its_own_correlation():
+    """The height's errors slowly correlated, the ground plane's white (as the height's are
+    slower than the others' on rendered footage): the refit finds each component's correlation
+    (REML), and the Laplace widths of a known-throw fit match the Cramer-Rao bound of the true
+    per-axis noise; one correlation for all three would understate the height's."""
+    from inference.fitting import build_posterior, least_squares_fit
+
+    t = np.arange(0, 2.5, 1 / 120)
+    rng = np.random.default_rng(12)
+    pos = true_positions(REFERENCE_THROW, t)
+    slow = ErrorCorrelation(0.85, 0.15)
+    noise = 0.01 * np.column_stack([rng.standard_normal((t.size, 2)),
+                                    np.linalg.cholesky(slow.matrix(t)) @ rng.standard_normal(t.size)])
+    obs = pos + noise
+    sig = np.full(obs.shape, 0.01)
+    data = TrackData(t=t, positions=obs, sigma=sig, raw_t=t, raw_positions=obs, raw_sigma=sig)
+    logpost, *_ = build_posterior(data, initial_state=REFERENCE_THROW)
+    lsq = least_squares_fit(logpost)
+    cx, cy, cz = lsq.logpost.likelihood.correlation
+    assert cx.fraction < 0.3 and cy.fraction < 0.3, (cx, cy)
+    assert cz.fraction > 0.6 and 0.05 < cz.tau < 0.4, cz
+    crb, _ = cramer_rao(t, 0.01, correlation=(None, None, slow))
+    ratio = np.sqrt(np.diag(lsq.optimum.cov))[:4] / crb
+    assert np.all((ratio > 0.8) & (ratio < 1.25)), ratio
 
 
 def test_unknown_errors_mode_is_refused():
