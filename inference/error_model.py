@@ -23,8 +23,18 @@ is maximised over ``f`` in [0, 0.98] and ``tau`` between half the median samplin
 the track's span. The correlated part is kept only if it raises the log-likelihood by more than
 ``LR_THRESHOLD`` = 3 (a likelihood-ratio test for its 2 parameters at p ~ 0.05); otherwise the
 errors are independent. ``m_eff = m - p / 3`` corrects for the ``p`` fitted parameters.
-The refitted likelihood uses ``S_i' = L_i Sigma_u L_i^T`` with the new correlation; the optimum
-is then refound and the estimate repeated once. This is the empirical-Bayes (feasible
+This fixes the shape; then, in the frame ``S_i' = L_i Sigma_u L_i^T`` whitens, each of the three
+components ``j`` gets its own scale ``s_j`` and white + exponential correlation ``C_j`` (the same
+profile with ``k = 1``), by restricted maximum likelihood: with ``X_j`` the component's
+derivatives in the fitted parameters, whitened in time, the residuals less their fit by ``X_j``
+give ``s_j`` (over ``m - r``, ``r`` the rank of ``X_j``) and the profile gains
+``-1/2 ln det X_j^T C_j^-1 X_j``: errors the free parameters follow leave no residual, and REML
+counts them. On rendered footage the height's errors are correlated longer (tens to hundreds
+of ms) than the ground plane's (10-30 ms), and one correlation for all three understated the
+height's where the moment coefficients follow it (:func:`refit_errors`).
+The refitted likelihood uses ``L_i' diag(s_j) L_i'^T`` (``L_i'`` the Cholesky factor of
+``S_i'``) with the per-component correlations; the optimum is then refound and the estimate
+repeated once. This is the empirical-Bayes (feasible
 generalised least squares) step: the hyperparameters' own uncertainty (a few per cent with
 hundreds of samples) is not propagated.
 """
@@ -227,17 +237,23 @@ def refit_errors(logpost: LogPosterior, x: np.ndarray) -> tuple[LogPosterior, Er
     pos, att, ok = like.model(*logpost.space.unpack(x[None, :]))
     if not ok[0]:
         raise ValueError("the flight at the optimum failed; cannot re-estimate the error model")
-    p = len(x)
-    # the model's derivatives in the parameters (central differences), for REML
-    h = 1e-4 * np.maximum(np.abs(x), 1e-3)
-    pos_h, att_h, ok_h = like.model(*logpost.space.unpack(np.concatenate([x + np.diag(h), x - np.diag(h)])))
+    # the model's derivatives (central differences) in the parameters, for REML; not in one
+    # held at a prior bound, which cannot follow the errors along its direction
+    lo, hi = logpost.priors.low, logpost.priors.high
+    free = ~((x - lo <= 1e-8 * (1 + np.abs(lo))) | (hi - x <= 1e-8 * (1 + np.abs(hi))))
+    h = (1e-4 * np.maximum(np.abs(x), 1e-3))[free]
+    steps = np.repeat(x[None], 2 * h.size, axis=0)
+    steps[np.arange(h.size), np.flatnonzero(free)] += h
+    steps[h.size + np.arange(h.size), np.flatnonzero(free)] -= h
+    p = h.size
+    pos_h, att_h, ok_h = like.model(*logpost.space.unpack(steps))
     u = like.sample_whitened(pos)[0]
     start = like.correlation if isinstance(like.correlation, ErrorCorrelation) else None
     joint = estimate_error_model(like.t, u, n_parameters=logpost.ndim, start=start)
     shaped = like.with_errors(joint.sigma_u, joint.correlation)
     u = shaped.sample_whitened(pos)[0]
     design = None
-    if np.all(ok_h):      # (m, 3, p): the whitened residuals' derivatives
+    if p and np.all(ok_h):      # (m, 3, p): the whitened residuals' derivatives
         du = shaped.sample_whitened(pos_h[:p]) - shaped.sample_whitened(pos_h[p:])
         design = np.moveaxis(du / (2 * h)[:, None, None], 0, -1)
     starts = like.correlation if isinstance(like.correlation, tuple) else (joint.correlation,) * 3
@@ -252,7 +268,7 @@ def refit_errors(logpost: LogPosterior, x: np.ndarray) -> tuple[LogPosterior, Er
     if like.attitude is not None and len(like.attitude.t) >= 10:
         # the attitudes' errors likewise, on their own (inference.attitude)
         design_att = None
-        if np.all(ok_h):
+        if p and np.all(ok_h):
             design_att = np.moveaxis((att_h[:p] - att_h[p:]) / (2 * h)[:, None, None], 0, -1)
         new_like = new_like.with_attitude(like.attitude.refit(att[0], n_parameters=logpost.ndim,
                                                               design=design_att))

@@ -11,7 +11,8 @@ full covariance is given; residuals are whitened with ``L_i^-1`` where ``S_i = L
 With an :class:`~inference.correlated.ErrorCorrelation` the samples are not independent: each
 component of the per-sample whitened residuals ``u_i = L_i^-1 r_i`` is a series with correlation
 ``(1 - f) delta + f exp(-|dt| / tau)`` and ``ln L = -1/2 sum_components u^T C^-1 u``, evaluated in
-O(m) by :class:`~inference.correlated.TemporalWhitener` (``u -> C^-1/2 u``). Without it (or
+O(m) by :class:`~inference.correlated.TemporalWhitener` (``u -> C^-1/2 u``); with three of
+them (the refitted errors, :mod:`inference.error_model`) each component has its own. Without it (or
 ``f = 0``) the independent likelihood above is used unchanged. With a
 :class:`~inference.common_scale.CommonScale` (a single camera's clip-common depth scale) that
 scale is marginalised exactly by one more whitening step (:class:`~inference.common_scale.ScaleMarginal`).
