@@ -214,6 +214,15 @@ def estimate_error_model(t: np.ndarray, u: np.ndarray, *, n_parameters: int = 0,
     return ErrorModel(sigma_u=0.5 * (sig + sig.T), correlation=corr)
 
 
+def at_bound(x: np.ndarray, low: np.ndarray, high: np.ndarray) -> np.ndarray:
+    """Which parameters of ``x`` sit on a finite prior bound (``low``/``high``, ``+-inf``:
+    none), to 1e-8 of the bound's size."""
+    x, low, high = (np.asarray(a, dtype=np.float64) for a in (x, low, high))
+    with np.errstate(invalid="ignore"):
+        return ((np.isfinite(low) & (x - low <= 1e-8 * (1 + np.abs(low))))
+                | (np.isfinite(high) & (high - x <= 1e-8 * (1 + np.abs(high)))))
+
+
 def refit_errors(logpost: LogPosterior, x: np.ndarray) -> tuple[LogPosterior, ErrorModel]:
     """The posterior with its error model re-estimated from the residuals at ``x``.
 
@@ -239,8 +248,7 @@ def refit_errors(logpost: LogPosterior, x: np.ndarray) -> tuple[LogPosterior, Er
         raise ValueError("the flight at the optimum failed; cannot re-estimate the error model")
     # the model's derivatives (central differences) in the parameters, for REML; not in one
     # held at a prior bound, which cannot follow the errors along its direction
-    lo, hi = logpost.priors.low, logpost.priors.high
-    free = ~((x - lo <= 1e-8 * (1 + np.abs(lo))) | (hi - x <= 1e-8 * (1 + np.abs(hi))))
+    free = ~at_bound(x, logpost.priors.low, logpost.priors.high)
     h = (1e-4 * np.maximum(np.abs(x), 1e-3))[free]
     steps = np.repeat(x[None], 2 * h.size, axis=0)
     steps[np.arange(h.size), np.flatnonzero(free)] += h

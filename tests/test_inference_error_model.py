@@ -213,6 +213,17 @@ def test_refit_gives_each_component_its_own_correlation():
     assert np.all((ratio > 0.8) & (ratio < 1.25)), ratio
 
 
+def test_a_parameter_on_its_prior_bound_is_not_in_the_restricted_likelihood():
+    """REML counts what the free parameters absorb; one held at a finite bound absorbs nothing
+    along its direction (the data push it further), so it is left out; infinite bounds (the
+    Gaussian priors) hold nothing."""
+    from inference.error_model import at_bound
+
+    inf = np.inf
+    held = at_bound([0.0, 1.0, 0.5, 3.0, -1e-12], [0.0, -1.0, 0.0, -inf, -inf], [1.0, 1.0, 1.0, inf, 0.0])
+    assert held.tolist() == [True, True, False, False, True]
+
+
 def test_unknown_errors_mode_is_refused():
     t = np.arange(0, 1.0, 0.01)
     pos = true_positions(REFERENCE_THROW, t)
