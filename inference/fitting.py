@@ -269,9 +269,9 @@ def fit(data: TrackData | Any, *, initial_state: InitialState | dict | np.ndarra
         tqdm progress bar on stderr.
     attitude : bool
         Fit the track's measured attitudes too (:mod:`inference.attitude`; the raw ones with the
-        ``raw`` likelihood), where it has them (``--attitude``). Default False: positions only;
-        with the attitude the known-throw calibration's intervals are still slightly narrow
-        (95 % intervals of the moments hold the truth in 87.5 % of 80; see ``docs/attitude.md``).
+        ``raw`` likelihood), where it has them (``--attitude``). Default False: positions only
+        (with the attitude the known-throw calibration's 95 % intervals of the moments hold the
+        truth in 88.75 % of 80, at the band's edge; see ``docs/attitude.md``).
 
     Returns
     -------
