@@ -128,10 +128,10 @@ def _main(argv: list[str] | None) -> int:
               f"(tau {post.tau[i]:.1f}, n_eff {post.n_eff[i]:.0f})")
     em = post.settings.get("error_model")
     if post.settings.get("errors") == "refit" and em:
-        tau = f", tau {1e3 * em['tau_s']:.1f} ms" if em["tau_s"] else ""
+        tau = f", tau up to {1e3 * em['tau_s']:.1f} ms" if em["tau_s"] else ""
         print("error model refitted from the residuals: sigma x "
               + "/".join(f"{v:.2f}" for v in em["scales"])
-              + f" of the track's, correlated fraction {em['fraction']:.2f}{tau}")
+              + f" of the track's, correlated fraction up to {em['fraction']:.2f}{tau}")
     att = post.settings.get("attitude")
     if att:
         print(f"attitude fitted: {att['samples']} samples, median sigma phi "
