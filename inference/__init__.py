@@ -22,9 +22,9 @@ from .checks import (
     track_warnings,
 )
 from .common_scale import CommonScale, ScaleMarginal
-from .correlated import ErrorCorrelation, TemporalWhitener
+from .correlated import ErrorCorrelation, TemporalWhitener, correlation_summary
 from .data import MEASUREMENT_COLUMNS, TRACK_COLUMNS, TrackData
-from .error_model import ErrorModel, estimate_error_model, refit_errors
+from .error_model import ErrorModel, at_bound, column_basis, estimate_error_model, refit_errors
 from .fitting import (
     DEFAULT_LIKELIHOOD,
     ERROR_MODES,
@@ -99,7 +99,10 @@ __all__ = [
     "TrackData",
     "TrackLikelihood",
     "assess_errors",
+    "at_bound",
     "build_posterior",
+    "column_basis",
+    "correlation_summary",
     "coverage_summary",
     "covers",
     "default_prior",

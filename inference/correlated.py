@@ -97,6 +97,7 @@ class ErrorCorrelation:
             out += self.slow_fraction * np.exp(-dt / self.slow_tau)
         return out
 
+
 def correlation_summary(corr: ErrorCorrelation | None) -> dict:
     """``{"fraction", "tau_s", "slow_fraction", "slow_tau_s"}`` of a correlation (None: white;
     a time constant is None where its share is 0)."""
