@@ -75,16 +75,29 @@ class ErrorModel:
         return np.sqrt(np.diag(self.sigma_u))
 
 
+def _gram(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``a^T b`` of (m, p) and (m, q) arrays, summed over ``m`` by numpy's own loop (``einsum``
+    without BLAS) in one fixed order: OpenBLAS splits long products and the factorisations built
+    on them across its threads, and their last digits then depend on the thread count (seen with
+    the SVD of a (2000, 18) design), so a fit would differ between processes."""
+    return np.einsum("ki,kj->ij", a, b)
+
+
 def column_basis(design: np.ndarray) -> np.ndarray:
-    """Orthonormal basis (m, r) of the columns of ``design`` (m, p), without the directions the
+    """A basis (m, r) of the span of the columns of ``design`` (m, p), without the directions the
     columns do not span: zero columns (a parameter the series does not depend on, e.g. ``x0``
-    for the ``y`` positions) and, of the unit-normed columns, singular values below 1e-9 of the
+    for the ``y`` positions) and, of the unit-normed columns, singular values below 1e-6 of the
     largest. It spans what the columns span, so the REML terms differ from the columns' by a
-    constant only."""
-    norm = np.linalg.norm(design, axis=0)
+    constant only. From the eigenvectors of the columns' (p, p) Gram matrix (:func:`_gram`:
+    nothing sums over ``m`` in BLAS), so the result does not depend on BLAS's thread count; the
+    columns are orthonormal to ``1e-16 cond^2``."""
+    norm = np.sqrt(np.einsum("ki,ki->i", design, design))
     x = design[:, norm > 0] / norm[norm > 0]            # unit columns: units do not matter
-    U, S, _ = np.linalg.svd(x, full_matrices=False)
-    return U[:, S > 1e-9 * S[0]] if S.size else U
+    if not x.shape[1]:
+        return x
+    w, v = np.linalg.eigh(_gram(x, x))                   # squared singular values, ascending
+    keep = w > 1e-12 * w[-1]
+    return np.einsum("ki,ir->kr", x, v[:, keep] / np.sqrt(w[keep]))
 
 
 def _profile(t: np.ndarray, u: np.ndarray, corr: ErrorCorrelation, m_eff: float,
@@ -101,11 +114,13 @@ def _profile(t: np.ndarray, u: np.ndarray, corr: ErrorCorrelation, m_eff: float,
     logdet_x = 0.0
     if basis is not None and basis.shape[1]:
         xw = tw.whiten(basis)
-        sign_x, logdet_x = np.linalg.slogdet(xw.T @ xw)
+        gram = _gram(xw, xw)
+        sign_x, logdet_x = np.linalg.slogdet(gram)
         if sign_x <= 0:
-            return -np.inf, nu.T @ nu / m_eff
-        nu = nu - xw @ np.linalg.lstsq(xw, nu, rcond=None)[0]
-    sig = nu.T @ nu / m_eff
+            return -np.inf, _gram(nu, nu) / m_eff
+        # less the least-squares fit by xw (normal equations: xw is near orthonormal)
+        nu = nu - np.einsum("kr,rj->kj", xw, np.linalg.solve(gram, _gram(xw, nu)))
+    sig = _gram(nu, nu) / m_eff
     sign, logdet = np.linalg.slogdet(sig)
     if sign <= 0:
         return -np.inf, sig

@@ -18,6 +18,7 @@ from inference import (
     FitWarning,
     TrackData,
     TrackLikelihood,
+    column_basis,
     estimate_error_model,
     fit,
 )
@@ -231,3 +232,53 @@ def test_unknown_errors_mode_is_refused():
     data = TrackData(t=t, positions=pos, sigma=sig)
     with pytest.raises(ValueError, match="errors mode"):
         fit(data, initial_state=REFERENCE_THROW, errors="guess", progress=False)
+
+
+
+def _openblas_threads():
+    """``set(n)`` of the OpenBLAS numpy is linked with and its thread count now (None: not found)."""
+    import ctypes
+
+    try:
+        with open("/proc/self/maps") as maps:
+            paths = sorted({ln.split()[-1] for ln in maps if "openblas" in ln.lower() and "/" in ln})
+    except OSError:
+        return None
+    for path in paths:
+        lib = ctypes.CDLL(path)
+        for prefix, suffix in (("scipy_openblas", "64_"), ("openblas", "64_"), ("openblas", "")):
+            try:
+                setter = getattr(lib, f"{prefix}_set_num_threads{suffix}")
+                getter = getattr(lib, f"{prefix}_get_num_threads{suffix}")
+            except AttributeError:
+                continue
+            return setter, getter()
+    return None
+
+
+def test_error_refit_does_not_depend_on_blas_threads():
+    """The REML error refit of a long track (2000 samples, 18 parameters) gives the same bits
+    with one BLAS thread as with two: a sweep's process-pool workers and a serial run must
+    agree exactly, whatever threads each has (OpenBLAS's own SVD of the design differs there)."""
+    found = _openblas_threads()
+    if found is None:
+        pytest.skip("numpy's OpenBLAS not found: cannot set its thread count")
+    setter, before = found
+    rng = np.random.default_rng(1)
+    m, p = 2000, 18
+    t = np.cumsum(rng.uniform(0.008, 0.009, m))
+    design = rng.normal(size=(m, p)) @ rng.normal(size=(p, p))
+    u = rng.normal(size=(m, 1)) + 0.3 * np.cumsum(rng.normal(size=(m, 1)), axis=0) / np.sqrt(m)
+    out = []
+    try:
+        for n in (1, 2):
+            setter(n)
+            em = estimate_error_model(t, u, n_parameters=p, design=design)
+            svd = np.linalg.svd(design / np.linalg.norm(design, axis=0), full_matrices=False)[0]
+            out.append((column_basis(design).tobytes(), em.sigma_u.tobytes(), em.correlation,
+                        svd.tobytes()))
+    finally:
+        setter(before)
+    if out[0][3] == out[1][3]:
+        pytest.skip("this BLAS's SVD does not depend on its thread count here: nothing to compare")
+    assert out[0][:3] == out[1][:3]
