@@ -229,6 +229,111 @@ def estimate_error_model(t: np.ndarray, u: np.ndarray, *, n_parameters: int = 0,
     return ErrorModel(sigma_u=0.5 * (sig + sig.T), correlation=corr)
 
 
+def _whitened_gram(t: np.ndarray, block: np.ndarray, corr: ErrorCorrelation) -> tuple[np.ndarray, float]:
+    """``B^T B`` of ``block`` (m, 1 + p: a component's residuals, then its derivatives) whitened
+    in time by ``C^-1/2``, and ``ln det C``."""
+    tw = TemporalWhitener(t, corr)
+    b = tw.whiten(block)
+    return _gram(b, b), tw.log_det()
+
+
+def _restricted_loglike(grams: list, logdets: list, log_s: np.ndarray, m: int) -> float:
+    """The restricted log-likelihood of :func:`component_errors` (+ const) from each component's
+    :func:`_whitened_gram` and ``ln det C_j`` and the log scales ``ln s_j``: the Gram matrix of
+    the whitened ``[u, J]`` is ``sum_j G_j / s_j^2``."""
+    full = sum(g * np.exp(-2.0 * ls) for g, ls in zip(grams, log_s, strict=True))
+    sign, logdet_x = np.linalg.slogdet(full[1:, 1:])
+    if sign <= 0:
+        return -np.inf
+    quad = full[0, 0] - full[0, 1:] @ np.linalg.solve(full[1:, 1:], full[1:, 0])
+    return -0.5 * (2.0 * m * float(np.sum(log_s)) + sum(logdets) + logdet_x + quad)
+
+
+def component_errors(t: np.ndarray, u: np.ndarray, design: np.ndarray, *,
+                     starts: tuple[ErrorCorrelation, ...]) -> tuple[np.ndarray, tuple[ErrorCorrelation, ...]]:
+    """Each whitened component's own scale and white + exponential correlation, by restricted
+    maximum likelihood of the three components together.
+
+    The errors are modelled as ``u_j ~ s_j^2 C_j`` (independent components ``j``, ``C_j`` of
+    :mod:`inference.correlated`); with ``J`` the (3 m, p) derivatives of all components in the
+    fitted parameters, whitened by ``Sigma^-1/2`` (each component by its own ``C_j^-1/2 / s_j``),
+    the restricted log-likelihood is
+
+        -1/2 [sum_j (m ln s_j^2 + ln det C_j) + ln det J^T Sigma^-1 J + r^T Sigma^-1 r],
+
+    ``r`` the generalised least-squares residual of ``u`` on ``J``: only the part of the errors
+    the fitted parameters cannot produce, in the three components jointly, and the share they
+    absorb counted by ``ln det J^T Sigma^-1 J``. Each parameter moves all three components at
+    once, so the joint fit absorbs far fewer directions of one component's errors than that
+    component's own derivatives span (in footage mode, with 13 fitted parameters, projecting
+    each component on its own derivatives took half of a slow height error's variance with it).
+    Maximised one component at a time (``ln s_j, f_j, tau_j``, Nelder-Mead), twice round; a
+    component keeps its correlated part only if it raises the log-likelihood by more than
+    ``LR_THRESHOLD`` over its best white model.
+
+    Parameters
+    ----------
+    t : ndarray, shape (m,)
+        Sample times, s.
+    u : ndarray, shape (m, 3)
+        Residuals whitened per sample (dimensionless).
+    design : ndarray, shape (m, 3, p)
+        Their derivatives in the ``p`` fitted parameters (whitened like ``u``).
+    starts : tuple of 3 ErrorCorrelation
+        Starting correlations.
+
+    Returns
+    -------
+    scales : ndarray, shape (3,)
+        ``s_j`` (1: as whitened).
+    correlations : tuple of 3 ErrorCorrelation
+    """
+    m = t.shape[0]
+    norm = np.sqrt(np.einsum("kji,kji->i", design, design))
+    design = design[..., norm > 0] / norm[norm > 0]      # unit columns: a constant in ln det only
+    blocks = np.concatenate([u[:, :, None], design], axis=-1)        # (m, 3, 1 + p)
+    dt = np.diff(t)
+    lo_tau = np.log(0.5 * float(np.median(dt)))
+    hi_tau = max(np.log(max(t[-1] - t[0], float(dt.min()))), lo_tau)
+
+    def unpack(z: np.ndarray) -> ErrorCorrelation:
+        return ErrorCorrelation(MAX_FRACTION / (1.0 + np.exp(-z[0])), np.exp(np.clip(z[1], lo_tau, hi_tau)))
+
+    def gram(j: int, corr: ErrorCorrelation) -> tuple[np.ndarray, float]:
+        return _whitened_gram(t, blocks[:, j], corr)
+
+    corrs = [ErrorCorrelation(0.0, 1.0) if c is None or c.independent else ErrorCorrelation(c.fraction, c.tau)
+             for c in starts]
+    grams, logdets = map(list, zip(*(gram(j, c) for j, c in enumerate(corrs)), strict=True))
+    log_s = np.zeros(3)
+
+    def nll(z: np.ndarray, j: int, fixed: tuple | None = None) -> float:
+        """-ln L with component j at ``ln s_j = z[0]`` and correlation ``z[1:]`` (or ``fixed``)."""
+        g, ld = gram(j, unpack(z[1:])) if fixed is None else fixed
+        ls = log_s.copy()
+        ls[j] = z[0]
+        ll = _restricted_loglike(grams[:j] + [g] + grams[j + 1:], logdets[:j] + [ld] + logdets[j + 1:],
+                                 ls, m)
+        return -ll if np.isfinite(ll) else 1e300
+
+    options = {"xatol": 1e-3, "fatol": 1e-3, "maxiter": 400}
+    for _ in range(2):
+        for j in range(3):
+            c = corrs[j]
+            f0, tau0 = ((0.3, 3.0 * float(np.median(dt))) if c.independent
+                        else (min(max(c.fraction, 0.05), 0.9), c.tau))
+            z0 = np.array([log_s[j], np.log(f0 / (MAX_FRACTION - f0)), np.clip(np.log(tau0), lo_tau, hi_tau)])
+            best = minimize(nll, z0, args=(j,), method="Nelder-Mead", options=options)
+            white = gram(j, ErrorCorrelation(0.0, 1.0))
+            best_white = minimize(nll, z0[:1], args=(j, white), method="Nelder-Mead", options=options)
+            if best_white.fun - best.fun > LR_THRESHOLD:
+                corrs[j], log_s[j] = unpack(best.x[1:]), best.x[0]
+            else:
+                corrs[j], log_s[j] = ErrorCorrelation(0.0, 1.0), best_white.x[0]
+            grams[j], logdets[j] = gram(j, corrs[j])
+    return np.exp(log_s), tuple(corrs)
+
+
 def at_bound(x: np.ndarray, low: np.ndarray, high: np.ndarray) -> np.ndarray:
     """Which parameters of ``x`` sit on a finite prior bound (``low``/``high``, ``+-inf``:
     none), to 1e-8 of the bound's size."""
@@ -280,11 +385,11 @@ def refit_errors(logpost: LogPosterior, x: np.ndarray) -> tuple[LogPosterior, Er
         du = shaped.sample_whitened(pos_h[:p]) - shaped.sample_whitened(pos_h[p:])
         design = np.moveaxis(du / (2 * h)[:, None, None], 0, -1)
     starts = like.correlation if isinstance(like.correlation, tuple) else (joint.correlation,) * 3
-    ems = [estimate_error_model(like.t, u[:, j:j + 1], n_parameters=logpost.ndim, start=starts[j],
-                                design=None if design is None else design[:, j])
-           for j in range(3)]
-    scales = np.diag([em.sigma_u[0, 0] for em in ems])
-    corr = tuple(em.correlation for em in ems)
+    if design is None:      # nothing fitted, or a failed step: the joint estimate as it is
+        scales, corr = np.eye(3), (joint.correlation,) * 3
+    else:
+        s_j, corr = component_errors(like.t, u, design, starts=starts)
+        scales = np.diag(s_j ** 2)
     new_like = shaped.with_errors(scales, corr)
     lc = np.linalg.cholesky(joint.sigma_u)
     total = ErrorModel(sigma_u=lc @ scales @ lc.T, correlation=corr)

@@ -92,6 +92,43 @@ def test_restricted_likelihood_is_that_of_the_residual_contrasts():
     np.testing.assert_allclose(f - f[0], d - d[0], atol=1e-9)
 
 
+def test_three_component_restricted_likelihood_is_the_dense_one():
+    """The per-component error refit's REML: with ``J`` the derivatives of all three components in
+    the fitted parameters and ``Sigma = blockdiag(s_j^2 C_j)``, up to a constant (the same for
+    every scale and correlation) ``-1/2 [ln det Sigma + ln det J^T Sigma^-1 J + r^T Sigma^-1 r]``,
+    ``r`` the generalised least-squares residual, evaluated densely."""
+    from inference.error_model import _restricted_loglike, _whitened_gram
+
+    rng = np.random.default_rng(3)
+    t = np.sort(rng.uniform(0.0, 0.5, 50))
+    m, p = t.size, 4
+    design = rng.standard_normal((m, 3, p)) + np.stack([t**i for i in range(p)], axis=1)[:, None]
+    u = rng.standard_normal((m, 3))
+    J = np.moveaxis(design, 1, 0).reshape(3 * m, p)            # component-major rows
+    y = u.T.reshape(-1)
+
+    def dense(scales, corrs) -> float:
+        S = np.zeros((3 * m, 3 * m))
+        for j, (s, c) in enumerate(zip(scales, corrs, strict=True)):
+            S[j * m:(j + 1) * m, j * m:(j + 1) * m] = s**2 * c.matrix(t)
+        Si = np.linalg.inv(S)
+        A = J.T @ Si @ J
+        r = y - J @ np.linalg.solve(A, J.T @ Si @ y)
+        return -0.5 * (np.linalg.slogdet(S)[1] + np.linalg.slogdet(A)[1] + r @ Si @ r)
+
+    def fast(scales, corrs) -> float:
+        parts = [_whitened_gram(t, np.column_stack([u[:, j], design[:, j]]), c) for j, c in enumerate(corrs)]
+        return _restricted_loglike([g for g, _ in parts], [ld for _, ld in parts], np.log(scales), m)
+
+    white = ErrorCorrelation(0.0, 1.0)
+    cases = [((1.0, 1.0, 1.0), (white,) * 3),
+             ((0.7, 1.3, 2.0), (ErrorCorrelation(0.5, 0.02), white, ErrorCorrelation(0.9, 0.2))),
+             ((1.1, 0.9, 0.5), (ErrorCorrelation(0.2, 0.01), ErrorCorrelation(0.8, 0.05), white))]
+    d = np.array([dense(*c) for c in cases])
+    f = np.array([fast(*c) for c in cases])
+    np.testing.assert_allclose(f - f[0], d - d[0], atol=1e-8)
+
+
 def test_estimator_leaves_white_unit_noise_alone():
     rng = np.random.default_rng(4)
     t = np.arange(500) / 100.0
