@@ -125,6 +125,69 @@ def test_a_turned_camera_is_warned_and_carried_into_sigma(clip, deg, axis):
     assert_no_silent_bound(tr)
 
 
+def test_a_wrong_clock_is_measured_warned_and_tracked_with_the_measured_offset(clip):
+    """cam1's clock one frame (8.3 ms) late in the rig: its image moves along the flight, across
+    the epipolar lines as the disc rises, and ``track`` measures the offset from the detections
+    (the render's true offset is 0), warns, re-times cam1 and carries the offset's uncertainty
+    into sigma. A quarter frame (2.1 ms) is within the uncertainty at 640x360 (2.5 ms,
+    docs/rig_errors.md): kept, not warned, and it gives the same estimate (the estimate does
+    not depend on where within a frame the rig's offset puts cam1). The right rig is not
+    warned (its track is unchanged: test_right_rig_tracks_without_rig_term_or_warnings)."""
+    rig, right, _ = clip
+    late = retrack(clip, rig[1].with_(time_offset=1.0 / FPS))
+    c = late.summary["consistency"]["time_offset"]["cameras"]["cam1"]
+    w = [w for w in late.warnings if w["code"] == "rig_time_offset"]
+    assert len(w) == 1 and w[0]["camera"] == "cam1" and "calibrate time-offset" in w[0]["message"]
+    assert c["applied"] and abs(c["estimate_s"] - 0.0) <= 3 * c["std_s"], c
+    assert abs(c["shift_s"] + 1.0 / FPS) <= 3 * c["std_s"]
+    assert late.summary["rig_error"]["stated_from"] == "clock"
+    assert late.summary["noise"]["sigma_rig_px"] >= late.summary["rig_error"]["stated_px"] > 0
+    z = rig_errors.figures(late)["z"]  # cam1 re-timed: no simultaneous frames, no raw points
+    assert z <= 1.5, z
+    quarter = retrack(clip, rig[1].with_(time_offset=0.25 / FPS))
+    q = quarter.summary["consistency"]["time_offset"]["cameras"]["cam1"]
+    assert not q["applied"] and "rig_time_offset" not in codes(quarter)
+    assert abs(q["estimate_s"] - c["estimate_s"]) < 1e-5
+    r = right.summary["consistency"]["time_offset"]["cameras"]["cam1"]
+    assert not r["applied"] and "rig_time_offset" not in codes(right)
+    assert abs(r["estimate_s"] - q["estimate_s"]) < 1e-5  # the detections' clock, wherever the rig's
+
+
+def test_clock_check_on_projected_flights_against_known_offsets():
+    """The standard 1080p rig's images of the true flight (0.6 s, 120 fps, pixel noise 0.05 px):
+    a rig that puts cam1 a quarter frame late is found out (the offset within 3 sigma of the
+    truth, 0), the right rig is not, and a 0.2 deg tilt of cam1 (whose epipolar distances an
+    offset of tens of ms would mostly absorb) is not taken for a clock."""
+    from tracking.clock import check_clocks
+    from tracking.pipeline import Measurement
+
+    rig = stereo_rig(resolution=(1920, 1080))
+    rng = np.random.default_rng(7)
+    frames = np.arange(72)
+    meas = [Measurement(t=k / FPS, camera=c.name, frame=int(k), u=u, v=v)
+            for c in rig for k, (u, v) in zip(frames, c.project(TRUTH.positions(frames / FPS))
+                                               + rng.normal(0.0, 0.05, (72, 2)), strict=True)]
+
+    def check(cam1: Camera):
+        late = cam1.time_offset - rig[1].time_offset  # cam1's measurement times under that rig
+        m = [Measurement(**{**vars(x), "t": x.t + late}) if x.camera == "cam1" else x for x in meas]
+        return check_clocks(m, Rig((rig[0], cam1)))
+
+    quarter = check(rig[1].with_(time_offset=0.25 / FPS))
+    c = quarter.cameras["cam1"]
+    assert c["applied"] and c["explained"] and abs(c["estimate_s"]) <= 3 * c["std_s"], c
+    assert [w["code"] for w in quarter.warnings] == ["rig_time_offset"]
+    assert quarter.rig["cam1"].time_offset == pytest.approx(c["estimate_s"])
+    moved = [m.t for m in quarter.measurements if m.camera == "cam1"]
+    np.testing.assert_allclose(moved, frames / FPS + c["estimate_s"], atol=1e-12)
+    assert quarter.clock_px["cam1"] > 0 and quarter.clock_px["cam0"] == 0
+    right = check(rig[1])
+    assert not right.applied and right.warnings == [] and right.measurements == meas
+    tilted = check(rotated(rig[1], 0.2, 0))
+    t = tilted.cameras["cam1"]
+    assert abs(t["shift_s"]) > 3 * t["std_s"] and not t["explained"] and not tilted.applied
+
+
 def test_a_stated_rig_error_covers_what_the_data_cannot_show(clip):
     """A pan of cam1 moves its image along the epipolar lines: the cameras still agree (the
     triangulation residuals grow by ~1/30 of the shift), the point moves along cam0's ray by
