@@ -24,7 +24,14 @@ from .checks import (
 from .common_scale import CommonScale, ScaleMarginal
 from .correlated import ErrorCorrelation, TemporalWhitener, correlation_summary
 from .data import MEASUREMENT_COLUMNS, TRACK_COLUMNS, TrackData
-from .error_model import ErrorModel, at_bound, column_basis, estimate_error_model, refit_errors
+from .error_model import (
+    ErrorModel,
+    at_bound,
+    column_basis,
+    component_errors,
+    estimate_error_model,
+    refit_errors,
+)
 from .fitting import (
     DEFAULT_LIKELIHOOD,
     ERROR_MODES,
@@ -102,6 +109,7 @@ __all__ = [
     "at_bound",
     "build_posterior",
     "column_basis",
+    "component_errors",
     "correlation_summary",
     "coverage_summary",
     "covers",

@@ -24,14 +24,16 @@ the track's span. The correlated part is kept only if it raises the log-likeliho
 ``LR_THRESHOLD`` = 3 (a likelihood-ratio test for its 2 parameters at p ~ 0.05); otherwise the
 errors are independent. ``m_eff = m - p / 3`` corrects for the ``p`` fitted parameters.
 This fixes the shape; then, in the frame ``S_i' = L_i Sigma_u L_i^T`` whitens, each of the three
-components ``j`` gets its own scale ``s_j`` and white + exponential correlation ``C_j`` (the same
-profile with ``k = 1``), by restricted maximum likelihood: with ``X_j`` the component's
-derivatives in the fitted parameters, whitened in time, the residuals less their fit by ``X_j``
-give ``s_j`` (over ``m - r``, ``r`` the rank of ``X_j``) and the profile gains
-``-1/2 ln det X_j^T C_j^-1 X_j``: errors the free parameters follow leave no residual, and REML
-counts them. On rendered footage the height's errors are correlated longer (tens to hundreds
-of ms) than the ground plane's (10-30 ms), and one correlation for all three understated the
-height's where the moment coefficients follow it (:func:`refit_errors`).
+components ``j`` gets its own scale ``s_j`` and white + exponential correlation ``C_j``, by
+restricted maximum likelihood of the three together (:func:`component_errors`): with ``J`` the
+derivatives of all components in the fitted parameters, the likelihood of the part of the
+residuals no parameter can produce, ``ln det J^T Sigma^-1 J`` counting the share of the errors
+the parameters absorb (errors the free parameters follow leave no residual). Each parameter
+moves all components at once, so this is not the same as each component against its own
+derivatives, which would remove a span per component and, in footage mode, most of a slow
+error with it. On rendered footage the height's errors are correlated longer (tens of ms) than
+the ground plane's (~10 ms), and one correlation for all three understated the height's where
+the moment coefficients follow it (:func:`refit_errors`).
 The refitted likelihood uses ``L_i' diag(s_j) L_i'^T`` (``L_i'`` the Cholesky factor of
 ``S_i'``) with the per-component correlations; the optimum is then refound and the estimate
 repeated once. This is the empirical-Bayes (feasible
@@ -349,10 +351,10 @@ def refit_errors(logpost: LogPosterior, x: np.ndarray) -> tuple[LogPosterior, Er
     Two steps: the covariance ``Sigma_u`` of the per-sample whitened residuals (scale and
     shape, with one white + exponential correlation for the three components), then, in the
     frame that whitens, each component's own scale and temporal correlation by restricted
-    maximum likelihood (REML, with the model positions' derivatives in the parameters): the
-    components' errors have different time scales (on rendered footage the height's are
-    correlated over 50-500 ms, the ground plane's over 10-30 ms), and one correlation for all
-    understates the slow ones, which the free parameters then follow.
+    maximum likelihood of the three together (:func:`component_errors`, with the model
+    positions' derivatives in the parameters): the components' errors have different time
+    scales (on rendered footage the height's are correlated longer than the ground plane's), and
+    one correlation for all understates the slow ones, which the free parameters then follow.
 
     Returns ``(new LogPosterior, ErrorModel)``; the model's ``sigma_u`` is relative to the
     covariances ``logpost`` used, its ``correlation`` one per component. An attitude term
