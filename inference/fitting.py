@@ -270,8 +270,8 @@ def fit(data: TrackData | Any, *, initial_state: InitialState | dict | np.ndarra
     attitude : bool
         Fit the track's measured attitudes too (:mod:`inference.attitude`; the raw ones with the
         ``raw`` likelihood), where it has them (``--attitude``). Default False: positions only
-        (with the attitude the known-throw calibration's 95 % intervals of the moments hold the
-        truth in 88.75 % of 80, at the band's edge; see ``docs/attitude.md``).
+        (with the attitude the known-throw calibration's 68 % intervals of the moments hold the
+        truth in 57.5 % of 80, near the band's lower edge; see ``docs/attitude.md``).
 
     Returns
     -------
