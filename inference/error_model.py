@@ -30,10 +30,10 @@ derivatives of all components in the fitted parameters, the likelihood of the pa
 residuals no parameter can produce, ``ln det J^T Sigma^-1 J`` counting the share of the errors
 the parameters absorb (errors the free parameters follow leave no residual). Each parameter
 moves all components at once, so this is not the same as each component against its own
-derivatives, which would remove a span per component and, in footage mode, most of a slow
-error with it. On rendered footage the height's errors are correlated longer (tens of ms) than
-the ground plane's (~10 ms), and one correlation for all three understated the height's where
-the moment coefficients follow it (:func:`refit_errors`).
+derivatives, which would remove a span per component and, in footage mode, much of a slow
+error with it. On rendered footage the height's errors are mostly correlated longer than the
+ground plane's, and one correlation for all three understated the height's where the moment
+coefficients follow it (:func:`refit_errors`).
 The refitted likelihood uses ``L_i' diag(s_j) L_i'^T`` (``L_i'`` the Cholesky factor of
 ``S_i'``) with the per-component correlations; the optimum is then refound and the estimate
 repeated once. This is the empirical-Bayes (feasible
@@ -268,7 +268,8 @@ def component_errors(t: np.ndarray, u: np.ndarray, design: np.ndarray, *,
     absorb counted by ``ln det J^T Sigma^-1 J``. Each parameter moves all three components at
     once, so the joint fit absorbs far fewer directions of one component's errors than that
     component's own derivatives span (in footage mode, with 13 fitted parameters, projecting
-    each component on its own derivatives took half of a slow height error's variance with it).
+    each component on its own derivatives left one clip's lateral errors 0.43 of the variance
+    the joint fit's residuals show, and its lift and drag posteriors overconfident).
     Maximised one component at a time (``ln s_j, f_j, tau_j``, Nelder-Mead), twice round; a
     component keeps its correlated part only if it raises the log-likelihood by more than
     ``LR_THRESHOLD`` over its best white model.
