@@ -18,8 +18,11 @@ Codes (:func:`assess_errors`, :func:`prior_edge_warnings`):
 
 * ``misfit`` (``errors="refit"``): the refitted error model had to inflate the errors by more
   than :data:`INFLATION_LIMIT` (a whitened-residual scale, or the Laplace width of a free
-  coefficient against the width with the track's errors), or its correlated fraction sits at
-  its bound (>= :data:`FRACTION_LIMIT`), or its correlation time spans more than
+  coefficient against the width with the track's errors), or a component's correlated fraction
+  sits at its bound (>= :data:`FRACTION_LIMIT`) with a correlation time of at least
+  :data:`TAU_SAMPLES_LIMIT` sampling intervals (shorter, it is sample-to-sample noise with
+  little white part: on clean rendered footage components reach the bound over 1-2 intervals),
+  or its correlation time spans more than
   :data:`TAU_SPAN_LIMIT` of the track: errors the flight model cannot follow (a wrong model,
   a wrong prior, or a wrong track), not honest noise.
 * ``errors_overstated`` (``errors="refit"``): a whitened-residual scale below
@@ -54,6 +57,8 @@ from .sampler import Optimum
 INFLATION_LIMIT = 1.5
 #: Refitted correlated fraction counted as at its bound (:data:`inference.error_model.MAX_FRACTION`).
 FRACTION_LIMIT = 0.95
+#: Correlation time, in median sampling intervals, from which a fraction at its bound counts.
+TAU_SAMPLES_LIMIT = 3.0
 #: Refitted correlation time, as a fraction of the track's span, counted as at its bound.
 TAU_SPAN_LIMIT = 0.5
 #: p-value below which a residual test rejects an error model.
@@ -152,8 +157,11 @@ def assess_errors(stated: LogPosterior, stated_opt: Optimum, used: LogPosterior,
         reasons.append(f"errors scaled up to {scales.max():.2f}x the track's")
     if widening[worst] > INFLATION_LIMIT:
         reasons.append(f"{worst} posterior {widening[worst]:.1f}x as wide as with the track's errors")
-    if em["fraction"] >= FRACTION_LIMIT:
-        reasons.append(f"{100 * em['fraction']:.0f} % of the error variance correlated "
+    dt = float(np.median(np.diff(used.likelihood.t)))
+    held = [c["fraction"] for c in em["components"]
+            if c["fraction"] >= FRACTION_LIMIT and c["tau_s"] >= TAU_SAMPLES_LIMIT * dt]
+    if held:
+        reasons.append(f"{100 * max(held):.0f} % of the error variance correlated "
                        f"(bound {100 * MAX_FRACTION:.0f} %)")
     if em["tau_s"] is not None and em["tau_s"] >= TAU_SPAN_LIMIT * span:
         reasons.append(f"errors correlated over {em['tau_s']:.2f} s of a {span:.2f} s track")
