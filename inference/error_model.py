@@ -23,8 +23,20 @@ is maximised over ``f`` in [0, 0.98] and ``tau`` between half the median samplin
 the track's span. The correlated part is kept only if it raises the log-likelihood by more than
 ``LR_THRESHOLD`` = 3 (a likelihood-ratio test for its 2 parameters at p ~ 0.05); otherwise the
 errors are independent. ``m_eff = m - p / 3`` corrects for the ``p`` fitted parameters.
-The refitted likelihood uses ``S_i' = L_i Sigma_u L_i^T`` with the new correlation; the optimum
-is then refound and the estimate repeated once. This is the empirical-Bayes (feasible
+This fixes the shape; then, in the frame ``S_i' = L_i Sigma_u L_i^T`` whitens, each of the three
+components ``j`` gets its own scale ``s_j`` and white + exponential correlation ``C_j``, by
+restricted maximum likelihood of the three together (:func:`component_errors`): with ``J`` the
+derivatives of all components in the fitted parameters, the likelihood of the part of the
+residuals no parameter can produce, ``ln det J^T Sigma^-1 J`` counting the share of the errors
+the parameters absorb (errors the free parameters follow leave no residual). Each parameter
+moves all components at once, so this is not the same as each component against its own
+derivatives, which would remove a span per component and, in footage mode, much of a slow
+error with it. On rendered footage the height's errors are mostly correlated longer than the
+ground plane's, and one correlation for all three understated the height's where the moment
+coefficients follow it (:func:`refit_errors`).
+The refitted likelihood uses ``L_i' diag(s_j) L_i'^T`` (``L_i'`` the Cholesky factor of
+``S_i'``) with the per-component correlations; the optimum is then refound and the estimate
+repeated once. This is the empirical-Bayes (feasible
 generalised least squares) step: the hyperparameters' own uncertainty (a few per cent with
 hundreds of samples) is not propagated.
 """
@@ -36,7 +48,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import minimize
 
-from .correlated import ErrorCorrelation, TemporalWhitener
+from .correlated import ErrorCorrelation, TemporalWhitener, correlation_summary
 from .likelihood import TrackLikelihood
 from .posterior import LogPosterior
 
@@ -52,12 +64,12 @@ class ErrorModel:
     ----------
     sigma_u : ndarray, shape (3, 3)
         Covariance of the stated-covariance-whitened residuals (identity: the stated model).
-    correlation : ErrorCorrelation
-        Temporal correlation of the errors.
+    correlation : ErrorCorrelation or tuple of them
+        Temporal correlation of the errors (one for all components, or one each).
     """
 
     sigma_u: np.ndarray
-    correlation: ErrorCorrelation
+    correlation: ErrorCorrelation | tuple[ErrorCorrelation, ...]
 
     @property
     def scales(self) -> np.ndarray:
@@ -65,28 +77,56 @@ class ErrorModel:
         return np.sqrt(np.diag(self.sigma_u))
 
 
+def _gram(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``a^T b`` of (m, p) and (m, q) arrays, summed over ``m`` by numpy's own loop (``einsum``
+    without BLAS) in one fixed order: OpenBLAS splits long products and the factorisations built
+    on them across its threads, and their last digits then depend on the thread count (seen with
+    the SVD of a (2000, 18) design), so a fit would differ between processes."""
+    return np.einsum("ki,kj->ij", a, b)
+
+
+def column_basis(design: np.ndarray) -> np.ndarray:
+    """A basis (m, r) of the span of the columns of ``design`` (m, p), without the directions the
+    columns do not span: zero columns (a parameter the series does not depend on, e.g. ``x0``
+    for the ``y`` positions) and, of the unit-normed columns, singular values below 1e-6 of the
+    largest. It spans what the columns span, so the REML terms differ from the columns' by a
+    constant only. From the eigenvectors of the columns' (p, p) Gram matrix (:func:`_gram`:
+    nothing sums over ``m`` in BLAS), so the result does not depend on BLAS's thread count; the
+    columns are orthonormal to ``1e-16 cond^2``."""
+    norm = np.sqrt(np.einsum("ki,ki->i", design, design))
+    x = design[:, norm > 0] / norm[norm > 0]            # unit columns: units do not matter
+    if not x.shape[1]:
+        return x
+    w, v = np.linalg.eigh(_gram(x, x))                   # squared singular values, ascending
+    keep = w > 1e-12 * w[-1]
+    return np.einsum("ki,ir->kr", x, v[:, keep] / np.sqrt(w[keep]))
+
+
 def _profile(t: np.ndarray, u: np.ndarray, corr: ErrorCorrelation, m_eff: float,
-             design: np.ndarray | None = None) -> tuple[float, np.ndarray]:
-    """Profile log-likelihood (Sigma_u at its optimum) and that Sigma_u; with ``design`` (m, p)
-    the restricted (REML) one, the likelihood of the residuals' part the fitted parameters cannot
-    produce: with ``X`` = ``design`` whitened in time, ``nu`` less its least-squares fit by ``X``
-    gives ``Sigma_u`` (over ``m - p``), and ``-(m - p)/2 ln det Sigma_u - k/2 (ln det C +
-    ln det X^T C^-1 X)``, which counts the share of the errors the parameters absorb."""
+             basis: np.ndarray | None = None) -> tuple[float, np.ndarray]:
+    """Profile log-likelihood (Sigma_u at its optimum) and that Sigma_u; with ``basis`` (m, r),
+    the span of the fitted parameters' derivatives (:func:`column_basis`), the restricted (REML)
+    one, the likelihood of the residuals' part the fitted parameters cannot produce: with ``X``
+    the basis whitened in time, ``nu`` less its least-squares fit by ``X`` gives ``Sigma_u``
+    (over ``m_eff``), and ``-m_eff/2 ln det Sigma_u - k/2 (ln det C + ln det X^T C^-1 X)``,
+    which counts the share of the errors the parameters absorb."""
     tw = TemporalWhitener(t, corr)
     nu = tw.whiten(u)
-    xw = None
-    if design is not None:
-        xw = tw.whiten(design)
-        sign_x, logdet_x = np.linalg.slogdet(xw.T @ xw)
+    k = u.shape[1]
+    logdet_x = 0.0
+    if basis is not None and basis.shape[1]:
+        xw = tw.whiten(basis)
+        gram = _gram(xw, xw)
+        sign_x, logdet_x = np.linalg.slogdet(gram)
         if sign_x <= 0:
-            return -np.inf, nu.T @ nu / m_eff
-        nu = nu - xw @ np.linalg.lstsq(xw, nu, rcond=None)[0]
-    sig = nu.T @ nu / m_eff
+            return -np.inf, _gram(nu, nu) / m_eff
+        # less the least-squares fit by xw (normal equations: xw is near orthonormal)
+        nu = nu - np.einsum("kr,rj->kj", xw, np.linalg.solve(gram, _gram(xw, nu)))
+    sig = _gram(nu, nu) / m_eff
     sign, logdet = np.linalg.slogdet(sig)
     if sign <= 0:
         return -np.inf, sig
-    k = u.shape[1]
-    if xw is None:
+    if basis is None:
         return -0.5 * u.shape[0] * logdet - 0.5 * k * tw.log_det(), sig
     return -0.5 * m_eff * logdet - 0.5 * k * (tw.log_det() + logdet_x), sig
 
@@ -120,19 +160,21 @@ def estimate_error_model(t: np.ndarray, u: np.ndarray, *, n_parameters: int = 0,
     design : ndarray, shape (m, p), optional
         The residuals' derivatives in the ``p`` fitted parameters (whitened like ``u``): the
         correlation is then estimated by restricted maximum likelihood (REML: the errors' share
-        that the fitted parameters absorb, e.g. slow errors the free moments follow, is counted),
-        and ``m_eff = m - p``.
+        that the fitted parameters absorb, e.g. slow errors the free moments follow, is
+        counted), and ``m_eff = m - r``, ``r`` the rank of the derivatives (:func:`column_basis`).
     """
     t = np.asarray(t, dtype=np.float64).reshape(-1)
     u = np.asarray(u, dtype=np.float64)
     m = t.shape[0]
     if u.ndim != 2 or u.shape[0] != m or m < 10 or not np.all(np.isfinite(u)):
         raise ValueError(f"need finite residuals of shape ({m}, k) with m >= 10, got {u.shape}")
+    basis = None
     if design is not None:
         design = np.asarray(design, dtype=np.float64)
         if design.ndim != 2 or design.shape[0] != m or not np.all(np.isfinite(design)):
             raise ValueError(f"design must be finite with shape ({m}, p), got {design.shape}")
-    m_eff = max(m - (n_parameters / 3.0 if design is None else design.shape[1]), 1.0)
+        basis = column_basis(design)
+    m_eff = max(m - (n_parameters / 3.0 if design is None else basis.shape[1]), 1.0)
     dt = np.diff(t)
     lo_tau = np.log(0.5 * float(np.median(dt)))
     hi_tau = max(np.log(max(t[-1] - t[0], float(dt.min()))), lo_tau)
@@ -143,7 +185,7 @@ def estimate_error_model(t: np.ndarray, u: np.ndarray, *, n_parameters: int = 0,
         return ErrorCorrelation(f, tau)
 
     def nll(z: np.ndarray) -> float:
-        ll, _ = _profile(t, u, unpack(z), m_eff, design)
+        ll, _ = _profile(t, u, unpack(z), m_eff, basis)
         return -ll if np.isfinite(ll) else 1e300
 
     if start is None or start.independent:
@@ -159,7 +201,7 @@ def estimate_error_model(t: np.ndarray, u: np.ndarray, *, n_parameters: int = 0,
     options = {"xatol": 1e-3, "fatol": 1e-3, "maxiter": 400}
     best = minimize(nll, z0, method="Nelder-Mead", options=options)
     corr = unpack(best.x)
-    ll_white, _ = _profile(t, u, ErrorCorrelation(0.0, 1.0), m_eff, design)
+    ll_white, _ = _profile(t, u, ErrorCorrelation(0.0, 1.0), m_eff, basis)
     if -best.fun - ll_white <= LR_THRESHOLD:   # the independent model is as good: keep it
         corr, ll_best = ErrorCorrelation(0.0, 1.0), ll_white
     else:
@@ -174,7 +216,7 @@ def estimate_error_model(t: np.ndarray, u: np.ndarray, *, n_parameters: int = 0,
                                     np.exp(np.clip(z[3], lo_slow, hi_slow)))
 
         def nll2(z: np.ndarray) -> float:
-            ll, _ = _profile(t, u, unpack2(z), m_eff, design)
+            ll, _ = _profile(t, u, unpack2(z), m_eff, basis)
             return -ll if np.isfinite(ll) else 1e300
 
         fs0 = min(fs_min + 0.05, 0.95)
@@ -185,50 +227,199 @@ def estimate_error_model(t: np.ndarray, u: np.ndarray, *, n_parameters: int = 0,
         best2 = minimize(nll2, z0, method="Nelder-Mead", options=options | {"maxiter": 800})
         if fs_min > 0 or -best2.fun - ll_best > LR_THRESHOLD:   # the slow part explains more than it costs
             corr = unpack2(best2.x)
-    _, sig = _profile(t, u, corr, m_eff, design)
+    _, sig = _profile(t, u, corr, m_eff, basis)
     return ErrorModel(sigma_u=0.5 * (sig + sig.T), correlation=corr)
+
+
+def _whitened_gram(t: np.ndarray, block: np.ndarray, corr: ErrorCorrelation) -> tuple[np.ndarray, float]:
+    """``B^T B`` of ``block`` (m, 1 + p: a component's residuals, then its derivatives) whitened
+    in time by ``C^-1/2``, and ``ln det C``."""
+    tw = TemporalWhitener(t, corr)
+    b = tw.whiten(block)
+    return _gram(b, b), tw.log_det()
+
+
+def _restricted_loglike(grams: list, logdets: list, log_s: np.ndarray, m: int) -> float:
+    """The restricted log-likelihood of :func:`component_errors` (+ const) from each component's
+    :func:`_whitened_gram` and ``ln det C_j`` and the log scales ``ln s_j``: the Gram matrix of
+    the whitened ``[u, J]`` is ``sum_j G_j / s_j^2``."""
+    full = sum(g * np.exp(-2.0 * ls) for g, ls in zip(grams, log_s, strict=True))
+    sign, logdet_x = np.linalg.slogdet(full[1:, 1:])
+    if sign <= 0:
+        return -np.inf
+    quad = full[0, 0] - full[0, 1:] @ np.linalg.solve(full[1:, 1:], full[1:, 0])
+    return -0.5 * (2.0 * m * float(np.sum(log_s)) + sum(logdets) + logdet_x + quad)
+
+
+def component_errors(t: np.ndarray, u: np.ndarray, design: np.ndarray, *,
+                     starts: tuple[ErrorCorrelation, ...]) -> tuple[np.ndarray, tuple[ErrorCorrelation, ...]]:
+    """Each whitened component's own scale and white + exponential correlation, by restricted
+    maximum likelihood of the three components together.
+
+    The errors are modelled as ``u_j ~ s_j^2 C_j`` (independent components ``j``, ``C_j`` of
+    :mod:`inference.correlated`); with ``J`` the (3 m, p) derivatives of all components in the
+    fitted parameters, whitened by ``Sigma^-1/2`` (each component by its own ``C_j^-1/2 / s_j``),
+    the restricted log-likelihood is
+
+        -1/2 [sum_j (m ln s_j^2 + ln det C_j) + ln det J^T Sigma^-1 J + r^T Sigma^-1 r],
+
+    ``r`` the generalised least-squares residual of ``u`` on ``J``: only the part of the errors
+    the fitted parameters cannot produce, in the three components jointly, and the share they
+    absorb counted by ``ln det J^T Sigma^-1 J``. Each parameter moves all three components at
+    once, so the joint fit absorbs far fewer directions of one component's errors than that
+    component's own derivatives span (in footage mode, with 13 fitted parameters, projecting
+    each component on its own derivatives left one clip's lateral errors 0.43 of the variance
+    the joint fit's residuals show, and its lift and drag posteriors overconfident).
+    Maximised one component at a time (``ln s_j, f_j, tau_j``, Nelder-Mead), twice round; a
+    component keeps its correlated part only if it raises the log-likelihood by more than
+    ``LR_THRESHOLD`` over its best white model.
+
+    Parameters
+    ----------
+    t : ndarray, shape (m,)
+        Sample times, s.
+    u : ndarray, shape (m, 3)
+        Residuals whitened per sample (dimensionless).
+    design : ndarray, shape (m, 3, p)
+        Their derivatives in the ``p`` fitted parameters (whitened like ``u``).
+    starts : tuple of 3 ErrorCorrelation
+        Starting correlations.
+
+    Returns
+    -------
+    scales : ndarray, shape (3,)
+        ``s_j`` (1: as whitened).
+    correlations : tuple of 3 ErrorCorrelation
+    """
+    m = t.shape[0]
+    norm = np.sqrt(np.einsum("kji,kji->i", design, design))
+    design = design[..., norm > 0] / norm[norm > 0]      # unit columns: a constant in ln det only
+    blocks = np.concatenate([u[:, :, None], design], axis=-1)        # (m, 3, 1 + p)
+    dt = np.diff(t)
+    lo_tau = np.log(0.5 * float(np.median(dt)))
+    hi_tau = max(np.log(max(t[-1] - t[0], float(dt.min()))), lo_tau)
+
+    def unpack(z: np.ndarray) -> ErrorCorrelation:
+        return ErrorCorrelation(MAX_FRACTION / (1.0 + np.exp(-z[0])), np.exp(np.clip(z[1], lo_tau, hi_tau)))
+
+    def gram(j: int, corr: ErrorCorrelation) -> tuple[np.ndarray, float]:
+        return _whitened_gram(t, blocks[:, j], corr)
+
+    corrs = [ErrorCorrelation(0.0, 1.0) if c is None or c.independent else ErrorCorrelation(c.fraction, c.tau)
+             for c in starts]
+    grams, logdets = map(list, zip(*(gram(j, c) for j, c in enumerate(corrs)), strict=True))
+    log_s = np.zeros(3)
+
+    def nll(z: np.ndarray, j: int, fixed: tuple | None = None) -> float:
+        """-ln L with component j at ``ln s_j = z[0]`` and correlation ``z[1:]`` (or ``fixed``)."""
+        g, ld = gram(j, unpack(z[1:])) if fixed is None else fixed
+        ls = log_s.copy()
+        ls[j] = z[0]
+        ll = _restricted_loglike(grams[:j] + [g] + grams[j + 1:], logdets[:j] + [ld] + logdets[j + 1:],
+                                 ls, m)
+        return -ll if np.isfinite(ll) else 1e300
+
+    options = {"xatol": 1e-3, "fatol": 1e-3, "maxiter": 400}
+    for _ in range(2):
+        for j in range(3):
+            c = corrs[j]
+            f0, tau0 = ((0.3, 3.0 * float(np.median(dt))) if c.independent
+                        else (min(max(c.fraction, 0.05), 0.9), c.tau))
+            z0 = np.array([log_s[j], np.log(f0 / (MAX_FRACTION - f0)), np.clip(np.log(tau0), lo_tau, hi_tau)])
+            best = minimize(nll, z0, args=(j,), method="Nelder-Mead", options=options)
+            white = gram(j, ErrorCorrelation(0.0, 1.0))
+            best_white = minimize(nll, z0[:1], args=(j, white), method="Nelder-Mead", options=options)
+            if best_white.fun - best.fun > LR_THRESHOLD:
+                corrs[j], log_s[j] = unpack(best.x[1:]), best.x[0]
+            else:
+                corrs[j], log_s[j] = ErrorCorrelation(0.0, 1.0), best_white.x[0]
+            grams[j], logdets[j] = gram(j, corrs[j])
+    return np.exp(log_s), tuple(corrs)
+
+
+def at_bound(x: np.ndarray, low: np.ndarray, high: np.ndarray) -> np.ndarray:
+    """Which parameters of ``x`` sit on a finite prior bound (``low``/``high``, ``+-inf``:
+    none), to 1e-8 of the bound's size."""
+    x, low, high = (np.asarray(a, dtype=np.float64) for a in (x, low, high))
+    with np.errstate(invalid="ignore"):
+        return ((np.isfinite(low) & (x - low <= 1e-8 * (1 + np.abs(low))))
+                | (np.isfinite(high) & (high - x <= 1e-8 * (1 + np.abs(high)))))
 
 
 def refit_errors(logpost: LogPosterior, x: np.ndarray) -> tuple[LogPosterior, ErrorModel]:
     """The posterior with its error model re-estimated from the residuals at ``x``.
 
+    Two steps: the covariance ``Sigma_u`` of the per-sample whitened residuals (scale and
+    shape, with one white + exponential correlation for the three components), then, in the
+    frame that whitens, each component's own scale and temporal correlation by restricted
+    maximum likelihood of the three together (:func:`component_errors`, with the model
+    positions' derivatives in the parameters): the components' errors have different time
+    scales (on rendered footage the height's are correlated longer than the ground plane's), and
+    one correlation for all understates the slow ones, which the free parameters then follow.
+
     Returns ``(new LogPosterior, ErrorModel)``; the model's ``sigma_u`` is relative to the
-    covariances ``logpost`` used. An attitude term (:mod:`inference.attitude`) is re-estimated
-    from its own residuals (:meth:`inference.attitude.AttitudeTerm.refit`). A
-    marginalised common scale (:mod:`inference.common_scale`) is not re-estimated: its
-    conditional mean is out of the residuals it looks at, and it is kept.
+    covariances ``logpost`` used, its ``correlation`` one per component. An attitude term
+    (:mod:`inference.attitude`) is re-estimated from its own residuals
+    (:meth:`inference.attitude.AttitudeTerm.refit`). A marginalised common scale
+    (:mod:`inference.common_scale`) is not re-estimated: its conditional mean is out of the
+    residuals it looks at, and it is kept.
     """
     like = logpost.likelihood
-    pos, att, ok = like.model(*logpost.space.unpack(np.asarray(x, dtype=np.float64)[None, :]))
+    x = np.asarray(x, dtype=np.float64)
+    pos, att, ok = like.model(*logpost.space.unpack(x[None, :]))
     if not ok[0]:
         raise ValueError("the flight at the optimum failed; cannot re-estimate the error model")
+    # the model's derivatives (central differences) in the parameters, for REML; not in one
+    # held at a prior bound, which cannot follow the errors along its direction
+    free = ~at_bound(x, logpost.priors.low, logpost.priors.high)
+    h = (1e-4 * np.maximum(np.abs(x), 1e-3))[free]
+    steps = np.repeat(x[None], 2 * h.size, axis=0)
+    steps[np.arange(h.size), np.flatnonzero(free)] += h
+    steps[h.size + np.arange(h.size), np.flatnonzero(free)] -= h
+    p = h.size
+    pos_h, att_h, ok_h = like.model(*logpost.space.unpack(steps))
     u = like.sample_whitened(pos)[0]
-    em = estimate_error_model(like.t, u, n_parameters=logpost.ndim, start=like.correlation)
-    new_like = like.with_errors(em.sigma_u, em.correlation)
+    start = like.correlation if isinstance(like.correlation, ErrorCorrelation) else None
+    joint = estimate_error_model(like.t, u, n_parameters=logpost.ndim, start=start)
+    shaped = like.with_errors(joint.sigma_u, joint.correlation)
+    u = shaped.sample_whitened(pos)[0]
+    design = None
+    if p and np.all(ok_h):      # (m, 3, p): the whitened residuals' derivatives
+        du = shaped.sample_whitened(pos_h[:p]) - shaped.sample_whitened(pos_h[p:])
+        design = np.moveaxis(du / (2 * h)[:, None, None], 0, -1)
+    starts = like.correlation if isinstance(like.correlation, tuple) else (joint.correlation,) * 3
+    if design is None:      # nothing fitted, or a failed step: the joint estimate as it is
+        scales, corr = np.eye(3), (joint.correlation,) * 3
+    else:
+        s_j, corr = component_errors(like.t, u, design, starts=starts)
+        scales = np.diag(s_j ** 2)
+    new_like = shaped.with_errors(scales, corr)
+    lc = np.linalg.cholesky(joint.sigma_u)
+    total = ErrorModel(sigma_u=lc @ scales @ lc.T, correlation=corr)
     if like.attitude is not None and len(like.attitude.t) >= 10:
-        # the attitudes' errors likewise, on their own (inference.attitude), by REML with the
-        # model attitudes' derivatives in the parameters (central differences)
-        h = 1e-4 * np.maximum(np.abs(x), 1e-3)
-        steps = np.concatenate([x + np.diag(h), x - np.diag(h)])
-        _, att_h, ok_h = like.model(*logpost.space.unpack(steps))
-        design = None
-        if np.all(ok_h):
-            p = len(x)
-            design = np.moveaxis((att_h[:p] - att_h[p:]) / (2 * h)[:, None, None], 0, -1)
+        # the attitudes' errors likewise, on their own (inference.attitude)
+        design_att = None
+        if p and np.all(ok_h):
+            design_att = np.moveaxis((att_h[:p] - att_h[p:]) / (2 * h)[:, None, None], 0, -1)
         new_like = new_like.with_attitude(like.attitude.refit(att[0], n_parameters=logpost.ndim,
-                                                              design=design))
-    return LogPosterior(logpost.space, logpost.priors, new_like), em
+                                                              design=design_att))
+    return LogPosterior(logpost.space, logpost.priors, new_like), total
 
 
 def error_model_summary(stated: TrackLikelihood, used: TrackLikelihood) -> dict:
     """What the fit used relative to the track's stated errors: the covariance ``Sigma_u`` of the
     residuals whitened by the stated covariances (Cholesky order: x, then y given x, then z given
-    x and y; identity if unchanged), its per-component scales, and the temporal correlation."""
+    x and y; identity if unchanged), its per-component scales, and the temporal correlation:
+    ``components`` one per whitened component (or one for all), ``fraction`` the largest
+    correlated share, ``tau_s`` the longest correlation time of a correlated component."""
     L0 = (np.linalg.cholesky(stated.cov[0]) if stated.cov is not None else np.diag(stated.sigma[0]))
     S1 = used.cov[0] if used.cov is not None else np.diag(used.sigma[0] ** 2)
     Li = np.linalg.inv(L0)
     sig = Li @ S1 @ Li.T
-    corr = used.correlation
+    corr = used.correlation if isinstance(used.correlation, tuple) else (used.correlation,)
+    comps = [correlation_summary(c) for c in corr]
+    taus = [c["tau_s"] for c in comps if c["tau_s"] is not None]
     return {"sigma_u": (0.5 * (sig + sig.T)).tolist(), "scales": np.sqrt(np.diag(sig)).tolist(),
-            "fraction": 0.0 if corr is None else corr.fraction,
-            "tau_s": None if corr is None or corr.independent else corr.tau}
+            "fraction": max(c["fraction"] for c in comps), "tau_s": max(taus) if taus else None,
+            "components": comps}
+

@@ -25,6 +25,7 @@ from dynamics.state import DGAMMA, THETA
 
 from .attitude import AttitudeTerm
 from .checks import FitWarning, assess_errors, prior_edge_warnings, track_warnings, warning
+from .correlated import correlation_summary
 from .data import TrackData
 from .error_model import error_model_summary, refit_errors
 from .initial import START_SPIN, START_THETA, footage_priors
@@ -268,9 +269,9 @@ def fit(data: TrackData | Any, *, initial_state: InitialState | dict | np.ndarra
         tqdm progress bar on stderr.
     attitude : bool
         Fit the track's measured attitudes too (:mod:`inference.attitude`; the raw ones with the
-        ``raw`` likelihood), where it has them (``--attitude``). Default False: positions only;
-        with the attitude the known-throw calibration's intervals are still slightly narrow
-        (95 % intervals of the moments hold the truth in 87.5 % of 80; see ``docs/attitude.md``).
+        ``raw`` likelihood), where it has them (``--attitude``). Default False: positions only
+        (with the attitude the known-throw calibration's 68 % intervals of the moments hold the
+        truth in 57.5 % of 80, near the band's lower edge; see ``docs/attitude.md``).
 
     Returns
     -------
@@ -330,9 +331,11 @@ def fit(data: TrackData | Any, *, initial_state: InitialState | dict | np.ndarra
                          if space.footage else None),
         "t0": logpost.likelihood.t0,
         "likelihood": which,
+        # per whitened position component where the errors were refitted
         "error_correlation": (None if logpost.likelihood.correlation is None else
-                              {"fraction": logpost.likelihood.correlation.fraction,
-                               "tau_s": logpost.likelihood.correlation.tau}),
+                              [correlation_summary(c) for c in logpost.likelihood.correlation]
+                              if isinstance(logpost.likelihood.correlation, tuple) else
+                              correlation_summary(logpost.likelihood.correlation)),
         "errors": errors,
         "error_model": error_model_summary(stated, logpost.likelihood),
         # one camera: the depth scale's clip-common error, marginalised (inference.common_scale)

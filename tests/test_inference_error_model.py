@@ -18,6 +18,7 @@ from inference import (
     FitWarning,
     TrackData,
     TrackLikelihood,
+    column_basis,
     estimate_error_model,
     fit,
 )
@@ -70,7 +71,7 @@ def test_restricted_likelihood_is_that_of_the_residual_contrasts():
     candidate correlation (white, fast, fast + slow)."""
     from scipy.linalg import null_space
 
-    from inference.error_model import _profile
+    from inference.error_model import _profile, column_basis
 
     rng = np.random.default_rng(8)
     t = np.arange(120) / 120.0
@@ -87,8 +88,45 @@ def test_restricted_likelihood_is_that_of_the_residual_contrasts():
     cands = [ErrorCorrelation(0.0, 1.0), ErrorCorrelation(0.5, 0.02), ErrorCorrelation(0.2, 0.01, 0.6, 0.3),
              ErrorCorrelation(0.1, 0.01, 0.8, 0.5)]
     d = np.array([dense(c) for c in cands])
-    f = np.array([_profile(t, u[:, None], c, m - p, X)[0] for c in cands])
+    f = np.array([_profile(t, u[:, None], c, m - p, column_basis(X))[0] for c in cands])
     np.testing.assert_allclose(f - f[0], d - d[0], atol=1e-9)
+
+
+def test_three_component_restricted_likelihood_is_the_dense_one():
+    """The per-component error refit's REML: with ``J`` the derivatives of all three components in
+    the fitted parameters and ``Sigma = blockdiag(s_j^2 C_j)``, up to a constant (the same for
+    every scale and correlation) ``-1/2 [ln det Sigma + ln det J^T Sigma^-1 J + r^T Sigma^-1 r]``,
+    ``r`` the generalised least-squares residual, evaluated densely."""
+    from inference.error_model import _restricted_loglike, _whitened_gram
+
+    rng = np.random.default_rng(3)
+    t = np.sort(rng.uniform(0.0, 0.5, 50))
+    m, p = t.size, 4
+    design = rng.standard_normal((m, 3, p)) + np.stack([t**i for i in range(p)], axis=1)[:, None]
+    u = rng.standard_normal((m, 3))
+    J = np.moveaxis(design, 1, 0).reshape(3 * m, p)            # component-major rows
+    y = u.T.reshape(-1)
+
+    def dense(scales, corrs) -> float:
+        S = np.zeros((3 * m, 3 * m))
+        for j, (s, c) in enumerate(zip(scales, corrs, strict=True)):
+            S[j * m:(j + 1) * m, j * m:(j + 1) * m] = s**2 * c.matrix(t)
+        Si = np.linalg.inv(S)
+        A = J.T @ Si @ J
+        r = y - J @ np.linalg.solve(A, J.T @ Si @ y)
+        return -0.5 * (np.linalg.slogdet(S)[1] + np.linalg.slogdet(A)[1] + r @ Si @ r)
+
+    def fast(scales, corrs) -> float:
+        parts = [_whitened_gram(t, np.column_stack([u[:, j], design[:, j]]), c) for j, c in enumerate(corrs)]
+        return _restricted_loglike([g for g, _ in parts], [ld for _, ld in parts], np.log(scales), m)
+
+    white = ErrorCorrelation(0.0, 1.0)
+    cases = [((1.0, 1.0, 1.0), (white,) * 3),
+             ((0.7, 1.3, 2.0), (ErrorCorrelation(0.5, 0.02), white, ErrorCorrelation(0.9, 0.2))),
+             ((1.1, 0.9, 0.5), (ErrorCorrelation(0.2, 0.01), ErrorCorrelation(0.8, 0.05), white))]
+    d = np.array([dense(*c) for c in cases])
+    f = np.array([fast(*c) for c in cases])
+    np.testing.assert_allclose(f - f[0], d - d[0], atol=1e-8)
 
 
 def test_estimator_leaves_white_unit_noise_alone():
@@ -164,13 +202,19 @@ def test_refit_makes_wrong_stated_errors_honest(case):
         as_stated = fit(data, errors="track", **common)
     with pytest.warns(FitWarning, match="does not fit the track within its stated errors"):
         refit = fit(data, **common)
-    assert [w["code"] for w in as_stated.warnings] == ["residuals_inconsistent"]
-    assert [w["code"] for w in refit.warnings] == ["misfit"]
+    # (the chains' convergence is not what this checks: 2,500 steps are ~50 tau)
+    def codes(post):
+        return [w["code"] for w in post.warnings if w["code"] != "not_converged"]
+
+    assert codes(as_stated) == ["residuals_inconsistent"]
+    assert codes(refit) == ["misfit"]
     crb, _ = cramer_rao(t, true_sigma, correlation=corr)
     ratio_stated = as_stated.std[:4] / crb
     ratio_refit = refit.std[:4] / crb
     assert np.all(ratio_stated < 0.75), ratio_stated
-    assert np.all((ratio_refit > 0.8) & (ratio_refit < 1.25)), ratio_refit
+    # each component's correlation is estimated from its own residuals (~20 correlation times
+    # here): its scale to ~15 %
+    assert np.all((ratio_refit > 0.75) & (ratio_refit < 1.33)), ratio_refit
     em = refit.settings["error_model"]
     assert refit.settings["errors"] == "refit"
     if case == "sigma_too_small":
@@ -181,6 +225,43 @@ def test_refit_makes_wrong_stated_errors_honest(case):
     assert np.all(np.abs((refit.mean[:4] - TRUTH) / refit.std[:4]) < 3.5)
 
 
+def test_refit_gives_each_component_its_own_correlation():
+    """The height's errors slowly correlated, the ground plane's white (as the height's are
+    slower than the others' on rendered footage): the refit finds each component's correlation
+    (REML), and the Laplace widths of a known-throw fit match the Cramer-Rao bound of the true
+    per-axis noise; one correlation for all three would understate the height's."""
+    from inference.fitting import build_posterior, least_squares_fit
+
+    t = np.arange(0, 2.5, 1 / 120)
+    rng = np.random.default_rng(12)
+    pos = true_positions(REFERENCE_THROW, t)
+    slow = ErrorCorrelation(0.85, 0.15)
+    noise = 0.01 * np.column_stack([rng.standard_normal((t.size, 2)),
+                                    np.linalg.cholesky(slow.matrix(t)) @ rng.standard_normal(t.size)])
+    obs = pos + noise
+    sig = np.full(obs.shape, 0.01)
+    data = TrackData(t=t, positions=obs, sigma=sig, raw_t=t, raw_positions=obs, raw_sigma=sig)
+    logpost, *_ = build_posterior(data, initial_state=REFERENCE_THROW)
+    lsq = least_squares_fit(logpost)
+    cx, cy, cz = lsq.logpost.likelihood.correlation
+    assert cx.fraction < 0.3 and cy.fraction < 0.3, (cx, cy)
+    assert cz.fraction > 0.6 and 0.05 < cz.tau < 0.4, cz
+    crb, _ = cramer_rao(t, 0.01, correlation=(None, None, slow))
+    ratio = np.sqrt(np.diag(lsq.optimum.cov))[:4] / crb
+    assert np.all((ratio > 0.8) & (ratio < 1.25)), ratio
+
+
+def test_a_parameter_on_its_prior_bound_is_not_in_the_restricted_likelihood():
+    """REML counts what the free parameters absorb; one held at a finite bound absorbs nothing
+    along its direction (the data push it further), so it is left out; infinite bounds (the
+    Gaussian priors) hold nothing."""
+    from inference.error_model import at_bound
+
+    inf = np.inf
+    held = at_bound([0.0, 1.0, 0.5, 3.0, -1e-12], [0.0, -1.0, 0.0, -inf, -inf], [1.0, 1.0, 1.0, inf, 0.0])
+    assert held.tolist() == [True, True, False, False, True]
+
+
 def test_unknown_errors_mode_is_refused():
     t = np.arange(0, 1.0, 0.01)
     pos = true_positions(REFERENCE_THROW, t)
@@ -188,3 +269,53 @@ def test_unknown_errors_mode_is_refused():
     data = TrackData(t=t, positions=pos, sigma=sig)
     with pytest.raises(ValueError, match="errors mode"):
         fit(data, initial_state=REFERENCE_THROW, errors="guess", progress=False)
+
+
+
+def _openblas_threads():
+    """``set(n)`` of the OpenBLAS numpy is linked with and its thread count now (None: not found)."""
+    import ctypes
+
+    try:
+        with open("/proc/self/maps") as maps:
+            paths = sorted({ln.split()[-1] for ln in maps if "openblas" in ln.lower() and "/" in ln})
+    except OSError:
+        return None
+    for path in paths:
+        lib = ctypes.CDLL(path)
+        for prefix, suffix in (("scipy_openblas", "64_"), ("openblas", "64_"), ("openblas", "")):
+            try:
+                setter = getattr(lib, f"{prefix}_set_num_threads{suffix}")
+                getter = getattr(lib, f"{prefix}_get_num_threads{suffix}")
+            except AttributeError:
+                continue
+            return setter, getter()
+    return None
+
+
+def test_error_refit_does_not_depend_on_blas_threads():
+    """The REML error refit of a long track (2000 samples, 18 parameters) gives the same bits
+    with one BLAS thread as with two: a sweep's process-pool workers and a serial run must
+    agree exactly, whatever threads each has (OpenBLAS's own SVD of the design differs there)."""
+    found = _openblas_threads()
+    if found is None:
+        pytest.skip("numpy's OpenBLAS not found: cannot set its thread count")
+    setter, before = found
+    rng = np.random.default_rng(1)
+    m, p = 2000, 18
+    t = np.cumsum(rng.uniform(0.008, 0.009, m))
+    design = rng.normal(size=(m, p)) @ rng.normal(size=(p, p))
+    u = rng.normal(size=(m, 1)) + 0.3 * np.cumsum(rng.normal(size=(m, 1)), axis=0) / np.sqrt(m)
+    out = []
+    try:
+        for n in (1, 2):
+            setter(n)
+            em = estimate_error_model(t, u, n_parameters=p, design=design)
+            svd = np.linalg.svd(design / np.linalg.norm(design, axis=0), full_matrices=False)[0]
+            out.append((column_basis(design).tobytes(), em.sigma_u.tobytes(), em.correlation,
+                        svd.tobytes()))
+    finally:
+        setter(before)
+    if out[0][3] == out[1][3]:
+        pytest.skip("this BLAS's SVD does not depend on its thread count here: nothing to compare")
+    assert out[0][:3] == out[1][:3]
