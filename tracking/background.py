@@ -48,6 +48,7 @@ LOW_SCALE = 4  # coarse image = luma / 4 (chroma / 2) per axis
 GAIN_DEADBAND = 0.01  # |gain - 1| below this: no gain correction
 SHIFT_DEADBAND_PX = 0.1  # full-resolution px; below this: no registration
 LK_ITERATIONS = 3
+MOVING_REACH = 3  # coarse px a registration point sees: the smoothing's 2 and the gradient's 1
 REGISTRATION_ERROR_PX = 0.3  # px: the shift's error on shaking footage (rendered shake)
 SWAY_PX = 2  # px a varying pixel's envelope is widened to its neighbours'
 SHADOW_RATIO = (0.4, 0.92)  # luma / background luma of a shadow (with the background's chroma)
@@ -330,6 +331,7 @@ class BackgroundModel:
         # the first step's float64 gradients at the points and their products (for its sums)
         a, c = (g.astype(np.float64) for g in self._lk_points[3:])
         self._lk_first = (a, c, a * a, a * c, c * c)
+        self._reach = np.ones((2 * MOVING_REACH + 1,) * 2, np.uint8)
         # the gain's sparse grid: where the background is bright enough, and its values there
         grid = self._low_f[::6, ::6]
         self._gain_ok = grid >= 24.0
@@ -401,27 +403,60 @@ class BackgroundModel:
         Lucas-Kanade on the coarse luma, both smoothed (:func:`_smooth`): ``f(x) = g b(x - d)``,
         linearised, ``r = f - g b(x - d) ~ -g grad b . delta``, solved by least squares over
         the best-textured tenth of the pixels away from anything that moves, iterated on the
-        resampled background. Accurate to ~0.05 px on rendered and real frames shifted by
-        known amounts. ``compiled`` takes each step's sums in one compiled pass
+        resampled background. What moves is left out twice: points off the background by
+        more than the coarse threshold, and then, from the first estimate, every point within
+        :data:`MOVING_REACH` coarse px of the frame's coarse luma foreground against the
+        background moved by it (a person's outline: the soft margins of something moving,
+        under the threshold, pull the estimate along its motion), and the estimate refined
+        on the rest. Accurate to ~0.05 px on rendered and real frames shifted by known
+        amounts. ``compiled`` takes each step's sums in one compiled pass
         (:func:`tracking.background_fast.lk_sums`, equal to the numpy reference's to the bit).
         """
         f = _smooth(low)
-        d = np.zeros(2)
-        ys, xs, b, gx, gy = self._lk_points
         fp = f.ravel().take(self._lk_flat)
-        r = fp - gain * b
         # leave out what moves: points off the background by more than a threshold
-        still = np.abs(r) < self.low_thr_y
+        still = np.abs(fp - gain * self._lk_points[2]) < self.low_thr_y
+        got = self._lk_steps(fp, gain, still, np.zeros(2), first=True, compiled=compiled)
+        if got is None:
+            return (0.0, 0.0)  # no texture to register on
+        d, b = got
+        # and the surroundings of what moves whatever the camera's shift, up to that estimate
+        # and its error: outside the band widened by the gradient times that much
+        slack = self._low_grad * np.float32(1.0 + np.hypot(*d) * self.low_scale
+                                            / REGISTRATION_ERROR_PX)
+        moving = background_fast.coarse_outside(low, *self.low_bounds(gain), slack)
+        near = cv2.dilate(moving, self._reach).ravel().take(self._lk_flat)
+        if near.any():
+            got = self._lk_steps(fp, gain, still & (near == 0), d, b=b, compiled=compiled)
+            if got is None:
+                return (0.0, 0.0)
+            d = got[0]
+        if np.hypot(*d) * self.low_scale < deadband:
+            return (0.0, 0.0)
+        full = d * self.low_scale
+        return float(full[0]), float(full[1])
+
+    def _lk_steps(self, fp: np.ndarray, gain: float, still: np.ndarray, d: np.ndarray, *,
+                  b: tuple[np.ndarray, ...] | None = None, first: bool = False,
+                  compiled: bool = True) -> tuple[np.ndarray, tuple[np.ndarray, ...]] | None:
+        """Up to :data:`LK_ITERATIONS` Lucas-Kanade steps of :meth:`_shift` from ``d`` (coarse
+        px) over the ``still`` points (and, each step, those within the coarse threshold of
+        the moved background): the shift and the background and its gradients at the points
+        moved by it, ``(b, gx, gy)``, or None where there is no texture to register on.
+        ``b`` is the background at the points moved by ``d`` (None: the model's own, ``d``
+        zero); ``first`` takes the first step's products from the model."""
+        ys, xs = self._lk_points[:2]
+        b, gx, gy = self._lk_points[2:] if b is None else b
+        d = d.copy()
         for it in range(LK_ITERATIONS):
-            if it > 0:
-                r = fp - gain * b
+            r = fp - gain * b
             # float64 sums in numpy's own (pairwise, single-threaded) order: a threaded BLAS
             # dot product's rounding depends on the threads it gets, and the dead band is sharp
             if compiled:
                 saa, sac, scc, sar, scr = background_fast.lk_sums(still, gx, gy, r,
                                                                   np.float32(self.low_thr_y))
             else:
-                if it == 0:  # the points unmoved: all still ones, the model's products
+                if it == 0 and first:  # the points unmoved: all still ones, the model's products
                     ok = still
                     a, c, aa, ac, cc = (x[ok] for x in self._lk_first)
                     rv = r[ok].astype(np.float64)
@@ -433,17 +468,14 @@ class BackgroundModel:
                 sar, scr = np.sum(a * rv), np.sum(c * rv)
             A = gain * gain * np.array([[saa, sac], [sac, scc]])
             if not A[0, 0] > 0 or np.linalg.det(A) < 1e-6 * A[0, 0] * A[1, 1]:
-                return (0.0, 0.0)  # no texture to register on
+                return None
             step = -np.linalg.solve(A, gain * np.array([sar, scr]))
             d += step
-            if np.hypot(*d) * self.low_scale < deadband:
-                return (0.0, 0.0)
-            if np.hypot(*step) < 0.005:
-                break
             # the background and its gradients at the points, moved: b(x - d)
             b, gx, gy = _at(self._lk3, xs - d[0], ys - d[1]).T
-        full = d * self.low_scale
-        return float(full[0]), float(full[1])
+            if np.hypot(*step) < 0.005:
+                break
+        return d, (b, gx, gy)
 
     def low_bounds(self, gain: float) -> tuple[np.ndarray, np.ndarray]:
         """Coarse luma background band scaled by the frame's gain (uint8, saturated)."""
@@ -474,6 +506,16 @@ def _gradients(img: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Sobel derivatives of a float32 image per pixel (DN / px) along u and v."""
     return (cv2.Sobel(img, cv2.CV_32F, 1, 0, ksize=3, scale=1.0 / 8),
             cv2.Sobel(img, cv2.CV_32F, 0, 1, ksize=3, scale=1.0 / 8))
+
+
+def _translated(img: np.ndarray, d: np.ndarray) -> np.ndarray:
+    """``img`` (coarse) moved by ``d`` coarse px: its value at ``x - d`` (bilinear, border
+    replicated; unmoved for a zero ``d``)."""
+    if not d.any():
+        return img
+    M = np.float32([[1, 0, d[0]], [0, 1, d[1]]])
+    return cv2.warpAffine(img, M, (img.shape[1], img.shape[0]), flags=cv2.INTER_LINEAR,
+                          borderMode=cv2.BORDER_REPLICATE)
 
 
 def _outside(img: np.ndarray, lo_t: np.ndarray, hi_t: np.ndarray) -> np.ndarray:
@@ -542,11 +584,7 @@ class Foreground:
 
     def _moved(self, img: np.ndarray, scale: int) -> np.ndarray:
         """A coarse background image (``scale`` full px per pixel) moved by the frame's shift."""
-        if not self.registered:
-            return img
-        M = np.float32([[1, 0, self.shift[0] / scale], [0, 1, self.shift[1] / scale]])
-        return cv2.warpAffine(img, M, (img.shape[1], img.shape[0]), flags=cv2.INTER_LINEAR,
-                              borderMode=cv2.BORDER_REPLICATE)
+        return _translated(img, np.asarray(self.shift) / scale)
 
     def patch(self, box: tuple[int, int, int, int], *, sensitivity: float = 1.0,
               compiled: bool = True) -> Patch:
