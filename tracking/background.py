@@ -49,6 +49,8 @@ GAIN_DEADBAND = 0.01  # |gain - 1| below this: no gain correction
 SHIFT_DEADBAND_PX = 0.1  # full-resolution px; below this: no registration
 LK_ITERATIONS = 3
 MOVING_REACH = 3  # coarse px a registration point sees: the smoothing's 2 and the gradient's 1
+SHIFT_SIGNIFICANCE = 3.0  # an axis of the shift under this many standard errors: not registered
+SHIFT_TILES = 8  # per axis: the tiles whose residuals the shift's standard error treats as one
 REGISTRATION_ERROR_PX = 0.3  # px: the shift's error on shaking footage (rendered shake)
 SWAY_PX = 2  # px a varying pixel's envelope is widened to its neighbours'
 SHADOW_RATIO = (0.4, 0.92)  # luma / background luma of a shadow (with the background's chroma)
@@ -331,6 +333,8 @@ class BackgroundModel:
         # the first step's float64 gradients at the points and their products (for its sums)
         a, c = (g.astype(np.float64) for g in self._lk_points[3:])
         self._lk_first = (a, c, a * a, a * c, c * c)
+        h, w = self.low.shape  # each point's tile, for the shift's standard error
+        self._lk_tile = (ys * SHIFT_TILES // h) * SHIFT_TILES + xs * SHIFT_TILES // w
         self._reach = np.ones((2 * MOVING_REACH + 1,) * 2, np.uint8)
         # the gain's sparse grid: where the background is bright enough, and its values there
         grid = self._low_f[::6, ::6]
@@ -382,10 +386,12 @@ class BackgroundModel:
                              f"{self.image.shape[1]}x{self.image.shape[0]}")
         low = coarse(image, self.low_scale)
         gain, shift = 1.0, (0.0, 0.0)
+        camera = shift
         if register:
             gain = self._gain(low)
-            shift = self._shift(low, gain)
-        return Foreground(self, image, chroma if self.c is not None else None, low, gain, shift)
+            shift, camera = self._shift(low, gain)
+        return Foreground(self, image, chroma if self.c is not None else None, low, gain, shift,
+                          camera=camera)
 
     # ------------------------------------------------------------------ global corrections
     def _gain(self, low: np.ndarray) -> float:
@@ -397,18 +403,25 @@ class BackgroundModel:
         return g if abs(g - 1.0) > GAIN_DEADBAND else 1.0
 
     def _shift(self, low: np.ndarray, gain: float, *, deadband: float = SHIFT_DEADBAND_PX,
-               compiled: bool = True) -> tuple[float, float]:
-        """Translation (du, dv) of the frame against the background, full-resolution px.
+               compiled: bool = True) -> tuple[tuple[float, float], tuple[float, float]]:
+        """Translation (du, dv) of the frame against the background, full-resolution px, and
+        the camera's: its axes the scene fixes (0 along the others).
 
         Lucas-Kanade on the coarse luma, both smoothed (:func:`_smooth`): ``f(x) = g b(x - d)``,
         linearised, ``r = f - g b(x - d) ~ -g grad b . delta``, solved by least squares over
         the best-textured tenth of the pixels away from anything that moves, iterated on the
         resampled background. What moves is left out twice: points off the background by
-        more than the coarse threshold, and then, from the first estimate, every point within
-        :data:`MOVING_REACH` coarse px of the frame's coarse luma foreground against the
-        background moved by it (a person's outline: the soft margins of something moving,
-        under the threshold, pull the estimate along its motion), and the estimate refined
-        on the rest. Accurate to ~0.05 px on rendered and real frames shifted by known
+        more than the coarse threshold, then every point within :data:`MOVING_REACH` coarse
+        px of the frame's coarse luma foreground whatever the shift (outside the band
+        widened by the gradient times the first estimate plus its error), and the estimate
+        refined on the rest: the soft margins of a person moving are under the threshold
+        and pull the estimate along their motion. The translation aligns the background's
+        texture with the frame (its swaying trees too: the comparison wants them aligned);
+        the camera's motion is that translation along the axes where it exceeds
+        :data:`SHIFT_SIGNIFICANCE` of its standard errors (:meth:`_shift_sd`), 0 along an
+        axis the scene does not fix (along u, a swaying tree line is all the texture of a
+        field; a flat field): there a measured shift is worse than none for moving positions
+        into the background's image frame. Accurate to ~0.05 px on frames shifted by known
         amounts. ``compiled`` takes each step's sums in one compiled pass
         (:func:`tracking.background_fast.lk_sums`, equal to the numpy reference's to the bit).
         """
@@ -418,23 +431,48 @@ class BackgroundModel:
         still = np.abs(fp - gain * self._lk_points[2]) < self.low_thr_y
         got = self._lk_steps(fp, gain, still, np.zeros(2), first=True, compiled=compiled)
         if got is None:
-            return (0.0, 0.0)  # no texture to register on
-        d, b = got
+            return (0.0, 0.0), (0.0, 0.0)  # no texture to register on
         # and the surroundings of what moves whatever the camera's shift, up to that estimate
         # and its error: outside the band widened by the gradient times that much
-        slack = self._low_grad * np.float32(1.0 + np.hypot(*d) * self.low_scale
+        slack = self._low_grad * np.float32(1.0 + np.hypot(*got[0]) * self.low_scale
                                             / REGISTRATION_ERROR_PX)
         moving = background_fast.coarse_outside(low, *self.low_bounds(gain), slack)
         near = cv2.dilate(moving, self._reach).ravel().take(self._lk_flat)
         if near.any():
-            got = self._lk_steps(fp, gain, still & (near == 0), d, b=b, compiled=compiled)
+            still = still & (near == 0)
+            got = self._lk_steps(fp, gain, still, got[0], b=got[1], compiled=compiled)
             if got is None:
-                return (0.0, 0.0)
-            d = got[0]
-        if np.hypot(*d) * self.low_scale < deadband:
-            return (0.0, 0.0)
+                return (0.0, 0.0), (0.0, 0.0)
+        d, (b, gx, gy) = got
         full = d * self.low_scale
-        return float(full[0]), float(full[1])
+        if np.hypot(*full) < deadband:
+            return (0.0, 0.0), (0.0, 0.0)
+        # the camera moves along an axis the scene fixes (not a swaying tree line, a flat field)
+        sd = self._shift_sd(fp - gain * b, gain * gx, gain * gy, still)
+        camera = np.where(np.abs(full) >= SHIFT_SIGNIFICANCE * sd, full, 0.0)
+        return (float(full[0]), float(full[1])), (float(camera[0]), float(camera[1]))
+
+    def _shift_sd(self, r: np.ndarray, ju: np.ndarray, jv: np.ndarray, still: np.ndarray
+                  ) -> np.ndarray:
+        """Standard error (u, v) of a Lucas-Kanade shift, full-resolution px: the sandwich
+        covariance ``A^-1 (sum_t s_t s_t^T) A^-1`` of the least squares ``A delta = -sum j r``
+        (``A = sum j j^T`` over the points used, those ``still`` with ``|r|`` under the coarse
+        threshold; ``j = (ju, jv)``, the model's gain times its gradients, DN / coarse px; ``r``
+        the residuals at the shift, DN), with the scores ``j r`` summed per tile of a
+        :data:`SHIFT_TILES` x :data:`SHIFT_TILES` grid before their spread is taken: the
+        residuals of neighbouring points are not independent (a branch swaying, the margin
+        of something moving, an edge the registration misplaces move together)."""
+        use = still & (np.abs(r) < self.low_thr_y)
+        ju, jv, r = (x[use].astype(np.float64) for x in (ju, jv, r))
+        A = np.array([[np.sum(ju * ju), np.sum(ju * jv)], [np.sum(ju * jv), np.sum(jv * jv)]])
+        if not np.linalg.det(A) > 0:
+            return np.full(2, np.inf)
+        tiles = self._lk_tile[use]
+        n = SHIFT_TILES * SHIFT_TILES
+        scores = np.stack([np.bincount(tiles, ju * r, n), np.bincount(tiles, jv * r, n)], axis=1)
+        Ai = np.linalg.inv(A)
+        cov = Ai @ (scores.T @ scores) @ Ai
+        return np.sqrt(np.maximum(np.diag(cov), 0.0)) * self.low_scale
 
     def _lk_steps(self, fp: np.ndarray, gain: float, still: np.ndarray, d: np.ndarray, *,
                   b: tuple[np.ndarray, ...] | None = None, first: bool = False,
@@ -532,13 +570,20 @@ class Foreground:
     gain : float
         Frame / background luma ratio applied to the background (1: none).
     shift : (float, float)
-        The frame's translation against the background, full-resolution px ((0, 0): none).
+        The frame's translation against the background, full-resolution px ((0, 0): none):
+        where the background is compared with the frame.
+    camera : (float, float)
+        The camera's: ``shift`` along the axes the scene fixes, 0 along the others
+        (:meth:`BackgroundModel._shift`); measured positions are moved back by it into the
+        background's image frame.
     """
 
     def __init__(self, bg: BackgroundModel, image: np.ndarray, chroma: np.ndarray | None,
-                 low: np.ndarray, gain: float, shift: tuple[float, float]) -> None:
+                 low: np.ndarray, gain: float, shift: tuple[float, float], *,
+                 camera: tuple[float, float] | None = None) -> None:
         self.bg, self.image, self.chroma, self.low = bg, image, chroma, low
         self.gain, self.shift = gain, shift
+        self.camera = shift if camera is None else camera
         self._mask: np.ndarray | None = None
         self._cache: dict[tuple[int, int, int, int], list[tuple[np.ndarray, np.ndarray]]] = {}
         self._fixed: dict[tuple[tuple[int, int, int, int], bool], tuple] = {}

@@ -6,11 +6,16 @@ the model every 48 frames from the last 9 samples (72 frames). Memory is constan
 length (at most 25 full frames are held). Each frame is compared with the model after its gain
 (exposure drift, flicker) and shift (camera shake) against the model are measured; detections
 are in the model's image frame (the pose its samples share: a shaking camera's mean pose over
-the 72 frames), and the shifts are summarised for ``track.json``.
+the 72 frames), and the shifts are summarised for ``track.json``. The frames are compared and
+the disc followed where the background's texture aligns with the frame
+(:attr:`~tracking.background.Foreground.shift`: a smooth error of a swaying tree line harms
+neither); the accepted detections are then moved into the model's frame by the camera's own
+shift (:attr:`~tracking.background.Foreground.camera`: 0 along an axis the scene does not fix).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 from collections import deque
@@ -85,12 +90,14 @@ def detect_video(path: str | os.PathLike, *, name: str, camera: Camera | None, d
     bg: BackgroundModel | None = None
     times: list[float] = []
     shifts: list[tuple[float, float]] = []  # each frame's against its background model, px
+    sway: list[tuple[float, float]] = []  # each frame's shift less the camera's, px
 
     def run(fr) -> None:
         t = time_offset + fr.t
         times.append(t)
         fg = bg.compare(fr.image, fr.planes)
         shifts.append(fg.shift)
+        sway.append((fg.shift[0] - fg.camera[0], fg.shift[1] - fg.camera[1]))
         assoc.process(fr.index, t, fg)
         if fr.index % RING_STEP == 0:
             ring.append((fr.image.copy(), tuple(p.copy() for p in fr.planes)))
@@ -129,6 +136,10 @@ def detect_video(path: str | os.PathLike, *, name: str, camera: Camera | None, d
     result = assoc.finish()
     result.shifts = np.asarray(shifts, dtype=float).reshape(-1, 2)
     _split_release(result, max_accel=MAX_DISC_ACCEL / diameter)
+    for det in result.detections + result.held:  # followed where the texture aligns: moved
+        du, dv = sway[det.frame]  # by the camera's own shift instead of that
+        if du or dv:
+            det.blob = dataclasses.replace(det.blob, u=det.blob.u + du, v=det.blob.v + dv)
     return result, np.asarray(times)
 
 
