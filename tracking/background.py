@@ -410,18 +410,19 @@ class BackgroundModel:
         Lucas-Kanade on the coarse luma, both smoothed (:func:`_smooth`): ``f(x) = g b(x - d)``,
         linearised, ``r = f - g b(x - d) ~ -g grad b . delta``, solved by least squares over
         the best-textured tenth of the pixels away from anything that moves, iterated on the
-        resampled background. What moves is left out twice: points off the background by
-        more than the coarse threshold, then every point within :data:`MOVING_REACH` coarse
-        px of the frame's coarse luma foreground whatever the shift (outside the band
-        widened by the gradient times the first estimate plus its error), and the estimate
-        refined on the rest: the soft margins of a person moving are under the threshold
-        and pull the estimate along their motion. The translation aligns the background's
-        texture with the frame (its swaying trees too: the comparison wants them aligned);
-        the camera's motion is that translation along the axes where it exceeds
-        :data:`SHIFT_SIGNIFICANCE` of its standard errors (:meth:`_shift_sd`), 0 along an
-        axis the scene does not fix (along u, a swaying tree line is all the texture of a
-        field; a flat field): there a measured shift is worse than none for moving positions
-        into the background's image frame. Accurate to ~0.05 px on frames shifted by known
+        resampled background, points off the background by more than the coarse threshold
+        left out (something moving): the translation, which aligns the background's texture
+        with the frame (its swaying trees too: the comparison wants them aligned). The
+        camera's motion is refined from it without every point within :data:`MOVING_REACH`
+        coarse px of the frame's coarse luma foreground whatever the shift (outside the band
+        widened by the gradient times the translation plus its error: the soft margins of a
+        person moving are under the threshold and pull the estimate along their motion),
+        and kept along the axes where it exceeds :data:`SHIFT_SIGNIFICANCE` of its standard
+        errors (:meth:`_shift_sd`); 0 along an axis the scene does not fix (along u, a
+        swaying tree line is all the texture of a field; a flat field): there a measured
+        shift is worse than none for moving positions into the background's image frame.
+        Both are 0 when the translation falls under the dead band. Accurate to ~0.05 px on
+        frames shifted by known
         amounts. ``compiled`` takes each step's sums in one compiled pass
         (:func:`tracking.background_fast.lk_sums`, equal to the numpy reference's to the bit).
         """
@@ -429,28 +430,27 @@ class BackgroundModel:
         fp = f.ravel().take(self._lk_flat)
         # leave out what moves: points off the background by more than a threshold
         still = np.abs(fp - gain * self._lk_points[2]) < self.low_thr_y
-        got = self._lk_steps(fp, gain, still, np.zeros(2), first=True, compiled=compiled)
+        got = self._lk_steps(fp, gain, still, np.zeros(2), first=True, deadband=deadband,
+                             compiled=compiled)
         if got is None:
-            return (0.0, 0.0), (0.0, 0.0)  # no texture to register on
-        # and the surroundings of what moves whatever the camera's shift, up to that estimate
-        # and its error: outside the band widened by the gradient times that much
-        slack = self._low_grad * np.float32(1.0 + np.hypot(*got[0]) * self.low_scale
-                                            / REGISTRATION_ERROR_PX)
+            return (0.0, 0.0), (0.0, 0.0)  # no texture to register on, or under the dead band
+        align = got[0] * self.low_scale
+        # the camera: also away from what moves whatever the camera's shift, up to that
+        # estimate and its error (outside the band widened by the gradient times that much)
+        slack = self._low_grad * np.float32(1.0 + np.hypot(*align) / REGISTRATION_ERROR_PX)
         moving = background_fast.coarse_outside(low, *self.low_bounds(gain), slack)
         near = cv2.dilate(moving, self._reach).ravel().take(self._lk_flat)
         if near.any():
             still = still & (near == 0)
             got = self._lk_steps(fp, gain, still, got[0], b=got[1], compiled=compiled)
-            if got is None:
-                return (0.0, 0.0), (0.0, 0.0)
-        d, (b, gx, gy) = got
-        full = d * self.low_scale
-        if np.hypot(*full) < deadband:
-            return (0.0, 0.0), (0.0, 0.0)
-        # the camera moves along an axis the scene fixes (not a swaying tree line, a flat field)
-        sd = self._shift_sd(fp - gain * b, gain * gx, gain * gy, still)
-        camera = np.where(np.abs(full) >= SHIFT_SIGNIFICANCE * sd, full, 0.0)
-        return (float(full[0]), float(full[1])), (float(camera[0]), float(camera[1]))
+        camera = np.zeros(2)
+        if got is not None:
+            d, (b, gx, gy) = got
+            # along the axes the scene fixes (not a swaying tree line's u, a flat field's)
+            sd = self._shift_sd(fp - gain * b, gain * gx, gain * gy, still)
+            full = d * self.low_scale
+            camera = np.where(np.abs(full) >= SHIFT_SIGNIFICANCE * sd, full, 0.0)
+        return (float(align[0]), float(align[1])), (float(camera[0]), float(camera[1]))
 
     def _shift_sd(self, r: np.ndarray, ju: np.ndarray, jv: np.ndarray, still: np.ndarray
                   ) -> np.ndarray:
@@ -476,11 +476,14 @@ class BackgroundModel:
 
     def _lk_steps(self, fp: np.ndarray, gain: float, still: np.ndarray, d: np.ndarray, *,
                   b: tuple[np.ndarray, ...] | None = None, first: bool = False,
-                  compiled: bool = True) -> tuple[np.ndarray, tuple[np.ndarray, ...]] | None:
+                  deadband: float | None = None, compiled: bool = True
+                  ) -> tuple[np.ndarray, tuple[np.ndarray, ...]] | None:
         """Up to :data:`LK_ITERATIONS` Lucas-Kanade steps of :meth:`_shift` from ``d`` (coarse
         px) over the ``still`` points (and, each step, those within the coarse threshold of
         the moved background): the shift and the background and its gradients at the points
-        moved by it, ``(b, gx, gy)``, or None where there is no texture to register on.
+        moved by it, ``(b, gx, gy)``, or None where there is no texture to register on (or,
+        with a ``deadband`` in full-resolution px, where the shift falls under it after a
+        step: the frame is not registered).
         ``b`` is the background at the points moved by ``d`` (None: the model's own, ``d``
         zero); ``first`` takes the first step's products from the model."""
         ys, xs = self._lk_points[:2]
@@ -509,6 +512,8 @@ class BackgroundModel:
                 return None
             step = -np.linalg.solve(A, gain * np.array([sar, scr]))
             d += step
+            if deadband is not None and np.hypot(*d) * self.low_scale < deadband:
+                return None
             # the background and its gradients at the points, moved: b(x - d)
             b, gx, gy = _at(self._lk3, xs - d[0], ys - d[1]).T
             if np.hypot(*step) < 0.005:
