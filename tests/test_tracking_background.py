@@ -127,3 +127,38 @@ def test_blob_measured_alike_in_any_box():
         assert getattr(a, k) == pytest.approx(getattr(b, k), abs=1e-9), k
     assert (a.u, a.v) == pytest.approx((cu, cv), abs=0.05)
     assert a.major == pytest.approx(2 * r, abs=0.2)
+
+
+def _shaken_field(dv: float, rng: np.random.Generator, *, sway: float = 0.0,
+                  person_u: float = 0.0) -> np.ndarray:
+    """Luma (384 x 640) of a camera moved by ``dv`` px along v (truth: none along u) looking at
+    mowing stripes (they fix v only) and a tree line (rows 60-150: the only texture along u),
+    its foliage displaced along u by ``sway`` (0.3 + sin(x / 40.7)) px, fully at the top,
+    out of step along the image; a dark person with soft edges at (420, 250), moved by
+    ``person_u`` px along u; sensor noise 1.5 DN. Drawn analytically at each pixel."""
+    y, x = np.mgrid[0:384, 0:640].astype(np.float64)
+    yy = y - dv
+    img = 110 + 8 * np.sin(2 * np.pi * yy / 24)
+    xs = x - sway * (0.3 + np.sin(2 * np.pi * x / 256)) * np.clip((150 - yy) / 90, 0, 1)
+    tree = 12 * np.sin(2 * np.pi * xs / 37) + 8 * np.sin(2 * np.pi * xs / 23 + 1.0)
+    img = np.where((yy > 60) & (yy < 150), img + tree, img)
+    d = np.hypot((x - 420 - person_u) / 30, (yy - 250) / 70)
+    img = img - 60 / (1 + np.exp((d - 1) * 8)) + rng.normal(0, 1.5, img.shape)
+    return np.clip(img.round(), 0, 255).astype(np.uint8)
+
+
+@pytest.mark.parametrize("what", [{"sway": 2.0}, {"person_u": 4.0}])
+def test_camera_shift_is_the_cameras_not_the_sway_or_a_person(what):
+    """A camera shaken by 0.8 px along v, with the scene's only texture along u swaying (out
+    of step along the tree line), or a person's soft outline moving by 4 px: the comparison's
+    translation follows them along u (0.3-0.7 px off the camera's motion); the camera's shift
+    is the truth, 0 along u (an axis the swaying trees do not fix is not registered; the
+    person's surroundings are left out) and 0.8 +- 0.1 px along v."""
+    rng = np.random.default_rng(4)
+    bg = BackgroundModel([_shaken_field(0.0, rng) for _ in range(7)])
+    fg = bg.compare(_shaken_field(0.8, rng, **what))
+    assert abs(fg.shift[0]) > 0.25  # what the texture says (the background is compared there)
+    assert abs(fg.camera[0]) < 0.1 and abs(fg.camera[1] - 0.8) < 0.1
+    still = bg.compare(_shaken_field(0.8, rng))  # nothing moves but the camera: both agree
+    assert still.camera == pytest.approx(still.shift, abs=0.02)
+    assert abs(still.camera[0]) < 0.1 and abs(still.camera[1] - 0.8) < 0.1
