@@ -20,7 +20,10 @@ down-sampled by :data:`LOW_SCALE`):
   steps on the coarse luma with foreground pixels left out; when it exceeds
   :data:`SHIFT_DEADBAND_PX` the background is resampled at the shifted position (its luma band
   widened by the shift's error, :data:`REGISTRATION_ERROR_PX`, times the local gradient), and
-  measured centres are moved back into the background's image frame.
+  measured centres are moved back by it. The camera's own shift
+  (:attr:`Foreground.camera`) is refined from it away from what moves and kept only along
+  the axes the scene fixes (:data:`SHIFT_SIGNIFICANCE`); :func:`tracking.detect_video.detect_video`
+  moves the accepted detections by it into the background's image frame.
 
 Shadows (a ball's on the floor, a person's on the grass) are not foreground: pixels darker
 than the background by a factor ``r`` in :data:`SHADOW_RATIO` whose chroma's offset from
@@ -422,10 +425,9 @@ class BackgroundModel:
         swaying tree line is all the texture of a field; a flat field): there a measured
         shift is worse than none for moving positions into the background's image frame.
         Both are 0 when the translation falls under the dead band. Accurate to ~0.05 px on
-        frames shifted by known
-        amounts. ``compiled`` takes each step's sums in one compiled pass
-        (:func:`tracking.background_fast.lk_sums`, equal to the numpy reference's to the bit).
-        """
+        frames shifted by known amounts. ``compiled`` takes each step's sums in one compiled
+        pass (:func:`tracking.background_fast.lk_sums`, equal to the numpy reference's to the
+        bit)."""
         f = _smooth(low)
         fp = f.ravel().take(self._lk_flat)
         # leave out what moves: points off the background by more than a threshold
