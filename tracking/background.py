@@ -20,7 +20,10 @@ down-sampled by :data:`LOW_SCALE`):
   steps on the coarse luma with foreground pixels left out; when it exceeds
   :data:`SHIFT_DEADBAND_PX` the background is resampled at the shifted position (its luma band
   widened by the shift's error, :data:`REGISTRATION_ERROR_PX`, times the local gradient), and
-  measured centres are moved back into the background's image frame.
+  measured centres are moved back by it. The camera's own shift
+  (:attr:`Foreground.camera`) is refined from it away from what moves and kept only along
+  the axes the scene fixes (:data:`SHIFT_SIGNIFICANCE`); :func:`tracking.detect_video.detect_video`
+  moves the accepted detections by it into the background's image frame.
 
 Shadows (a ball's on the floor, a person's on the grass) are not foreground: pixels darker
 than the background by a factor ``r`` in :data:`SHADOW_RATIO` whose chroma's offset from
@@ -48,6 +51,9 @@ LOW_SCALE = 4  # coarse image = luma / 4 (chroma / 2) per axis
 GAIN_DEADBAND = 0.01  # |gain - 1| below this: no gain correction
 SHIFT_DEADBAND_PX = 0.1  # full-resolution px; below this: no registration
 LK_ITERATIONS = 3
+MOVING_REACH = 3  # coarse px a registration point sees: the smoothing's 2 and the gradient's 1
+SHIFT_SIGNIFICANCE = 3.0  # an axis of the shift under this many standard errors: not registered
+SHIFT_TILES = 8  # per axis: the tiles whose residuals the shift's standard error treats as one
 REGISTRATION_ERROR_PX = 0.3  # px: the shift's error on shaking footage (rendered shake)
 SWAY_PX = 2  # px a varying pixel's envelope is widened to its neighbours'
 SHADOW_RATIO = (0.4, 0.92)  # luma / background luma of a shadow (with the background's chroma)
@@ -330,6 +336,9 @@ class BackgroundModel:
         # the first step's float64 gradients at the points and their products (for its sums)
         a, c = (g.astype(np.float64) for g in self._lk_points[3:])
         self._lk_first = (a, c, a * a, a * c, c * c)
+        h, w = self.low.shape  # each point's tile, for the shift's standard error
+        self._lk_tile = (ys * SHIFT_TILES // h) * SHIFT_TILES + xs * SHIFT_TILES // w
+        self._reach = np.ones((2 * MOVING_REACH + 1,) * 2, np.uint8)
         # the gain's sparse grid: where the background is bright enough, and its values there
         grid = self._low_f[::6, ::6]
         self._gain_ok = grid >= 24.0
@@ -380,10 +389,12 @@ class BackgroundModel:
                              f"{self.image.shape[1]}x{self.image.shape[0]}")
         low = coarse(image, self.low_scale)
         gain, shift = 1.0, (0.0, 0.0)
+        camera = shift
         if register:
             gain = self._gain(low)
-            shift = self._shift(low, gain)
-        return Foreground(self, image, chroma if self.c is not None else None, low, gain, shift)
+            shift, camera = self._shift(low, gain)
+        return Foreground(self, image, chroma if self.c is not None else None, low, gain, shift,
+                          camera=camera)
 
     # ------------------------------------------------------------------ global corrections
     def _gain(self, low: np.ndarray) -> float:
@@ -395,33 +406,100 @@ class BackgroundModel:
         return g if abs(g - 1.0) > GAIN_DEADBAND else 1.0
 
     def _shift(self, low: np.ndarray, gain: float, *, deadband: float = SHIFT_DEADBAND_PX,
-               compiled: bool = True) -> tuple[float, float]:
-        """Translation (du, dv) of the frame against the background, full-resolution px.
+               compiled: bool = True) -> tuple[tuple[float, float], tuple[float, float]]:
+        """Translation (du, dv) of the frame against the background, full-resolution px, and
+        the camera's: its axes the scene fixes (0 along the others).
 
         Lucas-Kanade on the coarse luma, both smoothed (:func:`_smooth`): ``f(x) = g b(x - d)``,
         linearised, ``r = f - g b(x - d) ~ -g grad b . delta``, solved by least squares over
         the best-textured tenth of the pixels away from anything that moves, iterated on the
-        resampled background. Accurate to ~0.05 px on rendered and real frames shifted by
-        known amounts. ``compiled`` takes each step's sums in one compiled pass
-        (:func:`tracking.background_fast.lk_sums`, equal to the numpy reference's to the bit).
-        """
+        resampled background, points off the background by more than the coarse threshold
+        left out (something moving): the translation, which aligns the background's texture
+        with the frame (its swaying trees too: the comparison wants them aligned). The
+        camera's motion is refined from it without every point within :data:`MOVING_REACH`
+        coarse px of the frame's coarse luma foreground whatever the shift (outside the band
+        widened by the gradient times the translation plus its error: the soft margins of a
+        person moving are under the threshold and pull the estimate along their motion),
+        and kept along the axes where it exceeds :data:`SHIFT_SIGNIFICANCE` of its standard
+        errors (:meth:`_shift_sd`); 0 along an axis the scene does not fix (along u, a
+        swaying tree line is all the texture of a field; a flat field): there a measured
+        shift is worse than none for moving positions into the background's image frame.
+        Both are 0 when the translation falls under the dead band. Accurate to ~0.05 px on
+        frames shifted by known amounts. ``compiled`` takes each step's sums in one compiled
+        pass (:func:`tracking.background_fast.lk_sums`, equal to the numpy reference's to the
+        bit)."""
         f = _smooth(low)
-        d = np.zeros(2)
-        ys, xs, b, gx, gy = self._lk_points
         fp = f.ravel().take(self._lk_flat)
-        r = fp - gain * b
         # leave out what moves: points off the background by more than a threshold
-        still = np.abs(r) < self.low_thr_y
+        still = np.abs(fp - gain * self._lk_points[2]) < self.low_thr_y
+        got = self._lk_steps(fp, gain, still, np.zeros(2), first=True, deadband=deadband,
+                             compiled=compiled)
+        if got is None:
+            return (0.0, 0.0), (0.0, 0.0)  # no texture to register on, or under the dead band
+        align = got[0] * self.low_scale
+        # the camera: also away from what moves whatever the camera's shift, up to that
+        # estimate and its error (outside the band widened by the gradient times that much)
+        slack = self._low_grad * np.float32(1.0 + np.hypot(*align) / REGISTRATION_ERROR_PX)
+        moving = background_fast.coarse_outside(low, *self.low_bounds(gain), slack)
+        near = cv2.dilate(moving, self._reach).ravel().take(self._lk_flat)
+        if near.any():
+            still = still & (near == 0)
+            got = self._lk_steps(fp, gain, still, got[0], b=got[1], compiled=compiled)
+        camera = np.zeros(2)
+        if got is not None:
+            d, (b, gx, gy) = got
+            # along the axes the scene fixes (not a swaying tree line's u, a flat field's)
+            sd = self._shift_sd(fp - gain * b, gain * gx, gain * gy, still)
+            full = d * self.low_scale
+            camera = np.where(np.abs(full) >= SHIFT_SIGNIFICANCE * sd, full, 0.0)
+        return (float(align[0]), float(align[1])), (float(camera[0]), float(camera[1]))
+
+    def _shift_sd(self, r: np.ndarray, ju: np.ndarray, jv: np.ndarray, still: np.ndarray
+                  ) -> np.ndarray:
+        """Standard error (u, v) of a Lucas-Kanade shift, full-resolution px: the sandwich
+        covariance ``A^-1 (sum_t s_t s_t^T) A^-1`` of the least squares ``A delta = -sum j r``
+        (``A = sum j j^T`` over the points used, those ``still`` with ``|r|`` under the coarse
+        threshold; ``j = (ju, jv)``, the model's gain times its gradients, DN / coarse px; ``r``
+        the residuals at the shift, DN), with the scores ``j r`` summed per tile of a
+        :data:`SHIFT_TILES` x :data:`SHIFT_TILES` grid before their spread is taken: the
+        residuals of neighbouring points are not independent (a branch swaying, the margin
+        of something moving, an edge the registration misplaces move together)."""
+        use = still & (np.abs(r) < self.low_thr_y)
+        ju, jv, r = (x[use].astype(np.float64) for x in (ju, jv, r))
+        A = np.array([[np.sum(ju * ju), np.sum(ju * jv)], [np.sum(ju * jv), np.sum(jv * jv)]])
+        if not np.linalg.det(A) > 0:
+            return np.full(2, np.inf)
+        tiles = self._lk_tile[use]
+        n = SHIFT_TILES * SHIFT_TILES
+        scores = np.stack([np.bincount(tiles, ju * r, n), np.bincount(tiles, jv * r, n)], axis=1)
+        Ai = np.linalg.inv(A)
+        cov = Ai @ (scores.T @ scores) @ Ai
+        return np.sqrt(np.maximum(np.diag(cov), 0.0)) * self.low_scale
+
+    def _lk_steps(self, fp: np.ndarray, gain: float, still: np.ndarray, d: np.ndarray, *,
+                  b: tuple[np.ndarray, ...] | None = None, first: bool = False,
+                  deadband: float | None = None, compiled: bool = True
+                  ) -> tuple[np.ndarray, tuple[np.ndarray, ...]] | None:
+        """Up to :data:`LK_ITERATIONS` Lucas-Kanade steps of :meth:`_shift` from ``d`` (coarse
+        px) over the ``still`` points (and, each step, those within the coarse threshold of
+        the moved background): the shift and the background and its gradients at the points
+        moved by it, ``(b, gx, gy)``, or None where there is no texture to register on (or,
+        with a ``deadband`` in full-resolution px, where the shift falls under it after a
+        step: the frame is not registered).
+        ``b`` is the background at the points moved by ``d`` (None: the model's own, ``d``
+        zero); ``first`` takes the first step's products from the model."""
+        ys, xs = self._lk_points[:2]
+        b, gx, gy = self._lk_points[2:] if b is None else b
+        d = d.copy()
         for it in range(LK_ITERATIONS):
-            if it > 0:
-                r = fp - gain * b
+            r = fp - gain * b
             # float64 sums in numpy's own (pairwise, single-threaded) order: a threaded BLAS
             # dot product's rounding depends on the threads it gets, and the dead band is sharp
             if compiled:
                 saa, sac, scc, sar, scr = background_fast.lk_sums(still, gx, gy, r,
                                                                   np.float32(self.low_thr_y))
             else:
-                if it == 0:  # the points unmoved: all still ones, the model's products
+                if it == 0 and first:  # the points unmoved: all still ones, the model's products
                     ok = still
                     a, c, aa, ac, cc = (x[ok] for x in self._lk_first)
                     rv = r[ok].astype(np.float64)
@@ -433,17 +511,16 @@ class BackgroundModel:
                 sar, scr = np.sum(a * rv), np.sum(c * rv)
             A = gain * gain * np.array([[saa, sac], [sac, scc]])
             if not A[0, 0] > 0 or np.linalg.det(A) < 1e-6 * A[0, 0] * A[1, 1]:
-                return (0.0, 0.0)  # no texture to register on
+                return None
             step = -np.linalg.solve(A, gain * np.array([sar, scr]))
             d += step
-            if np.hypot(*d) * self.low_scale < deadband:
-                return (0.0, 0.0)
-            if np.hypot(*step) < 0.005:
-                break
+            if deadband is not None and np.hypot(*d) * self.low_scale < deadband:
+                return None
             # the background and its gradients at the points, moved: b(x - d)
             b, gx, gy = _at(self._lk3, xs - d[0], ys - d[1]).T
-        full = d * self.low_scale
-        return float(full[0]), float(full[1])
+            if np.hypot(*step) < 0.005:
+                break
+        return d, (b, gx, gy)
 
     def low_bounds(self, gain: float) -> tuple[np.ndarray, np.ndarray]:
         """Coarse luma background band scaled by the frame's gain (uint8, saturated)."""
@@ -476,6 +553,16 @@ def _gradients(img: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
             cv2.Sobel(img, cv2.CV_32F, 0, 1, ksize=3, scale=1.0 / 8))
 
 
+def _translated(img: np.ndarray, d: np.ndarray) -> np.ndarray:
+    """``img`` (coarse) moved by ``d`` coarse px: its value at ``x - d`` (bilinear, border
+    replicated; unmoved for a zero ``d``)."""
+    if not d.any():
+        return img
+    M = np.float32([[1, 0, d[0]], [0, 1, d[1]]])
+    return cv2.warpAffine(img, M, (img.shape[1], img.shape[0]), flags=cv2.INTER_LINEAR,
+                          borderMode=cv2.BORDER_REPLICATE)
+
+
 def _outside(img: np.ndarray, lo_t: np.ndarray, hi_t: np.ndarray) -> np.ndarray:
     """uint8 mask (0/1): ``img < lo_t`` or ``img > hi_t`` (saturating uint8 arithmetic)."""
     return cv2.compare(cv2.max(cv2.subtract(lo_t, img), cv2.subtract(img, hi_t)), 0,
@@ -490,13 +577,20 @@ class Foreground:
     gain : float
         Frame / background luma ratio applied to the background (1: none).
     shift : (float, float)
-        The frame's translation against the background, full-resolution px ((0, 0): none).
+        The frame's translation against the background, full-resolution px ((0, 0): none):
+        where the background is compared with the frame.
+    camera : (float, float)
+        The camera's: ``shift`` along the axes the scene fixes, 0 along the others
+        (:meth:`BackgroundModel._shift`); measured positions are moved back by it into the
+        background's image frame.
     """
 
     def __init__(self, bg: BackgroundModel, image: np.ndarray, chroma: np.ndarray | None,
-                 low: np.ndarray, gain: float, shift: tuple[float, float]) -> None:
+                 low: np.ndarray, gain: float, shift: tuple[float, float], *,
+                 camera: tuple[float, float] | None = None) -> None:
         self.bg, self.image, self.chroma, self.low = bg, image, chroma, low
         self.gain, self.shift = gain, shift
+        self.camera = shift if camera is None else camera
         self._mask: np.ndarray | None = None
         self._cache: dict[tuple[int, int, int, int], list[tuple[np.ndarray, np.ndarray]]] = {}
         self._fixed: dict[tuple[tuple[int, int, int, int], bool], tuple] = {}
@@ -542,11 +636,7 @@ class Foreground:
 
     def _moved(self, img: np.ndarray, scale: int) -> np.ndarray:
         """A coarse background image (``scale`` full px per pixel) moved by the frame's shift."""
-        if not self.registered:
-            return img
-        M = np.float32([[1, 0, self.shift[0] / scale], [0, 1, self.shift[1] / scale]])
-        return cv2.warpAffine(img, M, (img.shape[1], img.shape[0]), flags=cv2.INTER_LINEAR,
-                              borderMode=cv2.BORDER_REPLICATE)
+        return _translated(img, np.asarray(self.shift) / scale)
 
     def patch(self, box: tuple[int, int, int, int], *, sensitivity: float = 1.0,
               compiled: bool = True) -> Patch:
