@@ -48,7 +48,7 @@ from .candidates import BLUR_ALLOWANCE, box_around, coarse_candidates
 from .detect import Blob, measure_blobs
 from .motion import transition_ca
 from .release import MAX_ACCEL_LENGTHS, driven, flight_start, free_flight_start
-from .tracklets import drop_jumps, drop_stopped, flight_chain
+from .tracklets import drop_jumps, drop_stopped, extrapolated, flight_chain, link_tolerance
 
 GATE_CHI2 = 16.0  # 2-dof chi-square at p = 3.4e-4
 WIDE_GATE_CHI2 = 100.0  # locked: a lone blob of the disc's size and colour within 10 sigma
@@ -65,6 +65,12 @@ FALLBACK_SIZE_TOL = 0.25  # the same for the second looks (lower thresholds, col
 LOCKED_SENSITIVITY = 0.5  # threshold scale of the second look for a faint disc where expected
 FLYING_WINDOW = 2 * CONFIRM_HITS  # locked detections over which the lock must still fly
 BACKTRACK = 30  # search-mode frames kept to look back from a newly confirmed track
+DEEP_FRAMES = 64  # frames without a detection kept for a tracklet's deep look back (at 1080p
+# each frame's decoded planes are ~3.1 MB: ~200 MB per camera)
+DEEP_FIT = 24  # a tracklet's first detections its deep look back starts from
+COAST_S = 0.3  # s: the deep look back goes on without a blob this long until it finds one
+HELD_SHORT = 0.1  # |log(major / track's)|: a shorter disc ends the deep look back (the hand that
+# still holds it hides part of it)
 CHROMA_TOL = 24.0  # DN: a blob's chroma this far from the disc's learned chroma is not the disc
 KEY_DETECTIONS = 5  # detections whose median own colour is the colour key
 SEARCH_MISSES = 1  # frames a search hypothesis may go without a blob (the disc unmeasured)
@@ -360,6 +366,11 @@ class DiscAssociator:
         self._gap_start: tuple[int, float] | None = None
         self._budget = MAX_MEASURED
         self._recent: deque[tuple[int, float, Foreground]] = deque(maxlen=BACKTRACK)
+        # every frame without a detection, for the deep look back of the next tracklet, and the
+        # frames before the current tracklet's first detection it has still to look through
+        self._undetected: deque[tuple[int, float, Foreground]] = deque(maxlen=DEEP_FRAMES)
+        self._pending: list[tuple[int, float, Foreground]] = []
+        self._released = -1  # the first frame after a held disc a deep look back stopped at
         self._junk: deque[tuple[int, float, float, float]] = deque()  # (frame, u, v, radius)
         self._tracklet = 0
         self._stopped: set[int] = set()  # tracklets whose lock was dropped for not flying
@@ -373,6 +384,10 @@ class DiscAssociator:
             self._process_locked(index, t, fg)
         else:
             self._process_search(index, t, fg)
+        if not (self.result.detections and self.result.detections[-1].frame == index):
+            self._undetected.append((index, t, fg))
+        if self._pending and (self.locked is None or len(self.locked.dets) >= DEEP_FIT):
+            self._deep_look_back()  # enough of the tracklet to extrapolate, or its lock ended
         used = MAX_MEASURED - self._budget
         self.result.measured += used
         self.result.max_measured = max(self.result.max_measured, used)
@@ -448,35 +463,88 @@ class DiscAssociator:
                 return best
         return None
 
-    def _look_back(self, h: _Hypothesis) -> list[Detection]:
-        """Detections of a newly confirmed track in the frames before its first one, found by
-        following it backwards in time through the last :data:`BACKTRACK` frames (the disc
-        was there, but beside the thrower's hand or too faint for the whole-frame search).
-        Only blobs inside the gate are taken (no manoeuvre: the release, seen backwards, is
-        where the disc's motion ends and the hand's begins). Each looked-back frame has its
-        own measurement budget."""
-        first = h.dets[0]
-        rev = [Detection(d.frame, -d.t, d.blob) for d in reversed(h.dets)]
+    def _look_back(self, dets: list[Detection], frames, *, deep: bool = False,
+                   coast_s: float = 0.0) -> list[Detection]:
+        """Detections in the frames before ``dets[0]`` (a track's first detections, in frame
+        order), found by following them backwards in time through ``frames`` ((index, t,
+        Foreground), in time order): the disc was there, but beside the thrower's hand, in
+        front of the thrower or too faint for the whole-frame search. Only blobs inside the
+        gate are taken (no manoeuvre: the release, seen backwards, is where the disc's motion
+        ends and the hand's begins). The look ends after ``max_misses`` frames in a row
+        without a blob; with ``coast_s`` > 0 it goes on without one for up to ``coast_s`` (s)
+        before the first detection it finds (a person hid the disc). ``deep``: ``frames`` may
+        have holes (frames with detections of another tracklet, frames no longer kept): the
+        look ends at the first, and at a blob shorter than the track by more than
+        :data:`HELD_SHORT` (the disc partly hidden by the hand that still holds it: the
+        release, seen backwards). Each looked-back frame has its own measurement budget."""
+        first = dets[0]
+        rev = [Detection(d.frame, -d.t, d.blob) for d in reversed(dets)]
         back = _Hypothesis(rev[0], sigma_px=self.sigma_px, q_px=self.q_px)
         for d in rev[1:]:
             back.predict(d.t)
             back.accept(d)
         found: list[Detection] = []
-        for index, t, fg in reversed(self._recent):
+        expected = first.frame - 1
+        for index, t, fg in reversed(frames):
             if index >= first.frame:
                 continue
+            if deep:
+                if index != expected:
+                    break
+                expected -= 1
             back.predict(-t)
             self._budget = MAX_MEASURED
             blob = self._find(back, fg, manoeuvre=False)
             self.result.lookback_measured += MAX_MEASURED - self._budget
             if blob is None:
                 back.misses += 1
-                if back.misses >= self.max_misses:
+                coasting = not found and first.t - t <= coast_s
+                if back.misses >= self.max_misses and not coasting:
                     break
                 continue
+            if deep and math.log(blob.major / back.major) < -HELD_SHORT:
+                # shorter than the flying disc: part of it hidden by the hand that holds it
+                start = found[-1].frame if found else first.frame
+                self._released = max(self._released, start)
+                break
+            if back.misses >= self.max_misses:
+                # found after a coast: it must continue the track as a tracklet does
+                off = math.hypot(*(np.array([blob.u, blob.v]) - extrapolated(dets, t)))
+                if not off < link_tolerance(back.major, first.t - t):
+                    break
             back.accept(Detection(index, -t, blob))
             found.append(Detection(index, t, blob))
         return found[::-1]
+
+    def _deep_look_back(self) -> None:
+        """Follow the current tracklet backwards from its first :data:`DEEP_FIT` detections
+        through the frames without a detection before it (:data:`DEEP_FRAMES` at most, kept
+        since the tracklet before it), coasting over up to :data:`COAST_S` without a blob: a
+        camera facing the thrower sees the disc fly off in front of the thrower's body (part
+        of the thrower's foreground, never a search candidate) and a person may hide it after
+        that, so the search confirms it only later. The tracklet's gap before it is split
+        where the look finds the disc."""
+        frames, self._pending = self._pending, []
+        own = sorted((d for d in self.result.detections if d.tracklet == self._tracklet),
+                     key=lambda d: d.frame)
+        if not own or not frames:
+            return
+        budget = self._budget
+        # a coast extrapolates the tracklet no further than its own detections span
+        fit = own[:DEEP_FIT]
+        found = self._look_back(fit, frames, deep=True, coast_s=COAST_S)
+        self._budget = budget
+        if not found:
+            return
+        found = [replace(d, tracklet=self._tracklet) for d in found]
+        self.result.detections.extend(found)
+        ends = [(d.frame, d.t) for d in found + own[:1]]
+        at = next((i for i, g in enumerate(self.result.gaps) if g["to_frame"] == own[0].frame),
+                  len(self.result.gaps))
+        if at < len(self.result.gaps):
+            ends.insert(0, (self.result.gaps[at]["from_frame"], self.result.gaps[at]["from_t"]))
+        self.result.gaps[at:at + 1] = [self._gap(a, ta, b, tb) for (a, ta), (b, tb)
+                                       in zip(ends[:-1], ends[1:], strict=True) if b - a > 1]
 
     @staticmethod
     def _choose(h: _Hypothesis, blobs: list[Blob], *, manoeuvre: bool = True) -> Blob | None:
@@ -555,7 +623,7 @@ class DiscAssociator:
             h = max(confirmed, key=lambda h: h.score())
             self.locked, self.tentative = h, []
             used = MAX_MEASURED - self._budget
-            earlier = self._look_back(h)
+            earlier = self._look_back(h.dets, self._recent)
             self._budget = MAX_MEASURED - used
             self._recent.clear()
             self._tracklet += 1
@@ -563,18 +631,25 @@ class DiscAssociator:
             if self._gap_start is not None:
                 self._close_gap(dets[0].frame, dets[0].t)
             self.result.detections.extend(dets)
+            self._pending = [f for f in self._undetected if f[0] < dets[0].frame]
+            self._undetected.clear()
 
     def _close_gap(self, index: int, t: float) -> None:
         f0, t0 = self._gap_start
         if index - f0 > 1:
-            self.result.gaps.append({"camera": self.result.camera, "from_frame": int(f0),
-                                     "to_frame": int(index), "from_t": float(t0), "to_t": float(t),
-                                     "missing_frames": int(index - f0 - 1)})
+            self.result.gaps.append(self._gap(f0, t0, index, t))
         self._gap_start = None
+
+    def _gap(self, f0: int, t0: float, f1: int, t1: float) -> dict:
+        """A run of frames without the disc between detections in frames ``f0`` and ``f1``."""
+        return {"camera": self.result.camera, "from_frame": int(f0), "to_frame": int(f1),
+                "from_t": float(t0), "to_t": float(t1), "missing_frames": int(f1 - f0 - 1)}
 
     def finish(self) -> CameraTrack:
         """Close an open gap at the end of the clip, keep the flight's chain of tracklets
         without jumps off it (:mod:`tracking.tracklets`) and return the camera's track."""
+        if self._pending:
+            self._deep_look_back()
         if self._gap_start is not None and self._last_frame is not None:
             f0, t0 = self._gap_start
             f1, t1 = self._last_frame
@@ -598,6 +673,8 @@ class DiscAssociator:
             major = _median([d.blob.major for d in piece[k:]])
             if not driven(t[k:], uv[k:], major, accel_lengths=self.max_accel):
                 flights.append(piece[k:])
+        # the deep look back saw the disc still in the hand before this frame: no flight there
+        flights = [p for p in flights if p[-1].frame >= self._released]
         flights = drop_stopped(flights, [p[0].tracklet in self._stopped for p in flights])
         kept = drop_jumps(flight_chain(flights))
         self.result.dropped_tracklets = len(dets) - len(kept) - len(self.result.held)

@@ -49,7 +49,7 @@ def _uv(d: _Det) -> np.ndarray:
     return np.array([d.blob.u, d.blob.v])
 
 
-def _extrapolated(dets: Sequence[_Det], t: float) -> np.ndarray:
+def extrapolated(dets: Sequence[_Det], t: float) -> np.ndarray:
     """Position at time ``t`` (s) of a polynomial in time fitted to ``dets`` (a line below 6
     detections, a quadratic from 6; the last position for one), px."""
     uv = np.array([_uv(d) for d in dets])
@@ -60,17 +60,22 @@ def _extrapolated(dets: Sequence[_Det], t: float) -> np.ndarray:
     return np.array([np.polyval(coef[:, k], t - dets[-1].t) for k in range(2)])
 
 
+def link_tolerance(major: float, gap: float) -> float:
+    """How far (px) a tracklet's end extrapolated over ``gap`` (s) may miss the detection it
+    continues to, for a disc ``major`` px long (see the module)."""
+    major = major if math.isfinite(major) else 10.0
+    return 3.0 + LINK_MAJORS * major + 0.5 * UNMODELLED_ACCEL_LENGTHS * major * gap**2
+
+
 def links(a: Sequence[_Det], b: Sequence[_Det]) -> bool:
     """Whether tracklet ``b`` (later) continues tracklet ``a``'s motion (see the module)."""
     gap = b[0].t - a[-1].t
     if not 0.0 < gap <= MAX_GAP_S:
         return False
     majors = [d.blob.major for d in list(a[-FIT_LAST:]) + list(b[:FIT_LAST])]
-    major = float(np.median(majors))
-    major = major if math.isfinite(major) else 10.0
-    tol = 3.0 + LINK_MAJORS * major + 0.5 * UNMODELLED_ACCEL_LENGTHS * major * gap**2
-    forward = np.hypot(*(_uv(b[0]) - _extrapolated(a[-FIT_LAST:], b[0].t)))
-    backward = np.hypot(*(_uv(a[-1]) - _extrapolated(b[:FIT_LAST], a[-1].t)))
+    tol = link_tolerance(float(np.median(majors)), gap)
+    forward = np.hypot(*(_uv(b[0]) - extrapolated(a[-FIT_LAST:], b[0].t)))
+    backward = np.hypot(*(_uv(a[-1]) - extrapolated(b[:FIT_LAST], a[-1].t)))
     return bool(min(forward, backward) < tol)
 
 
