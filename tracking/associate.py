@@ -485,6 +485,7 @@ class DiscAssociator:
             back.accept(d)
         found: list[Detection] = []
         expected = first.frame - 1
+        held_from = None  # the first frame after a shorter disc just before a detection
         for index, t, fg in reversed(frames):
             if index >= first.frame:
                 continue
@@ -496,22 +497,27 @@ class DiscAssociator:
             self._budget = MAX_MEASURED
             blob = self._find(back, fg, manoeuvre=False)
             self.result.lookback_measured += MAX_MEASURED - self._budget
+            if deep and blob is not None:
+                short = math.log(blob.major / back.major) < -HELD_SHORT
+                if short and held_from is not None:
+                    # two frames in a row before a detection shorter than the flying disc:
+                    # part of it hidden by the hand that holds it (the release, seen backwards)
+                    self._released = max(self._released, held_from)
+                    break
+                held_from = found[-1].frame if short and found and back.misses == 0 else None
+                # after a coast only the whole disc, continuing the track as a tracklet does
+                off = math.hypot(*(np.array([blob.u, blob.v]) - extrapolated(dets, t)))
+                if short or (back.misses >= self.max_misses
+                             and not off < link_tolerance(back.major, first.t - t)):
+                    blob = None
+            elif deep:
+                held_from = None
             if blob is None:
                 back.misses += 1
                 coasting = not found and first.t - t <= coast_s
                 if back.misses >= self.max_misses and not coasting:
                     break
                 continue
-            if deep and math.log(blob.major / back.major) < -HELD_SHORT:
-                # shorter than the flying disc: part of it hidden by the hand that holds it
-                start = found[-1].frame if found else first.frame
-                self._released = max(self._released, start)
-                break
-            if back.misses >= self.max_misses:
-                # found after a coast: it must continue the track as a tracklet does
-                off = math.hypot(*(np.array([blob.u, blob.v]) - extrapolated(dets, t)))
-                if not off < link_tolerance(back.major, first.t - t):
-                    break
             back.accept(Detection(index, -t, blob))
             found.append(Detection(index, t, blob))
         return found[::-1]
