@@ -154,3 +154,36 @@ def test_a_stretch_seen_by_one_camera_is_warned(clip):
             longest = max(longest, t - start)
     print(name, "longest single-view stretch", longest, "s")
     assert ("track_single_view" in codes) == (longest > SINGLE_VIEW_MAX_S), (longest, codes)
+
+
+def test_a_camera_facing_the_thrower_follows_the_disc_back_to_the_release(tmp_path):
+    """The stereo rig's cam1 (720p, seed 5) faces the thrower: the disc flies off in front of
+    the thrower's body (part of the thrower's foreground, never a search candidate) and a
+    person then hides it (frames 56-75), so the search confirms it only after that. The
+    tracklet's deep look back (``associate.DEEP_FRAMES``) coasts back over the person and
+    follows the disc through the frames in front of the thrower to the release: most of
+    frames 36-55 are found, none off the disc or in the hand (without it: none of 36-55, free
+    flight from frame 76)."""
+    from dynamics import DEFAULT_DISC
+    from tracking import Rig
+    from tracking.detect_video import detect_video
+
+    cam = stereo_rig(resolution=(1280, 720), height=1.2).cameras[1]
+    render_throw(REFERENCE_THROW, Rig((cam,)), tmp_path, duration=0.5, scene="field", seed=5,
+                 write_rrd=False, field=FieldScene(hold=HOLD))
+    with (tmp_path / "truth.csv").open() as fh:
+        T = {int(r["frame"]): r for r in csv.DictReader(fh)}
+    ct, _ = detect_video(tmp_path / "cam1.mp4", name=cam.name, camera=cam,
+                         diameter=DEFAULT_DISC.diameter)
+    release = min(f for f, r in T.items() if r["held"] == "0")
+    hidden = [f for f, r in T.items() if r["held"] == "0" and float(r["occluded"]) >= 0.05]
+    for d in ct.detections:
+        r = T[d.frame]
+        err = np.hypot(d.blob.u - (float(r["u"]) - float(r["jitter_u"])),
+                       d.blob.v - (float(r["v"]) - float(r["jitter_v"])))
+        assert err < max(3.0, 0.5 * float(r["major"])), (d.frame, err)
+        assert r["held"] == "0", d.frame
+    before = {d.frame for d in ct.detections if release <= d.frame < min(hidden)}
+    print("found before the person hides it", sorted(before), "hidden", min(hidden), max(hidden))
+    assert len(before) >= 0.8 * (min(hidden) - release), sorted(before)
+    assert ct.free_flight is not None and release <= ct.free_flight.frame <= release + 2

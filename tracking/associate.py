@@ -430,15 +430,17 @@ class DiscAssociator:
             self.locked = None  # lost; gap stays open until re-acquisition or end
             self.tentative = []
 
-    def _find(self, h: _Hypothesis, fg: Foreground, *, manoeuvre: bool = True) -> Blob | None:
+    def _find(self, h: _Hypothesis, fg: Foreground, *, manoeuvre: bool = True,
+              near: tuple[float, float, float] | None = None) -> Blob | None:
         """The disc near a followed hypothesis' prediction (after ``h.predict``), or None.
 
-        Measured at full resolution in a region of interest around the prediction, for the
-        track's own size (a person the disc passes is not measured), with blobs that are not
+        Measured at full resolution in a region of interest around the prediction (or within
+        ``near = (u, v, radius)``, px, where that is all that may be taken), for the track's
+        own size (a person the disc passes is not measured), with blobs that are not
         ellipse-like split by contrast class (the disc touching the thrower's hand).
         """
-        u, v = h.kf.x[:2]
-        half = h.gate_radius() + 0.75 * h.major + 6.0
+        u, v, radius = near or (*h.kf.x[:2], h.gate_radius())
+        half = radius + 0.75 * h.major + 6.0
         ref = h.major
         size = (ref * math.exp(-SIZE_TOL), ref * math.exp(SIZE_TOL)) if math.isfinite(ref) else None
         key = h.chroma()
@@ -495,7 +497,12 @@ class DiscAssociator:
                 expected -= 1
             back.predict(-t)
             self._budget = MAX_MEASURED
-            blob = self._find(back, fg, manoeuvre=False)
+            # after a coast only the whole disc within the tracklets' link tolerance of the
+            # tracklet's quadratic extrapolated back is taken: only there is it looked for
+            coasted = deep and back.misses >= self.max_misses
+            near = ((*extrapolated(dets, t), link_tolerance(back.major, first.t - t))
+                    if coasted else None)
+            blob = self._find(back, fg, manoeuvre=False, near=near)
             self.result.lookback_measured += MAX_MEASURED - self._budget
             if deep and blob is not None:
                 short = math.log(blob.major / back.major) < -HELD_SHORT
@@ -505,10 +512,7 @@ class DiscAssociator:
                     self._released = max(self._released, held_from)
                     break
                 held_from = found[-1].frame if short and found and back.misses == 0 else None
-                # after a coast only the whole disc, continuing the track as a tracklet does
-                off = math.hypot(*(np.array([blob.u, blob.v]) - extrapolated(dets, t)))
-                if short or (back.misses >= self.max_misses
-                             and not off < link_tolerance(back.major, first.t - t)):
+                if short or (coasted and not math.hypot(blob.u - near[0], blob.v - near[1]) < near[2]):
                     blob = None
             elif deep:
                 held_from = None
