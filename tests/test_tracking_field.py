@@ -37,7 +37,7 @@ CLIPS = {  # name: (rig maker, resolution, seed)
     "mono1080": (single_rig, (1920, 1080), 5),
 }
 HOLD = 0.3  # s of the clip in the thrower's hand (the swing)
-RATE_FLOOR = 0.7  # measured 0.81-0.95 per camera (docs/detection.md)
+RATE_FLOOR = 0.7  # measured 0.81-1.00 per camera (docs/detection.md)
 
 
 @pytest.fixture(scope="module", params=list(CLIPS))

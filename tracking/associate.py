@@ -17,7 +17,12 @@ shadow.
 
 On confirmation the track is followed backwards through the last :data:`BACKTRACK`
 frames of the search (the disc beside the thrower's hand right after release, or too faint
-for the whole-frame search, is found where the track says it was).
+for the whole-frame search, is found where the track says it was). Once the lock has
+:data:`DEEP_FIT` detections (or ends), the tracklet is followed backwards again from them,
+through the frames without a detection before it (:data:`DEEP_FRAMES` kept), coasting over a
+person who hid the disc for up to :data:`COAST_S`, and ending at the held disc: the deep
+look back (a camera facing the thrower sees the disc fly off in front of the thrower's
+body, where the search never confirms it).
 
 Locked mode: detection runs at full resolution only in a region of interest around the
 prediction; a blob is accepted if its Mahalanobis distance ``d^2 = r^T S^-1 r`` is inside the
@@ -69,8 +74,8 @@ DEEP_FRAMES = 64  # frames without a detection kept for a tracklet's deep look b
 # each frame's decoded planes are ~3.1 MB: ~200 MB per camera)
 DEEP_FIT = 24  # a tracklet's first detections its deep look back starts from
 COAST_S = 0.3  # s: the deep look back goes on without a blob this long until it finds one
-HELD_SHORT = 0.1  # |log(major / track's)|: a shorter disc ends the deep look back (the hand that
-# still holds it hides part of it)
+HELD_SHORT = 0.1  # -log(major / track's): a disc this much shorter is not taken by the deep look
+# back, and two in a row end it (the hand that still holds the disc hides part of it)
 CHROMA_TOL = 24.0  # DN: a blob's chroma this far from the disc's learned chroma is not the disc
 KEY_DETECTIONS = 5  # detections whose median own colour is the colour key
 SEARCH_MISSES = 1  # frames a search hypothesis may go without a blob (the disc unmeasured)
@@ -474,11 +479,15 @@ class DiscAssociator:
         gate are taken (no manoeuvre: the release, seen backwards, is where the disc's motion
         ends and the hand's begins). The look ends after ``max_misses`` frames in a row
         without a blob; with ``coast_s`` > 0 it goes on without one for up to ``coast_s`` (s)
-        before the first detection it finds (a person hid the disc). ``deep``: ``frames`` may
-        have holes (frames with detections of another tracklet, frames no longer kept): the
-        look ends at the first, and at a blob shorter than the track by more than
-        :data:`HELD_SHORT` (the disc partly hidden by the hand that still holds it: the
-        release, seen backwards). Each looked-back frame has its own measurement budget."""
+        before the first detection it finds (a person hid the disc). ``deep`` (the deep look
+        back): ``frames`` may have holes (frames with detections of another tracklet, frames
+        no longer kept), and the look ends at the first; a blob shorter than the track by more
+        than :data:`HELD_SHORT` is not taken, and two in a row right before a detection end
+        the look (the disc partly hidden by the hand that still holds it: the release, seen
+        backwards; ``_released`` keeps the frame after them); after ``max_misses`` misses the
+        disc is looked for only within :func:`tracking.tracklets.link_tolerance` of ``dets``'
+        polynomial extrapolated back (:func:`tracking.tracklets.extrapolated`). Each
+        looked-back frame has its own measurement budget."""
         first = dets[0]
         rev = [Detection(d.frame, -d.t, d.blob) for d in reversed(dets)]
         back = _Hypothesis(rev[0], sigma_px=self.sigma_px, q_px=self.q_px)
@@ -540,7 +549,6 @@ class DiscAssociator:
         if not own or not frames:
             return
         budget = self._budget
-        # a coast extrapolates the tracklet no further than its own detections span
         fit = own[:DEEP_FIT]
         found = self._look_back(fit, frames, deep=True, coast_s=COAST_S)
         self._budget = budget
