@@ -440,7 +440,8 @@ class DiscAssociator:
         """The disc near a followed hypothesis' prediction (after ``h.predict``), or None.
 
         Measured at full resolution in a region of interest around the prediction (or within
-        ``near = (u, v, radius)``, px, where that is all that may be taken), for the track's
+        ``near = (u, v, radius)``, px, where that is all that may be taken: then only with the
+        full thresholds and with the key, as the whole disc after a coast is), for the track's
         own size (a person the disc passes is not measured), with blobs that are not
         ellipse-like split by contrast class (the disc touching the thrower's hand).
         """
@@ -453,6 +454,8 @@ class DiscAssociator:
         if key:
             passes.append((LOCKED_SENSITIVITY, key, 0))
             passes.append((LOCKED_SENSITIVITY, key, KEY_BRIDGE_PX))
+        if near is not None:  # after a coast the whole disc: no look at half thresholds or bridged
+            passes = passes[::2]
         for n, (sensitivity, k, bridge) in enumerate(passes):
             # a faint disc (its contrast near the threshold) is looked for again with lower
             # thresholds: in the small region where it is expected, a few false pixels are
