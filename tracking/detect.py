@@ -45,6 +45,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from . import detect_fast
 from .background import Foreground, Patch
 
 
@@ -122,7 +123,8 @@ class Blob:
 def measure_blobs(fg: Foreground, box: tuple[int, int, int, int], *, min_major: float = 3.0,
                   max_major: float = 1e9, max_blobs: int | None = None,
                   sensitivity: float = 1.0, split: bool = False,
-                  key: tuple[float, float, float] | None = None, bridge: int = 0) -> list[Blob]:
+                  key: tuple[float, float, float] | None = None, bridge: int = 0,
+                  compiled: bool = True) -> list[Blob]:
     """Find and measure the ellipse-like blobs inside a full-resolution box.
 
     Parameters
@@ -214,7 +216,7 @@ def measure_blobs(fg: Foreground, box: tuple[int, int, int, int], *, min_major: 
     for _, c, solidity, use_colour in shapes[:max_blobs]:
         blob = _moments(diff if use_colour or cover is not None else diff[..., :1], patch.frame, c, x0, y0,
                         key=key if cover is not None else None, thr_y=sensitivity * fg.bg.thr_y,
-                        thr_c=sensitivity * fg.bg.thr_c)
+                        thr_c=sensitivity * fg.bg.thr_c, compiled=compiled)
         if blob is None:
             continue
         blob["u"] -= du
@@ -364,7 +366,7 @@ def _shape(c: np.ndarray, min_major: float, max_major: float) -> tuple[float, fl
 
 def _moments(diff: np.ndarray, frame: np.ndarray, contour: np.ndarray, x0: int, y0: int,
              *, key: tuple[float, float, float, float] | None = None, thr_y: float = 0.0,
-             thr_c: float = 0.0) -> dict | None:
+             thr_c: float = 0.0, compiled: bool = True) -> dict | None:
     """Coverage-weighted centroid and second moments of one blob (see the module docstring).
 
     The centroid, area and axes come from :func:`_local_coverage` (1 on the blob's core, the
@@ -378,7 +380,9 @@ def _moments(diff: np.ndarray, frame: np.ndarray, contour: np.ndarray, x0: int, 
     frame's own values in the same channels (the blob's mean ``colour``). With ``key`` (the
     disc's colour, :func:`mix_coverage`) the coverage in the rim zone is the key's over what
     is behind each pixel (:func:`_local_background`, thresholds ``thr_y``, ``thr_c`` DN), and
-    nothing else: a hand or a shirt touching the disc does not weigh in.
+    nothing else: a hand or a shirt touching the disc does not weigh in. ``compiled`` computes
+    the two coverages in one pass (:func:`tracking.detect_fast.coverages`, equal to the numpy
+    reference's to the bit).
     """
     # the work is done in the blob's own box (its rim zone reaches 3 px past the outline): its
     # cost follows the blob, not the region searched; the moments are taken over the whole
@@ -408,8 +412,13 @@ def _moments(diff: np.ndarray, frame: np.ndarray, contour: np.ndarray, x0: int, 
                              thr_y=thr_y)
         alpha[zone] = cover[zone]
     elif int(core.sum()) >= 3:
-        alpha = _local_coverage(diff, filled, core, zone)
-        linear = _linear_coverage(diff, frame, filled, core, zone)
+        labels = _nearest_core(core)
+        if compiled:
+            alpha, linear = detect_fast.coverages(diff, frame, filled, core, zone, labels,
+                                                  np.float32(LUMA_REF_DN), np.float32(ALPHA_MAX))
+        else:
+            alpha = _local_coverage(diff, filled, core, zone, labels)
+            linear = _linear_coverage(diff, frame, filled, core, zone)
     else:  # a blob too thin for a core (edge-on, far): contrast of its strongest pixel
         d_in = diff[inside]
         c = d_in[int(np.argmax(np.abs(d_in[:, 0])))]
@@ -455,16 +464,22 @@ def _moments(diff: np.ndarray, frame: np.ndarray, contour: np.ndarray, x0: int, 
             "key_colour": key_colour}
 
 
+def _nearest_core(core: np.ndarray) -> np.ndarray:
+    """Each pixel's nearest pixel of the ``core`` mask, (h, w) int32: label ``k`` is the
+    ``k``-th core pixel in row-major order (OpenCV's labelled distance transform)."""
+    return cv2.distanceTransformWithLabels((core == 0).astype(np.uint8), cv2.DIST_L2, 5,
+                                           labelType=cv2.DIST_LABEL_PIXEL)[1]
+
+
 def _local_coverage(diff: np.ndarray, filled: np.ndarray, core: np.ndarray,
-                    zone: np.ndarray) -> np.ndarray:
+                    zone: np.ndarray, labels: np.ndarray) -> np.ndarray:
     """Coverage (h, w) of a blob with a core: 1 on the ``core``; in the rest of the ``zone``
-    ``d(p) / d(q)`` with ``q`` the nearest core pixel (luma where ``|d_Y(q)| > 8`` DN, else
-    the colour vector's projection; where neither has contrast, the ``filled`` mask). The
-    centroid's: a disc of several colours, or with holes or a print, has its core whole."""
+    ``d(p) / d(q)`` with ``q`` the nearest core pixel (``labels``, :func:`_nearest_core`;
+    luma where ``|d_Y(q)| > 8`` DN, else the colour vector's projection; where neither has
+    contrast, the ``filled`` mask). The centroid's: a disc of several colours, or with holes
+    or a print, has its core whole."""
     dy = diff[..., 0]
     alpha = np.zeros(dy.shape, np.float32)
-    _, labels = cv2.distanceTransformWithLabels((core == 0).astype(np.uint8), cv2.DIST_L2, 5,
-                                                labelType=cv2.DIST_LABEL_PIXEL)
     idx = np.clip(labels - 1, 0, None)  # label k <-> k-th core pixel in row-major order
     ring = zone & (core == 0)
     ref = dy[core > 0][idx]
