@@ -119,13 +119,14 @@ def box_masks(img, y, u, us, v, vs, slack, t, g, tc, tc_half, shadow, devs):
 
 @nb.njit(cache=True)
 def _block_sum(a, start, n):
-    """numpy's pairwise sum of at most 128 values: 8 accumulators, then the rest in turn."""
+    """numpy's pairwise sum of at most 128 values: 8 accumulators, then the rest in turn (in
+    ``a``'s float type, as numpy adds)."""
     if n < 8:
-        res = 0.0
+        res = np.zeros(1, a.dtype)[0]
         for i in range(n):
             res += a[start + i]
         return res
-    r = np.empty(8)
+    r = np.empty(8, a.dtype)
     for j in range(8):
         r[j] = a[start + j]
     i = 8
@@ -142,14 +143,14 @@ def _block_sum(a, start, n):
 
 @nb.njit(cache=True)
 def pairwise_sum(a, start, n):
-    """``numpy.sum`` of ``a[start:start + n]`` (float64, contiguous) in numpy's own order
+    """``numpy.sum`` of ``a[start:start + n]`` (float64 or float32, contiguous) in numpy's own order
     (numpy's ``pairwise_sum``): halves (the first a multiple of 8 long) summed apart down to
     blocks of at most 128 values, :func:`_block_sum`. The recursion runs on an explicit
     stack (numba's cache does not keep recursive functions)."""
     if n <= 128:
         return _block_sum(a, start, n)
     todo = np.empty((128, 3), np.int64)  # (start, length, 1: add the two values on top)
-    vals = np.empty(128)
+    vals = np.empty(128, a.dtype)
     top, nv = 1, 0
     todo[0, 0], todo[0, 1], todo[0, 2] = start, n, 0
     while top > 0:

@@ -45,7 +45,6 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from . import detect_fast
 from .background import Foreground, Patch
 
 
@@ -228,7 +227,9 @@ def measure_blobs(fg: Foreground, box: tuple[int, int, int, int], *, min_major: 
             region = np.zeros((bh, bw), np.uint8)
             cv2.drawContours(region, [c], -1, 1, thickness=-1, offset=(-bx, -by))
             inside, cut = region > 0, np.s_[by:by + bh, bx:bx + bw]
-            blob["key_colour"] = _key_colour(diff[cut][inside], patch.frame[cut][inside])
+            own = (_fast().key_colour(diff[cut], patch.frame[cut], inside) if compiled
+                   else _key_colour(diff[cut][inside], patch.frame[cut][inside]))
+            blob["key_colour"] = tuple(float(x) for x in own)
         touches = bool(bx + x0 <= 1 or by + y0 <= 1 or bx + x0 + bw >= w - 1 or by + y0 + bh >= h - 1)
         bridged = plain is not closed[1] and _joins_pieces(plain, c, bx, by, bw, bh)
         beside = cover is not None and _ring_foreground(diff, c, sensitivity * fg.bg.thr_c) > KEY_BESIDE
@@ -237,14 +238,22 @@ def measure_blobs(fg: Foreground, box: tuple[int, int, int, int], *, min_major: 
     return out
 
 
-def _key_colour(d_in: np.ndarray, f_in: np.ndarray) -> tuple[float, ...]:
-    """A blob's own colour (Y, U, V, DN): the mean frame value of its most coloured quarter of
+def _fast():
+    """:mod:`tracking.detect_fast`, imported on first use: its kernels have fixed signatures and
+    compile (or load from numba's cache) on import, which ``import tracking`` should not pay."""
+    from . import detect_fast
+
+    return detect_fast
+
+
+def _key_colour(d_in: np.ndarray, f_in: np.ndarray) -> np.ndarray:
+    """A blob's own colour (Y, U, V, DN, (3,) float32): the mean frame value of its most coloured quarter of
     pixels (``d_in``, ``f_in``: the differences from the background and the frame values of
     its pixels, one row each; a thin disc's edge samples mix its colour with the
-    background's)."""
+    background's; :func:`tracking.detect_fast.key_colour` is the compiled path)."""
     cc = np.einsum("ij,ij->i", d_in[:, 1:], d_in[:, 1:])
     top = cc >= np.quantile(cc, 0.75)
-    return tuple(float(x) for x in f_in[top].mean(axis=0))
+    return f_in[top].mean(axis=0)
 
 
 def _joins_pieces(plain: np.ndarray, contour: np.ndarray, bx: int, by: int, bw: int, bh: int) -> bool:
@@ -414,8 +423,8 @@ def _moments(diff: np.ndarray, frame: np.ndarray, contour: np.ndarray, x0: int, 
     elif int(core.sum()) >= 3:
         labels = _nearest_core(core)
         if compiled:
-            alpha, linear = detect_fast.coverages(diff, frame, filled, core, zone, labels,
-                                                  np.float32(LUMA_REF_DN), np.float32(ALPHA_MAX))
+            alpha, linear = _fast().coverages(diff, frame, filled, core, zone, labels,
+                                              np.float32(LUMA_REF_DN), np.float32(ALPHA_MAX))
         else:
             alpha = _local_coverage(diff, filled, core, zone, labels)
             linear = _linear_coverage(diff, frame, filled, core, zone)
@@ -454,14 +463,18 @@ def _moments(diff: np.ndarray, frame: np.ndarray, contour: np.ndarray, x0: int, 
         # under-weighted. Its extent is taken from the outline instead.
         muu, muv, mvv = luu, luv, lvv = suu, suv, svv
     major, minor, angle = axes_from_moments(muu, muv, mvv)
-    d_in = diff[inside]
-    contrast = float(np.mean(np.sqrt(np.einsum("ij,ij->i", d_in, d_in))))
-    key_colour = _key_colour(d_in, frame[inside]) if diff.shape[2] > 1 else ()
+    if compiled:
+        contrast, colour, key_colour = _fast().blob_colours(diff, frame, inside)
+    else:
+        d_in = diff[inside]
+        contrast = np.mean(np.sqrt(np.einsum("ij,ij->i", d_in, d_in)))
+        colour = frame[inside].mean(axis=0)
+        key_colour = _key_colour(d_in, frame[inside]) if diff.shape[2] > 1 else ()
     return {"u": cu + x0, "v": cv + y0, "major": major, "minor": minor, "angle": angle,
             "m_uu": luu, "m_uv": luv, "m_vv": lvv, "area": float(m["m00"]),
             "size": axes_from_moments(suu, suv, svv)[0], "s_uu": suu, "s_uv": suv, "s_vv": svv,
-            "contrast": contrast, "colour": tuple(float(x) for x in frame[inside].mean(axis=0)),
-            "key_colour": key_colour}
+            "contrast": float(contrast), "colour": tuple(float(x) for x in colour),
+            "key_colour": tuple(float(x) for x in key_colour)}
 
 
 def _nearest_core(core: np.ndarray) -> np.ndarray:

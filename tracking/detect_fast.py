@@ -21,6 +21,16 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
+from .background_fast import pairwise_sum
+
+# the kernels' one signature each: any layout converts to 'A', a writable array to a read-only
+# one, so that a first run compiles each kernel once (a box's views are 'A' or 'C')
+_F3 = nb.types.Array(nb.float32, 3, "A", readonly=True)
+_U2 = nb.types.Array(nb.uint8, 2, "A", readonly=True)
+_B2 = nb.types.Array(nb.bool_, 2, "A", readonly=True)
+_I2 = nb.types.Array(nb.int32, 2, "A", readonly=True)
+_F1 = nb.float32[::1]
+
 
 @nb.njit(cache=True)
 def _dot(a, b, i, j, nc):
@@ -44,16 +54,39 @@ def _projected(d, ref, i, j, nc, fallback, ref_dn, hi):
 
 
 @nb.njit(cache=True)
+def _sorted(x):
+    """A sorted copy of a float vector (Shell's sort, gaps 3k + 1: a few lines to compile;
+    the values, not their order of equal ones, are what is read)."""
+    s = x.copy()
+    n = s.shape[0]
+    gap = 1
+    while gap < n // 3:
+        gap = 3 * gap + 1
+    while gap > 0:
+        for i in range(gap, n):
+            v = s[i]
+            j = i
+            while j >= gap and s[j - gap] > v:
+                s[j] = s[j - gap]
+                j -= gap
+            s[j] = v
+        gap //= 3
+    return s
+
+
+@nb.njit(cache=True)
 def _median(x):
     """``np.median`` of a float32 vector: its middle value, or the float32 mean of the two."""
-    s = np.sort(x)
+    s = _sorted(x)
     n = s.shape[0]
     if n % 2 == 1:
         return s[n // 2]
     return (s[n // 2 - 1] + s[n // 2]) / np.float32(2.0)
 
 
-@nb.njit(cache=True)
+@nb.njit(nb.types.Tuple((nb.float32[:, ::1], nb.float32[:, ::1]))(_F3, _F3, _U2, _U2, _B2, _I2,
+                                                                    nb.float32, nb.float32),
+         cache=True)
 def coverages(diff, frame, filled, core, zone, labels, ref_dn, alpha_max):
     """A blob's two coverages, :func:`tracking.detect._local_coverage`'s and
     :func:`tracking.detect._linear_coverage`'s, to the bit.
@@ -146,3 +179,111 @@ def coverages(diff, frame, filled, core, zone, labels, ref_dn, alpha_max):
     for k in range(n):
         alpha[ci[k], cj[k]] = one
     return alpha, linear
+
+
+@nb.njit(cache=True)
+def _mean(a):
+    """``np.mean`` of a float32 vector: numpy's pairwise float32 sum, divided in float64 by the
+    count (an integer scalar promotes the division) and rounded to float32."""
+    return np.float32(np.float64(pairwise_sum(a, 0, a.shape[0])) / a.shape[0])
+
+
+@nb.njit(cache=True)
+def _column_means(x):
+    """``x.mean(axis=0)`` of an (n, c) float32 array: each column's float32 sum row by row
+    (numpy reduces the outer axis in turn), divided in float64 by ``n``, rounded to float32."""
+    n, c = x.shape
+    s = np.zeros(c, np.float32)
+    for i in range(n):
+        for k in range(c):
+            s[k] += x[i, k]
+    out = np.empty(c, np.float32)
+    for k in range(c):
+        out[k] = np.float32(np.float64(s[k]) / n)
+    return out
+
+
+@nb.njit(cache=True)
+def _gather(img, inside):
+    """``img[inside]``: the (h, w, c) image's pixels where ``inside``, row-major, (n, c)."""
+    h, w, c = img.shape
+    n = 0
+    for i in range(h):
+        for j in range(w):
+            n += inside[i, j]
+    out = np.empty((n, c), img.dtype)
+    k = 0
+    for i in range(h):
+        for j in range(w):
+            if inside[i, j]:
+                out[k] = img[i, j]
+                k += 1
+    return out
+
+
+@nb.njit(_F1(_F3, _F3, _B2), cache=True)
+def key_colour(diff, frame, inside):
+    """:func:`tracking.detect._key_colour` of the pixels ``inside`` (bool (h, w)) of a box's
+    ``diff`` and ``frame`` ((h, w, 3) float32, DN): the mean frame (Y, U, V) of the pixels
+    whose chroma difference's squared length ``cc`` reaches its 0.75 quantile (``np.quantile``'s
+    linear interpolation, in its float32 arithmetic), (3,) float32."""
+    d, f = _gather(diff, inside), _gather(frame, inside)
+    n = d.shape[0]
+    cc = np.empty(n, np.float32)
+    for k in range(n):
+        cc[k] = d[k, 1] * d[k, 1] + d[k, 2] * d[k, 2]
+    s = _sorted(cc)
+    virtual = 0.75 * (n - 1)
+    lo = int(np.floor(virtual))
+    gamma = virtual - lo
+    a, b = s[lo], s[min(lo + 1, n - 1)]
+    step = b - a
+    if gamma >= 0.5:
+        q = b - step * np.float32(1.0 - gamma)
+    else:
+        q = a + step * np.float32(gamma)
+    m = 0
+    for k in range(n):
+        m += cc[k] >= q
+    top = np.empty((m, f.shape[1]), np.float32)
+    m = 0
+    for k in range(n):
+        if cc[k] >= q:
+            top[m] = f[k]
+            m += 1
+    return _column_means(top)
+
+
+@nb.njit(nb.types.Tuple((nb.float32, _F1, _F1))(_F3, _F3, _B2), cache=True)
+def blob_colours(diff, frame, inside):
+    """A blob's contrast, mean colour and key colour (:func:`tracking.detect._moments`'s).
+
+    Parameters
+    ----------
+    diff : (h, w, C) float32
+        Difference from the background (C = 1: luma only, or 3), DN.
+    frame : (h, w, F) float32
+        The frame's values (F >= C channels), DN.
+    inside : (h, w) bool
+        The blob's pixels (its filled outline).
+
+    Returns
+    -------
+    contrast : float32
+        Mean length of the difference vector over the blob, DN.
+    colour : (F,) float32
+        The frame's mean over the blob per channel, DN.
+    key : (3,) or (0,) float32
+        :func:`key_colour` (C = 3), else empty.
+    """
+    d = _gather(diff, inside)
+    n, nc = d.shape
+    lengths = np.empty(n, np.float32)
+    for k in range(n):
+        s = np.float32(0.0)
+        for c in range(nc):
+            s += d[k, c] * d[k, c]
+        lengths[k] = np.sqrt(s)
+    colour = _column_means(_gather(frame, inside))
+    key = key_colour(diff, frame, inside) if nc > 1 else np.empty(0, np.float32)
+    return _mean(lengths), colour, key
