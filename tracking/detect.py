@@ -39,6 +39,7 @@ Pixel convention: OpenCV, pixel ``(u, v)`` is the centre of column ``u``, row ``
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -238,6 +239,7 @@ def measure_blobs(fg: Foreground, box: tuple[int, int, int, int], *, min_major: 
     return out
 
 
+@functools.cache
 def _fast():
     """:mod:`tracking.detect_fast`, imported on first use: its kernels have fixed signatures and
     compile (or load from numba's cache) on import, which ``import tracking`` should not pay."""
