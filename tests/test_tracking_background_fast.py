@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from tracking.background import BackgroundModel
-from tracking.background_fast import pairwise_sum
+from tracking.background_fast import median, pairwise_sum, select
 from tracking.candidates import components
 
 H, W = 96, 128
@@ -28,6 +28,22 @@ def test_pairwise_sum_is_numpys_sum():
     for x in a:
         run += x
     assert np.sum(a) != run
+
+
+def test_median_and_select_are_numpys_order_statistics():
+    # np.median's value (the mean of the two middle values in the array's float type) and
+    # np.partition's k-th value, on float32 and float64 vectors with and without ties
+    rng = np.random.default_rng(1)
+    for t in range(400):
+        n = int(rng.integers(1, 2000))
+        x = rng.normal(0, 1, n) * 10.0 ** rng.uniform(-3, 3)
+        x = (np.round(x) if t % 4 == 0 else x).astype(np.float32 if t % 2 else np.float64)
+        assert median(x) == float(np.median(x)), (t, n)
+        k = int(rng.integers(0, n))
+        s = x.copy()
+        v = select(s, k)
+        assert v == np.partition(x, k)[k] and np.all(s[:k] <= v) and np.all(s[k + 1:] >= v)
+        assert np.array_equal(np.sort(s), np.sort(x))  # a permutation of the values
 
 
 def _scene(seed: int, shift: tuple[float, float], gain: float):

@@ -391,7 +391,7 @@ class BackgroundModel:
         if self._gain_b.size < 30:
             return 1.0
         f = low[::6, ::6][self._gain_ok].astype(np.float32)
-        g = float(np.median(f / self._gain_b))
+        g = float(background_fast.median(f / self._gain_b))  # np.median's value, compiled
         return g if abs(g - 1.0) > GAIN_DEADBAND else 1.0
 
     def _shift(self, low: np.ndarray, gain: float, *, deadband: float = SHIFT_DEADBAND_PX,

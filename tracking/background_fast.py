@@ -217,3 +217,51 @@ def coarse_outside(low, lo, hi, slack):
             x = low[i, j]
             mask[i, j] = x < a or x > b
     return mask
+
+
+@nb.njit(cache=True)
+def select(s, k):
+    """The ``k``-th smallest value of the float vector ``s`` (from 0), partitioning ``s`` in
+    place around it (``s[:k] <= s[k] <= s[k + 1:]``; quickselect, median-of-three pivots): the
+    value ``np.partition`` puts there, whatever the algorithm."""
+    lo, hi = 0, s.shape[0] - 1
+    while hi > lo:
+        mid = (lo + hi) // 2
+        # the median of three as the pivot, moved to hi
+        if s[mid] < s[lo]:
+            s[mid], s[lo] = s[lo], s[mid]
+        if s[hi] < s[lo]:
+            s[hi], s[lo] = s[lo], s[hi]
+        if s[mid] < s[hi]:
+            s[mid], s[hi] = s[hi], s[mid]
+        pivot = s[hi]
+        store = lo
+        for i in range(lo, hi):
+            if s[i] < pivot:
+                s[i], s[store] = s[store], s[i]
+                store += 1
+        s[store], s[hi] = s[hi], s[store]
+        if store == k:
+            return s[k]
+        if store < k:
+            lo = store + 1
+        else:
+            hi = store - 1
+    return s[k]
+
+
+@nb.njit(cache=True)
+def median(x):
+    """``np.median`` of a float vector (float32 or float64, not empty): its middle value, or
+    the mean of the two middle ones in ``x``'s float type (numpy's mean of the pair; halving
+    is exact), as float64."""
+    s = x.copy()
+    n = s.shape[0]
+    k = n // 2
+    b = select(s, k)
+    if n % 2 == 1:
+        return np.float64(b)
+    a = s[0]
+    for i in range(1, k):  # the largest value below the middle: the (k - 1)-th smallest
+        a = max(a, s[i])
+    return np.float64(a + b) / 2.0

@@ -2,18 +2,25 @@
 its numpy paths to the bit.
 
 A blob is measured in its own box of mostly 16-30 px; its two coverages
-(:func:`tracking.detect._local_coverage`, :func:`tracking.detect._linear_coverage`) were two
-dozen numpy calls on a few hundred pixels each, whose fixed cost per call, not the pixels, was
-most of their time. :func:`coverages` does both in one pass with numpy's float32 arithmetic in
-numpy's order: every Python scalar enters as float32 (numpy's promotion of a Python float
-against float32 arrays), the dot products over the channels add from the first channel on (as
-``np.einsum`` does), the core's median is numpy's (the middle value, or the float32 mean of the
-two middle ones). What depends on OpenCV's own arithmetic stays OpenCV's: the filled outline,
-the erosions and dilations, the labelled distance transform (which core pixel is nearest), the
+(:func:`tracking.detect._local_coverage`, :func:`tracking.detect._linear_coverage`) and its
+colours (contrast, mean colour, key colour) were about forty numpy calls on a few hundred
+pixels, whose fixed cost per call, not the pixels, was most of their time.
+:func:`coverages` and :func:`blob_colours` (:func:`key_colour`) do them in one pass each with
+numpy's float32 arithmetic in numpy's order: every Python scalar enters as float32 (numpy's
+promotion of a Python float against float32 arrays); the dot products over the channels add
+from the first channel on (as ``np.einsum`` does); a vector's mean is numpy's pairwise float32
+sum, a column's mean its row-by-row float32 sum, each divided in float64 by the count (an
+integer scalar promotes the division) and rounded to float32; the core's median and the key's
+0.75 quantile are numpy's order statistics (:func:`tracking.background_fast.median`,
+:func:`tracking.background_fast.select`; the quantile's interpolation in numpy's float32
+``_lerp``). What depends on OpenCV's own arithmetic stays OpenCV's: the filled outline, the
+erosions and dilations, the labelled distance transform (which core pixel is nearest), the
 moments (:func:`cv2.moments`).
 
-``tests/test_tracking_detect_fast.py`` checks the kernel against the numpy reference
-(``tracking.detect._moments(compiled=False)``) to the bit. Pixel values are DN.
+The kernels have one signature each (any layout, read-only), compiled on first import
+(cached by numba); :mod:`tracking.detect` imports this module on first use.
+``tests/test_tracking_detect_fast.py`` checks them against the numpy references
+(``tracking.detect.measure_blobs(compiled=False)``) to the bit. Pixel values are DN.
 """
 
 from __future__ import annotations
@@ -21,7 +28,7 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
-from .background_fast import pairwise_sum
+from .background_fast import median, pairwise_sum, select
 
 # the kernels' one signature each: any layout converts to 'A', a writable array to a read-only
 # one, so that a first run compiles each kernel once (a box's views are 'A' or 'C')
@@ -51,37 +58,6 @@ def _projected(d, ref, i, j, nc, fallback, ref_dn, hi):
         return np.float32(fallback)
     a = _dot(d, ref, i, j, nc) / max(nn, np.float32(1e-6))
     return min(max(a, np.float32(-0.5)), hi)
-
-
-@nb.njit(cache=True)
-def _sorted(x):
-    """A sorted copy of a float vector (Shell's sort, gaps 3k + 1: a few lines to compile;
-    the values, not their order of equal ones, are what is read)."""
-    s = x.copy()
-    n = s.shape[0]
-    gap = 1
-    while gap < n // 3:
-        gap = 3 * gap + 1
-    while gap > 0:
-        for i in range(gap, n):
-            v = s[i]
-            j = i
-            while j >= gap and s[j - gap] > v:
-                s[j] = s[j - gap]
-                j -= gap
-            s[j] = v
-        gap //= 3
-    return s
-
-
-@nb.njit(cache=True)
-def _median(x):
-    """``np.median`` of a float32 vector: its middle value, or the float32 mean of the two."""
-    s = _sorted(x)
-    n = s.shape[0]
-    if n % 2 == 1:
-        return s[n // 2]
-    return (s[n // 2 - 1] + s[n // 2]) / np.float32(2.0)
 
 
 @nb.njit(nb.types.Tuple((nb.float32[:, ::1], nb.float32[:, ::1]))(_F3, _F3, _U2, _U2, _B2, _I2,
@@ -133,7 +109,7 @@ def coverages(diff, frame, filled, core, zone, labels, ref_dn, alpha_max):
     for c in range(nc):
         for k in range(n):
             vals[k] = frame[ci[k], cj[k], c]
-        med[c] = _median(vals)
+        med[c] = median(vals)
     alpha = np.zeros((h, w), np.float32)
     linear = np.zeros((h, w), np.float32)
     ref = np.empty((h, w, nc), np.float32)  # C - B(p), the linear coverage's reference
@@ -232,11 +208,16 @@ def key_colour(diff, frame, inside):
     cc = np.empty(n, np.float32)
     for k in range(n):
         cc[k] = d[k, 1] * d[k, 1] + d[k, 2] * d[k, 2]
-    s = _sorted(cc)
     virtual = 0.75 * (n - 1)
     lo = int(np.floor(virtual))
     gamma = virtual - lo
-    a, b = s[lo], s[min(lo + 1, n - 1)]
+    s = cc.copy()
+    a = select(s, lo)
+    b = a
+    if lo + 1 < n:  # the next order statistic: the least value above the selected one
+        b = s[lo + 1]
+        for k in range(lo + 2, n):
+            b = min(b, s[k])
     step = b - a
     if gamma >= 0.5:
         q = b - step * np.float32(1.0 - gamma)
