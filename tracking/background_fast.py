@@ -15,7 +15,10 @@ it. These kernels do the same arithmetic in the same order, one pass each:
 * :func:`lk_sums`, a registration step's normal-equation sums, added in numpy's pairwise
   order (:func:`pairwise_sum`) (:meth:`tracking.background.BackgroundModel._shift`);
 * :func:`coarse_outside`, the coarse luma test with the registration slack
-  (:meth:`tracking.background.Foreground.coarse_mask`).
+  (:meth:`tracking.background.Foreground.coarse_mask`);
+* :func:`median` and :func:`select`, numpy's order statistics (the gain's median,
+  :meth:`tracking.background.BackgroundModel._gain`; the blob kernels',
+  :mod:`tracking.detect_fast`).
 
 Every scalar enters as float32, as numpy's own promotion of a Python float against float32
 arrays does; each method's ``compiled=False`` is the numpy reference
