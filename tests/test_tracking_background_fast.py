@@ -38,6 +38,8 @@ def test_median_and_select_are_numpys_order_statistics():
         n = int(rng.integers(1, 2000))
         x = rng.normal(0, 1, n) * 10.0 ** rng.uniform(-3, 3)
         x = (np.round(x) if t % 4 == 0 else x).astype(np.float32 if t % 2 else np.float64)
+        if t % 7 == 0:
+            x[: n // 2 + 1] = x[0]  # most values equal (a uniform disc's core, a still frame's gain)
         assert median(x) == float(np.median(x)), (t, n)
         k = int(rng.integers(0, n))
         s = x.copy()

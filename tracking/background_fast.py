@@ -225,31 +225,33 @@ def coarse_outside(low, lo, hi, slack):
 @nb.njit(cache=True)
 def select(s, k):
     """The ``k``-th smallest value of the float vector ``s`` (from 0), partitioning ``s`` in
-    place around it (``s[:k] <= s[k] <= s[k + 1:]``; quickselect, median-of-three pivots): the
-    value ``np.partition`` puts there, whatever the algorithm."""
+    place around it (``s[:k] <= s[k] <= s[k + 1:]``; quickselect with a median-of-three pivot
+    and a three-way partition, linear also when most values are equal): the value
+    ``np.partition`` puts there, whatever the algorithm."""
     lo, hi = 0, s.shape[0] - 1
     while hi > lo:
         mid = (lo + hi) // 2
-        # the median of three as the pivot, moved to hi
-        if s[mid] < s[lo]:
-            s[mid], s[lo] = s[lo], s[mid]
-        if s[hi] < s[lo]:
-            s[hi], s[lo] = s[lo], s[hi]
-        if s[mid] < s[hi]:
-            s[mid], s[hi] = s[hi], s[mid]
-        pivot = s[hi]
-        store = lo
-        for i in range(lo, hi):
-            if s[i] < pivot:
-                s[i], s[store] = s[store], s[i]
-                store += 1
-        s[store], s[hi] = s[hi], s[store]
-        if store == k:
-            return s[k]
-        if store < k:
-            lo = store + 1
+        a, b, c = s[lo], s[mid], s[hi]
+        pivot = max(min(a, b), min(max(a, b), c))  # the median of the three
+        # three-way partition of s[lo:hi + 1]: < pivot, == pivot, > pivot
+        lt, i, gt = lo, lo, hi
+        while i <= gt:
+            v = s[i]
+            if v < pivot:
+                s[i], s[lt] = s[lt], v
+                lt += 1
+                i += 1
+            elif v > pivot:
+                s[i], s[gt] = s[gt], v
+                gt -= 1
+            else:
+                i += 1
+        if k < lt:
+            hi = lt - 1
+        elif k > gt:
+            lo = gt + 1
         else:
-            hi = store - 1
+            return pivot
     return s[k]
 
 
