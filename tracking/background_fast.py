@@ -15,7 +15,10 @@ it. These kernels do the same arithmetic in the same order, one pass each:
 * :func:`lk_sums`, a registration step's normal-equation sums, added in numpy's pairwise
   order (:func:`pairwise_sum`) (:meth:`tracking.background.BackgroundModel._shift`);
 * :func:`coarse_outside`, the coarse luma test with the registration slack
-  (:meth:`tracking.background.Foreground.coarse_mask`).
+  (:meth:`tracking.background.Foreground.coarse_mask`);
+* :func:`median` and :func:`select`, numpy's order statistics (the gain's median,
+  :meth:`tracking.background.BackgroundModel._gain`; the blob kernels',
+  :mod:`tracking.detect_fast`).
 
 Every scalar enters as float32, as numpy's own promotion of a Python float against float32
 arrays does; each method's ``compiled=False`` is the numpy reference
@@ -119,13 +122,14 @@ def box_masks(img, y, u, us, v, vs, slack, t, g, tc, tc_half, shadow, devs):
 
 @nb.njit(cache=True)
 def _block_sum(a, start, n):
-    """numpy's pairwise sum of at most 128 values: 8 accumulators, then the rest in turn."""
+    """numpy's pairwise sum of at most 128 values: 8 accumulators, then the rest in turn (in
+    ``a``'s float type, as numpy adds)."""
     if n < 8:
-        res = 0.0
+        res = np.zeros(1, a.dtype)[0]
         for i in range(n):
             res += a[start + i]
         return res
-    r = np.empty(8)
+    r = np.empty(8, a.dtype)
     for j in range(8):
         r[j] = a[start + j]
     i = 8
@@ -142,14 +146,14 @@ def _block_sum(a, start, n):
 
 @nb.njit(cache=True)
 def pairwise_sum(a, start, n):
-    """``numpy.sum`` of ``a[start:start + n]`` (float64, contiguous) in numpy's own order
+    """``numpy.sum`` of ``a[start:start + n]`` (float64 or float32, contiguous) in numpy's own order
     (numpy's ``pairwise_sum``): halves (the first a multiple of 8 long) summed apart down to
     blocks of at most 128 values, :func:`_block_sum`. The recursion runs on an explicit
     stack (numba's cache does not keep recursive functions)."""
     if n <= 128:
         return _block_sum(a, start, n)
     todo = np.empty((128, 3), np.int64)  # (start, length, 1: add the two values on top)
-    vals = np.empty(128)
+    vals = np.empty(128, a.dtype)
     top, nv = 1, 0
     todo[0, 0], todo[0, 1], todo[0, 2] = start, n, 0
     while top > 0:
@@ -216,3 +220,53 @@ def coarse_outside(low, lo, hi, slack):
             x = low[i, j]
             mask[i, j] = x < a or x > b
     return mask
+
+
+@nb.njit(cache=True)
+def select(s, k):
+    """The ``k``-th smallest value of the float vector ``s`` (from 0), partitioning ``s`` in
+    place around it (``s[:k] <= s[k] <= s[k + 1:]``; quickselect with a median-of-three pivot
+    and a three-way partition, linear also when most values are equal): the value
+    ``np.partition`` puts there, whatever the algorithm."""
+    lo, hi = 0, s.shape[0] - 1
+    while hi > lo:
+        mid = (lo + hi) // 2
+        a, b, c = s[lo], s[mid], s[hi]
+        pivot = max(min(a, b), min(max(a, b), c))  # the median of the three
+        # three-way partition of s[lo:hi + 1]: < pivot, == pivot, > pivot
+        lt, i, gt = lo, lo, hi
+        while i <= gt:
+            v = s[i]
+            if v < pivot:
+                s[i], s[lt] = s[lt], v
+                lt += 1
+                i += 1
+            elif v > pivot:
+                s[i], s[gt] = s[gt], v
+                gt -= 1
+            else:
+                i += 1
+        if k < lt:
+            hi = lt - 1
+        elif k > gt:
+            lo = gt + 1
+        else:
+            return pivot
+    return s[k]
+
+
+@nb.njit(cache=True)
+def median(x):
+    """``np.median`` of a float vector (float32 or float64, not empty): its middle value, or
+    the mean of the two middle ones in ``x``'s float type (numpy's mean of the pair; halving
+    is exact), as float64."""
+    s = x.copy()
+    n = s.shape[0]
+    k = n // 2
+    b = select(s, k)
+    if n % 2 == 1:
+        return np.float64(b)
+    a = s[0]
+    for i in range(1, k):  # the largest value below the middle: the (k - 1)-th smallest
+        a = max(a, s[i])
+    return np.float64(a + b) / 2.0
