@@ -7,7 +7,7 @@ those loads overlap the decoding and detection of the videos; :func:`tracking.tr
 before smoothing. Its result is discarded and any failure is ignored: a kernel it did not reach
 loads on its first real use, as it would without the warm-up. It runs once per process.
 
-When the kernels are not cached yet (the first run of a fresh install: ~35 s of compiling,
+When the kernels are not cached yet (the first run of a fresh install: ~40 s of compiling,
 which holds the interpreter's lock and so would not overlap the detection in a thread), the
 thread first has two worker processes compile them, the smoother's and the attitude's kernels
 side by side (``python -m tracking.warmup RIG.json smoother|attitude``), each writing numba's
@@ -141,7 +141,10 @@ def backend_kernels() -> tuple:
 
 def frontend_kernels() -> tuple:
     """The compiled (numba) kernels the detection runs (:mod:`tracking.background_fast`): they
-    compile in the main thread at the first frame (~5 s of CPU on a fresh install)."""
+    compile in the main thread at the first frame (~5 s of CPU on a fresh install). The blob
+    measurement's kernels (:mod:`tracking.detect_fast`, ~6 s more) are not listed: their fixed
+    signatures compile them when that module is imported, which checking them here would do;
+    they are uncached exactly when these are (a fresh install)."""
     from . import background_fast
 
     return (background_fast.box_constants, background_fast.box_masks, background_fast.lk_sums,
@@ -155,7 +158,7 @@ def announce_first_compile() -> bool:
     from dynamics.jitcache import announce_compile
 
     return announce_compile((*frontend_kernels(), *backend_kernels()),
-                            "the tracker's detection and filter kernels", seconds="35 s")
+                            "the tracker's detection and filter kernels", seconds="40 s")
 
 
 def start_warmup(rig: Rig) -> threading.Thread | None:
