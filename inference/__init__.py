@@ -26,6 +26,7 @@ from .correlated import ErrorCorrelation, TemporalWhitener, correlation_summary
 from .data import MEASUREMENT_COLUMNS, TRACK_COLUMNS, TrackData
 from .error_model import (
     ErrorModel,
+    ResidualSeries,
     at_bound,
     column_basis,
     component_errors,
@@ -110,6 +111,7 @@ __all__ = [
     "build_posterior",
     "column_basis",
     "component_errors",
+    "ResidualSeries",
     "correlation_summary",
     "coverage_summary",
     "covers",

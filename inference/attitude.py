@@ -223,27 +223,38 @@ class AttitudeTerm:
         their sum of squares is ``-2 ln L_att``."""
         return self._steps(self._in_time(self.sample_whitened(model_angles)))
 
-    def refit(self, model_angles: np.ndarray, *, n_parameters: int,
-              design: np.ndarray | None = None) -> AttitudeTerm:
-        """The term with its errors re-estimated from the residuals of ``model_angles`` (m, 2):
-        each component of the per-sample whitened residuals gets its own scale and temporal
-        correlation (:func:`inference.error_model.estimate_error_model`). One component is
-        mostly roll, which comes from how open the ellipses are, the other mostly pitch, from
-        their direction: the first has slow errors (a few tenths of a degree over 0.1-0.3 s on
-        rendered footage), the second fast ones, so one correlation for both fits neither. Each
-        correlation is white + fast + slow exponential (the slow time constant in
-        :data:`SLOW_TAU_S`), started from the track's. With ``design`` (m, 2, p), the model
-        angles' derivatives in the ``p`` fitted parameters (rad per unit), by restricted maximum
-        likelihood: the free moments follow slow errors, which the residuals then no longer
-        show, and REML counts what they absorbed."""
+    def residual_series(self, model_angles: np.ndarray, design: np.ndarray):
+        """The per-sample whitened residuals of ``model_angles`` (m, 2) and their derivatives,
+        ``design`` (m, 2, p) the model angles' in the ``p`` fitted parameters (rad per unit),
+        as a :class:`inference.error_model.ResidualSeries` for the restricted likelihood of
+        :func:`inference.error_model.component_errors` (white + fast + slow exponential per
+        component, the slow time constant in :data:`SLOW_TAU_S`, started from the track's
+        correlation)."""
+        from .error_model import ResidualSeries
+
+        u = self.sample_whitened(np.asarray(model_angles)[None])[0]
+        X = np.einsum("mij,mjp->mip", self._winv, np.asarray(design, dtype=np.float64))
+        start = self.correlation if isinstance(self.correlation, tuple) else (self.correlation,) * 2
+        return ResidualSeries(self.t, u, X, tuple(start), slow_tau=SLOW_TAU_S)
+
+    def refit(self, model_angles: np.ndarray, *, n_parameters: int) -> AttitudeTerm:
+        """The term with its errors re-estimated from the residuals of ``model_angles`` (m, 2)
+        alone, where their derivatives in the parameters are not known (a fit with them
+        re-estimates the attitude's errors with the positions', by restricted maximum
+        likelihood: :meth:`residual_series`, :func:`inference.error_model.refit_errors`): each
+        component of the per-sample whitened residuals gets its own scale and temporal
+        correlation by maximum likelihood (:func:`inference.error_model.estimate_error_model`,
+        ``n_parameters`` fitted). One component is mostly roll, which comes from how open the
+        ellipses are, the other mostly pitch, from their direction: the first has slow errors
+        (a few tenths of a degree over 0.1-0.3 s on rendered footage), the second fast ones, so
+        one correlation for both fits neither. Each correlation is white + fast + slow
+        exponential (the slow time constant in :data:`SLOW_TAU_S`), started from the track's."""
         from .error_model import estimate_error_model
 
         u = self.sample_whitened(np.asarray(model_angles)[None])[0]
         start = self.correlation if isinstance(self.correlation, tuple) else (self.correlation,) * 2
-        X = None if design is None else np.einsum("mij,mjp->mip", self._winv, design)
         ems = [estimate_error_model(self.t, u[:, j:j + 1], n_parameters=n_parameters, start=start[j],
-                                    slow_tau=SLOW_TAU_S, design=None if X is None else X[:, j])
-               for j in range(2)]
+                                    slow_tau=SLOW_TAU_S) for j in range(2)]
         return self.with_errors(np.diag([em.sigma_u[0, 0] for em in ems]),
                                 (ems[0].correlation, ems[1].correlation))
 

@@ -239,80 +239,154 @@ def _whitened_gram(t: np.ndarray, block: np.ndarray, corr: ErrorCorrelation) -> 
     return _gram(b, b), tw.log_det()
 
 
-def _restricted_loglike(grams: list, logdets: list, log_s: np.ndarray, m: int) -> float:
+def _restricted_loglike(grams: list, logdets: list, log_s: np.ndarray, m: np.ndarray) -> float:
     """The restricted log-likelihood of :func:`component_errors` (+ const) from each component's
-    :func:`_whitened_gram` and ``ln det C_j`` and the log scales ``ln s_j``: the Gram matrix of
-    the whitened ``[u, J]`` is ``sum_j G_j / s_j^2``."""
+    :func:`_whitened_gram` and ``ln det C_j``, the log scales ``ln s_j`` and the components'
+    sample counts ``m_j``: the Gram matrix of the whitened stacked ``[u, J]`` is
+    ``sum_j G_j / s_j^2``."""
     full = sum(g * np.exp(-2.0 * ls) for g, ls in zip(grams, log_s, strict=True))
     sign, logdet_x = np.linalg.slogdet(full[1:, 1:])
     if sign <= 0:
         return -np.inf
     quad = full[0, 0] - full[0, 1:] @ np.linalg.solve(full[1:, 1:], full[1:, 0])
-    return -0.5 * (2.0 * m * float(np.sum(log_s)) + sum(logdets) + logdet_x + quad)
+    # sum_j m_j ln s_j^2, summed per sample count (one series alone: m ln prod s_j^2 as such)
+    log_scale = sum(2.0 * mg * float(np.sum(log_s[m == mg])) for mg in np.unique(m))
+    return -0.5 * (log_scale + sum(logdets) + logdet_x + quad)
 
 
-def component_errors(t: np.ndarray, u: np.ndarray, design: np.ndarray, *,
-                     starts: tuple[ErrorCorrelation, ...]) -> tuple[np.ndarray, tuple[ErrorCorrelation, ...]]:
-    """Each whitened component's own scale and white + exponential correlation, by restricted
-    maximum likelihood of the three components together.
+@dataclass(frozen=True)
+class ResidualSeries:
+    """One data set's whitened residuals for :func:`component_errors`.
+
+    Attributes
+    ----------
+    t : ndarray, shape (m,)
+        Sample times, s, strictly increasing.
+    u : ndarray, shape (m, k)
+        Residuals whitened per sample (dimensionless; k = 3 for positions, 2 for attitudes).
+    design : ndarray, shape (m, k, p)
+        Their derivatives in the ``p`` fitted parameters, whitened like ``u`` (the same ``p``
+        parameters, in the same order, for every series of one call).
+    starts : tuple of k ErrorCorrelation
+        Starting correlations (None: white).
+    slow_tau : (lo, hi), optional
+        Also estimate a second, slow exponential per component, its time constant in
+        ``[lo, hi]`` s (capped at the span), its share at least the start's ``slow_fraction``
+        (as :func:`estimate_error_model`); the fast one's time constant is then at most ``lo``.
+    """
+
+    t: np.ndarray
+    u: np.ndarray
+    design: np.ndarray
+    starts: tuple
+    slow_tau: tuple[float, float] | None = None
+
+
+class _Component:
+    """One whitened component of a :class:`ResidualSeries` in :func:`component_errors`: its
+    times, ``[u_j, J_j]`` block, the bounds of its correlation's parameters and their packing
+    (``z = (logit f, ln tau[, logit f_s, ln tau_s])``)."""
+
+    def __init__(self, t: np.ndarray, block: np.ndarray, start: ErrorCorrelation | None,
+                 slow_tau: tuple[float, float] | None) -> None:
+        self.t, self.block, self.m = t, block, t.shape[0]
+        dt = np.diff(t)
+        self.dt_median = float(np.median(dt))
+        self.lo_tau = np.log(0.5 * self.dt_median)
+        self.hi_tau = max(np.log(max(t[-1] - t[0], float(dt.min()))), self.lo_tau)
+        self.slow = slow_tau is not None
+        self.fs_min = 0.0
+        if self.slow:
+            self.lo_slow = np.log(min(slow_tau[0], t[-1] - t[0]))
+            self.hi_slow = max(np.log(min(slow_tau[1], t[-1] - t[0])), self.lo_slow)
+            self.hi_tau = max(min(self.hi_tau, self.lo_slow), self.lo_tau)
+            self.fs_min = min(start.slow_fraction, 0.9) if start is not None else 0.0
+        self.start = start if self.slow or start is None else ErrorCorrelation(start.fraction, start.tau)
+
+    def unpack(self, z: np.ndarray) -> ErrorCorrelation:
+        """The fast correlation (``z`` of 2) or fast + slow (``z`` of 4)."""
+        if z.size == 2:
+            return ErrorCorrelation(MAX_FRACTION / (1.0 + np.exp(-z[0])),
+                                    np.exp(np.clip(z[1], self.lo_tau, self.hi_tau)))
+        fs = self.fs_min + (MAX_FRACTION - self.fs_min) / (1.0 + np.exp(-z[2]))
+        return ErrorCorrelation((MAX_FRACTION - fs) / (1.0 + np.exp(-z[0])),
+                                np.exp(np.clip(z[1], self.lo_tau, self.hi_tau)), fs,
+                                np.exp(np.clip(z[3], self.lo_slow, self.hi_slow)))
+
+    def fast_start(self, c: ErrorCorrelation) -> np.ndarray:
+        """``z`` (2) of the fast part started from ``c``."""
+        f0, tau0 = ((0.3, 3.0 * self.dt_median) if c is None or c.independent
+                    else (min(max(c.fraction, 0.05), 0.9), c.tau))
+        return np.array([np.log(f0 / (MAX_FRACTION - f0)), np.clip(np.log(tau0), self.lo_tau, self.hi_tau)])
+
+    def slow_start(self, fast: ErrorCorrelation) -> np.ndarray:
+        """``z`` (4) of fast + slow, started from the best ``fast`` part and the start's slow one."""
+        fs0 = min(self.fs_min + 0.05, 0.95)
+        f0 = min(max(fast.fraction, 0.05), 0.9 * (MAX_FRACTION - fs0))
+        ts0 = self.start.slow_tau if self.fs_min > 0 else 0.15
+        return np.array([np.log(f0 / (MAX_FRACTION - fs0 - f0)),
+                         np.clip(np.log(fast.tau), self.lo_tau, self.hi_tau),
+                         np.log((fs0 - self.fs_min) / (MAX_FRACTION - fs0)),
+                         np.clip(np.log(ts0), self.lo_slow, self.hi_slow)])
+
+    def gram(self, corr: ErrorCorrelation) -> tuple[np.ndarray, float]:
+        return _whitened_gram(self.t, self.block, corr)
+
+
+def component_errors(series: list[ResidualSeries] | tuple[ResidualSeries, ...]
+                     ) -> list[tuple[np.ndarray, tuple[ErrorCorrelation, ...]]]:
+    """Each whitened component's own scale and temporal correlation, by restricted maximum
+    likelihood of all components of all ``series`` together.
 
     The errors are modelled as ``u_j ~ s_j^2 C_j`` (independent components ``j``, ``C_j`` of
-    :mod:`inference.correlated`); with ``J`` the (3 m, p) derivatives of all components in the
-    fitted parameters, whitened by ``Sigma^-1/2`` (each component by its own ``C_j^-1/2 / s_j``),
-    the restricted log-likelihood is
+    :mod:`inference.correlated`: white + exponential, + a slow exponential where the series
+    asks); with ``J`` the stacked derivatives of all components of all series in the fitted
+    parameters (each component's rows whitened by its own ``C_j^-1/2 / s_j``; the series may
+    be sampled at different times, e.g. positions and attitudes), the restricted
+    log-likelihood is
 
-        -1/2 [sum_j (m ln s_j^2 + ln det C_j) + ln det J^T Sigma^-1 J + r^T Sigma^-1 r],
+        -1/2 [sum_j (m_j ln s_j^2 + ln det C_j) + ln det J^T Sigma^-1 J + r^T Sigma^-1 r],
 
-    ``r`` the generalised least-squares residual of ``u`` on ``J``: only the part of the errors
-    the fitted parameters cannot produce, in the three components jointly, and the share they
-    absorb counted by ``ln det J^T Sigma^-1 J``. Each parameter moves all three components at
+    ``r`` the generalised least-squares residual of the stacked ``u`` on ``J``: only the part of
+    the errors the fitted parameters cannot produce, in all components jointly, and the share
+    they absorb counted by ``ln det J^T Sigma^-1 J``. Each parameter moves all components at
     once, so the joint fit absorbs far fewer directions of one component's errors than that
     component's own derivatives span (in footage mode, with 13 fitted parameters, projecting
-    each component on its own derivatives left one clip's lateral errors 0.43 of the variance
-    the joint fit's residuals show, and its lift and drag posteriors overconfident).
-    Maximised one component at a time (``ln s_j, f_j, tau_j``, Nelder-Mead), twice round; a
-    component keeps its correlated part only if it raises the log-likelihood by more than
-    ``LR_THRESHOLD`` over its best white model.
+    each position component on its own derivatives left one clip's lateral errors 0.43 of the
+    variance the joint fit's residuals show, and its lift and drag posteriors overconfident;
+    the attitude's roll and pitch, each against its own derivatives, were likewise too wide
+    or too narrow where the positions pin the parameters that move them).
+    Maximised one component at a time (``ln s_j`` and the correlation's parameters,
+    Nelder-Mead), twice round; a component keeps its correlated part only if it raises the
+    log-likelihood by more than ``LR_THRESHOLD`` over its best white model, and a slow part
+    (``slow_tau``) only if its share is held above 0 by the start or it raises the
+    log-likelihood by more than ``LR_THRESHOLD`` over the fast part alone.
 
     Parameters
     ----------
-    t : ndarray, shape (m,)
-        Sample times, s.
-    u : ndarray, shape (m, 3)
-        Residuals whitened per sample (dimensionless).
-    design : ndarray, shape (m, 3, p)
-        Their derivatives in the ``p`` fitted parameters (whitened like ``u``).
-    starts : tuple of 3 ErrorCorrelation
-        Starting correlations.
+    series : sequence of ResidualSeries
 
     Returns
     -------
-    scales : ndarray, shape (3,)
-        ``s_j`` (1: as whitened).
-    correlations : tuple of 3 ErrorCorrelation
+    list of (scales, correlations), one per series
+        ``scales`` (k,) the ``s_j`` (1: as whitened), ``correlations`` a tuple of k
+        ErrorCorrelation.
     """
-    m = t.shape[0]
-    norm = np.sqrt(np.einsum("kji,kji->i", design, design))
-    design = design[..., norm > 0] / norm[norm > 0]      # unit columns: a constant in ln det only
-    blocks = np.concatenate([u[:, :, None], design], axis=-1)        # (m, 3, 1 + p)
-    dt = np.diff(t)
-    lo_tau = np.log(0.5 * float(np.median(dt)))
-    hi_tau = max(np.log(max(t[-1] - t[0], float(dt.min()))), lo_tau)
-
-    def unpack(z: np.ndarray) -> ErrorCorrelation:
-        return ErrorCorrelation(MAX_FRACTION / (1.0 + np.exp(-z[0])), np.exp(np.clip(z[1], lo_tau, hi_tau)))
-
-    def gram(j: int, corr: ErrorCorrelation) -> tuple[np.ndarray, float]:
-        return _whitened_gram(t, blocks[:, j], corr)
-
-    corrs = [ErrorCorrelation(0.0, 1.0) if c is None or c.independent else ErrorCorrelation(c.fraction, c.tau)
-             for c in starts]
-    grams, logdets = map(list, zip(*(gram(j, c) for j, c in enumerate(corrs)), strict=True))
-    log_s = np.zeros(3)
+    norm = np.sqrt(sum(np.einsum("kji,kji->i", s.design, s.design) for s in series))
+    comps = []
+    for s in series:
+        d = s.design[..., norm > 0] / norm[norm > 0]     # unit columns: a constant in ln det only
+        blocks = np.concatenate([s.u[:, :, None], d], axis=-1)          # (m, k, 1 + p)
+        comps += [_Component(s.t, blocks[:, j], c, s.slow_tau) for j, c in enumerate(s.starts)]
+    m = np.array([c.m for c in comps])
+    corrs = [ErrorCorrelation(0.0, 1.0) if c.start is None or c.start.independent else c.start
+             for c in comps]
+    grams, logdets = map(list, zip(*(c.gram(k) for c, k in zip(comps, corrs, strict=True)), strict=True))
+    log_s = np.zeros(len(comps))
 
     def nll(z: np.ndarray, j: int, fixed: tuple | None = None) -> float:
         """-ln L with component j at ``ln s_j = z[0]`` and correlation ``z[1:]`` (or ``fixed``)."""
-        g, ld = gram(j, unpack(z[1:])) if fixed is None else fixed
+        g, ld = comps[j].gram(comps[j].unpack(z[1:])) if fixed is None else fixed
         ls = log_s.copy()
         ls[j] = z[0]
         ll = _restricted_loglike(grams[:j] + [g] + grams[j + 1:], logdets[:j] + [ld] + logdets[j + 1:],
@@ -321,20 +395,27 @@ def component_errors(t: np.ndarray, u: np.ndarray, design: np.ndarray, *,
 
     options = {"xatol": 1e-3, "fatol": 1e-3, "maxiter": 400}
     for _ in range(2):
-        for j in range(3):
-            c = corrs[j]
-            f0, tau0 = ((0.3, 3.0 * float(np.median(dt))) if c.independent
-                        else (min(max(c.fraction, 0.05), 0.9), c.tau))
-            z0 = np.array([log_s[j], np.log(f0 / (MAX_FRACTION - f0)), np.clip(np.log(tau0), lo_tau, hi_tau)])
+        for j, comp in enumerate(comps):
+            z0 = np.concatenate([[log_s[j]], comp.fast_start(corrs[j])])
             best = minimize(nll, z0, args=(j,), method="Nelder-Mead", options=options)
-            white = gram(j, ErrorCorrelation(0.0, 1.0))
+            white = comp.gram(ErrorCorrelation(0.0, 1.0))
             best_white = minimize(nll, z0[:1], args=(j, white), method="Nelder-Mead", options=options)
             if best_white.fun - best.fun > LR_THRESHOLD:
-                corrs[j], log_s[j] = unpack(best.x[1:]), best.x[0]
+                corrs[j], log_s[j], fun = comp.unpack(best.x[1:]), best.x[0], best.fun
             else:
-                corrs[j], log_s[j] = ErrorCorrelation(0.0, 1.0), best_white.x[0]
-            grams[j], logdets[j] = gram(j, corrs[j])
-    return np.exp(log_s), tuple(corrs)
+                corrs[j], log_s[j], fun = ErrorCorrelation(0.0, 1.0), best_white.x[0], best_white.fun
+            if comp.slow:
+                z0 = np.concatenate([[log_s[j]], comp.slow_start(corrs[j])])
+                best2 = minimize(nll, z0, args=(j,), method="Nelder-Mead", options=options | {"maxiter": 800})
+                if comp.fs_min > 0 or fun - best2.fun > LR_THRESHOLD:
+                    corrs[j], log_s[j] = comp.unpack(best2.x[1:]), best2.x[0]
+            grams[j], logdets[j] = comp.gram(corrs[j])
+    out, k = [], 0
+    for s in series:
+        n = len(s.starts)
+        out.append((np.exp(log_s[k:k + n]), tuple(corrs[k:k + n])))
+        k += n
+    return out
 
 
 def at_bound(x: np.ndarray, low: np.ndarray, high: np.ndarray) -> np.ndarray:
@@ -359,7 +440,10 @@ def refit_errors(logpost: LogPosterior, x: np.ndarray) -> tuple[LogPosterior, Er
 
     Returns ``(new LogPosterior, ErrorModel)``; the model's ``sigma_u`` is relative to the
     covariances ``logpost`` used, its ``correlation`` one per component. An attitude term
-    (:mod:`inference.attitude`) is re-estimated from its own residuals
+    (:mod:`inference.attitude`) is re-estimated in the same restricted likelihood: its two
+    whitened components (white + fast + slow exponential) with the positions' three, against
+    the derivatives of all five (:meth:`inference.attitude.AttitudeTerm.residual_series`);
+    without derivatives (nothing fitted, or a failed step) from its own residuals
     (:meth:`inference.attitude.AttitudeTerm.refit`). A marginalised common scale
     (:mod:`inference.common_scale`) is not re-estimated: its conditional mean is out of the
     residuals it looks at, and it is kept.
@@ -388,21 +472,25 @@ def refit_errors(logpost: LogPosterior, x: np.ndarray) -> tuple[LogPosterior, Er
         du = shaped.sample_whitened(pos_h[:p]) - shaped.sample_whitened(pos_h[p:])
         design = np.moveaxis(du / (2 * h)[:, None, None], 0, -1)
     starts = like.correlation if isinstance(like.correlation, tuple) else (joint.correlation,) * 3
+    att_term = like.attitude if like.attitude is not None and len(like.attitude.t) >= 10 else None
     if design is None:      # nothing fitted, or a failed step: the joint estimate as it is
         scales, corr = np.eye(3), (joint.correlation,) * 3
+        new_att = None if att_term is None else att_term.refit(att[0], n_parameters=logpost.ndim)
     else:
-        s_j, corr = component_errors(like.t, u, design, starts=starts)
+        # the positions' and the attitudes' components together: every parameter moves both
+        series = [ResidualSeries(like.t, u, design, starts)]
+        if att_term is not None:
+            design_att = np.moveaxis((att_h[:p] - att_h[p:]) / (2 * h)[:, None, None], 0, -1)
+            series.append(att_term.residual_series(att[0], design_att))
+        fits = component_errors(series)
+        s_j, corr = fits[0]
         scales = np.diag(s_j ** 2)
+        new_att = None if att_term is None else att_term.with_errors(np.diag(fits[1][0] ** 2), fits[1][1])
     new_like = shaped.with_errors(scales, corr)
+    if new_att is not None:
+        new_like = new_like.with_attitude(new_att)
     lc = np.linalg.cholesky(joint.sigma_u)
     total = ErrorModel(sigma_u=lc @ scales @ lc.T, correlation=corr)
-    if like.attitude is not None and len(like.attitude.t) >= 10:
-        # the attitudes' errors likewise, on their own (inference.attitude)
-        design_att = None
-        if p and np.all(ok_h):
-            design_att = np.moveaxis((att_h[:p] - att_h[p:]) / (2 * h)[:, None, None], 0, -1)
-        new_like = new_like.with_attitude(like.attitude.refit(att[0], n_parameters=logpost.ndim,
-                                                              design=design_att))
     return LogPosterior(logpost.space, logpost.priors, new_like), total
 
 
