@@ -92,41 +92,111 @@ def test_restricted_likelihood_is_that_of_the_residual_contrasts():
     np.testing.assert_allclose(f - f[0], d - d[0], atol=1e-9)
 
 
-def test_three_component_restricted_likelihood_is_the_dense_one():
-    """The per-component error refit's REML: with ``J`` the derivatives of all three components in
-    the fitted parameters and ``Sigma = blockdiag(s_j^2 C_j)``, up to a constant (the same for
+def test_stacked_restricted_likelihood_is_the_dense_one():
+    """The error refit's REML over two data sets at different times (positions: three
+    components, attitudes: two): with ``J`` the derivatives of all five components in the
+    fitted parameters and ``Sigma = blockdiag(s_j^2 C_j(t_j))``, up to a constant (the same for
     every scale and correlation) ``-1/2 [ln det Sigma + ln det J^T Sigma^-1 J + r^T Sigma^-1 r]``,
     ``r`` the generalised least-squares residual, evaluated densely."""
     from inference.error_model import _restricted_loglike, _whitened_gram
 
     rng = np.random.default_rng(3)
-    t = np.sort(rng.uniform(0.0, 0.5, 50))
-    m, p = t.size, 4
-    design = rng.standard_normal((m, 3, p)) + np.stack([t**i for i in range(p)], axis=1)[:, None]
-    u = rng.standard_normal((m, 3))
-    J = np.moveaxis(design, 1, 0).reshape(3 * m, p)            # component-major rows
-    y = u.T.reshape(-1)
+    times = [np.sort(rng.uniform(0.0, 0.5, 50)), np.sort(rng.uniform(0.01, 0.45, 35))]
+    p = 4
+    designs = [rng.standard_normal((t.size, k, p)) + np.stack([t**i for i in range(p)], axis=1)[:, None]
+               for t, k in zip(times, (3, 2), strict=True)]
+    us = [rng.standard_normal((t.size, k)) for t, k in zip(times, (3, 2), strict=True)]
+    comps = [(t, u[:, j], d[:, j]) for t, u, d in zip(times, us, designs, strict=True)
+             for j in range(u.shape[1])]
+    J = np.concatenate([d for _, _, d in comps])                # component-major rows
+    y = np.concatenate([u for _, u, _ in comps])
+    n = [t.size for t, _, _ in comps]
 
     def dense(scales, corrs) -> float:
-        S = np.zeros((3 * m, 3 * m))
-        for j, (s, c) in enumerate(zip(scales, corrs, strict=True)):
-            S[j * m:(j + 1) * m, j * m:(j + 1) * m] = s**2 * c.matrix(t)
+        blocks = [s**2 * c.matrix(t) for s, c, (t, _, _) in zip(scales, corrs, comps, strict=True)]
+        S = np.zeros((sum(n), sum(n)))
+        for j, blk in enumerate(blocks):
+            S[sum(n[:j]):sum(n[:j + 1]), sum(n[:j]):sum(n[:j + 1])] = blk
         Si = np.linalg.inv(S)
         A = J.T @ Si @ J
         r = y - J @ np.linalg.solve(A, J.T @ Si @ y)
         return -0.5 * (np.linalg.slogdet(S)[1] + np.linalg.slogdet(A)[1] + r @ Si @ r)
 
     def fast(scales, corrs) -> float:
-        parts = [_whitened_gram(t, np.column_stack([u[:, j], design[:, j]]), c) for j, c in enumerate(corrs)]
-        return _restricted_loglike([g for g, _ in parts], [ld for _, ld in parts], np.log(scales), m)
+        parts = [_whitened_gram(t, np.column_stack([u, d]), c)
+                 for (t, u, d), c in zip(comps, corrs, strict=True)]
+        return _restricted_loglike([g for g, _ in parts], [ld for _, ld in parts], np.log(scales),
+                                   np.array(n))
 
     white = ErrorCorrelation(0.0, 1.0)
-    cases = [((1.0, 1.0, 1.0), (white,) * 3),
-             ((0.7, 1.3, 2.0), (ErrorCorrelation(0.5, 0.02), white, ErrorCorrelation(0.9, 0.2))),
-             ((1.1, 0.9, 0.5), (ErrorCorrelation(0.2, 0.01), ErrorCorrelation(0.8, 0.05), white))]
+    cases = [((1.0,) * 5, (white,) * 5),
+             ((0.7, 1.3, 2.0, 0.9, 1.6), (ErrorCorrelation(0.5, 0.02), white, ErrorCorrelation(0.9, 0.2),
+                                           ErrorCorrelation(0.2, 0.01, 0.6, 0.3), white)),
+             ((1.1, 0.9, 0.5, 2.5, 0.4), (ErrorCorrelation(0.2, 0.01), ErrorCorrelation(0.8, 0.05), white,
+                                           white, ErrorCorrelation(0.1, 0.02, 0.7, 0.1)))]
     d = np.array([dense(*c) for c in cases])
     f = np.array([fast(*c) for c in cases])
     np.testing.assert_allclose(f - f[0], d - d[0], atol=1e-8)
+
+
+def test_joint_error_refit_is_honest_where_each_component_against_its_own_derivatives_is_not():
+    """A linear model whose 16 parameters each move all five components (three sampled at 60 Hz,
+    two at 40 Hz, offset: positions and attitudes), errors of known scales and temporal
+    correlations (white; fast; fast + slow exponential). The truth: the generalised
+    least-squares estimates' covariance under the true errors (the sandwich
+    ``A^-1 J^T W S W J A^-1`` with the estimated model's weights ``W``, ``A = J^T W J``). The
+    joint REML of the five (:func:`component_errors`) recovers the white components' scales,
+    and the widths it states, ``sqrt(diag A^-1)``, are those of the truth (geometric mean of
+    the ratio 0.65-1.05 over six single draws); each component against its own derivatives
+    alone (the former attitude refit, ``estimate_error_model(design=X[:, j])``), whose 16
+    smooth columns absorb that component's slow errors, misses them and states widths about
+    half the truth's (0.47-0.54)."""
+    from scipy.linalg import block_diag
+
+    from inference import ResidualSeries, component_errors
+
+    rng = np.random.default_rng(1)
+    p, slow_tau = 16, (0.05, 0.5)
+    times = (np.arange(60) / 60.0, 0.004 + np.arange(40) / 40.0)
+    white = ErrorCorrelation(0.0, 1.0)
+    scales = (1.5, 1.0, 0.7, 2.0, 0.8)
+    corrs = (white, ErrorCorrelation(0.7, 0.15), white, ErrorCorrelation(0.2, 0.02, 0.6, 0.25), white)
+    series_of = (0, 0, 0, 1, 1)
+    legendre = [np.polynomial.legendre.legvander(2 * t / t[-1] - 1, p - 1) for t in times]
+    X = [legendre[k] @ rng.standard_normal((p, p)) for k in series_of]       # (m_j, p) each
+    J = np.concatenate(X)
+
+    def dense(sc, co):
+        return block_diag(*[s * s * c.matrix(times[k]) for s, c, k in zip(sc, co, series_of, strict=True)])
+
+    S_true = dense(scales, corrs)
+
+    def width_ratio(S):
+        """Geometric mean over the parameters of the stated width over the true one."""
+        Si = np.linalg.inv(S)
+        Ai = np.linalg.inv(J.T @ Si @ J)
+        true = Ai @ J.T @ Si @ S_true @ Si @ J @ Ai
+        return float(np.exp(0.5 * np.mean(np.log(np.diag(Ai) / np.diag(true)))))
+
+    Lt = np.linalg.cholesky(S_true)
+    found, joint, own = [], [], []
+    for _ in range(2):
+        e = Lt @ rng.standard_normal(J.shape[0])
+        r = e - J @ np.linalg.lstsq(J, e, rcond=None)[0]                    # residuals at the optimum
+        rj = np.split(r, np.cumsum([x.shape[0] for x in X])[:-1])
+        (sa, ca), (sb, cb) = component_errors(
+            [ResidualSeries(times[0], np.column_stack(rj[:3]), np.stack(X[:3], axis=1), (white,) * 3),
+             ResidualSeries(times[1], np.column_stack(rj[3:]), np.stack(X[3:], axis=1), (white,) * 2,
+                            slow_tau=slow_tau)])
+        found.append(np.concatenate([sa, sb]))
+        joint.append(width_ratio(dense(found[-1], ca + cb)))
+        ems = [estimate_error_model(times[k], rj[j][:, None], design=X[j], slow_tau=slow_tau if k else None)
+               for j, k in enumerate(series_of)]
+        own.append(width_ratio(dense([em.scales[0] for em in ems], [em.correlation for em in ems])))
+    ratio = np.mean(found, axis=0) / np.array(scales)
+    assert np.all(np.abs(ratio[[0, 2, 4]] - 1) < 0.25), ratio
+    assert 0.75 < np.mean(joint) < 1.25, joint
+    assert np.mean(own) < 0.6, own
 
 
 def test_estimator_leaves_white_unit_noise_alone():
