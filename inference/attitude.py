@@ -17,7 +17,8 @@ along that direction (:class:`~inference.common_scale.ScaleMarginal`, Woodbury, 
 direction after the other). ``S_i`` is then the other errors only (the stated covariance less
 the common directions' share). ``inference.error_model`` re-estimates each whitened component's
 scale and temporal correlation (both exponentials, the slow one's time constant in
-:data:`SLOW_TAU_S`) from the residuals at the optimum (``--errors refit``), as for the positions.
+:data:`SLOW_TAU_S`) from the residuals at the optimum (``--errors refit``), in one restricted
+likelihood with the positions' components (:meth:`AttitudeTerm.residual_series`).
 
 A landed disc no longer flies: attitudes later than the data's landing (the first time the
 track comes within ``LANDED_Z`` of the ground) are not used, and a model flight that lands
@@ -27,12 +28,15 @@ before a data time is compared there with its last attitude in the air.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from .common_scale import ScaleMarginal
 from .correlated import ErrorCorrelation, TemporalWhitener, correlation_summary
+
+if TYPE_CHECKING:
+    from .error_model import ResidualSeries
 
 #: Height of the track's centre (m) at and below which the disc counts as landed.
 LANDED_Z = 0.05
@@ -223,7 +227,7 @@ class AttitudeTerm:
         their sum of squares is ``-2 ln L_att``."""
         return self._steps(self._in_time(self.sample_whitened(model_angles)))
 
-    def residual_series(self, model_angles: np.ndarray, design: np.ndarray):
+    def residual_series(self, model_angles: np.ndarray, design: np.ndarray) -> ResidualSeries:
         """The per-sample whitened residuals of ``model_angles`` (m, 2) and their derivatives,
         ``design`` (m, 2, p) the model angles' in the ``p`` fitted parameters (rad per unit),
         as a :class:`inference.error_model.ResidualSeries` for the restricted likelihood of

@@ -34,6 +34,9 @@ derivatives, which would remove a span per component and, in footage mode, much 
 error with it. On rendered footage the height's errors are mostly correlated longer than the
 ground plane's, and one correlation for all three understated the height's where the moment
 coefficients follow it (:func:`refit_errors`).
+A fit with the measured attitude (:mod:`inference.attitude`) puts its two whitened components
+into the same restricted likelihood (five components, two sets of sample times,
+:class:`ResidualSeries`): the parameters that move the attitude move the positions too.
 The refitted likelihood uses ``L_i' diag(s_j) L_i'^T`` (``L_i'`` the Cholesky factor of
 ``S_i'``) with the per-component correlations; the optimum is then refound and the estimate
 repeated once. This is the empirical-Bayes (feasible
