@@ -271,7 +271,7 @@ def fit(data: TrackData | Any, *, initial_state: InitialState | dict | np.ndarra
         Fit the track's measured attitudes too (:mod:`inference.attitude`; the raw ones with the
         ``raw`` likelihood), where it has them (``--attitude``). Default False: positions only
         (with the attitude the known-throw calibration's 68 % intervals of the moments hold the
-        truth in 57.5 % of 80, near the band's lower edge; see ``docs/attitude.md``).
+        truth in 61 % of 80, but ``CM0, CMa`` lean one way; see ``docs/attitude.md``).
 
     Returns
     -------
