@@ -357,8 +357,9 @@ def component_errors(series: list[ResidualSeries] | tuple[ResidualSeries, ...]
     component's own derivatives span (in footage mode, with 13 fitted parameters, projecting
     each position component on its own derivatives left one clip's lateral errors 0.43 of the
     variance the joint fit's residuals show, and its lift and drag posteriors overconfident;
-    the attitude's roll and pitch, each against its own derivatives, were likewise too wide
-    or too narrow where the positions pin the parameters that move them).
+    on a linear model of 16 parameters moving five components with known errors, each
+    component against its own derivatives states widths about half the true ones, the joint
+    REML 0.65-1.05 of them, ``tests/test_inference_error_model.py``).
     Maximised one component at a time (``ln s_j`` and the correlation's parameters,
     Nelder-Mead), twice round; a component keeps its correlated part only if it raises the
     log-likelihood by more than ``LR_THRESHOLD`` over its best white model, and a slow part
