@@ -66,7 +66,8 @@ def build_parser() -> Parser:
                         "from the fit's residuals (default); track: use the track's as given")
     p.add_argument("--attitude", action="store_true",
                    help="fit the disc's measured roll and pitch (phi, theta in the track) as well "
-                        "as the positions; its intervals are too narrow today (docs/attitude.md)")
+                        "as the positions (on rendered footage the moments' coverage is in its band "
+                        "but CM0, CMa lean one way: docs/attitude.md)")
     p.add_argument("--seed", type=int, default=0, help="random seed (default %(default)s)")
     p.add_argument("--out", default="fit", metavar="DIR", help="output folder (default %(default)s)")
     p.add_argument("--overwrite", action="store_true", help="replace an existing output folder")
