@@ -26,6 +26,7 @@ from .correlated import ErrorCorrelation, TemporalWhitener, correlation_summary
 from .data import MEASUREMENT_COLUMNS, TRACK_COLUMNS, TrackData
 from .error_model import (
     ErrorModel,
+    ResidualSeries,
     at_bound,
     column_basis,
     component_errors,
@@ -77,6 +78,7 @@ __all__ = [
     "AttitudeTerm",
     "ChainResult",
     "CommonScale",
+    "ResidualSeries",
     "RidgeTransform",
     "ScaleMarginal",
     "ShearedPosterior",
