@@ -105,8 +105,8 @@ def test_stereo_3d_accuracy_and_honesty(clip):
     e = np.array([by_t[round(float(t), 6)] for t in tr.t]) - tr.positions
     rmse, z = float(np.sqrt(np.mean(np.sum(e**2, axis=1)))), float(np.std(e / tr.sigma))
     print(name, "3D rmse", rmse, "normalised-error std", z)
-    # the target: 1 cm at 1080p and std 0.7-1.4 (seed 8: 7.8 mm, 1.03; 720p seed 3:
-    # 10.3 mm, 1.09; with the translation for the camera's shift, which the swaying trees and
+    # the target: 1 cm at 1080p and std 0.7-1.4 (seed 8: 8.4 mm, 1.07; 720p seed 3:
+    # 10.8 mm, 1.09; with the translation for the camera's shift, which the swaying trees and
     # the thrower bias along u, 11.1 and 13.5 mm: docs/detection.md, Known limits)
     assert rmse <= 0.01 if "1080" in name else rmse <= 0.015, rmse
     assert 0.7 <= z <= 1.4, z
