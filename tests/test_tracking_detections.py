@@ -197,15 +197,15 @@ def test_size_gate_survives_degenerate_blob_sizes():
     """A blob whose moments give a zero or nan major axis (a one-pixel speck, seen in rendered
     footage with walking people) once crashed the association with ZeroDivisionError; such a
     size never matches and the gate does not raise."""
-    from tracking.associate import Detection, _Hypothesis
     from tracking.detect import Blob
+    from tracking.hypothesis import Detection, Hypothesis
 
     def blob(major):
         return Blob(u=100.0, v=50.0, major=major, minor=major, angle=0.0, m_uu=1.0, m_uv=0.0,
                     m_vv=1.0, area=10.0, solidity=1.0, touches_border=False)
 
-    h = _Hypothesis(Detection(0, 0.0, blob(0.0)), sigma_px=1.0, q_px=1e7)
+    h = Hypothesis(Detection(0, 0.0, blob(0.0)), sigma_px=1.0, q_px=1e7)
     assert h.size_ok(blob(20.0)) is False
-    good = _Hypothesis(Detection(0, 0.0, blob(20.0)), sigma_px=1.0, q_px=1e7)
+    good = Hypothesis(Detection(0, 0.0, blob(20.0)), sigma_px=1.0, q_px=1e7)
     assert good.size_ok(blob(21.0)) and not good.size_ok(blob(40.0))
     assert not good.size_ok(blob(0.0)) and not good.size_ok(blob(float("nan")))

@@ -3,17 +3,17 @@
 Each camera is tracked in the image with a constant-acceleration Kalman filter (filterpy) on
 ``(u, v)``.
 
-Search mode (no lock): the frame's coarse candidates (:mod:`tracking.candidates`), ranked,
-and at most :data:`MAX_MEASURED` sub-pixel measurements per frame; every disc-like blob that
-is most of its coarse component (not a part of a person) starts or extends a hypothesis. A
-hypothesis is confirmed as the disc after :data:`CONFIRM_HITS` gated hits (the fourth and
-later ones tests of the constant-acceleration prediction: a limb or a shadow that jerks about
-fails them) that move at least :data:`MIN_SPEED_PX` per frame between any two of them (a
-ghost of the background, a flag, a limb that stops does not move), turning by less than 60
-degrees between steps (a flickering speck or a swinging arm turns back), fast for their size
-(:func:`min_relative_speed`: a walking person's head is not), with a consistent size; among
-several the one with the largest score (contrast x sqrt(area)) wins, the disc rather than its
-shadow.
+Search mode (no lock): the frame's coarse candidates (:mod:`tracking.candidates`), ranked, and
+at most :data:`MAX_MEASURED` sub-pixel measurements per frame; every disc-like blob that is
+most of its coarse component (not a part of a person) starts or extends a hypothesis. A
+hypothesis (:class:`tracking.hypothesis.Hypothesis`) is confirmed as the disc after
+:data:`CONFIRM_HITS` gated hits (the fourth and later ones tests of the constant-acceleration
+prediction: a limb or a shadow that jerks about fails them) that move at least
+:data:`MIN_SPEED_PX` per frame between any two of them (a ghost of the background, a flag, a
+limb that stops does not move), turning by less than 60 degrees between steps (a flickering
+speck or a swinging arm turns back), fast for their size (:func:`min_relative_speed`: a walking
+person's head is not), with a consistent size; among several the one with the largest score
+(contrast x sqrt(area)) wins, the disc rather than its shadow.
 
 On confirmation the track is followed backwards through the last :data:`BACKTRACK`
 frames of the search (the disc beside the thrower's hand right after release, or too faint
@@ -32,7 +32,7 @@ size and colour is taken as a manoeuvre (a bounce, the release) and the filter's
 estimate is widened. A lock is dropped after ``max_misses`` frames without an accepted blob (the
 disc left the view or is hidden): a gap; and when what it follows stops flying (slower than
 half the confirmation's relative speed, or more than two manoeuvres, over the last
-:data:`FLYING_WINDOW` detections).
+:data:`tracking.hypothesis.FLYING_WINDOW` detections).
 
 The measurement noise of the gate grows with the blob (``max(sigma_px, 0.03 major)``): the
 centroid of a large, blurred, irregular blob on real footage wanders by a few pixels.
@@ -40,35 +40,35 @@ centroid of a large, blurred, irregular blob on real footage wanders by a few pi
 
 from __future__ import annotations
 
-import functools
 import math
 from collections import deque
 from dataclasses import dataclass, field, replace
 
 import numpy as np
-from filterpy.kalman import KalmanFilter
 
 from .background import Foreground
 from .candidates import BLUR_ALLOWANCE, box_around, coarse_candidates
 from .detect import Blob, measure_blobs
-from .motion import transition_ca
+from .hypothesis import (
+    CONFIRM_HITS,
+    GATE_CHI2,
+    MIN_SPEED_PX,
+    SIZE_TOL,
+    Detection,
+    Hypothesis,
+    median,
+)
 from .release import MAX_ACCEL_LENGTHS, driven, flight_start, free_flight_start
 from .tracklets import drop_jumps, drop_stopped, extrapolated, flight_chain, link_tolerance
 
-GATE_CHI2 = 16.0  # 2-dof chi-square at p = 3.4e-4
 WIDE_GATE_CHI2 = 100.0  # locked: a lone blob of the disc's size and colour within 10 sigma
-MIN_SPEED_PX = 0.75  # px / frame a candidate must move to be confirmed as the disc
 MIN_DISC_SPEED = 4.0  # m/s: slower than this a blob is not taken for a flying disc
-CONFIRM_HITS = 5  # detections of a hypothesis before it is confirmed
 MIN_OF_COMPONENT = 0.5  # a search blob's major axis over its coarse component's extent
 MAX_TENTATIVE = 12  # hypotheses followed at once in search mode
 MAX_CANDIDATES = 8  # coarse candidates measured per frame in search mode
 MAX_MEASURED = 12  # sub-pixel blob measurements per frame (the expensive step)
-MAX_TURN_COS = 0.5  # cos(60 deg): a confirmed hypothesis turns less than this between steps
-SIZE_TOL = 0.45  # |log(major / track's major)| accepted
 FALLBACK_SIZE_TOL = 0.25  # the same for the second looks (lower thresholds, colour key)
 LOCKED_SENSITIVITY = 0.5  # threshold scale of the second look for a faint disc where expected
-FLYING_WINDOW = 2 * CONFIRM_HITS  # locked detections over which the lock must still fly
 BACKTRACK = 30  # search-mode frames kept to look back from a newly confirmed track
 DEEP_FRAMES = 64  # frames without a detection kept for a tracklet's deep look back (at 1080p
 # each frame's decoded planes are ~3.1 MB: ~200 MB per camera)
@@ -76,25 +76,11 @@ DEEP_FIT = 24  # a tracklet's first detections its deep look back starts from
 COAST_S = 0.3  # s: the deep look back goes on without a blob this long until it finds one
 HELD_SHORT = 0.1  # -log(major / track's): a disc this much shorter is not taken by the deep look
 # back, and two in a row end it (the hand that still holds the disc hides part of it)
-CHROMA_TOL = 24.0  # DN: a blob's chroma this far from the disc's learned chroma is not the disc
-KEY_DETECTIONS = 5  # detections whose median own colour is the colour key
 SEARCH_MISSES = 1  # frames a search hypothesis may go without a blob (the disc unmeasured)
 JUNK_FRAMES = 12  # frames a place where something failed to fly is measured last
 JUNK_PX = 6.0  # px: the least radius of such a place
 KEY_BRIDGE_PX = 11  # px: the last keyed look closes its outline over gaps this wide (a thin
 # disc flying back through where it was held while the background model's samples were taken)
-
-
-@functools.lru_cache(maxsize=64)
-def _transition(dt: float, q_px: float) -> tuple[np.ndarray, np.ndarray]:
-    """Constant-acceleration ``F`` and white-jerk ``Q`` over ``dt`` (s) for state u v du dv ddu ddv
-    (:func:`tracking.motion.transition_ca` with 2 axes; cached: at a fixed frame rate every step
-    has the same ``dt``; read-only arrays)."""
-    F, Q1 = transition_ca(np.array([dt]), axes=2)
-    F, Q = F[0], Q1[0] * q_px
-    F.setflags(write=False)
-    Q.setflags(write=False)
-    return F, Q
 
 
 def min_relative_speed(diameter: float, *, min_speed: float = MIN_DISC_SPEED) -> float:
@@ -107,183 +93,6 @@ def min_relative_speed(diameter: float, *, min_speed: float = MIN_DISC_SPEED) ->
     ~10.4 (the default) and up.
     """
     return 0.7 * min_speed / diameter
-
-
-@dataclass
-class Detection:
-    """One accepted disc detection: camera frame index, time (s), the blob (px) and the
-    tracklet (confirmation) it belongs to."""
-
-    frame: int
-    t: float
-    blob: Blob
-    tracklet: int = 0
-
-
-def _median(values: list[float]) -> float:
-    s, n = sorted(values), len(values)
-    return float(s[n // 2] if n % 2 else 0.5 * (s[n // 2 - 1] + s[n // 2]))
-
-
-class _Hypothesis:
-    """A pixel-space constant-acceleration Kalman filter with its accepted detections."""
-
-    def __init__(self, det: Detection, *, sigma_px: float, q_px: float) -> None:
-        kf = KalmanFilter(dim_x=6, dim_z=2)
-        # state u v du dv ddu ddv
-        kf.x = np.array([det.blob.u, det.blob.v, 0.0, 0.0, 0.0, 0.0])
-        big = max(det.blob.major, 10.0)
-        self.sigma0 = sigma_px
-        sigma = self._sigma(det.blob.major)
-        kf.P = np.diag([sigma**2, sigma**2, (300 * big) ** 2, (300 * big) ** 2,
-                        (3000 * big) ** 2, (3000 * big) ** 2])
-        kf.H = np.zeros((2, 6))
-        kf.H[0, 0] = kf.H[1, 1] = 1.0
-        kf.R = np.eye(2) * sigma**2
-        self.kf, self.q_px = kf, q_px
-        self.dets = [det]
-        self.t = det.t
-        self.misses = 0
-        self.majors = [det.blob.major]
-        self.manoeuvres: list[int] = []  # frames (about) of wide-gate updates
-
-    def _sigma(self, major: float) -> float:
-        return max(self.sigma0, 0.03 * major) if math.isfinite(major) else self.sigma0
-
-    def predict(self, t: float) -> None:
-        dt = t - self.t
-        if dt <= 0:
-            return
-        self.kf.F, self.kf.Q = _transition(dt, self.q_px)
-        self.kf.predict()
-        self.t = t
-
-    @property
-    def major(self) -> float:
-        """Median of the last 9 accepted major axes, px (nan if any is nan)."""
-        recent = self.majors[-9:]
-        if any(m != m for m in recent):
-            return float("nan")
-        return _median(recent)
-
-    def innovation(self, blob: Blob) -> float:
-        r = np.array([blob.u, blob.v]) - self.kf.x[:2]
-        S = self.kf.P[:2, :2] + self.kf.R
-        return float(r @ np.linalg.solve(S, r))
-
-    def gate_radius(self) -> float:
-        S = self.kf.P[:2, :2] + self.kf.R
-        return math.sqrt(GATE_CHI2 * float(np.max(np.linalg.eigvalsh(S))))
-
-    def still_flying(self, min_rel_speed: float) -> bool:
-        """Over the last :data:`FLYING_WINDOW` detections: fast for its size (a quarter of the
-        confirmation's :func:`min_relative_speed`, ~2.6 of its lengths per second: a disc
-        flying along the line of sight of a camera far behind or ahead of it moves that slowly
-        in its image, a hand at rest slower) with at most two manoeuvres."""
-        recent = self.dets[-FLYING_WINDOW:]
-        if len(recent) < FLYING_WINDOW:
-            return True
-        a, b = recent[0], recent[-1]
-        speed = math.hypot(b.blob.u - a.blob.u, b.blob.v - a.blob.v) / max(b.t - a.t, 1e-9)
-        fast = speed >= 0.25 * min_rel_speed * self.major if self.major > 0 else True
-        return fast and sum(1 for f in self.manoeuvres if f >= a.frame) <= 2
-
-    def manoeuvre(self) -> None:
-        """Forget the velocity and acceleration estimates' confidence (``P``'s motion block
-        widened) before an update far outside the gate."""
-        self.manoeuvres.append(self.dets[-1].frame + 1)
-        big = max(self.major, 10.0) if math.isfinite(self.major) else 10.0
-        self.kf.P[2:, :] = 0.0
-        self.kf.P[:, 2:] = 0.0
-        self.kf.P[2:, 2:] = np.diag([(30 * big) ** 2] * 2 + [(300 * big) ** 2] * 2)
-
-    def accept(self, det: Detection) -> None:
-        self.kf.R = np.eye(2) * self._sigma(self.major) ** 2
-        self.kf.update(np.array([det.blob.u, det.blob.v]))
-        self.dets.append(det)
-        self.majors.append(det.blob.major)
-        self.misses = 0
-
-    def speed(self) -> float:
-        """Slowest image displacement per frame between consecutive detections, px: a flying
-        disc moves in every frame, a ghost or a limb that stops does not."""
-        return min(math.hypot(b.blob.u - a.blob.u, b.blob.v - a.blob.v) / max(1, b.frame - a.frame)
-                   for a, b in zip(self.dets[:-1], self.dets[1:], strict=True))
-
-    def viable(self, min_rel_speed: float) -> bool:
-        """Whether this hypothesis can still be confirmed (:meth:`speed`, :meth:`straight` are
-        over every step, so one failing step fails them for good): its last step moved at least
-        :data:`MIN_SPEED_PX` per frame and turned by less than 60 degrees from the one before,
-        and from three detections on it is at least half as fast for its size as the
-        confirmation asks."""
-        if len(self.dets) < 2:
-            return True
-        a, b = self.dets[-2], self.dets[-1]
-        step = (b.blob.u - a.blob.u, b.blob.v - a.blob.v)
-        if math.hypot(*step) / max(1, b.frame - a.frame) < MIN_SPEED_PX:
-            return False
-        if len(self.dets) < 3:
-            return True
-        z = self.dets[-3]
-        prev = (a.blob.u - z.blob.u, a.blob.v - z.blob.v)
-        if not prev[0] * step[0] + prev[1] * step[1] > MAX_TURN_COS * math.hypot(*prev) * math.hypot(*step):
-            return False
-        return self.relative_speed() >= 0.5 * min_rel_speed
-
-    def relative_speed(self) -> float:
-        """Mean image speed over the detections in blob lengths (median major) per second."""
-        a, b = self.dets[0], self.dets[-1]
-        if not (b.t > a.t and self.major > 0):
-            return 0.0
-        return math.hypot(b.blob.u - a.blob.u, b.blob.v - a.blob.v) / (b.t - a.t) / self.major
-
-    def straight(self) -> bool:
-        """Each displacement between consecutive detections turns by less than 60 degrees
-        from the one before: a flight goes one way, a flickering speck or a swinging limb
-        turns back."""
-        steps = [(b.blob.u - a.blob.u, b.blob.v - a.blob.v)
-                 for a, b in zip(self.dets[:-1], self.dets[1:], strict=True)]
-        return all(p[0] * q[0] + p[1] * q[1] > MAX_TURN_COS * math.hypot(*p) * math.hypot(*q)
-                   for p, q in zip(steps[:-1], steps[1:], strict=True))
-
-    def score(self) -> float:
-        """Median contrast (DN) x sqrt(median coverage area, px^2) of the detections."""
-        c = _median([d.blob.contrast for d in self.dets if math.isfinite(d.blob.contrast)] or [1.0])
-        return c * math.sqrt(max(_median([d.blob.area for d in self.dets]), 0.0))
-
-    def size_ok(self, blob: Blob, *, tol: float = SIZE_TOL) -> bool:
-        """The blob's major axis is within a factor ``e^tol`` of the track's recent median,
-        and its area within ``e^(2 tol)`` of theirs (a thin edge nearby is not the disc seen
-        open).
-
-        A degenerate (zero or non-finite) size on either side never matches, and never raises.
-        """
-        ref, major = self.major, blob.major
-        if not (math.isfinite(ref) and math.isfinite(major) and ref > 0 and major > 0):
-            return False
-        area = _median([d.blob.area for d in self.dets[-9:]])
-        if not (area > 0 and blob.area > 0):
-            return False
-        return abs(math.log(major / ref)) < tol and abs(math.log(blob.area / area)) < 2 * tol
-
-    def chroma(self) -> tuple[float, float, float, float] | None:
-        """The colour key ``(Y, U, V, CHROMA_TOL)``, DN: per channel the median of the last
-        :data:`KEY_DETECTIONS` detections' ``key_colour`` (their most coloured pixels: the
-        disc's own colour, not its edge's mix with the background); None without colour."""
-        recent = [d.blob.key_colour for d in self.dets[-KEY_DETECTIONS:] if len(d.blob.key_colour) == 3]
-        if not recent:
-            return None
-        return (*(_median([c[k] for c in recent]) for k in range(3)), CHROMA_TOL)
-
-    def colour_ok(self, blob: Blob) -> bool:
-        """The blob's chroma is within :data:`CHROMA_TOL` of the median of the last 3
-        detections' (a disc's colour changes slowly as it turns and the light changes; a
-        person's shirt beside it is another colour at once). True without colour."""
-        recent = [d.blob.colour for d in self.dets[-3:] if len(d.blob.colour) == 3]
-        if len(blob.colour) < 3 or not recent:
-            return True
-        cu, cv = _median([c[1] for c in recent]), _median([c[2] for c in recent])
-        return math.hypot(blob.colour[1] - cu, blob.colour[2] - cv) < CHROMA_TOL
 
 
 @dataclass
@@ -365,8 +174,8 @@ class DiscAssociator:
         self.result = CameraTrack(camera=camera_name)
         self.size_range = size_range
         self.sigma_px, self.q_px, self.max_misses = sigma_px, q_px, max_misses
-        self.locked: _Hypothesis | None = None
-        self.tentative: list[_Hypothesis] = []
+        self.locked: Hypothesis | None = None
+        self.tentative: list[Hypothesis] = []
         self._last_frame: tuple[int, float] | None = None
         self._gap_start: tuple[int, float] | None = None
         self._budget = MAX_MEASURED
@@ -435,7 +244,7 @@ class DiscAssociator:
             self.locked = None  # lost; gap stays open until re-acquisition or end
             self.tentative = []
 
-    def _find(self, h: _Hypothesis, fg: Foreground, *, manoeuvre: bool = True,
+    def _find(self, h: Hypothesis, fg: Foreground, *, manoeuvre: bool = True,
               near: tuple[float, float, float] | None = None) -> Blob | None:
         """The disc near a followed hypothesis' prediction (after ``h.predict``), or None.
 
@@ -493,7 +302,7 @@ class DiscAssociator:
         looked-back frame has its own measurement budget."""
         first = dets[0]
         rev = [Detection(d.frame, -d.t, d.blob) for d in reversed(dets)]
-        back = _Hypothesis(rev[0], sigma_px=self.sigma_px, q_px=self.q_px)
+        back = Hypothesis(rev[0], sigma_px=self.sigma_px, q_px=self.q_px)
         for d in rev[1:]:
             back.predict(d.t)
             back.accept(d)
@@ -568,7 +377,7 @@ class DiscAssociator:
                                        in zip(ends[:-1], ends[1:], strict=True) if b - a > 1]
 
     @staticmethod
-    def _choose(h: _Hypothesis, blobs: list[Blob], *, manoeuvre: bool = True) -> Blob | None:
+    def _choose(h: Hypothesis, blobs: list[Blob], *, manoeuvre: bool = True) -> Blob | None:
         """The blob the locked track takes: the gated one of the disc's size and colour
         nearest the prediction, else the only one of them within the wide gate (a manoeuvre:
         a bounce, a gust, the filter's acceleration still settling; the motion is re-learnt
@@ -633,7 +442,7 @@ class DiscAssociator:
         self.tentative = kept
         for i, b in enumerate(blobs):
             if i not in used and len(self.tentative) < MAX_TENTATIVE:
-                self.tentative.append(_Hypothesis(Detection(index, t, b), sigma_px=self.sigma_px,
+                self.tentative.append(Hypothesis(Detection(index, t, b), sigma_px=self.sigma_px,
                                                   q_px=self.q_px))
         # a flying disc moves: a blob that stays put (a person's limb, a flag, a ghost of the
         # background) is not confirmed; among the moving ones the strongest wins
@@ -691,7 +500,7 @@ class DiscAssociator:
                                   accel_lengths=self.max_accel)
             k = k or flight_start(t, uv, np.array([d.blob.major for d in piece]))
             self.result.held.extend(piece[:k])
-            major = _median([d.blob.major for d in piece[k:]])
+            major = median([d.blob.major for d in piece[k:]])
             if not driven(t[k:], uv[k:], major, accel_lengths=self.max_accel):
                 flights.append(piece[k:])
         # the deep look back saw the disc still in the hand before this frame: no flight there

@@ -22,7 +22,7 @@ down-sampled by :data:`LOW_SCALE`):
   widened by the shift's error, :data:`REGISTRATION_ERROR_PX`, times the local gradient), and
   measured centres are moved back by it. The camera's own shift
   (:attr:`Foreground.camera`) is refined from it away from what moves and kept only along
-  the axes the scene fixes (:data:`SHIFT_SIGNIFICANCE`); :func:`tracking.detect_video.detect_video`
+  the axes the scene fixes (:mod:`tracking.registration`); :func:`tracking.detect_video.detect_video`
   moves the accepted detections by it into the background's image frame.
 
 Shadows (a ball's on the floor, a person's on the grass) are not foreground: pixels darker
@@ -46,113 +46,13 @@ import cv2
 import numpy as np
 
 from . import background_fast
+from .order_statistics import terciles
+from .registration import REGISTRATION_ERROR_PX, SHIFT_DEADBAND_PX, Registration, gradients, translated
 
 LOW_SCALE = 4  # coarse image = luma / 4 (chroma / 2) per axis
 GAIN_DEADBAND = 0.01  # |gain - 1| below this: no gain correction
-SHIFT_DEADBAND_PX = 0.1  # full-resolution px; below this: no registration
-LK_ITERATIONS = 3
-MOVING_REACH = 3  # coarse px a registration point sees: the smoothing's 2 and the gradient's 1
-SHIFT_SIGNIFICANCE = 3.0  # an axis of the shift under this many standard errors: not registered
-SHIFT_TILES = 8  # per axis: the tiles whose residuals the shift's standard error treats as one
-REGISTRATION_ERROR_PX = 0.3  # px: the shift's error on shaking footage (rendered shake)
 SWAY_PX = 2  # px a varying pixel's envelope is widened to its neighbours'
 SHADOW_RATIO = (0.4, 0.92)  # luma / background luma of a shadow (with the background's chroma)
-
-
-def median_image(samples: list[np.ndarray]) -> np.ndarray:
-    """Per-pixel median of equally sized uint8 images (the lower middle value for an even count).
-
-    Equals ``np.partition(stack, (n-1)//2, axis=0)[(n-1)//2]``; see :func:`order_statistics`.
-    """
-    k = (len(samples) - 1) // 2
-    return order_statistics(samples, (k,))[k]
-
-
-def _merge_sort_network(n: int) -> list[tuple[int, int]]:
-    """Batcher's odd-even merge sort of ``n`` values as compare-exchanges ``(i, j)``, ``i < j``
-    (Knuth, TAOCP 5.3.4): the network for the next power of two with its upper positions
-    holding +inf, whose exchanges with them change nothing and are left out."""
-    p = 1
-    while p < n:
-        p *= 2
-    out, block = [], 1
-    while block < p:
-        k = block
-        while k >= 1:
-            for j in range(k % block, p - k, 2 * k):
-                for i in range(min(k, p - j - k)):
-                    if (i + j) // (2 * block) == (i + j + k) // (2 * block):
-                        out.append((i + j, i + j + k))
-            k //= 2
-        block *= 2
-    return [(i, j) for i, j in out if j < n]
-
-
-@functools.lru_cache(maxsize=64)
-def _network(n: int, ranks: tuple[int, ...]) -> tuple[tuple[int, int, str], ...]:
-    """The compare-exchanges ``(i, j, kind)`` of a sorting network of ``n`` values
-    (:func:`_merge_sort_network`) that the outputs ``ranks`` depend on.
-
-    Pruned backwards from the outputs: an exchange none of whose outputs is read later is
-    dropped; one of whose outputs only the lower (upper) is read keeps only its ``"min"``
-    (``"max"``); ``"both"`` otherwise.
-    """
-    needed, plan = set(ranks), []
-    for i, j in reversed(_merge_sort_network(n)):
-        lo, hi = i in needed, j in needed
-        if lo or hi:
-            plan.append((i, j, "both" if lo and hi else "min" if lo else "max"))
-            needed |= {i, j}
-    return tuple(reversed(plan))
-
-
-def order_statistics(samples: list[np.ndarray], ranks: tuple[int, ...]) -> dict[int, np.ndarray]:
-    """Per-pixel order statistics of equally sized uint8 images: ``out[k]`` is each pixel's
-    ``k``-th smallest value, for each ``k`` in ``ranks``.
-
-    A sorting network of ``cv2.min``/``cv2.max`` compare-exchanges, pruned to the exchanges
-    the asked ranks depend on (:func:`_network`), without stacking the frames, at memory
-    speed. The samples are only read; each exchange writes into a buffer of its own
-    (recycled once its value is dead).
-    """
-    imgs = [np.asarray(s) for s in samples]
-    if any(v.shape != imgs[0].shape or v.dtype != np.uint8 for v in imgs):
-        raise ValueError("background samples must be uint8 images of one size")
-    n = len(imgs)
-    if any(not 0 <= k < n for k in ranks):
-        raise ValueError(f"order statistics of {n} images need ranks in 0..{n - 1}, got {ranks}")
-    imgs = [np.ascontiguousarray(v) for v in imgs]
-    vals: list[np.ndarray | None] = list(imgs)
-    own = [False] * n  # vals[i] is a buffer of ours (writable), not a sample
-    pool: list[np.ndarray] = []
-
-    def buffer() -> np.ndarray:
-        return pool.pop() if pool else np.empty_like(imgs[0])
-
-    for i, j, kind in _network(n, tuple(sorted(set(ranks)))):
-        a, b = vals[i], vals[j]
-        if kind == "both":  # compare-exchange (i, j): ascending order
-            lo = buffer()
-            cv2.min(a, b, dst=lo)
-            if own[j]:
-                hi = cv2.max(a, b, dst=b)
-                if own[i]:
-                    pool.append(a)
-            elif own[i]:
-                hi = cv2.max(a, b, dst=a)
-            else:
-                hi = cv2.max(a, b, dst=buffer())
-            vals[i], vals[j] = lo, hi
-            own[i] = own[j] = True
-            continue
-        keep, dead = (i, j) if kind == "min" else (j, i)  # dead: read by nothing later
-        dst = vals[keep] if own[keep] else vals[dead] if own[dead] else buffer()
-        (cv2.min if kind == "min" else cv2.max)(a, b, dst=dst)
-        if own[keep] and own[dead]:
-            pool.append(vals[dead])
-        vals[keep], vals[dead] = dst, None
-        own[keep], own[dead] = True, False
-    return {k: vals[k] if own[k] else vals[k].copy() for k in ranks}
 
 
 def threshold_for(noise: float, *, floor: float = 12.0) -> float:
@@ -233,15 +133,6 @@ def _outside_band(img: np.ndarray, med: np.ndarray, lo: np.ndarray, hi: np.ndarr
     return (img < gain * lower) | (img > gain * upper)
 
 
-def terciles(samples: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Per-pixel median and the order statistics of rank ``n // 3`` from either end (the
-    terciles; the minimum and maximum for fewer than 3 samples) of uint8 images."""
-    n = len(samples)
-    q = n // 3
-    got = order_statistics(samples, ((n - 1) // 2, q, n - 1 - q))
-    return got[(n - 1) // 2], got[q], got[n - 1 - q]
-
-
 def _channels(med: np.ndarray, lo: np.ndarray, hi: np.ndarray, vary: float, t_low: float,
               factor: int) -> tuple[_Channels, _Band]:
     """A plane's median and envelope from the samples' order statistics (median ``med``,
@@ -320,25 +211,8 @@ class BackgroundModel:
             self._low_c = (both[0][1], both[1][1])
         self._bounds_gain: float | None = None
         self._bounds_y: tuple[np.ndarray, np.ndarray] | None = None
-        # Lucas-Kanade registration: the smoothed coarse luma and its gradients (DN / px)
         self._low_f = self.low.astype(np.float32)
-        smooth = _smooth(self.low)
-        self._lk = (smooth, *_gradients(smooth))
-        self._lk3 = cv2.merge(self._lk)  # the three as channels: one resampling moves all
-        # the sums run over the best-textured tenth of the pixels (away from the border)
-        mag = self._lk[1] ** 2 + self._lk[2] ** 2
-        mag[:3], mag[-3:], mag[:, :3], mag[:, -3:] = 0.0, 0.0, 0.0, 0.0
-        n = max(200, mag.size // 10)
-        idx = np.argpartition(mag.ravel(), -n)[-n:]
-        ys, xs = np.unravel_index(idx, mag.shape)
-        self._lk_points = (ys, xs, *(img[ys, xs] for img in self._lk))
-        self._lk_flat = ys * self.low.shape[1] + xs  # the points' indices in the raveled image
-        # the first step's float64 gradients at the points and their products (for its sums)
-        a, c = (g.astype(np.float64) for g in self._lk_points[3:])
-        self._lk_first = (a, c, a * a, a * c, c * c)
-        h, w = self.low.shape  # each point's tile, for the shift's standard error
-        self._lk_tile = (ys * SHIFT_TILES // h) * SHIFT_TILES + xs * SHIFT_TILES // w
-        self._reach = np.ones((2 * MOVING_REACH + 1,) * 2, np.uint8)
+        self._registration = Registration(self.low, s)
         # the gain's sparse grid: where the background is bright enough, and its values there
         grid = self._low_f[::6, ::6]
         self._gain_ok = grid >= 24.0
@@ -358,14 +232,14 @@ class BackgroundModel:
         h, w = self.image.shape
         r0, c0 = max(0, rows.start - 1), max(0, cols.start - 1)
         around = self.image[r0:min(h, rows.stop + 1), c0:min(w, cols.stop + 1)]
-        grad = cv2.magnitude(*_gradients(around.astype(np.float32)))
+        grad = cv2.magnitude(*gradients(around.astype(np.float32)))
         return grad[rows.start - r0:rows.stop - r0, cols.start - c0:cols.stop - c0]
 
     @functools.cached_property
     def _low_grad(self) -> np.ndarray:
         """The coarse luma's band widening for a registered frame, (h / s, w / s) float32, DN:
         its gradient magnitude times the registration error in coarse px."""
-        return cv2.magnitude(*_gradients(self._low_f)) * (REGISTRATION_ERROR_PX / self.low_scale)
+        return cv2.magnitude(*gradients(self._low_f)) * (REGISTRATION_ERROR_PX / self.low_scale)
 
     @property
     def has_colour(self) -> bool:
@@ -407,120 +281,17 @@ class BackgroundModel:
 
     def _shift(self, low: np.ndarray, gain: float, *, deadband: float = SHIFT_DEADBAND_PX,
                compiled: bool = True) -> tuple[tuple[float, float], tuple[float, float]]:
-        """Translation (du, dv) of the frame against the background, full-resolution px, and
-        the camera's: its axes the scene fixes (0 along the others).
+        """Translation (du, dv) of the frame against the background and the camera's shift,
+        full-resolution px (:meth:`tracking.registration.Registration.shift`); what moves is
+        what lies outside this model's coarse luma band widened by the gradient times the
+        translation plus its error (:data:`REGISTRATION_ERROR_PX`)."""
 
-        Lucas-Kanade on the coarse luma, both smoothed (:func:`_smooth`): ``f(x) = g b(x - d)``,
-        linearised, ``r = f - g b(x - d) ~ -g grad b . delta``, solved by least squares over
-        the best-textured tenth of the pixels away from anything that moves, iterated on the
-        resampled background, points off the background by more than the coarse threshold
-        left out (something moving): the translation, which aligns the background's texture
-        with the frame (its swaying trees too: the comparison wants them aligned). The
-        camera's motion is refined from it without every point within :data:`MOVING_REACH`
-        coarse px of the frame's coarse luma foreground whatever the shift (outside the band
-        widened by the gradient times the translation plus its error: the soft margins of a
-        person moving are under the threshold and pull the estimate along their motion),
-        and kept along the axes where it exceeds :data:`SHIFT_SIGNIFICANCE` of its standard
-        errors (:meth:`_shift_sd`); 0 along an axis the scene does not fix (along u, a
-        swaying tree line is all the texture of a field; a flat field): there a measured
-        shift is worse than none for moving positions into the background's image frame.
-        Both are 0 when the translation falls under the dead band. Accurate to ~0.05 px on
-        frames shifted by known amounts. ``compiled`` takes each step's sums in one compiled
-        pass (:func:`tracking.background_fast.lk_sums`, equal to the numpy reference's to the
-        bit)."""
-        f = _smooth(low)
-        fp = f.ravel().take(self._lk_flat)
-        # leave out what moves: points off the background by more than a threshold
-        still = np.abs(fp - gain * self._lk_points[2]) < self.low_thr_y
-        got = self._lk_steps(fp, gain, still, np.zeros(2), first=True, deadband=deadband,
-                             compiled=compiled)
-        if got is None:
-            return (0.0, 0.0), (0.0, 0.0)  # no texture to register on, or under the dead band
-        align = got[0] * self.low_scale
-        # the camera: also away from what moves whatever the camera's shift, up to that
-        # estimate and its error (outside the band widened by the gradient times that much)
-        slack = self._low_grad * np.float32(1.0 + np.hypot(*align) / REGISTRATION_ERROR_PX)
-        moving = background_fast.coarse_outside(low, *self.low_bounds(gain), slack)
-        near = cv2.dilate(moving, self._reach).ravel().take(self._lk_flat)
-        if near.any():
-            still = still & (near == 0)
-            got = self._lk_steps(fp, gain, still, got[0], b=got[1], compiled=compiled)
-        camera = np.zeros(2)
-        if got is not None:
-            d, (b, gx, gy) = got
-            # along the axes the scene fixes (not a swaying tree line's u, a flat field's)
-            sd = self._shift_sd(fp - gain * b, gain * gx, gain * gy, still)
-            full = d * self.low_scale
-            camera = np.where(np.abs(full) >= SHIFT_SIGNIFICANCE * sd, full, 0.0)
-        return (float(align[0]), float(align[1])), (float(camera[0]), float(camera[1]))
+        def moving(align: np.ndarray) -> np.ndarray:
+            slack = self._low_grad * np.float32(1.0 + np.hypot(*align) / REGISTRATION_ERROR_PX)
+            return background_fast.coarse_outside(low, *self.low_bounds(gain), slack)
 
-    def _shift_sd(self, r: np.ndarray, ju: np.ndarray, jv: np.ndarray, still: np.ndarray
-                  ) -> np.ndarray:
-        """Standard error (u, v) of a Lucas-Kanade shift, full-resolution px: the sandwich
-        covariance ``A^-1 (sum_t s_t s_t^T) A^-1`` of the least squares ``A delta = -sum j r``
-        (``A = sum j j^T`` over the points used, those ``still`` with ``|r|`` under the coarse
-        threshold; ``j = (ju, jv)``, the model's gain times its gradients, DN / coarse px; ``r``
-        the residuals at the shift, DN), with the scores ``j r`` summed per tile of a
-        :data:`SHIFT_TILES` x :data:`SHIFT_TILES` grid before their spread is taken: the
-        residuals of neighbouring points are not independent (a branch swaying, the margin
-        of something moving, an edge the registration misplaces move together)."""
-        use = still & (np.abs(r) < self.low_thr_y)
-        ju, jv, r = (x[use].astype(np.float64) for x in (ju, jv, r))
-        A = np.array([[np.sum(ju * ju), np.sum(ju * jv)], [np.sum(ju * jv), np.sum(jv * jv)]])
-        if not np.linalg.det(A) > 0:
-            return np.full(2, np.inf)
-        tiles = self._lk_tile[use]
-        n = SHIFT_TILES * SHIFT_TILES
-        scores = np.stack([np.bincount(tiles, ju * r, n), np.bincount(tiles, jv * r, n)], axis=1)
-        Ai = np.linalg.inv(A)
-        cov = Ai @ (scores.T @ scores) @ Ai
-        return np.sqrt(np.maximum(np.diag(cov), 0.0)) * self.low_scale
-
-    def _lk_steps(self, fp: np.ndarray, gain: float, still: np.ndarray, d: np.ndarray, *,
-                  b: tuple[np.ndarray, ...] | None = None, first: bool = False,
-                  deadband: float | None = None, compiled: bool = True
-                  ) -> tuple[np.ndarray, tuple[np.ndarray, ...]] | None:
-        """Up to :data:`LK_ITERATIONS` Lucas-Kanade steps of :meth:`_shift` from ``d`` (coarse
-        px) over the ``still`` points (and, each step, those within the coarse threshold of
-        the moved background): the shift and the background and its gradients at the points
-        moved by it, ``(b, gx, gy)``, or None where there is no texture to register on (or,
-        with a ``deadband`` in full-resolution px, where the shift falls under it after a
-        step: the frame is not registered).
-        ``b`` is the background at the points moved by ``d`` (None: the model's own, ``d``
-        zero); ``first`` takes the first step's products from the model."""
-        ys, xs = self._lk_points[:2]
-        b, gx, gy = self._lk_points[2:] if b is None else b
-        d = d.copy()
-        for it in range(LK_ITERATIONS):
-            r = fp - gain * b
-            # float64 sums in numpy's own (pairwise, single-threaded) order: a threaded BLAS
-            # dot product's rounding depends on the threads it gets, and the dead band is sharp
-            if compiled:
-                saa, sac, scc, sar, scr = background_fast.lk_sums(still, gx, gy, r,
-                                                                  np.float32(self.low_thr_y))
-            else:
-                if it == 0 and first:  # the points unmoved: all still ones, the model's products
-                    ok = still
-                    a, c, aa, ac, cc = (x[ok] for x in self._lk_first)
-                    rv = r[ok].astype(np.float64)
-                else:
-                    ok = still & (np.abs(r) < self.low_thr_y)
-                    a, c, rv = (x[ok].astype(np.float64) for x in (gx, gy, r))
-                    aa, ac, cc = a * a, a * c, c * c
-                saa, sac, scc = float(np.sum(aa)), float(np.sum(ac)), float(np.sum(cc))
-                sar, scr = np.sum(a * rv), np.sum(c * rv)
-            A = gain * gain * np.array([[saa, sac], [sac, scc]])
-            if not A[0, 0] > 0 or np.linalg.det(A) < 1e-6 * A[0, 0] * A[1, 1]:
-                return None
-            step = -np.linalg.solve(A, gain * np.array([sar, scr]))
-            d += step
-            if deadband is not None and np.hypot(*d) * self.low_scale < deadband:
-                return None
-            # the background and its gradients at the points, moved: b(x - d)
-            b, gx, gy = _at(self._lk3, xs - d[0], ys - d[1]).T
-            if np.hypot(*step) < 0.005:
-                break
-        return d, (b, gx, gy)
+        return self._registration.shift(low, gain, threshold=self.low_thr_y, moving=moving,
+                                        deadband=deadband, compiled=compiled)
 
     def low_bounds(self, gain: float) -> tuple[np.ndarray, np.ndarray]:
         """Coarse luma background band scaled by the frame's gain (uint8, saturated)."""
@@ -531,36 +302,6 @@ class BackgroundModel:
             self._bounds_y = (lo, hi)
             self._bounds_gain = gain
         return self._bounds_y
-
-
-def _smooth(low: np.ndarray) -> np.ndarray:
-    """The coarse luma smoothed for registration (3x3 box twice, ~1 px: the coarse image
-    aliases, and an aliased pattern does not shift as a whole), float32."""
-    f = low.astype(np.float32)
-    return cv2.blur(cv2.blur(f, (3, 3)), (3, 3))
-
-
-def _at(img: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
-    """Bilinear samples of a float32 image at points ``(x, y)`` (px), border replicated:
-    ``(n,)``, or ``(n, channels)`` for a multi-channel image."""
-    mx, my = x.astype(np.float32).reshape(1, -1), y.astype(np.float32).reshape(1, -1)
-    return cv2.remap(img, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)[0]
-
-
-def _gradients(img: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Sobel derivatives of a float32 image per pixel (DN / px) along u and v."""
-    return (cv2.Sobel(img, cv2.CV_32F, 1, 0, ksize=3, scale=1.0 / 8),
-            cv2.Sobel(img, cv2.CV_32F, 0, 1, ksize=3, scale=1.0 / 8))
-
-
-def _translated(img: np.ndarray, d: np.ndarray) -> np.ndarray:
-    """``img`` (coarse) moved by ``d`` coarse px: its value at ``x - d`` (bilinear, border
-    replicated; unmoved for a zero ``d``)."""
-    if not d.any():
-        return img
-    M = np.float32([[1, 0, d[0]], [0, 1, d[1]]])
-    return cv2.warpAffine(img, M, (img.shape[1], img.shape[0]), flags=cv2.INTER_LINEAR,
-                          borderMode=cv2.BORDER_REPLICATE)
 
 
 def _outside(img: np.ndarray, lo_t: np.ndarray, hi_t: np.ndarray) -> np.ndarray:
@@ -636,7 +377,7 @@ class Foreground:
 
     def _moved(self, img: np.ndarray, scale: int) -> np.ndarray:
         """A coarse background image (``scale`` full px per pixel) moved by the frame's shift."""
-        return _translated(img, np.asarray(self.shift) / scale)
+        return translated(img, np.asarray(self.shift) / scale)
 
     def patch(self, box: tuple[int, int, int, int], *, sensitivity: float = 1.0,
               compiled: bool = True) -> Patch:

@@ -13,7 +13,7 @@ it. These kernels do the same arithmetic in the same order, one pass each:
   by the registration's slack), shadows (both shadow parts below half the chroma threshold)
   excepted (:meth:`tracking.background.Foreground.patch`);
 * :func:`lk_sums`, a registration step's normal-equation sums, added in numpy's pairwise
-  order (:func:`pairwise_sum`) (:meth:`tracking.background.BackgroundModel._shift`);
+  order (:func:`pairwise_sum`) (:meth:`tracking.registration.Registration.shift`);
 * :func:`coarse_outside`, the coarse luma test with the registration slack
   (:meth:`tracking.background.Foreground.coarse_mask`);
 * :func:`median` and :func:`select`, numpy's order statistics (the gain's median,
@@ -178,7 +178,7 @@ def pairwise_sum(a, start, n):
 @nb.njit(cache=True)
 def lk_sums(still, gx, gy, r, thr):
     """The normal equations' sums of one Lucas-Kanade step of
-    :meth:`tracking.background.BackgroundModel._shift`, float64, in numpy's summation order.
+    :meth:`tracking.registration.Registration.shift`, float64, in numpy's summation order.
 
     Over the points that are ``still`` and whose residual ``|r| < thr`` (float32: a point
     off the background by more than the coarse threshold is something moving), with the
