@@ -82,9 +82,32 @@ def test_detections_with_outliers_and_a_jump(scene, capsys):
                "--no-rrd"])
     assert rc == 0, capsys.readouterr().err
     summary = _check(out, traj, injected)
+    # one camera jumping to another object ends nothing: the other carries the track on
+    assert "track_ended_early" not in [w["code"] for w in summary["warnings"]]
     # the white pixel noise is recovered by the likelihood (within 30 %)
     total = np.hypot(summary["noise"]["sigma_px"], summary["noise"]["sigma_bias_px"])
     assert 0.7 * SIGMA < total < 1.3 * SIGMA
+
+
+def test_a_track_that_ends_long_before_its_detections_is_warned(scene, tmp_path):
+    """Both cameras' detections jump to another object for the last 40 % of the frames: the
+    smoother ends the track where they leave the flight, and ``track`` says so
+    (``track_ended_early``) rather than handing over the first 60 % as the whole flight."""
+    tmp, _, _, rows, _ = scene
+    cut = int(0.6 * N)
+    moved = [[r[1], r[2], r[3] + (40.0 + 3.0 * (r[0] - cut) if r[0] >= cut else 0.0),
+              r[4] - (15.0 if r[0] >= cut else 0.0)] for r in rows]
+    path = tmp_path / "dets.csv"
+    _write(path, ["t", "camera", "u", "v"], moved)
+    out = tmp_path / "out"
+    assert main(["--detections", str(path), "--rig", str(tmp / "rig.json"), "--out", str(out),
+                 "--no-rrd"]) == 0
+    summary = json.loads((out / "track.json").read_text())
+    ended = [w for w in summary["warnings"] if w["code"] == "track_ended_early"]
+    assert len(ended) == 1, summary["warnings"]
+    assert ended[0]["dropped_times"] >= N - cut - 1 and ended[0]["times"] == N
+    assert ended[0]["t_end_s"] < cut / FPS
+    assert Track.from_csv(out / "track.csv").t[-1] < cut / FPS
 
 
 def test_cameras_of_different_accuracy(scene, tmp_path):

@@ -19,6 +19,8 @@
   the curvature of that camera's image track under the motion model, and a slow detection bias
   (the background's sway, a hand beside the disc) moves it by decimetres that sigma does not
   hold (``track_single_view``).
+* **The track ends early**: more than a quarter of the clip's measurement times lie after
+  its last kept one, all dropped (``track_ended_early``: :func:`trailing_loss_warning`).
 """
 
 from __future__ import annotations
@@ -31,6 +33,7 @@ from scipy.stats import chi2
 from dynamics.userwarnings import warning
 
 from . import noise_fit
+from .smoother import END_AFTER
 
 if TYPE_CHECKING:
     from .noise_fit import NoiseFit
@@ -220,3 +223,36 @@ def track_warnings(sm: TrackSmoother, fit: NoiseFit, res: SmoothResult) -> tuple
                        "disagreement_px": fit.rig_size, "detector_px": fit.detector_rms,
                        "kept": fit.rig_kept, "stated_px": fit.rig_floor}}
     return out, consistency
+
+
+#: Share of a clip's measurement times which, dropped after the track's end, is warned about.
+TRAILING_LOSS = 0.25
+
+
+def trailing_loss_warning(t: np.ndarray, kept: np.ndarray) -> dict[str, Any] | None:
+    """``track_ended_early`` when the smoother ended the track (:data:`tracking.smoother.END_AFTER`
+    measurement times in a row rejected) with more than :data:`TRAILING_LOSS` of the clip's
+    measurement times after its end, all dropped; else None.
+
+    Parameters
+    ----------
+    t : ndarray, shape (n,)
+        The measurement times, s.
+    kept : ndarray of bool, shape (n,)
+        Whether any measurement of each time was kept.
+    """
+    n = len(kept)
+    if not kept.any():
+        return None
+    last = n - 1 - int(np.argmax(kept[::-1]))
+    after = n - 1 - last
+    if after < END_AFTER or after <= TRAILING_LOSS * n:
+        return None
+    return warning(
+        "track_ended_early",
+        f"the track ends at t = {t[last]:.3f} s: the {after} measurement times after it (of {n}) "
+        "do not follow the flight and were dropped (another object, the disc at rest, or the "
+        "smoother lost the disc, e.g. after a stretch one camera alone saw); check track.json's "
+        "dropped list against the videos",
+        t_end_s=float(t[last]), dropped_times=int(after), times=int(n))
+

@@ -21,7 +21,7 @@ import numpy as np
 from dynamics.userwarnings import warning
 
 from .attitude import attitude_noise_warning, track_attitude
-from .checks import shared_with_another, track_warnings
+from .checks import shared_with_another, track_warnings, trailing_loss_warning
 from .clock import check_clocks
 from .detect_video import camera_shake, deblurred_axes, detect_video, direction_of
 from .disc_centroid import perspective_offsets
@@ -492,6 +492,9 @@ def track(videos: Sequence[str | os.PathLike] = (), *, rig: Rig | str | os.PathL
     k0, k1 = int(np.argmax(any_used)), len(any_used) - int(np.argmax(any_used[::-1]))
     sl = slice(k0, k1)
     summary["samples"] = k1 - k0
+    ended = trailing_loss_warning(res.t, any_used)
+    if ended is not None:
+        summary["warnings"] = summary["warnings"] + [ended]
     tr = Track(t=res.t[sl], positions=res.states[sl, 0:3], velocities=res.states[sl, 3:6],
                cov=res.covs[sl, 0:3, 0:3], raw_t=res.raw_t, raw_positions=res.raw_positions,
                raw_cov=res.raw_cov, raw_correlation=raw_corr, summary=summary)
