@@ -187,3 +187,37 @@ def test_a_camera_facing_the_thrower_follows_the_disc_back_to_the_release(tmp_pa
     print("found before the person hides it", sorted(before), "hidden", min(hidden), max(hidden))
     assert len(before) >= 0.8 * (min(hidden) - release), sorted(before)
     assert ct.free_flight is not None and release <= ct.free_flight.frame <= release + 2
+
+
+def test_the_camera_shake_reported_is_the_cameras(clip):
+    """``track.json``'s ``camera_shift_px`` summarises what the camera moved (the renderer's
+    ``jitter_u, jitter_v``; 0.4 px rms, peaks near 1 px), not the translation the frames were
+    compared at (``image_shift_px``, which also aligns the swaying trees). Shifts are against
+    a background built from the clip's own jittered frames, so the truth compared is the
+    jitter about its median; the measured shift is kept only along axes where it is
+    significant. Measured: rms within 0.19 px, max within 0.53 px of the truth's."""
+    name, truth, _, summary, _, _ = clip
+    for cam in summary["cameras"]:
+        j = np.array([[float(r["jitter_u"]), float(r["jitter_v"])] for r in truth
+                      if r["camera"] == cam])
+        m = np.hypot(*(j - np.median(j, axis=0)).T)
+        got = summary["camera_shift_px"][cam]
+        print(name, cam, got, "truth rms", np.sqrt(np.mean(m**2)), "max", m.max())
+        assert abs(got["rms"] - np.sqrt(np.mean(m**2))) < 0.3, (cam, got)
+        assert abs(got["max"] - m.max()) < 0.7, (cam, got)
+        assert set(summary["image_shift_px"][cam]) == {"rms", "max"}
+
+
+@pytest.mark.parametrize("peak, code", [(1.0, None), (2.5, "camera_motion"),
+                                        (60.0, "camera_moves_too_much")])
+def test_camera_shake_warnings(peak, code):
+    """``camera_motion`` above 1.5 px, ``camera_moves_too_much`` above 2 % of the width
+    (1920 px: 38.4 px); the summary's rms and max are those of the shifts' lengths."""
+    from tracking.detect_video import camera_shake
+
+    shifts = np.zeros((10, 2))
+    shifts[3] = (0.6 * peak, 0.8 * peak)  # length = peak
+    summary, warnings = camera_shake("cam0", shifts, 1920)
+    assert summary["max"] == pytest.approx(peak)
+    assert summary["rms"] == pytest.approx(peak / np.sqrt(10))
+    assert [w["code"] for w in warnings] == ([] if code is None else [code])

@@ -90,14 +90,14 @@ def detect_video(path: str | os.PathLike, *, name: str, camera: Camera | None, d
     bg: BackgroundModel | None = None
     times: list[float] = []
     shifts: list[tuple[float, float]] = []  # each frame's against its background model, px
-    sway: list[tuple[float, float]] = []  # each frame's shift less the camera's, px
+    camera_shifts: list[tuple[float, float]] = []  # the camera's own part of it, px
 
     def run(fr) -> None:
         t = time_offset + fr.t
         times.append(t)
         fg = bg.compare(fr.image, fr.planes)
         shifts.append(fg.shift)
-        sway.append((fg.shift[0] - fg.camera[0], fg.shift[1] - fg.camera[1]))
+        camera_shifts.append(fg.camera)
         assoc.process(fr.index, t, fg)
         if fr.index % RING_STEP == 0:
             ring.append((fr.image.copy(), tuple(p.copy() for p in fr.planes)))
@@ -135,9 +135,11 @@ def detect_video(path: str | os.PathLike, *, name: str, camera: Camera | None, d
             run(b)
     result = assoc.finish()
     result.shifts = np.asarray(shifts, dtype=float).reshape(-1, 2)
+    result.camera_shifts = np.asarray(camera_shifts, dtype=float).reshape(-1, 2)
     _split_release(result, max_accel=MAX_DISC_ACCEL / diameter)
+    sway = result.shifts - result.camera_shifts  # each frame's translation less the camera's
     for det in result.detections + result.held:  # followed where the texture aligns: moved
-        du, dv = sway[det.frame]  # by the camera's own shift instead of that
+        du, dv = (float(x) for x in sway[det.frame])  # by the camera's own shift instead of that
         if du or dv:
             det.blob = dataclasses.replace(det.blob, u=det.blob.u + du, v=det.blob.v + dv)
     return result, np.asarray(times)
@@ -165,13 +167,21 @@ SHAKE_WARN_PX = 1.5  # camera shake (largest shift against the background) worth
 SHAKE_MAX_FRACTION = 0.02  # of the image width: beyond this the camera moves too much to track
 
 
-def camera_shake(name: str, shifts: np.ndarray, width: int) -> tuple[dict[str, float], list[dict]]:
-    """Summary (``rms``, ``max``, px) of one camera's shake, each frame's image shift against
-    its background model (:attr:`CameraTrack.shifts`), and its warnings: ``camera_motion`` above
+def shift_summary(shifts: np.ndarray) -> dict[str, float]:
+    """``rms`` and ``max`` (px) of per-frame image shifts ``(n, 2)``."""
+    mag = np.hypot(*shifts.T) if len(shifts) else np.zeros(1)
+    return {"rms": float(np.sqrt(np.mean(mag**2))), "max": float(np.max(mag))}
+
+
+def camera_shake(name: str, camera_shifts: np.ndarray, width: int
+                 ) -> tuple[dict[str, float], list[dict]]:
+    """Summary (:func:`shift_summary`, px) of one camera's shake, each frame's own shift of the
+    camera against its background model (:attr:`CameraTrack.camera_shifts`: not what the
+    registration aligns of a swaying tree line), and its warnings: ``camera_motion`` above
     :data:`SHAKE_WARN_PX`, ``camera_moves_too_much`` above :data:`SHAKE_MAX_FRACTION` of the
     image ``width`` (px)."""
-    mag = np.hypot(*shifts.T) if len(shifts) else np.zeros(1)
-    peak, rms = float(np.max(mag)), float(np.sqrt(np.mean(mag**2)))
+    summary = shift_summary(camera_shifts)
+    peak, rms = summary["max"], summary["rms"]
     warnings = []
     if peak > SHAKE_MAX_FRACTION * width:
         warnings.append(warning(
@@ -183,7 +193,7 @@ def camera_shake(name: str, shifts: np.ndarray, width: int) -> tuple[dict[str, f
             "camera_motion", f"camera {name} shakes by up to {peak:.1f} px (rms {rms:.1f} px); "
             "detections were registered to the background, but check that the tripod is firm",
             camera=name, max_shift_px=peak, rms_shift_px=rms))
-    return {"rms": rms, "max": peak}, warnings
+    return summary, warnings
 
 
 def deblurred_axes(track: CameraTrack, exposure: float) -> list[tuple[float, float, float, float]]:

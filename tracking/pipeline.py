@@ -23,7 +23,7 @@ from dynamics.userwarnings import warning
 from .attitude import attitude_noise_warning, track_attitude
 from .checks import shared_with_another, track_warnings, trailing_loss_warning
 from .clock import check_clocks
-from .detect_video import camera_shake, deblurred_axes, detect_video, direction_of
+from .detect_video import camera_shake, deblurred_axes, detect_video, direction_of, shift_summary
 from .disc_centroid import perspective_offsets
 from .noise_fit import SIGMA_RIG_RANGE, fit_noise
 from .rig import Rig, check_rig, load_rig
@@ -110,7 +110,7 @@ def detect_all(paths: list[Path], rig: Rig | None, *, progress: bool = False,
     meas: list[Measurement] = []
     info: dict[str, Any] = {"frames_read": {}, "detections": {}, "gaps": [], "rejected_blobs": {},
                             "videos": {}, "frame_times": {}, "free_flight": {}, "camera_shift_px": {},
-                            "warnings": []}
+                            "image_shift_px": {}, "warnings": []}
     for i, p in enumerate(paths):
         cam = rig[i] if rig is not None else None
         name = cam.name if cam is not None else f"cam{i}"
@@ -141,8 +141,9 @@ def detect_all(paths: list[Path], rig: Rig | None, *, progress: bool = False,
         ff = ct.free_flight
         info["free_flight"][name] = None if ff is None else {
             "frame": int(ff.frame), "t": float(ff.t), "held_detections": len(ct.held)}
-        summary, warnings = camera_shake(name, ct.shifts, probe_video(p).width)
-        info["camera_shift_px"][name] = summary
+        summary, warnings = camera_shake(name, ct.camera_shifts, probe_video(p).width)
+        info["camera_shift_px"][name] = summary  # what the camera moved
+        info["image_shift_px"][name] = shift_summary(ct.shifts)  # where frames were compared
         info["warnings"].extend(warnings)
     return meas, info
 
@@ -268,6 +269,7 @@ def _summary_base(rig: Rig | None, info: dict[str, Any]) -> dict[str, Any]:
         "gaps": info.get("gaps", []),
         "free_flight": info.get("free_flight", {}),
         "camera_shift_px": info.get("camera_shift_px", {}),
+        "image_shift_px": info.get("image_shift_px", {}),
     }
 
 
