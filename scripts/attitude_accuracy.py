@@ -4,8 +4,10 @@ Each case renders the reference throw (0.6 s, 120 fps, sensor noise 2 and motion
 ``clean``) with the standard stereo or single rig at a camera height, tracks it with
 :func:`tracking.track` and compares the smoothed and the raw attitudes with ``truth.csv``.
 Printed per case and pooled per configuration (rig, height, resolution): the cameras' opening
-angles (from the truth ellipses), the RMS error (deg), the median sigma (deg) and the std and
-RMS of the normalised errors ``(estimate - truth) / sigma``. Usage::
+angles (from the truth ellipses), each camera's median direction offset of its detected
+ellipses against the truth's (:func:`attitude_direction_offset.direction_offsets`), the RMS
+error (deg), the median sigma (deg) and the std and RMS of the normalised errors
+``(estimate - truth) / sigma``. Usage::
 
     python scripts/attitude_accuracy.py --keep /tmp/att_acc stereo:3:720:1 stereo:12:1080:2 ...
 
@@ -28,6 +30,9 @@ import numpy as np
 
 from dynamics import REFERENCE_THROW
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from attitude_direction_offset import direction_offsets  # noqa: E402
+
 SIZES = {"540": (960, 540), "720": (1280, 720), "1080": (1920, 1080)}
 DEFAULT_CASES = [f"{rig}:{h}:{res}:{seed}" for rig, hs in (("stereo", (3, 7, 12)), ("single", (3, 7)))
                  for h in hs for res in ("720", "1080") for seed in (1, 2, 3)]
@@ -48,7 +53,10 @@ def run_case(case: str, root: Path) -> dict:
             warnings.simplefilter("ignore")
             render_throw(REFERENCE_THROW, rig, out, duration=0.6, noise=0.0 if clean else 2.0,
                          blur=not clean, seed=int(seed), write_rrd=False, overwrite=True)
-    tr = track(rig=out / "rig.json", recording=False)
+    with tempfile.TemporaryDirectory(prefix="att_acc_track_") as tmp:
+        tr = track(rig=out / "rig.json", out=Path(tmp) / "track", recording=False)
+        with (Path(tmp) / "track" / "measurements.csv").open(newline="") as fh:
+            meas = list(csv.DictReader(fh))
     with (out / "truth.csv").open(newline="") as fh:
         rows = list(csv.DictReader(fh))
     truth = {round(float(r["t"]), 6): (float(r["phi"]), float(r["theta"])) for r in rows}
@@ -57,7 +65,9 @@ def run_case(case: str, root: Path) -> dict:
         if r["visible"] == "1":
             opening[r["camera"]].append(float(np.degrees(np.arcsin(float(r["minor"]) / float(r["major"])))))
     res_ = {"case": case, "config": f"{rig_name} {height} m {res}p",
-            "opening_deg": {c: [min(v), max(v)] for c, v in opening.items()}}
+            "opening_deg": {c: [min(v), max(v)] for c, v in opening.items()},
+            # per camera: the detected ellipses' median direction less the truth's (deg)
+            "direction_offset_deg": {c: med for c, (med, _, _) in direction_offsets(meas, rows).items()}}
     for kind, t, a, s in (("smoothed", tr.t, tr.attitude, tr.attitude_sigma),
                           ("raw", tr.raw_attitude_t, tr.raw_attitude, tr.raw_attitude_sigma)):
         e = a - np.array([truth[round(float(x), 6)] for x in t])
@@ -85,6 +95,8 @@ def main(argv: list[str] | None = None) -> int:
         r = run_case(case, root)
         results.append(r)
         op = ", ".join(f"{c} {lo:.0f}-{hi:.0f}" for c, (lo, hi) in r["opening_deg"].items())
+        op += " deg | ellipse direction offset " + ", ".join(
+            f"{c} {d:+.3f}" for c, d in r["direction_offset_deg"].items())
         print(f"{case:22s} open {op} deg | smoothed "
               + stats(np.array(r["smoothed"]["e"]), np.array(r["smoothed"]["s"]))
               + " | raw " + stats(np.array(r["raw"]["e"]), np.array(r["raw"]["s"])), flush=True)

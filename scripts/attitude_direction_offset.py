@@ -36,6 +36,19 @@ def _summary(tr, truth: dict) -> str:
             f"RMS {np.sqrt(np.mean(z**2, 0)).round(2)}")
 
 
+def direction_offsets(meas: list[dict], truth: list[dict]) -> dict[str, tuple[float, float, int]]:
+    """Per camera, the measured ellipses' direction less the truth's (deg, wrapped to +-90):
+    ``{camera: (median, std, detections)}``, from ``measurements.csv`` and ``truth.csv`` rows."""
+    angle = {(r["camera"], int(r["frame"])): float(r["angle"]) for r in truth if r["visible"] == "1"}
+    out = {}
+    for cam in sorted({m["camera"] for m in meas}):
+        d = np.array([(float(m["angle"]) - angle[(cam, int(m["frame"]))] + 90.0) % 180.0 - 90.0
+                      for m in meas if m["camera"] == cam and m["angle"] not in ("", "nan")
+                      and (cam, int(m["frame"])) in angle])
+        out[cam] = (float(np.median(d)), float(d.std()), len(d))
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     from tracking import track
 
@@ -44,19 +57,15 @@ def main(argv: list[str] | None = None) -> int:
     for f in folders:
         tru = _rows(f / "truth.csv")
         truth = {round(float(r["t"]), 6): (float(r["phi"]), float(r["theta"])) for r in tru}
-        angle = {(r["camera"], int(r["frame"])): float(r["angle"]) for r in tru if r["visible"] == "1"}
         out = work / f.name
         tr = track(rig=f / "rig.json", out=out, recording=False)
         print(f"{f.name}: smoothed (phi, theta) {_summary(tr, truth)}")
         meas = _rows(out / "measurements.csv")
-        offset = {}
-        for cam in sorted({m["camera"] for m in meas}):
-            d = np.array([(float(m["angle"]) - angle[(cam, int(m["frame"]))] + 90.0) % 180.0 - 90.0
-                          for m in meas if m["camera"] == cam and m["angle"] not in ("", "nan")
-                          and (cam, int(m["frame"])) in angle])
-            offset[cam] = float(np.median(d))
-            print(f"  {cam}: ellipse direction - truth: median {offset[cam]:+.3f} deg, std "
-                  f"{d.std():.3f} deg ({len(d)} detections)")
+        offsets = direction_offsets(meas, tru)
+        offset = {cam: med for cam, (med, _, _) in offsets.items()}
+        for cam, (med, sd, n) in offsets.items():
+            print(f"  {cam}: ellipse direction - truth: median {med:+.3f} deg, std "
+                  f"{sd:.3f} deg ({n} detections)")
         fixed = work / f"{f.name}_fixed.csv"
         with fixed.open("w", newline="") as fh:
             w = csv.DictWriter(fh, fieldnames=list(meas[0]))
