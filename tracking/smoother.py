@@ -42,7 +42,7 @@ compiled forward pass.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from filterpy.kalman import MerweScaledSigmaPoints, rts_smoother
@@ -65,6 +65,7 @@ GATE_FLOOR_PX = 0.1  # least tolerance of the gate per measured value, px (see T
 _NO_TERMS = np.empty(0)  # fast_filter.forward's per-time terms not wanted
 START_RMS_PX = 3.0  # largest reprojection RMS of a point of the rough start (px), if any meet it
 END_AFTER = 8  # consecutive fully rejected measurement times that end the track
+BACKWARD_AGREE = 0.5  # share of the forward pass's kept measurements a backward pass must keep
 
 
 class NoConsistentViewsError(ValueError):
@@ -212,6 +213,7 @@ class TrackSmoother:
         self._compiled_inputs()
         self.x0, self.P0 = self._initial_state()
         self.passes = 0  # compiled forward passes run so far (noise search and gating)
+        self._reversed: TrackSmoother | None = None  # built on first use (reversed)
 
     def _compiled_inputs(self) -> None:
         """Flat arrays of the measurements for :func:`fast_filter.forward` (same data as ``_z``/``_h``)."""
@@ -494,7 +496,9 @@ class TrackSmoother:
         return self._run_flat(noise, mode, self._flatten(fixed), states)
 
     def gate(self, noise: NoiseModel) -> list[list[bool]]:
-        """Kept flags per observation of the gated forward pass (:meth:`run_fast`).
+        """Kept flags per observation of the gated pass (:meth:`run_fast`): forward, or backward
+        in time where the forward pass ended the track and the backward one follows the same
+        flight further (:meth:`backward_gate`).
 
         The gate tests ``d^2 = y^T (S + f^2 I)^-1 y`` with ``f = GATE_FLOOR_PX``: a measurement
         within ~4 ``f`` of the prediction is never an outlier. Without it the Gaussian model's
@@ -506,7 +510,51 @@ class TrackSmoother:
         ``f`` < 0.15 px; 0.05-0.1 px work on both). The filter itself runs with the model's
         noise: widening that instead did the same at ``f`` = 0.1.
         """
-        return self.run_fast(noise, gate=True)[3]
+        return self.backward_gate(noise, self.run_fast(noise, gate=True)[3])
+
+    def backward_gate(self, noise: NoiseModel, used: list[list[bool]]) -> list[list[bool]]:
+        """The kept flags of the gated pass backward in time where it does better than the
+        forward pass's ``used``; else ``used``.
+
+        A gated forward pass decides greedily: a few biased measurements it accepts (a disc
+        partly hidden, its centroid pulled off by pixels, while the other camera's view does
+        not pin the state) can move the state so far that the next good ones fail the gate, and
+        :data:`END_AFTER` rejections in a row then end the track as if the disc had stopped
+        following the flight. Only then (``used`` ends the track, :meth:`ended_early`) the same
+        gated filter runs backward in time, from a start of the last times (the time-reversed
+        measurements, :meth:`reversed`: the constant-acceleration model with white jerk is the
+        same model with time reversed). Its kept flags replace ``used`` if they keep more
+        measurements and, of those ``used`` keeps, more than half (:data:`BACKWARD_AGREE`): the
+        two passes follow one flight, which the forward pass lost. Where the detections after
+        the end really are something else (another object, the disc at rest), the backward
+        pass follows that and rejects the flight, and the forward pass's end stands.
+        """
+        if not self.ended_early(used):
+            return used
+        back = self.reversed().run_fast(noise, gate=True)[3][::-1]
+        fwd = self._flatten(used)
+        bwd = self._flatten(back)
+        if bwd.sum() > fwd.sum() and (bwd & fwd).sum() > BACKWARD_AGREE * fwd.sum():
+            return back
+        return used
+
+    @staticmethod
+    def ended_early(used: list[list[bool]]) -> bool:
+        """True if ``used`` (kept flags per observation) ends the track: its last
+        :data:`END_AFTER` measurement times or more are all rejected after a kept one."""
+        kept = [any(u) for u in used]
+        if not any(kept):
+            return False
+        return kept[::-1].index(True) >= END_AFTER
+
+    def reversed(self) -> TrackSmoother:
+        """The smoother of the same measurements with time reversed (``t -> -t``, the groups in
+        reverse order): its forward pass is this one's backward pass (its velocities negated)."""
+        if self._reversed is None:
+            groups = [[replace(o, t=-o.t) for o in g] for g in reversed(self.groups)]
+            self._reversed = TrackSmoother(self.cameras, groups, diameter=self.diameter,
+                                           use_size=self.use_size)
+        return self._reversed
 
     def _flatten(self, fixed: list[list[bool]] | None) -> np.ndarray:
         """Kept flags per observation (group order) as one bool array (all False if None)."""
