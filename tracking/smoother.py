@@ -14,7 +14,9 @@ at that time stacked; for a single camera also the apparent major axis), noise
 cross-covariance is ``P[:, :3] P33^-1 P_pos,z``. Mono, stereo and unsynchronised cameras use this
 one path. Outliers: an innovation with ``d^2 = y^T S^-1 y`` above the chi-square gate
 (p = 1e-4) is dropped (per camera if the stacked group fails); the gate's ``S`` is widened by
-``GATE_FLOOR_PX^2 I`` (:meth:`TrackSmoother.gate`).
+``GATE_FLOOR_PX^2 I`` (:meth:`TrackSmoother.gate`). ``END_AFTER`` fully rejected times in a row
+end the track; where the forward pass ends it, the same gated filter runs backward in time and
+its kept set is taken if it follows the same flight further (:meth:`TrackSmoother.backward_gate`).
 
 Detection errors are correlated from frame to frame (the background texture and codec blocks
 under the disc change slowly), so each measured quantity carries, besides white noise, a
