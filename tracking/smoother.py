@@ -215,7 +215,7 @@ class TrackSmoother:
         self._compiled_inputs()
         self.x0, self.P0 = self._initial_state()
         self.passes = 0  # compiled forward passes run so far (noise search and gating)
-        self._reversed: TrackSmoother | None = None  # built on first use (reversed)
+        self._reversed: TrackSmoother | None = None  # built on first use (time_reversed)
 
     def _compiled_inputs(self) -> None:
         """Flat arrays of the measurements for :func:`fast_filter.forward` (same data as ``_z``/``_h``)."""
@@ -524,7 +524,7 @@ class TrackSmoother:
         :data:`END_AFTER` rejections in a row then end the track as if the disc had stopped
         following the flight. Only then (``used`` ends the track, :meth:`ended_early`) the same
         gated filter runs backward in time, from a start of the last times (the time-reversed
-        measurements, :meth:`reversed`: the constant-acceleration model with white jerk is the
+        measurements, :meth:`time_reversed`: the constant-acceleration model with white jerk is the
         same model with time reversed). Its kept flags replace ``used`` if they keep more
         measurements and, of those ``used`` keeps, more than half (:data:`BACKWARD_AGREE`): the
         two passes follow one flight, which the forward pass lost. Where the detections after
@@ -533,7 +533,7 @@ class TrackSmoother:
         """
         if not self.ended_early(used):
             return used
-        back = self.reversed().run_fast(noise, gate=True)[3][::-1]
+        back = self.time_reversed().run_fast(noise, gate=True)[3][::-1]
         fwd = self._flatten(used)
         bwd = self._flatten(back)
         if bwd.sum() > fwd.sum() and (bwd & fwd).sum() > BACKWARD_AGREE * fwd.sum():
@@ -549,7 +549,7 @@ class TrackSmoother:
             return False
         return kept[::-1].index(True) >= END_AFTER
 
-    def reversed(self) -> TrackSmoother:
+    def time_reversed(self) -> TrackSmoother:
         """The smoother of the same measurements with time reversed (``t -> -t``, the groups in
         reverse order): its forward pass is this one's backward pass (its velocities negated)."""
         if self._reversed is None:
