@@ -30,9 +30,10 @@ import numpy as np
 from scipy.optimize import minimize
 
 from . import fast_points, noise_search
+from .noise_model import NoiseModel
 
 if TYPE_CHECKING:
-    from .smoother import NoiseModel, TrackSmoother
+    from .smoother import TrackSmoother
 
 # bound of log parameters without a physical one; stop when the predicted remaining
 # log-likelihood gain is below LL_TOL and every gradient component below GTOL (per log unit):
@@ -197,8 +198,6 @@ def fit_noise(sm: TrackSmoother, *, initial: NoiseModel | None = None, max_round
     result and kept as the module docstring says; ``rig_floor`` > 0 (px, a rig error the user
     states) keeps it always, with ``sigma_rig >= rig_floor``.
     """
-    from .smoother import NoiseModel  # noqa: F811 (the class, at run time)
-
     dt_min = sm.frame_interval()
     if initial is None:
         # stage 1: white noise only (the correlated part switched off), from a rough start;

@@ -53,99 +53,18 @@ from scipy.stats import chi2
 from . import fast_batch, fast_filter, fast_points, noise_fit
 from .camera import Camera
 from .motion import transition_ca
-from .triangulate import (
-    Observation,
-    measurement_function,
-    measurement_vector,
-    mono_from_size,
-    refine_point,
-    triangulate_dlt,
-)
+from .noise_model import NoiseModel
+from .smoother_start import NoConsistentViewsError, RoughStart
+from .triangulate import Observation, measurement_function, measurement_vector, refine_point
+
+__all__ = ["BACKWARD_AGREE", "END_AFTER", "GATE_FLOOR_PX", "GATE_P", "NoConsistentViewsError",
+           "NoiseModel", "SmoothResult", "TrackSmoother", "group_observations", "reprojection_errors"]
 
 GATE_P = 1e-4
 GATE_FLOOR_PX = 0.1  # least tolerance of the gate per measured value, px (see TrackSmoother.gate)
 _NO_TERMS = np.empty(0)  # fast_filter.forward's per-time terms not wanted
-START_RMS_PX = 3.0  # largest reprojection RMS of a point of the rough start (px), if any meet it
 END_AFTER = 8  # consecutive fully rejected measurement times that end the track
 BACKWARD_AGREE = 0.5  # share of the forward pass's kept measurements a backward pass must keep
-
-
-class NoConsistentViewsError(ValueError):
-    """No time where two cameras' measurements agree on a point (and no single camera's size)."""
-
-
-@dataclass(frozen=True)
-class NoiseModel:
-    """Measurement and process noise.
-
-    ``sigma_px`` white pixel noise of the centre (px); ``q`` jerk spectral density (m^2/s^5);
-    ``sigma_bias``, ``tau`` stationary std (px) and correlation time (s) of the correlated
-    centre error; ``sigma_size`` white major-axis noise (px, single camera only);
-    ``axis_scale`` the error scale of each image coordinate of each camera after camera 0's u
-    (:meth:`scales`): cameras at other ranges, resolutions and viewing angles measure the centre
-    to different accuracies, and along the ellipse's long axis (mostly u for a disc seen from
-    the side) worse than across it (2-4x on rendered footage); empty: all 1.
-    ``sigma_rig``, ``tau_rig`` stationary std (px, every camera and coordinate alike) and
-    correlation time (s) of the rig error: where the cameras' calibration is off, each camera's
-    image of the disc is displaced by an error that changes only as the disc crosses the image
-    (a rotation, focal length or distortion error), carried as one more Gauss-Markov state per
-    camera coordinate; 0: no rig error states (the filter's layout of a right rig).
-    """
-
-    sigma_px: float
-    q: float
-    sigma_bias: float = 0.0
-    tau: float = 0.05
-    sigma_size: float = float("nan")
-    axis_scale: tuple[float, ...] = ()
-    sigma_rig: float = 0.0
-    tau_rig: float = float("inf")
-
-    @property
-    def has_rig(self) -> bool:
-        """True if the filter carries rig error states (``sigma_rig`` > 0)."""
-        return self.sigma_rig > 0.0
-
-    def scales(self, n_cameras: int) -> np.ndarray:
-        """Error scale per camera and centre coordinate, ``(u_0, v_0, u_1, v_1, ...)``
-        (``2 n_cameras``,): camera c's white and correlated errors of coordinate a are
-        ``scales[2 c + a]`` times ``sigma_px`` and ``sigma_bias``. ``u_0 = 1``; missing entries 1."""
-        out = np.ones(2 * n_cameras)
-        k = min(len(self.axis_scale), 2 * n_cameras - 1)
-        out[1:1 + k] = self.axis_scale[:k]
-        return out
-
-    def detector_px(self, n_cameras: int = 1) -> np.ndarray:
-        """Marginal std of the detector's error of each centre coordinate of each camera (white
-        and correlated; :meth:`scales` order), px."""
-        return float(np.hypot(self.sigma_px, self.sigma_bias)) * self.scales(n_cameras)
-
-    def total_px(self, n_cameras: int = 1) -> np.ndarray:
-        """Marginal std of each centre coordinate of each camera (:meth:`scales` order), px: the
-        detector's (:meth:`detector_px`) and the rig error, in quadrature."""
-        return np.hypot(self.detector_px(n_cameras), self.sigma_rig)
-
-    def total_size(self) -> float:
-        return float(self.sigma_size)
-
-    def raw_correlation(self) -> dict[str, float]:
-        """Temporal correlation of the raw 3D points' errors: ``{"fraction": f, "tau_s": tau}``.
-
-        Every centre coordinate's error is white (``sigma_px``) plus the Gauss-Markov part
-        (``sigma_bias``, ``tau``), both scaled alike per camera axis, and a raw point is their
-        weighted least squares, so each component of its error (whitened by the raw covariance)
-        has the correlation
-        ``(1 - f) delta + f exp(-|dt| / tau)`` with ``f = sigma_bias^2 / (sigma_bias^2 + sigma_px^2)``
-        (exact while the viewing geometry changes little over ``tau``; for two or more cameras:
-        with one, the depth from the white size error does not share it). ``f`` is kept below
-        ``1 - 1e-6`` (a sliver of white noise keeps the correlation matrix well conditioned).
-        With a rig error (camera 0's u as the reference coordinate) its share joins ``f`` and
-        ``tau`` is the time constant of the larger correlated share (one exponential stands for
-        two; the rig error's is the slower, ``tau_rig``).
-        """
-        vw, vb, vr = self.sigma_px**2, self.sigma_bias**2, self.sigma_rig**2
-        tau = self.tau_rig if vr > vb else self.tau
-        return {"fraction": float(min((vb + vr) / (vw + vb + vr), 1.0 - 1e-6)), "tau_s": float(tau)}
 
 
 @dataclass
@@ -174,7 +93,7 @@ def group_observations(obs: list[Observation], *, tol: float = 1e-6) -> list[lis
     return groups
 
 
-class TrackSmoother:
+class TrackSmoother(RoughStart):
     """Pixel-measurement fusion for one clip.
 
     Parameters
@@ -237,124 +156,9 @@ class TrackSmoother:
     def _bias_index(self, o: Observation, is_size: np.ndarray) -> np.ndarray:
         return np.asarray([9 + 2 * o.camera, 9 + 2 * o.camera + 1])
 
-    # ------------------------------------------------------------------ initial state
-    def _quick_point(self, g: list[Observation], *, max_rms_px: float = np.inf) -> np.ndarray | None:
-        """DLT (>= 2 cameras) or pinhole range from size (1 camera), refined on the full model.
-
-        Returns None if the refined point reprojects worse than ``max_rms_px`` (inconsistent views).
-        """
-        X0 = self._start_point(g)
-        if X0 is None:
-            return None
-        h = measurement_function(self.cameras, g, use_size=self.use_size, diameter=self.diameter)
-        z, _ = measurement_vector(g, use_size=self.use_size)
-        try:
-            X, _, chi = refine_point(h, z, np.ones_like(z), X0, iterations=8)
-        except np.linalg.LinAlgError:
-            return None
-        if not np.all(np.isfinite(X)) or np.sqrt(chi / len(z)) > max_rms_px:
-            return None
-        return X
-
-    def _start_point(self, g: list[Observation]) -> np.ndarray | None:
-        """The DLT (>= 2 cameras) or size-range (1 camera) start of :meth:`_quick_point`."""
-        o = g[0]
-        if len(g) >= 2:
-            return triangulate_dlt(self.cameras, g)
-        if self.use_size and np.isfinite(o.major) and o.major > 0:
-            return mono_from_size(self.cameras[o.camera], o, self.diameter)
-        return None
-
-    def _quick_points(self, *, max_rms_px: float, count: int, chunk: int = 32
-                      ) -> tuple[list[float], list[np.ndarray]]:
-        """:meth:`_quick_point` of the groups in time order until ``count`` succeed: (times, points).
-
-        The refinement is compiled (:func:`fast_points.raw_points` with unit weights and 8
-        iterations, the computation of :func:`refine_point`), a chunk of groups at a time.
-        """
-        ts: list[float] = []
-        ps: list[np.ndarray] = []
-        ng = len(self.groups)
-        every = np.ones(len(self._obs_cam), np.bool_)
-        c = self._cam
-        for a in range(0, ng, chunk):
-            X0s = np.full((ng, 3), np.nan)
-            for k in range(a, min(a + chunk, ng)):
-                X0 = self._start_point(self.groups[k])
-                if X0 is not None:
-                    X0s[k] = X0
-            X, _, chi, ok = fast_points.raw_points(
-                X0s, self._gstart, every, self._obs_cam, self._obs_z, self._obs_dir, self._obs_size,
-                np.ones(2 * len(self.cameras)), 1.0, float(self.diameter), c["R"], c["t"], c["intr"],
-                c["dist"], c["Rown"], c["centre"], 8)
-            for k in range(a, min(a + chunk, ng)):
-                m = 2 * len(self.groups[k]) + int(np.sum(self._obs_size[self._gstart[k]:self._gstart[k + 1]]))
-                if ok[k] and np.sqrt(chi[k] / m) <= max_rms_px:
-                    ts.append(self.groups[k][0].t)
-                    ps.append(X[k])
-                    if len(ts) >= count:
-                        return ts, ps
-        return ts, ps
-
-    def _initial_state(self) -> tuple[np.ndarray, np.ndarray]:
-        """Rough start: a quadratic fitted to the first consistent raw points (outliers removed)."""
-        for max_rms in (START_RMS_PX, np.inf):
-            # np.inf: no point reprojects within START_RMS_PX (a rig far off); start from
-            # every point, the quadratic's outlier rejection below keeps the consistent ones
-            ts, ps = self._quick_points(max_rms_px=max_rms, count=15)
-            if len(ts) < 5 and len(self.cameras) > 1:
-                # unsynchronised cameras: pair each observation with the nearest-in-time one
-                # of another camera (within 1.5 frame intervals) for this rough start only
-                ts, ps = self._paired_start(max_rms_px=max_rms)
-            if len(ts) >= 5:
-                break
-        if len(ts) < 1:
-            raise NoConsistentViewsError(
-                "3D recovery needs two cameras seeing the disc at the same time "
-                "(consistently), or one camera with the disc's apparent size")
-        ts, ps = np.asarray(ts) - self.t[0], np.asarray(ps)
-        x0 = np.zeros(self.n)
-        if len(ts) >= 5:
-            keep = np.ones(len(ts), bool)
-            A = np.column_stack([np.ones_like(ts), ts, ts * ts / 2])
-            for _ in range(3):  # iteratively drop points far from the fit (another object)
-                coef, *_ = np.linalg.lstsq(A[keep], ps[keep], rcond=None)
-                r = np.linalg.norm(A @ coef - ps, axis=1)
-                new = r <= max(3.0 * np.median(r[keep]), 0.02)
-                if new.sum() < 4 or np.array_equal(new, keep):
-                    break
-                keep = new
-            x0[0:3], x0[3:6], x0[6:9] = coef[0], coef[1], coef[2]
-            spread = float(np.sqrt(np.mean(r[keep] ** 2))) + 0.05
-        else:
-            x0[0:3] = ps[0]
-            spread = 0.5
-        # diffuse prior around the rough start (the data dominate after a few frames)
-        P0 = np.zeros((self.n, self.n))
-        P0[:9, :9] = np.diag([(3 * spread) ** 2] * 3 + [5.0**2] * 3 + [20.0**2] * 3)
-        return x0, P0
-
     def frame_interval(self) -> float:
         """Median interval between measurement times, s (0.01 for a single time)."""
         return float(np.median(np.diff(self.t))) if len(self.t) > 1 else 0.01
-
-    def _paired_start(self, *, max_rms_px: float) -> tuple[list[float], list[np.ndarray]]:
-        obs = [o for g in self.groups for o in g]
-        dt = self.frame_interval()
-        tol = 1.5 * max(dt, 1e-6) * len(self.cameras)
-        ts, ps = [], []
-        for i, o in enumerate(obs):
-            others = [p for p in obs[i + 1:i + 8] if p.camera != o.camera and abs(p.t - o.t) <= tol]
-            if not others:
-                continue
-            q = min(others, key=lambda p: abs(p.t - o.t))
-            X = self._quick_point([o, q], max_rms_px=max_rms_px)
-            if X is not None:
-                ts.append(0.5 * (o.t + q.t))
-                ps.append(X)
-            if len(ts) >= 15:
-                break
-        return ts, ps
 
     # ------------------------------------------------------------------ filter
     def _noise_vectors(self, noise: NoiseModel) -> tuple[np.ndarray, np.ndarray]:
