@@ -1,7 +1,7 @@
 """The compiled kernels of a blob's measurement (tracking/detect_fast.py) equal their numpy
 references to the bit, on blobs of each kind (outlined by luma, by colour with luma close to
-the background's, keyed, blurred with a rim of another colour): the tracker's results do not
-depend on which path ran."""
+the background's, keyed, blurred with a rim of another colour) and the key's coverage: the
+tracker's results do not depend on which path ran."""
 
 from __future__ import annotations
 
@@ -76,8 +76,9 @@ def _scene(seed: int):
 @pytest.mark.parametrize("seed", [1, 2])
 def test_compiled_blob_measurement_equals_the_numpy_reference(seed, monkeypatch):
     fg, key = _scene(seed)
-    seen = {"coverages": 0, "luma_only": 0, "projected": 0, "even_core": 0, "colours": 0}
-    kernel, colours = detect_fast.coverages, detect_fast.blob_colours
+    seen = {"coverages": 0, "luma_only": 0, "projected": 0, "even_core": 0, "colours": 0,
+            "mix": 0, "mixed": 0}
+    kernel, colours, mix = detect_fast.coverages, detect_fast.blob_colours, D.mix_coverage
 
     def coverages(diff, frame, filled, core, zone, labels, ref_dn, alpha_max):
         alpha, linear = kernel(diff, frame, filled, core, zone, labels, ref_dn, alpha_max)
@@ -102,7 +103,16 @@ def test_compiled_blob_measurement_equals_the_numpy_reference(seed, monkeypatch)
         seen["colours"] += 1
         return contrast, colour, key
 
+    def mix_coverage(frame, back, key, *, thr_y, compiled=True):
+        cover = mix(frame, back, key, thr_y=thr_y, compiled=compiled)
+        # the key's coverage (the keyed outline, a keyed blob's rim zone), every bit
+        assert cover.tobytes() == mix(frame, back, key, thr_y=thr_y, compiled=False).tobytes()
+        seen["mix"] += compiled
+        seen["mixed"] += int(np.count_nonzero((cover > 0) & (cover < 1)))
+        return cover
+
     monkeypatch.setattr(detect_fast, "coverages", coverages)
+    monkeypatch.setattr(D, "mix_coverage", mix_coverage)
     monkeypatch.setattr(detect_fast, "blob_colours", blob_colours)
     blobs = 0
     calls = [dict(box=(0, 0, W, H)), dict(box=(0, 0, W, H), split=True, sensitivity=0.7),
@@ -118,3 +128,5 @@ def test_compiled_blob_measurement_equals_the_numpy_reference(seed, monkeypatch)
     # of two values), and the key colour of luma-outlined blobs
     assert seen["coverages"] >= 8 and seen["luma_only"] >= 2 and seen["projected"] >= 2
     assert seen["even_core"] >= 1 and seen["colours"] >= 10
+    # the key's coverage ran on the keyed box and on a keyed blob's rim, with partial mixes
+    assert seen["mix"] >= 2 and seen["mixed"] >= 100

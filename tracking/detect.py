@@ -175,7 +175,7 @@ def measure_blobs(fg: Foreground, box: tuple[int, int, int, int], *, min_major: 
     if key is not None:
         if diff.shape[2] == 1:
             return []
-        cover = key_coverage(patch, key, thr_y=sensitivity * fg.bg.thr_y)
+        cover = key_coverage(patch, key, thr_y=sensitivity * fg.bg.thr_y, compiled=compiled)
         colour = colour & (cover >= KEY_MIN_COVER).astype(np.uint8)
     closed = [cv2.morphologyEx(m, cv2.MORPH_CLOSE, _K3)
               for m in (patch.luma if key is None else colour, colour)]
@@ -300,14 +300,15 @@ KEY_RING = (2, 4)  # px: the ring outside a keyed blob whose colours are what is
 KEY_BESIDE = 0.5  # share of a keyed blob's ring that is foreground beyond which it is partial
 
 
-def key_coverage(patch: Patch, key: tuple[float, float, float, float], *, thr_y: float) -> np.ndarray:
+def key_coverage(patch: Patch, key: tuple[float, float, float, float], *, thr_y: float,
+                 compiled: bool = True) -> np.ndarray:
     """Coverage of each pixel of ``patch`` by a disc of colour ``key`` = ``(Y, U, V, tol)``
     (DN) over the background model (:func:`mix_coverage`): where a keyed blob is outlined."""
-    return mix_coverage(patch.frame, patch.frame - patch.diff, key, thr_y=thr_y)
+    return mix_coverage(patch.frame, patch.frame - patch.diff, key, thr_y=thr_y, compiled=compiled)
 
 
 def mix_coverage(frame: np.ndarray, back: np.ndarray, key: tuple[float, float, float, float],
-                 *, thr_y: float) -> np.ndarray:
+                 *, thr_y: float, compiled: bool = True) -> np.ndarray:
     """Coverage ``a`` of each pixel by a disc of colour ``K`` = ``key[:3]`` over ``back``.
 
     ``frame`` and ``back`` are (h, w, 3) Y, U, V, DN. A pixel a fraction ``a`` covered by the
@@ -317,9 +318,15 @@ def mix_coverage(frame: np.ndarray, back: np.ndarray, key: tuple[float, float, f
     difference off ``a (K_Y - B_Y)`` by more than :data:`KEY_LUMA_TOL` luma thresholds
     (``thr_y``, DN: a hand of a chroma close to the disc's is much brighter), or ``K`` within
     :data:`KEY_CHROMA_C` of ``B`` in chroma (nothing to key on). Chroma is the frame's
-    half-resolution planes up-sampled, so the coverage is blurred over ~2 px.
+    half-resolution planes up-sampled, so the coverage is blurred over ~2 px. ``compiled``
+    computes it in one pass (:func:`tracking.detect_fast.mix_coverage`, equal to the numpy
+    reference's to the bit).
     """
     ky, ku, kv, tol = key
+    if compiled:
+        f32 = np.float32
+        return _fast().mix_coverage(frame, back, f32(ky), f32(ku), f32(kv), f32(0.5 * tol),
+                                    f32(KEY_LUMA_TOL * thr_y), f32(KEY_CHROMA_C ** 2))
     d = frame - back
     kb = np.stack([ku - back[..., 1], kv - back[..., 2]], axis=-1)
     nn = np.einsum("ijk,ijk->ij", kb, kb)
@@ -420,7 +427,7 @@ def _moments(diff: np.ndarray, frame: np.ndarray, contour: np.ndarray, x0: int, 
     if key is not None:
         back = frame - diff
         cover = mix_coverage(frame, _local_background(frame, back, diff, filled, thr_c), key,
-                             thr_y=thr_y)
+                             thr_y=thr_y, compiled=compiled)
         alpha[zone] = cover[zone]
     elif int(core.sum()) >= 3:
         labels = _nearest_core(core)

@@ -268,3 +268,35 @@ def blob_colours(diff, frame, inside):
     colour = _column_means(_gather(frame, inside))
     key = key_colour(diff, frame, inside) if nc > 1 else np.empty(0, np.float32)
     return _mean(lengths), colour, key
+
+
+@nb.njit(nb.float32[:, ::1](_F3, _F3, nb.float32, nb.float32, nb.float32, nb.float32, nb.float32,
+                            nb.float32), cache=True)
+def mix_coverage(frame, back, ky, ku, kv, half_tol, luma_tol, chroma_c2):
+    """:func:`tracking.detect.mix_coverage` to the bit: each pixel's coverage ``a`` by a disc
+    of colour ``(ky, ku, kv)`` over ``back`` ((h, w, 3) Y, U, V, DN, as ``frame``), 0 where
+    the pixel is no such mix: its chroma off the line by more than ``half_tol``, its luma off
+    ``a (K_Y - B_Y)`` by more than ``luma_tol``, or ``|K_c - B_c|^2`` under ``chroma_c2``
+    (float32, DN and DN^2). numpy's order: the dot products from the first channel on (as
+    ``np.einsum``), the chroma distance ``sqrt(e_u^2 + e_v^2)`` (``np.linalg.norm``)."""
+    h, w = frame.shape[:2]
+    out = np.zeros((h, w), np.float32)
+    zero, one, tiny = np.float32(0.0), np.float32(1.0), np.float32(1e-6)
+    for i in range(h):
+        for j in range(w):
+            b0, b1, b2 = back[i, j, 0], back[i, j, 1], back[i, j, 2]
+            d0, d1, d2 = frame[i, j, 0] - b0, frame[i, j, 1] - b1, frame[i, j, 2] - b2
+            k1, k2 = ku - b1, kv - b2
+            nn = zero
+            nn += k1 * k1
+            nn += k2 * k2
+            dot = zero
+            dot += d1 * k1
+            dot += d2 * k2
+            a = min(max(dot / max(nn, tiny), zero), one)
+            e1, e2 = d1 - a * k1, d2 - a * k2
+            off_c = np.sqrt(e1 * e1 + e2 * e2)
+            off_y = abs(d0 - a * (ky - b0))
+            if nn >= chroma_c2 and off_c <= half_tol and off_y <= luma_tol:
+                out[i, j] = a
+    return out
