@@ -11,6 +11,7 @@ import pytest
 from tracking.background import BackgroundModel
 from tracking.background_fast import median, pairwise_sum, select
 from tracking.candidates import components
+from tracking.registration import _smooth
 
 H, W = 96, 128
 
@@ -92,6 +93,15 @@ def test_compiled_patch_and_registration_equal_the_numpy_reference(seed, shift, 
     low = cv2.resize(cv2.resize(frame, (W // 2, H // 2), interpolation=cv2.INTER_AREA),
                      (W // 2, H // 2), interpolation=cv2.INTER_AREA)
     assert bg._shift(low, fg.gain) == bg._shift(low, fg.gain, compiled=False)
+    # the shift's standard error (the camera's axes) from the compiled sums, to the bit
+    reg = bg._registration
+    fp = _smooth(low).ravel().take(reg._lk_flat)
+    b, gx, gy = reg._lk_points[2:]
+    r = fp - fg.gain * b
+    still = np.abs(r) < 2 * bg.low_thr_y
+    args = (r, fg.gain * gx, fg.gain * gy, still, bg.low_thr_y)
+    sd = reg._shift_sd(*args)
+    assert sd.tobytes() == reg._shift_sd(*args, compiled=False).tobytes() and np.all(np.isfinite(sd))
     if shift != (0.0, 0.0):  # the frames are registered (the compiled sums took part)
         assert fg.registered and fg.shift == pytest.approx(shift, abs=0.35)
     kinds = 0

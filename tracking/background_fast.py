@@ -13,7 +13,9 @@ it. These kernels do the same arithmetic in the same order, one pass each:
   by the registration's slack), shadows (both shadow parts below half the chroma threshold)
   excepted (:meth:`tracking.background.Foreground.patch`);
 * :func:`lk_sums`, a registration step's normal-equation sums, added in numpy's pairwise
-  order (:func:`pairwise_sum`) (:meth:`tracking.registration.Registration.shift`);
+  order (:func:`pairwise_sum`) (:meth:`tracking.registration.Registration.shift`), and
+  :func:`shift_scores`, those of the shift's standard error (its tiles' scores added as
+  ``np.bincount`` adds);
 * :func:`coarse_outside`, the coarse luma test with the registration slack
   (:meth:`tracking.background.Foreground.coarse_mask`);
 * :func:`median` and :func:`select`, numpy's order statistics (the gain's median,
@@ -199,6 +201,25 @@ def lk_sums(still, gx, gy, r, thr):
     return (pairwise_sum(prods[0], 0, n), pairwise_sum(prods[1], 0, n),
             pairwise_sum(prods[2], 0, n), pairwise_sum(prods[3], 0, n),
             pairwise_sum(prods[4], 0, n))
+
+
+@nb.njit(cache=True)
+def shift_scores(still, ju, jv, r, thr, tiles, n_tiles):
+    """The sums of :meth:`tracking.registration.Registration._shift_sd`, in numpy's order:
+    ``(sum ju ju, sum ju jv, sum jv jv)`` over the points that are ``still`` with ``|r| < thr``
+    (:func:`lk_sums`' first three), and each tile's scores ``sum ju r``, ``sum jv r`` over
+    them, (n_tiles, 2) float64, added point by point as ``np.bincount`` does (``ju``, ``jv``
+    the gain times the gradients, DN / px, ``r`` the residuals, DN, float32; ``tiles`` each
+    point's tile)."""
+    scores = np.zeros((n_tiles, 2))
+    for i in range(r.shape[0]):
+        if still[i] and abs(r[i]) < thr:
+            rv = np.float64(r[i])
+            t = tiles[i]
+            scores[t, 0] += np.float64(ju[i]) * rv
+            scores[t, 1] += np.float64(jv[i]) * rv
+    saa, sac, scc, _, _ = lk_sums(still, ju, jv, r, thr)
+    return saa, sac, scc, scores
 
 
 @nb.njit(cache=True)

@@ -104,13 +104,14 @@ class Registration:
         if got is not None:
             d, (b, gx, gy) = got
             # along the axes the scene fixes (not a swaying tree line's u, a flat field's)
-            sd = self._shift_sd(fp - gain * b, gain * gx, gain * gy, still, threshold)
+            sd = self._shift_sd(fp - gain * b, gain * gx, gain * gy, still, threshold,
+                                compiled=compiled)
             full = d * self.low_scale
             camera = np.where(np.abs(full) >= SHIFT_SIGNIFICANCE * sd, full, 0.0)
         return (float(align[0]), float(align[1])), (float(camera[0]), float(camera[1]))
 
     def _shift_sd(self, r: np.ndarray, ju: np.ndarray, jv: np.ndarray, still: np.ndarray,
-                  threshold: float) -> np.ndarray:
+                  threshold: float, *, compiled: bool = True) -> np.ndarray:
         """Standard error (u, v) of a Lucas-Kanade shift, full-resolution px: the sandwich
         covariance ``A^-1 (sum_t s_t s_t^T) A^-1`` of the least squares ``A delta = -sum j r``
         (``A = sum j j^T`` over the points used, those ``still`` with ``|r|`` under the coarse
@@ -118,15 +119,22 @@ class Registration:
         the residuals at the shift, DN), with the scores ``j r`` summed per tile of a
         :data:`SHIFT_TILES` x :data:`SHIFT_TILES` grid before their spread is taken: the
         residuals of neighbouring points are not independent (a branch swaying, the margin
-        of something moving, an edge the registration misplaces move together)."""
-        use = still & (np.abs(r) < threshold)
-        ju, jv, r = (x[use].astype(np.float64) for x in (ju, jv, r))
-        A = np.array([[np.sum(ju * ju), np.sum(ju * jv)], [np.sum(ju * jv), np.sum(jv * jv)]])
+        of something moving, an edge the registration misplaces move together). ``compiled``
+        takes the sums in one compiled pass (:func:`tracking.background_fast.shift_scores`,
+        equal to the numpy reference's to the bit)."""
+        n = SHIFT_TILES * SHIFT_TILES
+        if compiled:
+            saa, sac, scc, scores = background_fast.shift_scores(
+                still, ju, jv, r, np.float32(threshold), self._lk_tile, n)
+            A = np.array([[saa, sac], [sac, scc]])
+        else:
+            use = still & (np.abs(r) < threshold)
+            ju, jv, r = (x[use].astype(np.float64) for x in (ju, jv, r))
+            A = np.array([[np.sum(ju * ju), np.sum(ju * jv)], [np.sum(ju * jv), np.sum(jv * jv)]])
+            tiles = self._lk_tile[use]
+            scores = np.stack([np.bincount(tiles, ju * r, n), np.bincount(tiles, jv * r, n)], axis=1)
         if not np.linalg.det(A) > 0:
             return np.full(2, np.inf)
-        tiles = self._lk_tile[use]
-        n = SHIFT_TILES * SHIFT_TILES
-        scores = np.stack([np.bincount(tiles, ju * r, n), np.bincount(tiles, jv * r, n)], axis=1)
         Ai = np.linalg.inv(A)
         cov = Ai @ (scores.T @ scores) @ Ai
         return np.sqrt(np.maximum(np.diag(cov), 0.0)) * self.low_scale
