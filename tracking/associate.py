@@ -49,9 +49,11 @@ import numpy as np
 from .background import Foreground
 from .candidates import BLUR_ALLOWANCE, box_around, coarse_candidates
 from .detect import Blob, measure_blobs
+from .disc_fit import fit_known_disc
 from .hypothesis import (
     CONFIRM_HITS,
     GATE_CHI2,
+    KEY_DETECTIONS,
     MIN_SPEED_PX,
     SIZE_TOL,
     Detection,
@@ -309,9 +311,11 @@ class DiscAssociator:
         found: list[Detection] = []
         expected = first.frame - 1
         held_from = None  # the first frame after a shorter disc just before a detection
+        fitted = 0  # frames measured by the known disc's fit (deep look back)
         for index, t, fg in reversed(frames):
             if index >= first.frame:
                 continue
+            short = False
             if deep:
                 if index != expected:
                     break
@@ -337,6 +341,18 @@ class DiscAssociator:
                     blob = None
             elif deep:
                 held_from = None
+            if blob is None and back.misses < 2:
+                # no whole blob of the disc (its pieces merged with the follow-through hand):
+                # the disc of the track's size and colour fitted where it is expected
+                blob = self._fit_known(back, fg)
+                if blob is not None:
+                    held_from, fitted = None, fitted + 1
+                elif fitted and back.misses:  # two frames in a row neither blob nor fit
+                    # after fitted frames: the look ends, at the
+                    # release if the disc is outlined short there (in the hand that holds it)
+                    if short:
+                        self._released = max(self._released, found[-1].frame)
+                    break
             if blob is None:
                 back.misses += 1
                 coasting = not found and first.t - t <= coast_s
@@ -346,6 +362,24 @@ class DiscAssociator:
             back.accept(Detection(index, -t, blob))
             found.append(Detection(index, t, blob))
         return found[::-1]
+
+    def _fit_known(self, h: Hypothesis, fg: Foreground) -> Blob | None:
+        """The disc of ``h``'s own length, width, direction, coverage and colour key fitted
+        about its prediction (after ``h.predict``; :func:`tracking.disc_fit.fit_known_disc`),
+        taken inside the gate; None without a key or measured detections."""
+        key = h.chroma()
+        own = [d.blob for d in h.dets if math.isfinite(d.blob.minor)][-KEY_DETECTIONS:]
+        if key is None or not own or not math.isfinite(h.major):
+            return None
+        # the direction's mean over the detections, on doubled angles (0 and 180 deg alike)
+        c = sum(math.cos(math.radians(2 * b.angle)) for b in own)
+        s = sum(math.sin(math.radians(2 * b.angle)) for b in own)
+        angle = 0.5 * math.degrees(math.atan2(s, c))
+        blob = fit_known_disc(fg, float(h.kf.x[0]), float(h.kf.x[1]), h.gate_radius(),
+                              length=h.major, width=median([b.minor for b in own]), angle=angle,
+                              area=median([b.area for b in own]), key=key,
+                              sensitivity=LOCKED_SENSITIVITY)
+        return blob if blob is not None and h.innovation(blob) < GATE_CHI2 else None
 
     def _deep_look_back(self) -> None:
         """Follow the current tracklet backwards from its first :data:`DEEP_FIT` detections
@@ -499,6 +533,9 @@ class DiscAssociator:
             k = free_flight_start(t, uv, np.array([d.blob.major for d in piece]),
                                   accel_lengths=self.max_accel)
             k = k or flight_start(t, uv, np.array([d.blob.major for d in piece]))
+            if k:  # after a hold, free flight starts at a measured detection: no fit of the
+                # known disc (beside the hand at the release) is taken for flight there
+                k = next((i for i in range(k, len(piece)) if not _fitted(piece[i])), len(piece))
             self.result.held.extend(piece[:k])
             major = median([d.blob.major for d in piece[k:]])
             if not driven(t[k:], uv[k:], major, accel_lengths=self.max_accel):
@@ -510,3 +547,10 @@ class DiscAssociator:
         self.result.dropped_tracklets = len(dets) - len(kept) - len(self.result.held)
         self.result.detections = kept
         return self.result
+
+
+def _fitted(d: Detection) -> bool:
+    """Whether a detection is a known disc's fit (:func:`tracking.disc_fit.fit_known_disc`:
+    no shape measured, ``minor`` nan)."""
+    return not math.isfinite(d.blob.minor)
+
