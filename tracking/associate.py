@@ -78,6 +78,8 @@ DEEP_FIT = 24  # a tracklet's first detections its deep look back starts from
 COAST_S = 0.3  # s: the deep look back goes on without a blob this long until it finds one
 HELD_SHORT = 0.1  # -log(major / track's): a disc this much shorter is not taken by the deep look
 # back, and two in a row end it (the hand that still holds the disc hides part of it)
+FIT_GATE_PX = 4.0  # px: a fitted detection this far off its flight's measured polynomial is dropped
+FIT_MISSES = 2  # frames in a row without a fit that end a walk of fits back
 SEARCH_MISSES = 1  # frames a search hypothesis may go without a blob (the disc unmeasured)
 JUNK_FRAMES = 12  # frames a place where something failed to fly is measured last
 JUNK_PX = 6.0  # px: the least radius of such a place
@@ -121,7 +123,11 @@ class CameraTrack:
         Sub-pixel measurements made looking back from newly confirmed tracks (at most
         :data:`MAX_MEASURED` per looked-back frame, :data:`BACKTRACK` frames per confirmation).
     shifts : (n, 2) ndarray
-        Each frame's image shift against the background (camera shake), px.
+        Each frame's translation against the background (where it is compared), px: the
+        camera's shake and whatever else the registration aligns (a swaying tree line).
+    camera_shifts : (n, 2) ndarray
+        The camera's own part of ``shifts`` (:attr:`tracking.background.Foreground.camera`),
+        px: what the camera moved.
     dropped_tracklets : int
         Detections of tracklets that do not continue the flight, and single jumps off it
         (:mod:`tracking.tracklets`).
@@ -141,6 +147,7 @@ class CameraTrack:
     skipped_candidates: int = 0
     lookback_measured: int = 0
     shifts: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    camera_shifts: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
     dropped_tracklets: int = 0
     held: list[Detection] = field(default_factory=list)
     free_flight: Detection | None = None
@@ -311,11 +318,9 @@ class DiscAssociator:
         found: list[Detection] = []
         expected = first.frame - 1
         held_from = None  # the first frame after a shorter disc just before a detection
-        fitted = 0  # frames measured by the known disc's fit (deep look back)
         for index, t, fg in reversed(frames):
             if index >= first.frame:
                 continue
-            short = False
             if deep:
                 if index != expected:
                     break
@@ -341,18 +346,6 @@ class DiscAssociator:
                     blob = None
             elif deep:
                 held_from = None
-            if blob is None and back.misses < 2:
-                # no whole blob of the disc (its pieces merged with the follow-through hand):
-                # the disc of the track's size and colour fitted where it is expected
-                blob = self._fit_known(back, fg)
-                if blob is not None:
-                    held_from, fitted = None, fitted + 1
-                elif fitted and back.misses:  # two frames in a row neither blob nor fit
-                    # after fitted frames: the look ends, at the
-                    # release if the disc is outlined short there (in the hand that holds it)
-                    if short:
-                        self._released = max(self._released, found[-1].frame)
-                    break
             if blob is None:
                 back.misses += 1
                 coasting = not found and first.t - t <= coast_s
@@ -362,6 +355,71 @@ class DiscAssociator:
             back.accept(Detection(index, -t, blob))
             found.append(Detection(index, t, blob))
         return found[::-1]
+
+    def _deep_look_back(self) -> None:
+        """Follow the current tracklet backwards from its first :data:`DEEP_FIT` detections
+        through the frames without a detection before it (:data:`DEEP_FRAMES` at most, kept
+        since the tracklet before it), coasting over up to :data:`COAST_S` without a blob: a
+        camera facing the thrower sees the disc fly off in front of the thrower's body (part
+        of the thrower's foreground, never a search candidate) and a person may hide it after
+        that, so the search confirms it only later. The tracklet's gap before it is split
+        where the look finds the disc."""
+        frames, self._pending = self._pending, []
+        own = sorted((d for d in self.result.detections if d.tracklet == self._tracklet),
+                     key=lambda d: d.frame)
+        if not own or not frames:
+            return
+        budget = self._budget
+        fit = [d for d in own if not _fitted(d)][:DEEP_FIT]
+        found = self._look_back(fit, frames, deep=True, coast_s=COAST_S)
+        found = sorted(found + self._fit_gaps(found + own, frames), key=lambda d: d.frame)
+        self._budget = budget
+        if not found:
+            return
+        found = [replace(d, tracklet=self._tracklet) for d in found]
+        self.result.detections.extend(found)
+        ends = [(d.frame, d.t) for d in found + own[:1]]
+        at = next((i for i, g in enumerate(self.result.gaps) if g["to_frame"] == own[0].frame),
+                  len(self.result.gaps))
+        if at < len(self.result.gaps):
+            ends.insert(0, (self.result.gaps[at]["from_frame"], self.result.gaps[at]["from_t"]))
+        self.result.gaps[at:at + 1] = [self._gap(a, ta, b, tb) for (a, ta), (b, tb)
+                                       in zip(ends[:-1], ends[1:], strict=True) if b - a > 1]
+
+    def _fit_gaps(self, dets: list[Detection], frames) -> list[Detection]:
+        """The disc fitted (:meth:`_fit_known`) in the frames of ``frames`` ((index, t,
+        Foreground), time order) before each of ``dets``' measured detections (a tracklet's, in
+        frame order) that has no detection before it: followed backwards from the up to
+        :data:`DEEP_FIT` measured detections from there on, each fit updating that filter,
+        through consecutive frames down to the detection before (or the end of ``frames``),
+        ending after :data:`FIT_MISSES` frames in a row without a fit. Beside the
+        follow-through hand the disc's pieces merge with the hand's: no blob of it is
+        measured, and the look backs stop there."""
+        measured = [d for d in dets if not _fitted(d)]
+        have = {d.frame for d in dets}
+        by_frame = {f[0]: f for f in frames}
+        out: list[Detection] = []
+        for i, d in enumerate(measured):
+            if d.frame - 1 in have or d.frame - 1 not in by_frame:
+                continue
+            rev = [Detection(m.frame, -m.t, m.blob) for m in measured[i:i + DEEP_FIT][::-1]]
+            back = Hypothesis(rev[0], sigma_px=self.sigma_px, q_px=self.q_px)
+            for m in rev[1:]:
+                back.predict(m.t)
+                back.accept(m)
+            index, misses = d.frame - 1, 0
+            while index in by_frame and index not in have and misses < FIT_MISSES:
+                _, t, fg = by_frame[index]
+                back.predict(-t)
+                fit = self._fit_known(back, fg)
+                index -= 1
+                if fit is None:
+                    misses += 1
+                    continue
+                back.accept(Detection(index + 1, -t, fit))
+                out.append(Detection(index + 1, t, fit))
+                misses = 0
+        return out
 
     def _fit_known(self, h: Hypothesis, fg: Foreground) -> Blob | None:
         """The disc of ``h``'s own length, width, direction, coverage and colour key fitted
@@ -380,35 +438,6 @@ class DiscAssociator:
                               area=median([b.area for b in own]), key=key,
                               sensitivity=LOCKED_SENSITIVITY)
         return blob if blob is not None and h.innovation(blob) < GATE_CHI2 else None
-
-    def _deep_look_back(self) -> None:
-        """Follow the current tracklet backwards from its first :data:`DEEP_FIT` detections
-        through the frames without a detection before it (:data:`DEEP_FRAMES` at most, kept
-        since the tracklet before it), coasting over up to :data:`COAST_S` without a blob: a
-        camera facing the thrower sees the disc fly off in front of the thrower's body (part
-        of the thrower's foreground, never a search candidate) and a person may hide it after
-        that, so the search confirms it only later. The tracklet's gap before it is split
-        where the look finds the disc."""
-        frames, self._pending = self._pending, []
-        own = sorted((d for d in self.result.detections if d.tracklet == self._tracklet),
-                     key=lambda d: d.frame)
-        if not own or not frames:
-            return
-        budget = self._budget
-        fit = own[:DEEP_FIT]
-        found = self._look_back(fit, frames, deep=True, coast_s=COAST_S)
-        self._budget = budget
-        if not found:
-            return
-        found = [replace(d, tracklet=self._tracklet) for d in found]
-        self.result.detections.extend(found)
-        ends = [(d.frame, d.t) for d in found + own[:1]]
-        at = next((i for i, g in enumerate(self.result.gaps) if g["to_frame"] == own[0].frame),
-                  len(self.result.gaps))
-        if at < len(self.result.gaps):
-            ends.insert(0, (self.result.gaps[at]["from_frame"], self.result.gaps[at]["from_t"]))
-        self.result.gaps[at:at + 1] = [self._gap(a, ta, b, tb) for (a, ta), (b, tb)
-                                       in zip(ends[:-1], ends[1:], strict=True) if b - a > 1]
 
     @staticmethod
     def _choose(h: Hypothesis, blobs: list[Blob], *, manoeuvre: bool = True) -> Blob | None:
@@ -488,6 +517,8 @@ class DiscAssociator:
             self.locked, self.tentative = h, []
             used = MAX_MEASURED - self._budget
             earlier = self._look_back(h.dets, self._recent)
+            earlier = sorted(earlier + self._fit_gaps(earlier + h.dets, self._recent),
+                             key=lambda d: d.frame)
             self._budget = MAX_MEASURED - used
             self._recent.clear()
             self._tracklet += 1
@@ -495,7 +526,8 @@ class DiscAssociator:
             if self._gap_start is not None:
                 self._close_gap(dets[0].frame, dets[0].t)
             self.result.detections.extend(dets)
-            self._pending = [f for f in self._undetected if f[0] < dets[0].frame]
+            start = min(d.frame for d in dets if not _fitted(d))  # the deep look back's
+            self._pending = [f for f in self._undetected if f[0] < start]
             self._undetected.clear()
 
     def _close_gap(self, index: int, t: float) -> None:
@@ -522,6 +554,9 @@ class DiscAssociator:
                                          "to_frame": None, "from_t": float(t0), "to_t": None,
                                          "missing_frames": int(f1 - f0), "at_end": True})
         dets = sorted(self.result.detections, key=lambda d: d.frame)
+        # the flight is chosen from the measured detections alone; the fits are added to it
+        fits = [d for d in dets if _fitted(d)]
+        dets = [d for d in dets if not _fitted(d)]
         pieces: dict[int, list[Detection]] = {}
         for d in dets:
             pieces.setdefault(d.tracklet, []).append(d)
@@ -533,9 +568,8 @@ class DiscAssociator:
             k = free_flight_start(t, uv, np.array([d.blob.major for d in piece]),
                                   accel_lengths=self.max_accel)
             k = k or flight_start(t, uv, np.array([d.blob.major for d in piece]))
-            if k:  # after a hold, free flight starts at a measured detection: no fit of the
-                # known disc (beside the hand at the release) is taken for flight there
-                k = next((i for i in range(k, len(piece)) if not _fitted(piece[i])), len(piece))
+            if k:  # no fit before a hold's end: the disc beside the hand may still be held
+                fits = [f for f in fits if f.tracklet != piece[0].tracklet or f.frame > piece[k].frame]
             self.result.held.extend(piece[:k])
             major = median([d.blob.major for d in piece[k:]])
             if not driven(t[k:], uv[k:], major, accel_lengths=self.max_accel):
@@ -545,7 +579,7 @@ class DiscAssociator:
         flights = drop_stopped(flights, [p[0].tracklet in self._stopped for p in flights])
         kept = drop_jumps(flight_chain(flights))
         self.result.dropped_tracklets = len(dets) - len(kept) - len(self.result.held)
-        self.result.detections = kept
+        self.result.detections = _with_fits(kept, [f for f in fits if f.frame >= self._released])
         return self.result
 
 
@@ -554,3 +588,24 @@ def _fitted(d: Detection) -> bool:
     no shape measured, ``minor`` nan)."""
     return not math.isfinite(d.blob.minor)
 
+
+def _with_fits(kept: list[Detection], fits: list[Detection]) -> list[Detection]:
+    """The flight's measured detections ``kept`` (frame order) with the fits of their own
+    tracklets in frames without one, each within :data:`FIT_GATE_PX` of a polynomial in time
+    (:func:`tracking.tracklets.extrapolated`) through the :data:`DEEP_FIT` measured detections
+    nearest it in time (the fit agrees with the flight the measurements show)."""
+    tracklets, frames = {d.tracklet for d in kept}, {d.frame for d in kept}
+    if not kept:
+        return kept
+    out = list(kept)
+    for f in fits:
+        if f.tracklet not in tracklets or f.frame in frames:
+            continue
+        near = sorted(sorted(kept, key=lambda m: abs(m.t - f.t))[:DEEP_FIT], key=lambda m: m.t)
+        if len(near) < CONFIRM_HITS:
+            continue
+        ref = extrapolated(near, f.t)
+        if math.hypot(f.blob.u - ref[0], f.blob.v - ref[1]) <= FIT_GATE_PX:
+            out.append(f)
+            frames.add(f.frame)
+    return sorted(out, key=lambda d: d.frame)

@@ -40,6 +40,7 @@ from .detect import Blob, key_coverage
 
 LAMBDA = 0.5  # weight of a plain background pixel under the template against a fully keyed one
 MIN_SHARE = 0.25  # least key coverage under the fit, as a share of the track's own (Blob.area)
+MIN_BESIDE = 0.1  # least share of the template's weight on foreground not of the key (the hand)
 MIN_WIDTH = 2.0  # px: the least template width (chroma is half resolution: ~2 px of blur)
 UNIQUE_PX = 4.0  # px: no place farther than this from the best fit scores nearly as well
 UNIQUE_MARGIN = 0.05  # share of the best fit's score that is "nearly as well"
@@ -102,7 +103,8 @@ def fit_known_disc(fg: Foreground, u: float, v: float, radius: float, *, length:
     du, dv = fg.shift
     fu, fv = u + du, v + dv  # the frame's own pixels
     h, w = fg.shape
-    x0, y0, x1, y1 = box_around(fu, fv, radius + half_t + 2)
+    # the box holds the template about every place within the radius and UNIQUE_PX beyond
+    x0, y0, x1, y1 = box_around(fu, fv, radius + half_t + UNIQUE_PX + 2)
     if x0 < 0 or y0 < 0 or x1 > w or y1 > h:
         return None  # the disc at the image edge: cut off
     patch = fg.patch((x0, y0, x1, y1), sensitivity=sensitivity)
@@ -110,23 +112,30 @@ def fit_known_disc(fg: Foreground, u: float, v: float, radius: float, *, length:
         return None
     cover = key_coverage(patch, key, thr_y=sensitivity * fg.bg.thr_y)
     plain = ((patch.colour == 0) & (cover < 0.1)).astype(np.float32)
+    other = ((patch.colour > 0) & (cover < 0.1)).astype(np.float32)
     score = cv2.filter2D(cover - LAMBDA * plain, -1, tpl, borderType=cv2.BORDER_CONSTANT)
     ys, xs = np.mgrid[y0:y1, x0:x1]
-    near = np.hypot(xs - fu, ys - fv) <= radius
-    near[:half_t, :] = near[-half_t:, :] = False
-    near[:, :half_t] = near[:, -half_t:] = False
+    inner = np.zeros(score.shape, bool)  # the template wholly inside the box
+    inner[half_t:-half_t, half_t:-half_t] = True
+    near = inner & (np.hypot(xs - fu, ys - fv) <= radius)
     if not np.any(near):
         return None
     i, j = np.unravel_index(np.argmax(np.where(near, score, -np.inf)), score.shape)
     if not score[i, j] > 0:
         return None
-    under = float(cv2.filter2D(cover, -1, tpl, borderType=cv2.BORDER_CONSTANT)[i, j])
+    window = np.s_[i - half_t:i + half_t + 1, j - half_t:j + half_t + 1]  # the template at the best
+    under = float(np.sum(cover[window] * tpl))
     if under < MIN_SHARE * area:
         return None
+    if float(np.sum(other[window] * tpl)) < MIN_BESIDE * float(np.sum(tpl)):
+        return None  # nothing beside it that hides its outline: a blob would have been measured
     # the place the disc fixes: where the score is within UNIQUE_MARGIN of its best (a
     # template sliding into the hand, where every pixel weighs 0, scores nearly as well
-    # along a ridge), all within UNIQUE_PX of the best; the centre is that ridge's centroid
-    top = near & (score >= (1.0 - UNIQUE_MARGIN) * float(score[i, j]))
+    # along a ridge: the places connected to the best, within the radius or not), all
+    # within UNIQUE_PX of the best; the centre is that ridge's centroid
+    _, labels = cv2.connectedComponents((inner & (score >= (1.0 - UNIQUE_MARGIN) * float(score[i, j])))
+                                        .astype(np.uint8), connectivity=8)
+    top = labels == labels[i, j]
     if np.any(np.hypot(xs[top] - xs[i, j], ys[top] - ys[i, j]) > UNIQUE_PX):
         return None
     wts = score[top] - (1.0 - UNIQUE_MARGIN) * float(score[i, j])  # > 0 at the best at least
