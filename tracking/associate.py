@@ -131,11 +131,7 @@ class CameraTrack:
         Sub-pixel measurements made looking back from newly confirmed tracks (at most
         :data:`MAX_MEASURED` per looked-back frame, :data:`BACKTRACK` frames per confirmation).
     shifts : (n, 2) ndarray
-        Each frame's translation against the background (where it is compared), px: the
-        camera's shake and whatever else the registration aligns (a swaying tree line).
-    camera_shifts : (n, 2) ndarray
-        The camera's own part of ``shifts`` (:attr:`tracking.background.Foreground.camera`),
-        px: what the camera moved.
+        Each frame's image shift against the background (camera shake), px.
     dropped_tracklets : int
         Detections of tracklets that do not continue the flight, and single jumps off it
         (:mod:`tracking.tracklets`).
@@ -155,7 +151,6 @@ class CameraTrack:
     skipped_candidates: int = 0
     lookback_measured: int = 0
     shifts: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
-    camera_shifts: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
     dropped_tracklets: int = 0
     held: list[Detection] = field(default_factory=list)
     free_flight: Detection | None = None
