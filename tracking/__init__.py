@@ -7,6 +7,7 @@ from .background import BackgroundModel, Foreground
 from .camera import Camera
 from .clock import ClockCheck, check_clocks
 from .detect import Blob, measure_blobs
+from .disc_fit import fit_known_disc
 from .pipeline import DiscNotFoundError, Measurement, track
 from .rig import Rig, check_rig, load_rig, save_rig
 from .rrlog import log_camera, log_rig, log_video, to_rerun_pixels
@@ -41,6 +42,7 @@ __all__ = [
     "VideoInfo",
     "disc_normal",
     "estimate_attitude",
+    "fit_known_disc",
     "iter_frames",
     "load_rig",
     "log_camera",

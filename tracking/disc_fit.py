@@ -18,8 +18,10 @@ template's known length places the centre: the centroid of the places scoring wi
 :data:`UNIQUE_MARGIN` of the best (weighted by how far above that they score; the hand leaves
 a ridge along the disc's axis). The fit is taken only where the key covers at least
 :data:`MIN_SHARE` of the track's own coverage (a disc still in the hand, mostly hidden, is not)
-and where no place farther than :data:`UNIQUE_PX` from it in the search region scores within
-:data:`UNIQUE_MARGIN` of it (the fit's place is fixed by the disc, not by the hand).
+and where the places scoring within :data:`UNIQUE_MARGIN` of it and connected to it reach
+no farther than :data:`UNIQUE_PX` from it (the fit's place is fixed by the disc, not by the
+hand), and where at least :data:`MIN_BESIDE` of the template's weight lies on foreground
+that is not of the key (with nothing beside it, a blob of the disc would have been measured).
 
 Pixel convention: OpenCV, pixel ``(u, v)`` is the centre of column ``u``, row ``v``; the
 returned centre is in the background's image frame (the frame's registration shift removed),
@@ -42,7 +44,7 @@ LAMBDA = 0.5  # weight of a plain background pixel under the template against a 
 MIN_SHARE = 0.25  # least key coverage under the fit, as a share of the track's own (Blob.area)
 MIN_BESIDE = 0.1  # least share of the template's weight on foreground not of the key (the hand)
 MIN_WIDTH = 2.0  # px: the least template width (chroma is half resolution: ~2 px of blur)
-UNIQUE_PX = 4.0  # px: no place farther than this from the best fit scores nearly as well
+UNIQUE_PX = 3.0  # px: no place farther than this from the best fit scores nearly as well
 UNIQUE_MARGIN = 0.05  # share of the best fit's score that is "nearly as well"
 SUPERSAMPLE = 4  # template rendered at this many sub-pixels per pixel, then averaged
 
