@@ -37,7 +37,8 @@ CLIPS = {  # name: (rig maker, resolution, seed)
     "mono1080": (single_rig, (1920, 1080), 5),
 }
 HOLD = 0.3  # s of the clip in the thrower's hand (the swing)
-RATE_FLOOR = 0.7  # measured 0.81-1.00 per camera (docs/detection.md)
+RATE_FLOOR = 0.85  # measured 0.90-1.00 per camera on these clips (docs/detection.md)
+RATE_TARGET = 0.95  # the issue's, met by the 1080p stereo clip in both cameras (0.97 / 1.00)
 
 
 @pytest.fixture(scope="module", params=list(CLIPS))
@@ -94,15 +95,16 @@ def test_the_disc_is_found_in_most_frames_it_is_in_view(clip):
         rows = [r for r in truth if r["camera"] == cam and in_view(r)]
         rates[cam] = sum((cam, int(r["frame"])) in found for r in rows) / len(rows)
     print(name, "detection rate", rates)
-    assert min(rates.values()) >= RATE_FLOOR, rates
+    assert min(rates.values()) >= (RATE_TARGET if name == "stereo1080" else RATE_FLOOR), rates
 
 
 def test_the_disc_beside_the_follow_through_hand_is_fitted_to_the_truth(clip):
     """Right after the release cam0 sees the disc's pieces merged with the follow-through
     hand: no blob of it is measured there. The known disc's fit (tracking.disc_fit: the
     track's length, direction and colour key, ``minor`` empty in measurements.csv) finds it
-    in frames 40 and 42 of the 720p clip (none on main); every fit, on every clip, is within
-    2.5 px of the truth (measured 0.7-2.1 px on these clips, docs/detection.md)."""
+    in frames 39-42 of the 720p clip and 38-41 of the 1080p one (no blob is measured in any
+    of them); every fit, on every clip, is within 2.5 px of the truth (measured 0.6-2.1 px on
+    these clips, docs/detection.md)."""
     name, truth, meas, _, _, _ = clip
     T = _truth(truth)
     fits = [m for m in meas if not np.isfinite(float(m["minor"] or "nan"))]
@@ -111,9 +113,9 @@ def test_the_disc_beside_the_follow_through_hand_is_fitted_to_the_truth(clip):
         err = np.hypot(float(m["u"]) - (float(r["u"]) - float(r["jitter_u"])),
                        float(m["v"]) - (float(r["v"]) - float(r["jitter_v"])))
         assert err < 2.5, (name, m["camera"], m["frame"], err)
-    if name == "stereo720":
+    if name.startswith("stereo"):
         beside = [m for m in fits if m["camera"] == "cam0" and 36 <= int(m["frame"]) <= 43]
-        assert len(beside) >= 2, [(m["camera"], m["frame"]) for m in fits]
+        assert len(beside) >= 4, [(m["camera"], m["frame"]) for m in fits]
 
 
 def test_stereo_3d_accuracy_and_honesty(clip):

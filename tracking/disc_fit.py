@@ -19,8 +19,9 @@ template's known length places the centre: the centroid of the places scoring wi
 a ridge along the disc's axis). The fit is taken only where the key covers at least
 :data:`MIN_SHARE` of the track's own coverage (a disc still in the hand, mostly hidden, is not)
 and where the places scoring within :data:`UNIQUE_MARGIN` of it and connected to it reach
-no farther than :data:`UNIQUE_PX` from it (the fit's place is fixed by the disc, not by the
-hand), and where at least :data:`MIN_BESIDE` of the template's weight lies on foreground
+no farther than :data:`UNIQUE_PX` or :data:`UNIQUE_SHARE` of the disc's length (the larger)
+from it (the fit's place is fixed by the disc, not by the hand), and where at least
+:data:`MIN_BESIDE` of the template's weight lies on foreground
 that is not of the key (with nothing beside it, a blob of the disc would have been measured).
 
 Pixel convention: OpenCV, pixel ``(u, v)`` is the centre of column ``u``, row ``v``; the
@@ -44,7 +45,8 @@ LAMBDA = 0.5  # weight of a plain background pixel under the template against a 
 MIN_SHARE = 0.25  # least key coverage under the fit, as a share of the track's own (Blob.area)
 MIN_BESIDE = 0.1  # least share of the template's weight on foreground not of the key (the hand)
 MIN_WIDTH = 2.0  # px: the least template width (chroma is half resolution: ~2 px of blur)
-UNIQUE_PX = 3.0  # px: no place farther than this from the best fit scores nearly as well
+UNIQUE_PX = 3.0  # px: no place farther than this (or UNIQUE_SHARE of the disc's length, the
+UNIQUE_SHARE = 0.15  # larger) from the best fit scores nearly as well
 UNIQUE_MARGIN = 0.05  # share of the best fit's score that is "nearly as well"
 SUPERSAMPLE = 4  # template rendered at this many sub-pixels per pixel, then averaged
 
@@ -105,8 +107,9 @@ def fit_known_disc(fg: Foreground, u: float, v: float, radius: float, *, length:
     du, dv = fg.shift
     fu, fv = u + du, v + dv  # the frame's own pixels
     h, w = fg.shape
-    # the box holds the template about every place within the radius and UNIQUE_PX beyond
-    x0, y0, x1, y1 = box_around(fu, fv, radius + half_t + UNIQUE_PX + 2)
+    # the box holds the template about every place within the radius and the reach beyond
+    reach = max(UNIQUE_PX, UNIQUE_SHARE * length)  # px (the ridge's largest extent)
+    x0, y0, x1, y1 = box_around(fu, fv, radius + half_t + reach + 2)
     if x0 < 0 or y0 < 0 or x1 > w or y1 > h:
         return None  # the disc at the image edge: cut off
     patch = fg.patch((x0, y0, x1, y1), sensitivity=sensitivity)
@@ -134,11 +137,12 @@ def fit_known_disc(fg: Foreground, u: float, v: float, radius: float, *, length:
     # the place the disc fixes: where the score is within UNIQUE_MARGIN of its best (a
     # template sliding into the hand, where every pixel weighs 0, scores nearly as well
     # along a ridge: the places connected to the best, within the radius or not), all
-    # within UNIQUE_PX of the best; the centre is that ridge's centroid
+    # within max(UNIQUE_PX, UNIQUE_SHARE x length) of the best; the centre is that ridge's
+    # centroid
     _, labels = cv2.connectedComponents((inner & (score >= (1.0 - UNIQUE_MARGIN) * float(score[i, j])))
                                         .astype(np.uint8), connectivity=8)
     top = labels == labels[i, j]
-    if np.any(np.hypot(xs[top] - xs[i, j], ys[top] - ys[i, j]) > UNIQUE_PX):
+    if np.any(np.hypot(xs[top] - xs[i, j], ys[top] - ys[i, j]) > reach):
         return None
     wts = score[top] - (1.0 - UNIQUE_MARGIN) * float(score[i, j])  # > 0 at the best at least
     cu = float(np.sum(wts * xs[top]) / np.sum(wts)) - du
