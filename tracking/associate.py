@@ -354,6 +354,8 @@ class DiscAssociator:
                     blob = None
             elif deep:
                 held_from = None
+            if blob is not None and back.misses and not back.size_ok(blob, tol=FALLBACK_SIZE_TOL):
+                blob = None  # a piece of the hand beside the disc, taken in the gate grown by misses
             if blob is None:
                 back.misses += 1
                 coasting = not found and first.t - t <= coast_s
