@@ -306,7 +306,10 @@ class DiscAssociator:
         Foreground), in time order): the disc was there, but beside the thrower's hand, in
         front of the thrower or too faint for the whole-frame search. Only blobs inside the
         gate are taken (no manoeuvre: the release, seen backwards, is where the disc's motion
-        ends and the hand's begins). The look ends after ``max_misses`` frames in a row
+        ends and the hand's begins); after a frame without a blob, only within
+        :data:`FALLBACK_SIZE_TOL` of the track's size (:meth:`Hypothesis.size_ok`: the gate
+        grown by the misses reaches the follow-through hand, and its pieces beside the disc
+        pass the lock's ``SIZE_TOL``). The look ends after ``max_misses`` frames in a row
         without a blob; with ``coast_s`` > 0 it goes on without one for up to ``coast_s`` (s)
         before the first detection it finds (a person hid the disc). ``deep`` (the deep look
         back): ``frames`` may have holes (frames with detections of another tracklet, frames
