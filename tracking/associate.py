@@ -25,12 +25,11 @@ look back (a camera facing the thrower sees the disc fly off in front of the thr
 body, where the search never confirms it).
 
 After each look back, the frames before every measured detection of the tracklet that has
-none before it are walked backwards with the known disc's fit
-(:func:`tracking.disc_fit.fit_known_disc`: the track's length, width, direction and colour key
-where its filter expects the disc; :meth:`DiscAssociator._fit_gaps`): beside the
-follow-through hand no blob of the disc is measured. The fits enter neither the look backs nor
-the lock nor the choice of the flight; :meth:`DiscAssociator.finish` adds those within
-:data:`FIT_GATE_PX` of the measured flight's polynomial, none before a hold's end.
+none before it are walked backwards with the known disc's fit (:mod:`tracking.fit_walk`):
+beside the follow-through hand no blob of the disc is measured. The fits enter neither the
+look backs nor the lock nor the choice of the flight; :meth:`DiscAssociator.finish` adds those
+within :data:`tracking.fit_walk.FIT_GATE_PX` of the measured flight's polynomial, none before
+a hold's end.
 
 Locked mode: detection runs at full resolution only in a region of interest around the
 prediction; a blob is accepted if its Mahalanobis distance ``d^2 = r^T S^-1 r`` is inside the
@@ -57,11 +56,10 @@ import numpy as np
 from .background import Foreground
 from .candidates import BLUR_ALLOWANCE, box_around, coarse_candidates
 from .detect import Blob, measure_blobs
-from .disc_fit import fit_known_disc
+from .fit_walk import fit_gaps, fitted, with_fits
 from .hypothesis import (
     CONFIRM_HITS,
     GATE_CHI2,
-    KEY_DETECTIONS,
     MIN_SPEED_PX,
     SIZE_TOL,
     Detection,
@@ -86,8 +84,6 @@ DEEP_FIT = 24  # a tracklet's first detections its deep look back starts from
 COAST_S = 0.3  # s: the deep look back goes on without a blob this long until it finds one
 HELD_SHORT = 0.1  # -log(major / track's): a disc this much shorter is not taken by the deep look
 # back, and two in a row end it (the hand that still holds the disc hides part of it)
-FIT_GATE_PX = 4.0  # px: a fitted detection this far off its flight's measured polynomial is dropped
-FIT_MISSES = 2  # frames in a row without a fit that end a walk of fits back
 SEARCH_MISSES = 1  # frames a search hypothesis may go without a blob (the disc unmeasured)
 JUNK_FRAMES = 12  # frames a place where something failed to fly is measured last
 JUNK_PX = 6.0  # px: the least radius of such a place
@@ -383,7 +379,7 @@ class DiscAssociator:
         if not own or not frames:
             return
         budget = self._budget
-        fit = [d for d in own if not _fitted(d)][:DEEP_FIT]
+        fit = [d for d in own if not fitted(d)][:DEEP_FIT]
         found = self._look_back(fit, frames, deep=True, coast_s=COAST_S)
         found = sorted(found + self._fit_gaps(found + own, frames), key=lambda d: d.frame)
         self._budget = budget
@@ -400,57 +396,10 @@ class DiscAssociator:
                                        in zip(ends[:-1], ends[1:], strict=True) if b - a > 1]
 
     def _fit_gaps(self, dets: list[Detection], frames) -> list[Detection]:
-        """The disc fitted (:meth:`_fit_known`) in the frames of ``frames`` ((index, t,
-        Foreground), time order) before each of ``dets``' measured detections (a tracklet's, in
-        frame order) that has no detection before it: followed backwards from the up to
-        :data:`DEEP_FIT` measured detections from there on, each fit updating that filter,
-        through consecutive frames down to the detection before (or the end of ``frames``),
-        ending after :data:`FIT_MISSES` frames in a row without a fit. Beside the
-        follow-through hand the disc's pieces merge with the hand's: no blob of it is
-        measured, and the look backs stop there."""
-        measured = [d for d in dets if not _fitted(d)]
-        have = {d.frame for d in dets}
-        by_frame = {f[0]: f for f in frames}
-        out: list[Detection] = []
-        for i, d in enumerate(measured):
-            if d.frame - 1 in have or d.frame - 1 not in by_frame:
-                continue
-            rev = [Detection(m.frame, -m.t, m.blob) for m in measured[i:i + DEEP_FIT][::-1]]
-            back = Hypothesis(rev[0], sigma_px=self.sigma_px, q_px=self.q_px)
-            for m in rev[1:]:
-                back.predict(m.t)
-                back.accept(m)
-            index, misses = d.frame - 1, 0
-            while index in by_frame and index not in have and misses < FIT_MISSES:
-                _, t, fg = by_frame[index]
-                back.predict(-t)
-                fit = self._fit_known(back, fg)
-                index -= 1
-                if fit is None:
-                    misses += 1
-                    continue
-                back.accept(Detection(index + 1, -t, fit))
-                out.append(Detection(index + 1, t, fit))
-                misses = 0
-        return out
-
-    def _fit_known(self, h: Hypothesis, fg: Foreground) -> Blob | None:
-        """The disc of ``h``'s own length, width, direction, coverage and colour key fitted
-        about its prediction (after ``h.predict``; :func:`tracking.disc_fit.fit_known_disc`),
-        taken inside the gate; None without a key or measured detections."""
-        key = h.chroma()
-        own = [d.blob for d in h.dets if math.isfinite(d.blob.minor)][-KEY_DETECTIONS:]
-        if key is None or not own or not math.isfinite(h.major):
-            return None
-        # the direction's mean over the detections, on doubled angles (0 and 180 deg alike)
-        c = sum(math.cos(math.radians(2 * b.angle)) for b in own)
-        s = sum(math.sin(math.radians(2 * b.angle)) for b in own)
-        angle = 0.5 * math.degrees(math.atan2(s, c))
-        blob = fit_known_disc(fg, float(h.kf.x[0]), float(h.kf.x[1]), h.gate_radius(),
-                              length=h.major, width=median([b.minor for b in own]), angle=angle,
-                              area=median([b.area for b in own]), key=key,
-                              sensitivity=LOCKED_SENSITIVITY)
-        return blob if blob is not None and h.innovation(blob) < GATE_CHI2 else None
+        """The walk of fits back (:func:`tracking.fit_walk.fit_gaps`) before ``dets``' measured
+        detections without one before them, from up to :data:`DEEP_FIT` of them."""
+        return fit_gaps(dets, frames, n_from=DEEP_FIT, sigma_px=self.sigma_px, q_px=self.q_px,
+                        sensitivity=LOCKED_SENSITIVITY)
 
     @staticmethod
     def _choose(h: Hypothesis, blobs: list[Blob], *, manoeuvre: bool = True) -> Blob | None:
@@ -539,7 +488,7 @@ class DiscAssociator:
             if self._gap_start is not None:
                 self._close_gap(dets[0].frame, dets[0].t)
             self.result.detections.extend(dets)
-            start = min(d.frame for d in dets if not _fitted(d))  # the deep look back's
+            start = min(d.frame for d in dets if not fitted(d))  # the deep look back's
             self._pending = [f for f in self._undetected if f[0] < start]
             self._undetected.clear()
 
@@ -568,8 +517,8 @@ class DiscAssociator:
                                          "missing_frames": int(f1 - f0), "at_end": True})
         dets = sorted(self.result.detections, key=lambda d: d.frame)
         # the flight is chosen from the measured detections alone; the fits are added to it
-        fits = [d for d in dets if _fitted(d)]
-        dets = [d for d in dets if not _fitted(d)]
+        fits = [d for d in dets if fitted(d)]
+        dets = [d for d in dets if not fitted(d)]
         pieces: dict[int, list[Detection]] = {}
         for d in dets:
             pieces.setdefault(d.tracklet, []).append(d)
@@ -592,33 +541,7 @@ class DiscAssociator:
         flights = drop_stopped(flights, [p[0].tracklet in self._stopped for p in flights])
         kept = drop_jumps(flight_chain(flights))
         self.result.dropped_tracklets = len(dets) - len(kept) - len(self.result.held)
-        self.result.detections = _with_fits(kept, [f for f in fits if f.frame >= self._released])
+        self.result.detections = with_fits(kept, [f for f in fits if f.frame >= self._released],
+                                           n_near=DEEP_FIT)
         return self.result
 
-
-def _fitted(d: Detection) -> bool:
-    """Whether a detection is a known disc's fit (:func:`tracking.disc_fit.fit_known_disc`:
-    no shape measured, ``minor`` nan)."""
-    return not math.isfinite(d.blob.minor)
-
-
-def _with_fits(kept: list[Detection], fits: list[Detection]) -> list[Detection]:
-    """The flight's measured detections ``kept`` (frame order) with the fits of their own
-    tracklets in frames without one, each within :data:`FIT_GATE_PX` of a polynomial in time
-    (:func:`tracking.tracklets.extrapolated`) through the :data:`DEEP_FIT` measured detections
-    nearest it in time (the fit agrees with the flight the measurements show)."""
-    tracklets, frames = {d.tracklet for d in kept}, {d.frame for d in kept}
-    if not kept:
-        return kept
-    out = list(kept)
-    for f in fits:
-        if f.tracklet not in tracklets or f.frame in frames:
-            continue
-        near = sorted(sorted(kept, key=lambda m: abs(m.t - f.t))[:DEEP_FIT], key=lambda m: m.t)
-        if len(near) < CONFIRM_HITS:
-            continue
-        ref = extrapolated(near, f.t)
-        if math.hypot(f.blob.u - ref[0], f.blob.v - ref[1]) <= FIT_GATE_PX:
-            out.append(f)
-            frames.add(f.frame)
-    return sorted(out, key=lambda d: d.frame)
