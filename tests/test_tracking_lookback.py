@@ -11,7 +11,7 @@ import math
 
 import pytest
 
-from tracking.associate import FALLBACK_SIZE_TOL, DiscAssociator
+from tracking.associate import COAST_S, FALLBACK_SIZE_TOL, HELD_SHORT, DiscAssociator
 from tracking.detect import Blob
 from tracking.hypothesis import SIZE_TOL, Detection
 
@@ -52,3 +52,27 @@ def test_without_a_miss_the_lock_tolerance_holds():
 @pytest.mark.parametrize("major", [MAJOR * 0.85, MAJOR, MAJOR * 1.2])
 def test_after_a_miss_the_disc_of_its_size_is_taken(major):
     assert look_back({19: blob(19), 17: blob(17, major)}) == [17, 19]
+
+
+def deep_look_back(offered: dict[int, Blob], *, major: float) -> tuple[list[int], int]:
+    """Frames the deep look back takes from the tracklet's frames 40-47 (the disc ``major``
+    px there), offered ``offered`` in frames 0-39, and the frame it marks as the release."""
+    assoc = DiscAssociator("cam0", size_range=(4, 60))
+    dets = [Detection(f, f / FPS, blob(f, major)) for f in range(40, 48)]
+    frames = [(f, f / FPS, f) for f in range(40)]
+    assoc._find = lambda h, fg, manoeuvre=False, near=None: offered.get(fg)
+    found = [d.frame for d in assoc._look_back(dets, frames, deep=True, coast_s=COAST_S)]
+    return found, assoc._released
+
+
+def test_after_a_coast_the_disc_is_compared_with_its_own_size_there():
+    # the disc flies towards the camera: 30 px long in frames 20-29, hidden by a person in
+    # 30-39 (a coast of 1/6 s), 34 px in the tracklet after (e^-0.125: "shorter" than the
+    # tracklet by more than HELD_SHORT, as the disc in the hand is); in 18-19 the hand still
+    # holds it, hiding part of it (e^-0.2 shorter than the disc in flight)
+    held = MAJOR * math.exp(-2 * HELD_SHORT)
+    offered = {f: blob(f) for f in range(20, 30)} | {f: blob(f, held) for f in (18, 19)}
+    assert math.log(MAJOR / 34.0) < -HELD_SHORT
+    found, released = deep_look_back(offered, major=34.0)
+    assert found == list(range(20, 30))  # the whole flight before the person, none held
+    assert released == 20  # the release where the hand begins, not at the person

@@ -20,9 +20,11 @@ a ridge along the disc's axis). The fit is taken only where the key covers at le
 :data:`MIN_SHARE` of the track's own coverage (a disc still in the hand, mostly hidden, is not)
 and where the places scoring within :data:`UNIQUE_MARGIN` of it and connected to it reach
 no farther than :data:`UNIQUE_PX` or :data:`UNIQUE_SHARE` of the disc's length (the larger)
-from it (the fit's place is fixed by the disc, not by the hand), and where at least
-:data:`MIN_BESIDE` of the template's weight lies on foreground
-that is not of the key (with nothing beside it, a blob of the disc would have been measured).
+from it (the fit's place is fixed by the disc, not by the hand). Nothing is asked of what lies
+beside the fit: a thin disc (edge-on, under ~2 px wide: chroma is half resolution) with
+nothing beside it has no measured blob either. That the fit is not of the disc still in the
+hand is the release's to say (:meth:`tracking.associate.DiscAssociator.finish` keeps no fit
+before a hold's end or a release the deep look back found).
 
 Pixel convention: OpenCV, pixel ``(u, v)`` is the centre of column ``u``, row ``v``; the
 returned centre is in the background's image frame (the frame's registration shift removed),
@@ -43,7 +45,6 @@ from .detect import Blob, key_coverage
 
 LAMBDA = 0.5  # weight of a plain background pixel under the template against a fully keyed one
 MIN_SHARE = 0.25  # least key coverage under the fit, as a share of the track's own (Blob.area)
-MIN_BESIDE = 0.1  # least share of the template's weight on foreground not of the key (the hand)
 MIN_WIDTH = 2.0  # px: the least template width (chroma is half resolution: ~2 px of blur)
 UNIQUE_PX = 3.0  # px: no place farther than this (or UNIQUE_SHARE of the disc's length, the
 UNIQUE_SHARE = 0.15  # larger) from the best fit scores nearly as well
@@ -117,7 +118,6 @@ def fit_known_disc(fg: Foreground, u: float, v: float, radius: float, *, length:
         return None
     cover = key_coverage(patch, key, thr_y=sensitivity * fg.bg.thr_y)
     plain = ((patch.colour == 0) & (cover < 0.1)).astype(np.float32)
-    other = ((patch.colour > 0) & (cover < 0.1)).astype(np.float32)
     score = cv2.filter2D(cover - LAMBDA * plain, -1, tpl, borderType=cv2.BORDER_CONSTANT)
     ys, xs = np.mgrid[y0:y1, x0:x1]
     inner = np.zeros(score.shape, bool)  # the template wholly inside the box
@@ -132,8 +132,6 @@ def fit_known_disc(fg: Foreground, u: float, v: float, radius: float, *, length:
     under = float(np.sum(cover[window] * tpl))
     if under < MIN_SHARE * area:
         return None
-    if float(np.sum(other[window] * tpl)) < MIN_BESIDE * float(np.sum(tpl)):
-        return None  # nothing beside it that hides its outline: a blob would have been measured
     # the place the disc fixes: where the score is within UNIQUE_MARGIN of its best (a
     # template sliding into the hand, where every pixel weighs 0, scores nearly as well
     # along a ridge: the places connected to the best, within the radius or not), all
