@@ -65,14 +65,16 @@ def deep_look_back(offered: dict[int, Blob], *, major: float) -> tuple[list[int]
     return found, assoc._released
 
 
-def test_after_a_coast_the_disc_is_compared_with_its_own_size_there():
-    # the disc flies towards the camera: 30 px long in frames 20-29, hidden by a person in
-    # 30-39 (a coast of 1/6 s), 34 px in the tracklet after (e^-0.125: "shorter" than the
-    # tracklet by more than HELD_SHORT, as the disc in the hand is); in 18-19 the hand still
-    # holds it, hiding part of it (e^-0.2 shorter than the disc in flight)
-    held = MAJOR * math.exp(-2 * HELD_SHORT)
-    offered = {f: blob(f) for f in range(20, 30)} | {f: blob(f, held) for f in (18, 19)}
-    assert math.log(MAJOR / 34.0) < -HELD_SHORT
+def test_after_a_coast_the_disc_is_compared_with_its_own_length_there():
+    # the disc flies towards the camera: 34 px long in the tracklet (frames 40-47), hidden by a
+    # person in 30-39 (a coast of 1/6 s), in 20-29 shorter the further back (31 px at 29,
+    # within e^HELD_SHORT of the tracklet's, down to 27.8 px at 20: 0.2 shorter than it, as
+    # the disc in the hand is); in 18-19 the hand still holds it, hiding part of it (a further
+    # e^-0.2 shorter than the disc just released)
+    length = {f: 31.0 * math.exp(-0.012 * (29 - f)) for f in range(20, 30)}
+    held = length[20] * math.exp(-2 * HELD_SHORT)
+    offered = {f: blob(f, m) for f, m in length.items()} | {f: blob(f, held) for f in (18, 19)}
+    assert math.log(length[29] / 34.0) > -HELD_SHORT > math.log(length[28] / 34.0)
     found, released = deep_look_back(offered, major=34.0)
     assert found == list(range(20, 30))  # the whole flight before the person, none held
     assert released == 20  # the release where the hand begins, not at the person

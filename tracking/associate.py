@@ -314,10 +314,10 @@ class DiscAssociator:
         the look (the disc partly hidden by the hand that still holds it: the release, seen
         backwards; ``_released`` keeps the frame after them); after ``max_misses`` misses the
         disc is looked for only within :func:`tracking.tracklets.link_tolerance` of ``dets``'
-        polynomial extrapolated back (:func:`tracking.tracklets.extrapolated`); the blob found
-        there is not held to :data:`HELD_SHORT` (the disc's range, and so its length, changed
-        over the coast), and the blobs before it are compared with its length, not with
-        ``dets``'. Each looked-back frame has its own measurement budget."""
+        polynomial extrapolated back (:func:`tracking.tracklets.extrapolated`), and the blobs
+        before the one found there are compared with its length, not with ``dets``' (the
+        disc's range, and so its image length, changed over the coast). Each looked-back
+        frame has its own measurement budget."""
         first = dets[0]
         rev = [Detection(d.frame, -d.t, d.blob) for d in reversed(dets)]
         back = Hypothesis(rev[0], sigma_px=self.sigma_px, q_px=self.q_px)
@@ -351,10 +351,7 @@ class DiscAssociator:
                     self._released = max(self._released, held_from)
                     break
                 held_from = found[-1].frame if short and found and back.misses == 0 else None
-                # after a coast the disc's length is not the tracklet's (its range changed
-                # over the coast): the first blob is held to the second looks' tolerance below
-                off = coasted and not math.hypot(blob.u - near[0], blob.v - near[1]) < near[2]
-                if (short and not coasted) or off:
+                if short or (coasted and not math.hypot(blob.u - near[0], blob.v - near[1]) < near[2]):
                     blob = None
             elif deep:
                 held_from = None
@@ -367,7 +364,10 @@ class DiscAssociator:
                     break
                 continue
             back.accept(Detection(index, -t, blob))
-            if coasted:  # from here on the disc's length is compared with its own here
+            if coasted:
+                # the disc found after a coast is the length the blobs before it are compared
+                # with, not the tracklet's beyond the coast: its range, and so its image
+                # length, changed over the coast
                 back.majors[:] = [blob.major]
             found.append(Detection(index, t, blob))
         return found[::-1]
