@@ -158,7 +158,8 @@ def whole(rig_path: Path, out: Path) -> tuple[int, float]:
 
 
 def back_end(rig_path: Path) -> dict[str, float]:
-    from tracking.pipeline import detect_all, make_smoother, resolve_inputs
+    from tracking.back_end import make_smoother
+    from tracking.pipeline import detect_all, resolve_inputs
 
     paths, rig = resolve_inputs([], rig_path)
     meas, _ = detect_all(paths, rig)

@@ -34,7 +34,8 @@ from attitude_accuracy import run_case  # noqa: E402  (renders the case, or reus
 def clip_inputs(folder: Path) -> dict:
     """The measurements, position track and truth of a rendered single-camera clip."""
     from tracking import load_rig
-    from tracking.pipeline import _disc_diameter, detect_all, resolve_inputs, smooth_measurements
+    from tracking.back_end import disc_diameter, smooth_measurements
+    from tracking.pipeline import detect_all, resolve_inputs
 
     rig = load_rig(folder / "rig.json")
     paths, rig = resolve_inputs((), rig)
@@ -43,7 +44,7 @@ def clip_inputs(folder: Path) -> dict:
     with (folder / "truth.csv").open(newline="") as fh:
         truth = {round(float(r["t"]), 6): (float(r["phi"]), float(r["theta"]))
                  for r in csv.DictReader(fh)}
-    return {"rig": rig, "meas": meas, "sm": sm, "truth": truth, "radius": 0.5 * _disc_diameter()}
+    return {"rig": rig, "meas": meas, "sm": sm, "truth": truth, "radius": 0.5 * disc_diameter()}
 
 
 def render_imaging(inp: dict) -> np.ndarray:

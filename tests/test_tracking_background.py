@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 from synthetic_video import single_rig, stereo_rig
+from tracking.back_end import smooth_measurements
 from tracking.background import BackgroundModel
 from tracking.order_statistics import median_image, order_statistics
-from tracking.pipeline import smooth_measurements
 from tracking.warmup import _synthetic_measurements
 
 

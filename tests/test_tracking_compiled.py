@@ -17,8 +17,9 @@ import pytest
 from dynamics import REFERENCE_THROW
 from synthetic_video import render_throw, single_rig, stereo_rig
 from tracking import Camera
+from tracking.back_end import make_smoother
 from tracking.fast_filter import camera_arrays, predict_major_points, project_points
-from tracking.pipeline import detect_all, make_smoother, resolve_inputs
+from tracking.pipeline import detect_all, resolve_inputs
 from tracking.smoother import NoiseModel
 from tracking.triangulate import predict_major
 

@@ -200,8 +200,8 @@ def test_a_detection_without_size_gives_no_depth(tmp_path):
     camera's observation of it carries no apparent size (centre only); a file without a
     ``size`` column takes ``major`` as the size."""
     from synthetic_video import single_rig
+    from tracking.back_end import make_smoother
     from tracking.outputs import read_detections
-    from tracking.pipeline import make_smoother
 
     rig = single_rig(resolution=(640, 360))
     rows = ["t,camera,u,v,major,minor,angle,size"] + [

@@ -23,10 +23,10 @@ from dynamics import REFERENCE_THROW
 from dynamics.userwarnings import print_warnings, warning
 from synthetic_video import render_throw, stereo_rig
 from tracking import Camera, Rig, Track, check_rig, load_rig, save_rig, track
+from tracking.back_end import make_smoother
 from tracking.checks import NEES_RATIO_MAX, raw_consistency, track_warnings
 from tracking.cli import main
 from tracking.noise_fit import bounds, fit_noise, parameter_names, rig_sigma_from_residuals
-from tracking.pipeline import make_smoother
 from tracking.rig import distortion_fold_px
 from tracking.smoother import NoiseModel, TrackSmoother
 from tracking.triangulate import Observation
@@ -158,8 +158,8 @@ def test_clock_check_on_projected_flights_against_known_offsets():
     a rig that puts cam1 a quarter frame late is found out (the offset within 3 sigma of the
     truth, 0), the right rig is not, and a 0.2 deg tilt of cam1 (whose epipolar distances an
     offset of tens of ms would mostly absorb) is not taken for a clock."""
+    from tracking.back_end import Measurement
     from tracking.clock import check_clocks
-    from tracking.pipeline import Measurement
 
     rig = stereo_rig(resolution=(1920, 1080))
     rng = np.random.default_rng(7)

@@ -3,12 +3,13 @@
 from .attitude import AttitudeResult, estimate_attitude, mirror_angles, track_attitude
 from .attitude_filter import AttitudeFilter, AttitudeNoise
 from .attitude_shape import ShapeModel, disc_normal, normal_angles
+from .back_end import Measurement
 from .background import BackgroundModel, Foreground
 from .camera import Camera
 from .clock import ClockCheck, check_clocks
 from .detect import Blob, measure_blobs
 from .disc_fit import fit_known_disc
-from .pipeline import DiscNotFoundError, Measurement, track
+from .pipeline import DiscNotFoundError, track
 from .rig import Rig, check_rig, load_rig, save_rig
 from .rrlog import log_camera, log_rig, log_video, to_rerun_pixels
 from .smoother import NoiseModel, TrackSmoother

@@ -244,7 +244,7 @@ def estimate_attitude(cameras: list[Camera], t: np.ndarray, positions: np.ndarra
         Measured (distorted) centres, px.
     major, minor, angle : (J,) float
         Measured ellipse: full axes (px), minor-axis direction (degrees), as in
-        :class:`tracking.pipeline.Measurement` (blur removed); NaN where unknown (not used).
+        :class:`tracking.back_end.Measurement` (blur removed); NaN where unknown (not used).
     radius : float
         Disc radius, m.
     imaging_prior : ((float, float), (float, float))
@@ -458,7 +458,7 @@ def track_attitude(meas: list, cameras: list[Camera], names: list[str], t: np.nd
                    ) -> AttitudeResult | None:
     """:func:`estimate_attitude` of a position track's measurements (``tracking.track``'s step).
 
-    ``meas`` the 2D measurements (:class:`tracking.pipeline.Measurement`), ``cameras`` and
+    ``meas`` the 2D measurements (:class:`tracking.back_end.Measurement`), ``cameras`` and
     ``names`` the rig's, ``t`` (K,) and ``states`` (K, >= 6) the smoothed position track (m,
     m/s), ``groups`` its observations per sample and ``used`` their kept flags: a detection the
     position smoother dropped is not used here either; ``imaging_prior`` as

@@ -91,7 +91,7 @@ def measured_shape(camera: Camera, uv: np.ndarray, major: np.ndarray, minor: np.
     """``(T, tr)`` (px^2, undistorted pixels) of measured ellipses of one camera.
 
     ``uv`` (k, 2) distorted centres (px); ``major, minor`` full axes (px) and ``angle`` the
-    minor axis' direction (degrees), as in :class:`tracking.pipeline.Measurement`.
+    minor axis' direction (degrees), as in :class:`tracking.back_end.Measurement`.
     """
     uv = np.asarray(uv, dtype=np.float64).reshape(-1, 2)
     M = ellipse_moments(major, minor, angle).reshape(-1, 2, 2)

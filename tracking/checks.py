@@ -231,8 +231,9 @@ TRAILING_LOSS = 0.25
 
 def trailing_loss_warning(t: np.ndarray, kept: np.ndarray) -> dict[str, Any] | None:
     """``track_ended_early`` when the smoother ended the track (:data:`tracking.smoother.END_AFTER`
-    measurement times in a row rejected) with more than :data:`TRAILING_LOSS` of the clip's
-    measurement times after its end, all dropped; else None.
+    measurement times in a row rejected by its gated forward pass, and the backward pass kept
+    no more: :meth:`tracking.smoother_gate.Gating.backward_gate`) with more than
+    :data:`TRAILING_LOSS` of the clip's measurement times after its end, all dropped; else None.
 
     Parameters
     ----------
@@ -251,8 +252,8 @@ def trailing_loss_warning(t: np.ndarray, kept: np.ndarray) -> dict[str, Any] | N
     return warning(
         "track_ended_early",
         f"the track ends at t = {t[last]:.3f} s: the {after} measurement times after it (of {n}) "
-        "do not follow the flight and were dropped (another object, the disc at rest, or the "
-        "smoother lost the disc, e.g. after a stretch one camera alone saw); check track.json's "
-        "dropped list against the videos",
+        "do not follow the flight and were dropped (another object, the disc at rest, or "
+        "detections neither the smoother's forward nor its backward gated pass kept, e.g. where "
+        "one camera alone saw the disc); check track.json's dropped list against the videos",
         t_end_s=float(t[last]), dropped_times=int(after), times=int(n))
 

@@ -54,6 +54,7 @@ from typing import Any
 
 from dynamics.userwarnings import warning
 
+from .back_end import centroid_shifts
 from .calibrate.files import time_error_px
 from .calibrate.time_offset import estimate_offset, image_tracks
 from .rig import Rig
@@ -128,8 +129,6 @@ def check_clocks(meas: Sequence[Any], rig: Rig) -> ClockCheck:
         ``measurements`` and ``rig`` unchanged where every clock agrees (see the module
         docstring).
     """
-    from .pipeline import centroid_shifts
-
     out = ClockCheck(measurements=list(meas), rig=rig, clock_px={c.name: 0.0 for c in rig})
     ref = rig.names[0]
     fps = min(c.fps for c in rig)

@@ -90,7 +90,7 @@ def ellipse_moments(major: np.ndarray, minor: np.ndarray, angle_deg: np.ndarray)
     """Second central moments (k, 2, 2), px^2, of filled ellipses.
 
     ``major, minor`` full axes (px); ``angle_deg`` the minor axis' direction, degrees from +u
-    towards +v (:class:`tracking.pipeline.Measurement`'s convention). A semi-axis ``a`` has
+    towards +v (:class:`tracking.back_end.Measurement`'s convention). A semi-axis ``a`` has
     moment ``a^2 / 4``.
     """
     th = np.radians(np.asarray(angle_deg, dtype=np.float64))
@@ -236,7 +236,7 @@ def perspective_offsets(cameras: list[Camera], camera: np.ndarray, t: np.ndarray
         Measured (distorted) centres, px.
     major, minor, angle : (k,) float
         Measured full axes (px) and minor-axis direction (degrees), as in
-        :class:`tracking.pipeline.Measurement`; NaN where unknown (no shift is applied).
+        :class:`tracking.back_end.Measurement`; NaN where unknown (no shift is applied).
 
     Returns
     -------

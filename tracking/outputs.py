@@ -20,6 +20,7 @@ import numpy as np
 
 from dynamics.cliutil import atomic_output_dir
 
+from .back_end import Measurement
 from .rig import Rig
 from .track_result import ATTITUDE_CSV, MEASUREMENT_HEADER
 
@@ -113,8 +114,6 @@ def read_detections(path: str | os.PathLike, *, rig: Rig, fps: float | None) -> 
     column, none where its cell is empty). ``camera`` is a rig
     camera name or a 0-based index. Rows with empty ``u``/``v`` are skipped.
     """
-    from .pipeline import Measurement
-
     path = Path(path)
     if not path.is_file():
         raise ValueError(f"detections file {path} does not exist")

@@ -25,6 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .back_end import Measurement, disc_diameter, smooth_measurements
 from .rig import Rig, load_rig, save_rig
 
 N_SAMPLES = 16
@@ -61,13 +62,11 @@ def _path_point(rig: Rig, k: int, *, centre: np.ndarray | None = None,
     return centre + (k - N_SAMPLES / 2) * 0.1 * side
 
 
-def _synthetic_measurements(rig: Rig) -> list:
+def _synthetic_measurements(rig: Rig) -> list[Measurement]:
     """Noisy 2D measurements of a short straight path in front of the cameras (all in view)."""
-    from .pipeline import Measurement, _disc_diameter
-
     centre, side = _path_frame(rig)
     rng = np.random.default_rng(0)
-    diameter = _disc_diameter()
+    diameter = disc_diameter()
     meas = []
     for k in range(N_SAMPLES):
         X = _path_point(rig, k, centre=centre, side=side)
@@ -85,8 +84,6 @@ def _run(rig: Rig, part: str = "all") -> None:
     """Run the back end on the synthetic track: ``smoother`` (3D recovery, noise fit, RTS
     smoother), ``attitude`` (the attitude's filter on the synthetic path) or ``all``."""
     try:
-        from .pipeline import _disc_diameter, smooth_measurements
-
         meas = _synthetic_measurements(rig)
         if not all(np.isfinite([m.u, m.v, m.major]).all() for m in meas):
             return
@@ -101,7 +98,7 @@ def _run(rig: Rig, part: str = "all") -> None:
                               np.array([names.index(m.camera) for m in meas]),
                               np.array([[m.u, m.v] for m in meas]), np.array([m.major for m in meas]),
                               np.array([m.minor for m in meas]), np.array([m.angle for m in meas]),
-                              radius=0.5 * _disc_diameter())
+                              radius=0.5 * disc_diameter())
         else:
             smooth_measurements(meas, rig, attitude=part == "all")
     except Exception:  # noqa: BLE001 - a warm-up only; the real call reports real errors

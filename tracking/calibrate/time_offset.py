@@ -46,6 +46,7 @@ from scipy.interpolate import CubicSpline
 from scipy.optimize import minimize_scalar
 from scipy.signal import savgol_filter
 
+from ..back_end import centroid_shifts
 from ..camera import Camera
 from ..rig import Rig
 
@@ -116,8 +117,6 @@ def image_tracks(rig: Rig, measurements: Sequence[Any], *, shifts: np.ndarray | 
     is ~0.05 px per ms). ``shifts`` (k, 2), px, aligned with ``measurements``, gives those
     shifts where the caller has them (``track`` does).
     """
-    from ..pipeline import centroid_shifts
-
     if shifts is None:
         measurements = [m for m in measurements if m.camera in rig.names]
         shifts = centroid_shifts(measurements, rig)
