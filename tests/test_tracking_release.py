@@ -12,6 +12,10 @@ from dataclasses import dataclass
 import numpy as np
 import pytest
 
+from tracking.associate import DiscAssociator
+from tracking.detect import Blob
+from tracking.fit_walk import FIT_GATE_PX
+from tracking.hypothesis import Detection
 from tracking.release import free_flight_start
 from tracking.tracklets import drop_stopped, flight_chain
 
@@ -124,3 +128,36 @@ def test_an_arm_that_stopped_is_not_the_flight_that_came_later():
     fly = _piece(range(40, 60), fps, (100.0, 400.0), (900.0, -200.0))
     on = _piece(range(66, 90), fps, (100.0 + 900.0 * 26 / fps, 400.0 - 200.0 * 26 / fps), (900.0, -200.0))
     assert drop_stopped([fly, on], [True, False]) == [fly, on]
+
+
+def _disc(u: float, v: float, *, fit: bool = False) -> Blob:
+    """A 30 px disc's blob at ``(u, v)``; a known disc's fit has no shape (minor nan)."""
+    return Blob(u, v, 30.0, float("nan") if fit else 6.0, 10.0, 56.0, 0.0, 2.0, 140.0, 1.0, False)
+
+
+def test_fits_between_a_cut_hold_and_the_flight_are_kept_where_they_lie_on_it():
+    """A tracklet whose first three detections (frames 0, 1, 3) are the held disc 6 px off its
+    flight's backward extrapolation (cut by release.flight_start), its flight measured from
+    frame 8 (a quadratic in time, 0.3 px noise, 120 fps), and the known disc's fits in frames 2
+    and 4-6: those after the hold's last detection that lie on the flight (5, 6) are kept; the
+    one before it (2, on the flight's path) is not, nor the one off the flight by 3.5 px (4:
+    within the fits' own gate, but off by flight_start's test: 8 % of the disc's 30 px)."""
+    rng = np.random.default_rng(4)
+
+    def path(k: int) -> np.ndarray:
+        t = k / 120.0
+        return np.array([100 + 1200 * t - 300 * t**2, 50 + 200 * t + 400 * t**2])
+
+    assoc = DiscAssociator("cam0")
+    dets = [Detection(k, k / 120.0, _disc(*(path(k) + [6.0, 0.0])), 1) for k in (0, 1, 3)]
+    dets += [Detection(k, k / 120.0, _disc(*(path(k) + rng.normal(0, 0.3, 2))), 1)
+             for k in range(8, 48)]
+    off = np.array([0.0, 3.5])
+    assert np.hypot(*off) < FIT_GATE_PX  # the fits' gate alone would take it
+    fits = {2: path(2), 4: path(4) + off, 5: path(5) + rng.normal(0, 0.3, 2),
+            6: path(6) + rng.normal(0, 0.3, 2)}
+    dets += [Detection(k, k / 120.0, _disc(*uv, fit=True), 1) for k, uv in fits.items()]
+    assoc.result.detections = sorted(dets, key=lambda d: d.frame)
+    res = assoc.finish()
+    assert [d.frame for d in res.held] == [0, 1, 3]
+    assert [d.frame for d in res.detections] == [5, 6] + list(range(8, 48))

@@ -66,7 +66,7 @@ from .hypothesis import (
     Hypothesis,
     median,
 )
-from .release import MAX_ACCEL_LENGTHS, driven, flight_start, free_flight_start
+from .release import MAX_ACCEL_LENGTHS, driven, fits_on_flight, flight_start, free_flight_start
 from .tracklets import drop_jumps, drop_stopped, extrapolated, flight_chain, link_tolerance
 
 WIDE_GATE_CHI2 = 100.0  # locked: a lone blob of the disc's size and colour within 10 sigma
@@ -530,8 +530,17 @@ class DiscAssociator:
             k = free_flight_start(t, uv, np.array([d.blob.major for d in piece]),
                                   accel_lengths=self.max_accel)
             k = k or flight_start(t, uv, np.array([d.blob.major for d in piece]))
-            if k:  # no fit before a hold's end: the disc beside the hand may still be held
-                fits = [f for f in fits if f.tracklet != piece[0].tracklet or f.frame > piece[k].frame]
+            if k:  # no fit before a hold's end (the disc beside the hand may still be held);
+                # between its last detection and the flight's first only those on the flight
+                own = piece[0].tracklet
+                between = [f for f in fits if f.tracklet == own
+                           and piece[k - 1].frame < f.frame < piece[k].frame]
+                j = fits_on_flight(t[k:], uv[k:], np.array([d.blob.major for d in piece[k:]]),
+                                   np.array([f.t for f in between]),
+                                   np.array([[f.blob.u, f.blob.v] for f in between]))
+                keep = {f.frame for f in between[j:]}
+                fits = [f for f in fits if f.tracklet != own or f.frame > piece[k].frame
+                        or f.frame in keep]
             self.result.held.extend(piece[:k])
             major = median([d.blob.major for d in piece[k:]])
             if not driven(t[k:], uv[k:], major, accel_lengths=self.max_accel):

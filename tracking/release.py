@@ -107,8 +107,33 @@ def flight_start(t: np.ndarray, uv: np.ndarray, major: np.ndarray, *,
     t, uv = np.asarray(t, float), np.asarray(uv, float).reshape(-1, 2)
     if len(t) < checked + 2 * 10:
         return 0
+    return _refine(t, uv, checked, 10, floor_px=_start_floor(major))
+
+
+def fits_on_flight(t: np.ndarray, uv: np.ndarray, major: np.ndarray, t_fit: np.ndarray,
+                   uv_fit: np.ndarray) -> int:
+    """Index of the first of the fits ``t_fit``, ``uv_fit`` (s, px; time order, all before
+    ``t[0]``) from which on they lie on the flight ``t``, ``uv``, ``major`` (a track's
+    detections from its first one in flight, as for :func:`flight_start`): its test, the
+    quadratic fitted to the flight's first 3 windows of 10 detections extrapolated backwards,
+    fit by fit from the latest, until one is off it by more than 3 sigmas and by more than
+    :data:`START_OFF` of the disc's length. ``len(t_fit)`` (none on it) for a flight of fewer
+    than 20 detections. A fit is so kept between a hold and the flight's first detection only
+    where a measured detection would be."""
+    t, uv = np.asarray(t, float), np.asarray(uv, float).reshape(-1, 2)
+    t_fit, uv_fit = np.asarray(t_fit, float), np.asarray(uv_fit, float).reshape(-1, 2)
+    n = len(t_fit)
+    if len(t) < 2 * 10 or not n:
+        return n
+    return _refine(np.concatenate([t_fit, t]), np.concatenate([uv_fit, uv]), n, 10,
+                   floor_px=_start_floor(major))
+
+
+def _start_floor(major: np.ndarray) -> float:
+    """How far off its flight a track's start is cut, px: :data:`START_OFF` of the disc's
+    length (median ``major``, px), at least 2 px."""
     floor = max(2.0, START_OFF * float(np.nanmedian(np.asarray(major, float))))
-    return _refine(t, uv, checked, 10, floor_px=floor if np.isfinite(floor) else 2.0)
+    return floor if np.isfinite(floor) else 2.0
 
 
 def _refine(t: np.ndarray, uv: np.ndarray, s0: int, w: int, *, floor_px: float = 0.0) -> int:
