@@ -20,6 +20,10 @@ windows (without gaps of more than 5 frames or 0.05 s) from one within the track
 there, refined by extrapolating the flight that follows backwards to the first detection off
 it. Tracks of fewer than ``4 W`` windows are taken as flight throughout. A disturbance later
 in the flight (a bounce, a partly hidden disc) is not a release.
+
+:func:`flight_start` checks a track's first few detections against the flight extrapolated
+back (the held disc a look back reached); :func:`fits_on_flight` puts the known disc's fits
+between a hold and the flight to the same test.
 """
 
 from __future__ import annotations
