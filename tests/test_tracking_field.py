@@ -242,3 +242,19 @@ def test_camera_shake_warnings(peak, code):
     assert summary["max"] == pytest.approx(peak)
     assert summary["rms"] == pytest.approx(peak / np.sqrt(10))
     assert [w["code"] for w in warnings] == ([] if code is None else [code])
+
+
+def test_the_gaps_are_the_runs_between_the_final_detections(clip):
+    """``track.json``'s gaps are the runs of frames without a detection between each camera's
+    detections in ``measurements.csv`` (no gap of a hold, a dropped tracklet or a fit left
+    out, and none split at a fit that is not there), and an ``at_end`` gap starts at its
+    last detection."""
+    name, _, meas, summary, _, _ = clip
+    for cam in summary["cameras"]:
+        frames = sorted(int(m["frame"]) for m in meas if m["camera"] == cam)
+        runs = [(a, b) for a, b in zip(frames[:-1], frames[1:], strict=True) if b - a > 1]
+        gaps = [g for g in summary["gaps"] if g["camera"] == cam]
+        assert [(g["from_frame"], g["to_frame"]) for g in gaps if not g.get("at_end")] == runs, (name, cam)
+        assert all(g["missing_frames"] == g["to_frame"] - g["from_frame"] - 1
+                   for g in gaps if not g.get("at_end")), (name, cam)
+        assert all(g["from_frame"] == frames[-1] for g in gaps if g.get("at_end")), (name, cam)

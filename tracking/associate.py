@@ -114,7 +114,9 @@ class CameraTrack:
         The disc's detections in frame order.
     frames_read : int
     gaps : list of dict
-        Runs of frames without the disc inside the track.
+        Runs of frames without a detection between the track's final detections (``camera``,
+        ``from_frame``, ``to_frame``, ``from_t``, ``to_t`` (s), ``missing_frames``), and after
+        its last detection to the clip's end (``at_end``, ``to_frame`` None).
     rejected_blobs : int
         Measured blobs not taken as the disc.
     measured : int
@@ -190,7 +192,6 @@ class DiscAssociator:
         self.locked: Hypothesis | None = None
         self.tentative: list[Hypothesis] = []
         self._last_frame: tuple[int, float] | None = None
-        self._gap_start: tuple[int, float] | None = None
         self._budget = MAX_MEASURED
         self._recent: deque[tuple[int, float, Foreground]] = deque(maxlen=BACKTRACK)
         # every frame without a detection, for the deep look back of the next tracklet, and the
@@ -239,8 +240,6 @@ class DiscAssociator:
         h.predict(t)
         best = self._find(h, fg)
         if best is not None:
-            if h.misses and self._gap_start is not None:
-                self._close_gap(index, t)
             h.accept(Detection(index, t, best, self._tracklet))
             self.result.detections.append(h.dets[-1])
             if not h.still_flying(self.min_rel_speed):
@@ -248,13 +247,10 @@ class DiscAssociator:
                 # disc in flight (a person's hand confirmed by a fast swing); search again
                 self.locked, self.tentative = None, []
                 self._stopped.add(self._tracklet)
-                self._gap_start = (index, t)
             return
-        if h.misses == 0:
-            self._gap_start = self._last_frame or (index, t)
         h.misses += 1
         if h.misses >= self.max_misses:
-            self.locked = None  # lost; gap stays open until re-acquisition or end
+            self.locked = None  # lost: the disc is searched for again
             self.tentative = []
 
     def _find(self, h: Hypothesis, fg: Foreground, *, manoeuvre: bool = True,
@@ -371,8 +367,7 @@ class DiscAssociator:
         since the tracklet before it), coasting over up to :data:`COAST_S` without a blob: a
         camera facing the thrower sees the disc fly off in front of the thrower's body (part
         of the thrower's foreground, never a search candidate) and a person may hide it after
-        that, so the search confirms it only later. The tracklet's gap before it is split
-        where the look finds the disc."""
+        that, so the search confirms it only later."""
         frames, self._pending = self._pending, []
         own = sorted((d for d in self.result.detections if d.tracklet == self._tracklet),
                      key=lambda d: d.frame)
@@ -387,13 +382,6 @@ class DiscAssociator:
             return
         found = [replace(d, tracklet=self._tracklet) for d in found]
         self.result.detections.extend(found)
-        ends = [(d.frame, d.t) for d in found + own[:1]]
-        at = next((i for i, g in enumerate(self.result.gaps) if g["to_frame"] == own[0].frame),
-                  len(self.result.gaps))
-        if at < len(self.result.gaps):
-            ends.insert(0, (self.result.gaps[at]["from_frame"], self.result.gaps[at]["from_t"]))
-        self.result.gaps[at:at + 1] = [self._gap(a, ta, b, tb) for (a, ta), (b, tb)
-                                       in zip(ends[:-1], ends[1:], strict=True) if b - a > 1]
 
     def _fit_gaps(self, dets: list[Detection], frames) -> list[Detection]:
         """The walk of fits back (:func:`tracking.fit_walk.fit_gaps`) before ``dets``' measured
@@ -485,36 +473,30 @@ class DiscAssociator:
             self._recent.clear()
             self._tracklet += 1
             dets = [replace(d, tracklet=self._tracklet) for d in earlier + h.dets]
-            if self._gap_start is not None:
-                self._close_gap(dets[0].frame, dets[0].t)
             self.result.detections.extend(dets)
             start = min(d.frame for d in dets if not fitted(d))  # the deep look back's
             self._pending = [f for f in self._undetected if f[0] < start]
             self._undetected.clear()
 
-    def _close_gap(self, index: int, t: float) -> None:
-        f0, t0 = self._gap_start
-        if index - f0 > 1:
-            self.result.gaps.append(self._gap(f0, t0, index, t))
-        self._gap_start = None
-
-    def _gap(self, f0: int, t0: float, f1: int, t1: float) -> dict:
-        """A run of frames without the disc between detections in frames ``f0`` and ``f1``."""
-        return {"camera": self.result.camera, "from_frame": int(f0), "to_frame": int(f1),
-                "from_t": float(t0), "to_t": float(t1), "missing_frames": int(f1 - f0 - 1)}
+    def _gaps(self) -> list[dict]:
+        """The runs of frames without a detection between the track's detections (frame
+        order), and after its last one to the clip's last frame read (``at_end``)."""
+        dets, cam = self.result.detections, self.result.camera
+        out = [{"camera": cam, "from_frame": int(a.frame), "to_frame": int(b.frame),
+                "from_t": float(a.t), "to_t": float(b.t), "missing_frames": int(b.frame - a.frame - 1)}
+               for a, b in zip(dets[:-1], dets[1:], strict=True) if b.frame - a.frame > 1]
+        if dets and self._last_frame is not None and self._last_frame[0] > dets[-1].frame:
+            out.append({"camera": cam, "from_frame": int(dets[-1].frame), "to_frame": None,
+                        "from_t": float(dets[-1].t), "to_t": None,
+                        "missing_frames": int(self._last_frame[0] - dets[-1].frame), "at_end": True})
+        return out
 
     def finish(self) -> CameraTrack:
-        """Close an open gap at the end of the clip, keep the flight's chain of tracklets
-        without jumps off it (:mod:`tracking.tracklets`) and return the camera's track."""
+        """Keep the flight's chain of tracklets without jumps off it
+        (:mod:`tracking.tracklets`) with its fits, and return the camera's track with the gaps
+        between its detections."""
         if self._pending:
             self._deep_look_back()
-        if self._gap_start is not None and self._last_frame is not None:
-            f0, t0 = self._gap_start
-            f1, t1 = self._last_frame
-            if f1 > f0:
-                self.result.gaps.append({"camera": self.result.camera, "from_frame": int(f0),
-                                         "to_frame": None, "from_t": float(t0), "to_t": None,
-                                         "missing_frames": int(f1 - f0), "at_end": True})
         dets = sorted(self.result.detections, key=lambda d: d.frame)
         # the flight is chosen from the measured detections alone; the fits are added to it
         fits = [d for d in dets if fitted(d)]
@@ -552,5 +534,6 @@ class DiscAssociator:
         self.result.dropped_tracklets = len(dets) - len(kept) - len(self.result.held)
         self.result.detections = with_fits(kept, [f for f in fits if f.frame >= self._released],
                                            n_near=DEEP_FIT)
+        self.result.gaps = self._gaps()
         return self.result
 
