@@ -24,7 +24,8 @@ from it (the fit's place is fixed by the disc, not by the hand). Nothing is aske
 beside the fit: a thin disc (edge-on, under ~2 px wide: chroma is half resolution) with
 nothing beside it has no measured blob either. That the fit is not of the disc still in the
 hand is the release's to say (:meth:`tracking.associate.DiscAssociator.finish` keeps no fit
-before a hold's end or a release the deep look back found).
+before a hold's last detection or a release the deep look back found, and between a hold and
+the flight only those on the flight: :func:`tracking.release.fits_on_flight`).
 
 Pixel convention: OpenCV, pixel ``(u, v)`` is the centre of column ``u``, row ``v``; the
 returned centre is in the background's image frame (the frame's registration shift removed),
