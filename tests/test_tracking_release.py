@@ -161,3 +161,36 @@ def test_fits_between_a_cut_hold_and_the_flight_are_kept_where_they_lie_on_it():
     res = assoc.finish()
     assert [d.frame for d in res.held] == [0, 1, 3]
     assert [d.frame for d in res.detections] == [5, 6] + list(range(8, 48))
+
+
+def test_the_gaps_follow_the_detections_moved_to_the_hold_after_finish():
+    """A first tracklet (frames 0-19, none at 2) whose first 10 detections are a held swing
+    off the flight, chained to a second from frame 23, in a clip read to frame 95: the
+    association keeps both (the first too short for its own hold test), then detection's
+    release split (:func:`tracking.detect_video._split_release`) moves the swing to ``held``.
+    The gaps are those between the detections left (none of the hold at 1-3) and one at the
+    end from the last detection."""
+    from tracking.detect_video import _split_release
+
+    rng = np.random.default_rng(1)
+
+    def path(k: int) -> np.ndarray:
+        t = k / 120.0
+        return np.array([100 + 1200 * t - 300 * t**2, 50 + 200 * t + 400 * t**2])
+
+    dets = []
+    for k in [*range(0, 2), *range(3, 20), *range(23, 90)]:
+        uv = path(k) + rng.normal(0, 0.3, 2)
+        if k < 10:  # the swing: an arc off the flight, shrinking to the release
+            uv += 15.0 * np.array([np.cos(0.6 * k), np.sin(0.6 * k)]) * (10 - k) / 10
+        dets.append(Detection(k, k / 120.0, _disc(*uv), 1 if k < 20 else 2))
+    assoc = DiscAssociator("cam0")
+    assoc.result.detections, assoc.result.last_frame = dets, 95
+    ct = assoc.finish()
+    assert [(g["from_frame"], g["to_frame"]) for g in ct.gaps][0] == (1, 3)  # the hold's, for now
+    _split_release(ct, max_accel=110.0)
+    frames = [d.frame for d in ct.detections]
+    assert ct.held and frames[0] >= 10
+    assert [(g["from_frame"], g["to_frame"]) for g in ct.gaps] == [(19, 23), (89, None)]
+    assert ct.gaps[0]["missing_frames"] == 3 and ct.gaps[-1]["missing_frames"] == 6
+    assert ct.gaps[-1]["at_end"]

@@ -113,10 +113,8 @@ class CameraTrack:
     detections : list of Detection
         The disc's detections in frame order.
     frames_read : int
-    gaps : list of dict
-        Runs of frames without a detection between the track's final detections (``camera``,
-        ``from_frame``, ``to_frame``, ``from_t``, ``to_t`` (s), ``missing_frames``), and after
-        its last detection to the clip's end (``at_end``, ``to_frame`` None).
+    last_frame : int
+        Index of the last frame read (-1: none).
     rejected_blobs : int
         Measured blobs not taken as the disc.
     measured : int
@@ -146,7 +144,7 @@ class CameraTrack:
     camera: str
     detections: list[Detection] = field(default_factory=list)
     frames_read: int = 0
-    gaps: list[dict] = field(default_factory=list)
+    last_frame: int = -1
     rejected_blobs: int = 0
     measured: int = 0
     max_measured: int = 0
@@ -157,6 +155,22 @@ class CameraTrack:
     dropped_tracklets: int = 0
     held: list[Detection] = field(default_factory=list)
     free_flight: Detection | None = None
+
+    @property
+    def gaps(self) -> list[dict]:
+        """Runs of frames without a detection between the track's ``detections`` (frame order):
+        dicts of ``camera``, ``from_frame``, ``to_frame``, ``from_t``, ``to_t`` (s) and
+        ``missing_frames``; and one ``at_end`` (``to_frame``, ``to_t`` None) after the last
+        detection to :attr:`last_frame` if the clip goes on without the disc."""
+        dets, cam = self.detections, self.camera
+        out = [{"camera": cam, "from_frame": int(a.frame), "to_frame": int(b.frame),
+                "from_t": float(a.t), "to_t": float(b.t), "missing_frames": int(b.frame - a.frame - 1)}
+               for a, b in zip(dets[:-1], dets[1:], strict=True) if b.frame - a.frame > 1]
+        if dets and self.last_frame > dets[-1].frame:
+            out.append({"camera": cam, "from_frame": int(dets[-1].frame), "to_frame": None,
+                        "from_t": float(dets[-1].t), "to_t": None,
+                        "missing_frames": int(self.last_frame - dets[-1].frame), "at_end": True})
+        return out
 
 
 class DiscAssociator:
@@ -191,7 +205,6 @@ class DiscAssociator:
         self.sigma_px, self.q_px, self.max_misses = sigma_px, q_px, max_misses
         self.locked: Hypothesis | None = None
         self.tentative: list[Hypothesis] = []
-        self._last_frame: tuple[int, float] | None = None
         self._budget = MAX_MEASURED
         self._recent: deque[tuple[int, float, Foreground]] = deque(maxlen=BACKTRACK)
         # every frame without a detection, for the deep look back of the next tracklet, and the
@@ -207,6 +220,7 @@ class DiscAssociator:
     def process(self, index: int, t: float, fg: Foreground) -> None:
         """Detect and associate in one frame (``t`` flight time, s)."""
         self.result.frames_read += 1
+        self.result.last_frame = index
         self._budget = MAX_MEASURED
         if self.locked is not None:
             self._process_locked(index, t, fg)
@@ -219,7 +233,6 @@ class DiscAssociator:
         used = MAX_MEASURED - self._budget
         self.result.measured += used
         self.result.max_measured = max(self.result.max_measured, used)
-        self._last_frame = (index, t)
 
     def _blobs(self, fg: Foreground, box, *, size_range=None, sensitivity: float = 1.0,
                split: bool = False, key=None, bridge: int = 0) -> list[Blob]:
@@ -485,23 +498,9 @@ class DiscAssociator:
             self._pending = [f for f in self._undetected if f[0] < start]
             self._undetected.clear()
 
-    def _gaps(self) -> list[dict]:
-        """The runs of frames without a detection between the track's detections (frame
-        order), and after its last one to the clip's last frame read (``at_end``)."""
-        dets, cam = self.result.detections, self.result.camera
-        out = [{"camera": cam, "from_frame": int(a.frame), "to_frame": int(b.frame),
-                "from_t": float(a.t), "to_t": float(b.t), "missing_frames": int(b.frame - a.frame - 1)}
-               for a, b in zip(dets[:-1], dets[1:], strict=True) if b.frame - a.frame > 1]
-        if dets and self._last_frame is not None and self._last_frame[0] > dets[-1].frame:
-            out.append({"camera": cam, "from_frame": int(dets[-1].frame), "to_frame": None,
-                        "from_t": float(dets[-1].t), "to_t": None,
-                        "missing_frames": int(self._last_frame[0] - dets[-1].frame), "at_end": True})
-        return out
-
     def finish(self) -> CameraTrack:
         """Keep the flight's chain of tracklets without jumps off it
-        (:mod:`tracking.tracklets`) with its fits, and return the camera's track with the gaps
-        between its detections."""
+        (:mod:`tracking.tracklets`) with its fits, and return the camera's track."""
         if self._pending:
             self._deep_look_back()
         dets = sorted(self.result.detections, key=lambda d: d.frame)
@@ -541,6 +540,5 @@ class DiscAssociator:
         self.result.dropped_tracklets = len(dets) - len(kept) - len(self.result.held)
         self.result.detections = with_fits(kept, [f for f in fits if f.frame >= self._released],
                                            n_near=DEEP_FIT)
-        self.result.gaps = self._gaps()
         return self.result
 

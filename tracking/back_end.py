@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from dynamics import Disc
 from dynamics.userwarnings import warning
 
 from .attitude import attitude_noise_warning, track_attitude
@@ -61,8 +62,6 @@ class Measurement:
 
 def disc_diameter() -> float:
     """The disc's diameter, m (:class:`dynamics.Disc`'s ``2 sqrt(A / pi)``)."""
-    from dynamics import Disc
-
     return float(Disc().diameter)
 
 
@@ -152,9 +151,9 @@ def shares_a_time(meas: list[Measurement], rig: Rig) -> bool:
 def one_camera_fallback(meas: list[Measurement], rig: Rig, *, size_systematic: float,
                         attitude: bool = True) -> tuple[dict[str, Any], Rig]:
     """:func:`smooth_measurements` of the camera with the most measurements alone, for a rig
-    whose cameras never agree on a point (:class:`NoConsistentViewsError`: one camera followed
-    something else, or they never saw the disc at the same time): depth from that camera's
-    apparent sizes. Returns the result (its groups' camera indices those of ``rig``, and a
+    whose cameras never agree on a point (:class:`tracking.smoother.NoConsistentViewsError`:
+    one camera followed something else, or they never saw the disc at the same time): depth
+    from that camera's apparent sizes. Returns the result (its groups' camera indices those of ``rig``, and a
     ``track_one_camera`` warning first) and the one-camera rig used."""
     counts = {c.name: sum(m.camera == c.name for m in meas) for c in rig}
     best = max(rig.names, key=lambda n: counts[n])  # rig order breaks ties

@@ -38,7 +38,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--fit", action="store_true", help="fit the aerodynamic model to the track "
                    "(needs the inference package)")
     p.add_argument("--attitude", action="store_true", help="with --fit: fit the measured "
-                   "attitude (phi, theta) too; its intervals are too narrow today (docs/attitude.md)")
+                   "attitude (phi, theta) too (on rendered footage the moments' coverage is in its "
+                   "band but CM0, CMa lean one way: docs/attitude.md)")
     p.add_argument("--no-rrd", action="store_true", help="skip track.rrd")
     p.add_argument("--disc-px", metavar="MIN:MAX", help="the disc's plausible full length in the "
                    "video(s), px (e.g. 20:90; default: from the rig, 2-150 m away, or from the "

@@ -6,7 +6,7 @@ half of the disc images larger than the far half, which moves the image centroid
 render, and the same in every clip of a given throw and rig, so no noise model absorbs it).
 The detector measures the centroid; the measurement model projects the centre. The tracker
 subtracts the shift below from every detection that has an ellipse before 3D recovery
-(:func:`perspective_offsets`, called by :func:`tracking.pipeline.make_smoother`).
+(:func:`perspective_offsets`, called by :func:`tracking.back_end.make_smoother`).
 
 Exact model (the reference). A circle (centre ``C``, unit normal ``n``, radius ``r``) images
 under a pinhole to the conic ``Q_px = K^-T H^-T diag(1, 1, -1) H^-1 K^-1``,

@@ -1,7 +1,8 @@
 """Output folder of ``track`` (written atomically) and the external-detections reader.
 
 Files: ``track.csv`` (``t,x,y,z,sigma_x,sigma_y,sigma_z,phi,theta,sigma_phi,sigma_theta``),
-``measurements.csv`` (``t,camera,frame,u,v,major,minor,angle,X,Y,Z,sigma_X,sigma_Y,sigma_Z,used``;
+``measurements.csv`` (:data:`tracking.track_result.MEASUREMENT_HEADER`: ``t,camera,frame,u,v,
+major,minor,angle,size,X,Y,Z,sigma_X,sigma_Y,sigma_Z,used``;
 the raw 3D point of that time where one was recovered, empty otherwise; ``used`` 0 for dropped
 outliers), ``attitude.csv`` (the raw attitudes, :meth:`tracking.Track.attitude_to_csv`),
 ``track.json`` (summary) and ``track.rrd`` (rerun recording).

@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from . import outputs
 from .back_end import Measurement, disc_diameter, one_camera_fallback, shares_a_time, smooth_measurements
 from .checks import trailing_loss_warning
 from .clock import check_clocks
@@ -181,8 +182,6 @@ def track(videos: Sequence[str | os.PathLike] = (), *, rig: Rig | str | os.PathL
     ValueError
         Bad input (message says what to fix); :class:`DiscNotFoundError` if no detection.
     """
-    from . import outputs
-
     if not (math.isfinite(size_systematic) and 0.0 <= size_systematic < 0.5):
         raise ValueError(f"size_systematic must be a fraction in [0, 0.5), got {size_systematic}")
     if not (math.isfinite(rig_error) and 0.0 <= rig_error <= SIGMA_RIG_RANGE[1]):

@@ -112,7 +112,7 @@ def image_tracks(rig: Rig, measurements: Sequence[Any], *, shifts: np.ndarray | 
 
     The frame time of a measurement is ``t - camera.time_offset``; repeated frames keep the first.
     Centres with an ellipse (``major, minor, angle``) are moved to the image of the disc's centre
-    first (:func:`tracking.pipeline.centroid_shifts`: the perspective shift of the centroid,
+    first (:func:`tracking.back_end.centroid_shifts`: the perspective shift of the centroid,
     hundredths of a pixel, but the same sign all through a clip, where the offset's own signal
     is ~0.05 px per ms). ``shifts`` (k, 2), px, aligned with ``measurements``, gives those
     shifts where the caller has them (``track`` does).
