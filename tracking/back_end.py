@@ -89,6 +89,27 @@ def make_smoother(meas: list[Measurement], rig: Rig, *, shifts: np.ndarray | Non
     The observations' centres are the measured ones minus ``shifts`` (default
     :func:`centroid_shifts`): the image of the disc's centre, which the filter's projection
     models.
+
+    Parameters
+    ----------
+    meas : list of Measurement
+        2D detections (px) of cameras of ``rig``; with one camera each needs its apparent size.
+    rig : Rig
+        The calibrated cameras (world frame: z up, m).
+    shifts : (k, 2) ndarray, optional
+        Each measurement's centroid shift, px (default :func:`centroid_shifts`).
+
+    Returns
+    -------
+    smoother : TrackSmoother
+        Over the world-frame state (position m, velocity m/s, acceleration m/s^2).
+    groups : list of list of Observation
+        The observations per measurement time, in time order.
+
+    Raises
+    ------
+    ValueError
+        A camera not in the rig, or a single camera without apparent sizes.
     """
     diameter = disc_diameter()
     index = {c.name: i for i, c in enumerate(rig)}
@@ -116,6 +137,11 @@ def smooth_measurements(meas: list[Measurement], rig: Rig, *,
     """3D recovery + noise estimation + RTS smoothing of 2D measurements (any cameras of the rig),
     and the disc's attitude (``"attitude"``: :class:`tracking.attitude.AttitudeResult`, None
     without ellipses or with ``attitude=False``).
+
+    Returns a dict: ``"result"`` the smoothed track (world frame, z up: states in m, m/s,
+    m/s^2 with covariances, raw points, kept flags), ``"groups"`` the observations per time,
+    ``"reprojection"`` the per-time RMS reprojection error (px), ``"centroid_shifts"`` (k, 2) px
+    aligned with ``meas``, ``"warnings"`` and ``"consistency"``, ``"attitude"``.
 
     With one camera the positions' covariances (smoothed and raw) include
     :func:`size_scale_covariance` of a clip-common relative size error ``size_systematic``.

@@ -2,7 +2,7 @@
 
 Beside the thrower's follow-through hand right after the release, the disc's pixels merge with
 the hand's in the foreground: no separate blob of the disc's size is there to measure. A track
-followed backwards (:meth:`tracking.associate.DiscAssociator._look_back`) knows what it looks
+followed backwards (the walk of fits, :mod:`tracking.fit_walk`) knows what it looks
 for: the disc's image length, width and direction from its later detections, its colour key,
 and where it should be. :func:`fit_known_disc` slides an anti-aliased ellipse of that size and
 direction over the key coverage (:func:`tracking.detect.key_coverage`: each pixel's share of
