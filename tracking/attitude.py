@@ -67,9 +67,15 @@ GATE_P = 1e-4
 RAW_SIGMA_MAX = 1.0
 #: Gauss-Newton iterations of the raw attitudes.
 RAW_ITERATIONS = 6
-#: One camera: spread of the disc normal about the lift direction (a throw's angle of attack and
-#: roll, each), rad, which decides between an ellipse's two branches (:func:`mirror_angles`).
+#: One camera: spread of the disc normal about the lift direction at release (a throw's angle of
+#: attack and roll as thrown, each), rad, which decides between an ellipse's two branches
+#: (:func:`mirror_angles`).
 LIFT_SIGMA = float(np.radians(15.0))
+#: The first seconds of the track over which the branches are compared with the lift direction:
+#: the release, where :data:`LIFT_SIGMA` is a statement about the throw. Later the flight's own
+#: dynamics carry the disc 10-30 deg further from the lift direction within 0.6 s (it pitches up
+#: and rolls over), which the prior does not describe.
+RELEASE_S = 0.1
 #: A branch less probable than this is dropped rather than mixed in.
 MIN_BRANCH = 0.01
 
@@ -111,6 +117,13 @@ class AttitudeResult:
     noise_at_bounds : list of dict
         The noise parameters the search left at an edge of their range
         (:meth:`tracking.attitude_filter.AttitudeFilter.at_bounds`).
+    branch_weight : float or None
+        One camera: the probability of the chosen branch against its mirror from the flight's
+        motion (:func:`_branch_weight`, before ``MIN_BRANCH`` drops a branch); None with two or
+        more cameras (they resolve the ambiguity).
+    branch : (K, 2) array or None
+        One camera: the chosen branch's smoothed ``(phi, theta)``, rad, before the mixture (its
+        mirror is :func:`mirror_angles` of it); None with two or more cameras.
     """
 
     t: np.ndarray
@@ -127,6 +140,8 @@ class AttitudeResult:
     loglik: float
     common: np.ndarray | None = None
     noise_at_bounds: list[dict[str, Any]] = field(default_factory=list)
+    branch_weight: float | None = None
+    branch: np.ndarray | None = None
 
     @property
     def sigma(self) -> np.ndarray:
@@ -154,6 +169,7 @@ class AttitudeResult:
                             "squash": float(v[1]), "squash_sigma": float(e[1])}
                         for n, v, e in zip(names, self.imaging, self.imaging_sigma, strict=True)},
             "held_imaging": self.common is not None,
+            "branch_weight": self.branch_weight,
             "raw_correlation": self.noise.correlation(),
             "median_raw_sigma_deg": {"phi": float(np.median(deg[:, 0])) if len(deg) else None,
                                      "theta": float(np.median(deg[:, 1])) if len(deg) else None},
@@ -323,7 +339,7 @@ def estimate_attitude(cameras: list[Camera], t: np.ndarray, positions: np.ndarra
     imaging = filt.imaging(xs[-1]).copy()
     imaging_sigma = (np.sqrt(filt.imaging(np.diagonal(Ps[-1]))) if filt.free else
                      np.tile([blur_sd, squash_sd], (nc, 1)))
-    common = None
+    common = weight = branch = None
     if not filt.free:
         # One camera. Its held imaging parameters' prior uncertainties are errors common to the
         # clip, and so is which of the two branches is right (a single camera never tells which
@@ -351,7 +367,8 @@ def estimate_attitude(cameras: list[Camera], t: np.ndarray, positions: np.ndarra
             raw_held.append(_one_sigma(*raw))
         filt.x0[filt.istatic:] = imaging.T.reshape(-1)
         rays = positions - cameras[int(cc[0])].center
-        weight = _branch_weight(ref, velocities, rays)
+        weight = _branch_weight(t, ref, velocities, rays)
+        branch = ref
         ref, cov, _ = _with_mirror(ref, cov, np.stack(held, axis=2), rays, weight)
         raw_angles, raw_cov, common = _with_mirror(raw_angles, raw_cov, np.stack(raw_held, axis=2),
                                                    rays[groups], weight)
@@ -360,7 +377,8 @@ def estimate_attitude(cameras: list[Camera], t: np.ndarray, positions: np.ndarra
     return AttitudeResult(t=t.copy(), angles=ref, cov=cov, raw_t=t[groups], raw_angles=raw_angles,
                           raw_cov=raw_cov, raw_group=groups, noise=noise, imaging=imaging,
                           imaging_sigma=imaging_sigma, used=used, loglik=ll, common=common,
-                          noise_at_bounds=filt.at_bounds(noise))
+                          noise_at_bounds=filt.at_bounds(noise), branch_weight=weight,
+                          branch=branch)
 
 
 def _checked_prior(imaging_prior: Any) -> tuple[tuple[float, float], tuple[float, float]]:
@@ -411,14 +429,16 @@ def mirror_angles(angles: np.ndarray, rays: np.ndarray) -> np.ndarray:
     return np.column_stack(normal_angles(m))
 
 
-def _branch_weight(angles: np.ndarray, velocities: np.ndarray, rays: np.ndarray) -> float:
-    """Probability of the chosen branch against its mirror from the flight's motion: the
-    normal's deviation ``delta_k`` from the lift direction, ``p ~ exp(-mean_k delta_k^2 / (2
-    LIFT_SIGMA^2))`` (a mean, not a sum: a throw's angle of attack and roll are one deviation
-    for the whole clip)."""
-    lift = lift_direction(velocities)
+def _branch_weight(t: np.ndarray, angles: np.ndarray, velocities: np.ndarray,
+                   rays: np.ndarray) -> float:
+    """Probability of the chosen branch against its mirror from the flight's motion at release:
+    the normal's deviation ``delta_k`` from the lift direction over the first :data:`RELEASE_S`
+    of the track (times ``t``, s), ``p ~ exp(-mean_k delta_k^2 / (2 LIFT_SIGMA^2))`` (a mean,
+    not a sum: a throw's angle of attack and roll are one deviation)."""
+    early = t <= t[0] + RELEASE_S
+    lift = lift_direction(velocities[early])
     score = []
-    for a in (angles, mirror_angles(angles, rays)):
+    for a in (angles[early], mirror_angles(angles[early], rays[early])):
         c = np.abs(np.einsum("ki,ki->k", disc_normal(a[:, 0], a[:, 1]), lift))
         score.append(-0.5 * float(np.mean(np.arccos(np.clip(c, 0.0, 1.0)) ** 2)) / LIFT_SIGMA**2)
     return float(1.0 / (1.0 + np.exp(np.clip(score[1] - score[0], -700.0, 700.0))))
