@@ -17,10 +17,13 @@ smoothed and raw normalised errors. Printed: a line per clip, the calibration of
 fraction of clips with the truth on the chosen branch against the mean ``w``, in bins) and the
 pooled normalised errors. Usage::
 
-    python scripts/attitude_branch_calibration.py --keep /tmp/att_branch --throws 16 --set 0
+    python scripts/attitude_branch_calibration.py --keep /tmp/att_branch --throws 64 --set 1 \
+        --draw prior --out prior1.json
+    python scripts/attitude_branch_calibration.py --pool prior0.json prior1.json
     python scripts/attitude_branch_calibration.py --keep /tmp/att_acc --reference 1 2 3
 
-``--reference`` scores the reference throw's renders instead (seeds; ``scripts/attitude_accuracy.py``
+``--draw prior`` draws the attitudes from the weight's own prior instead (:func:`throw_set`);
+``--pool`` pools saved ``--out`` files; ``--reference`` scores the reference throw's renders instead (seeds; ``scripts/attitude_accuracy.py``
 case names ``single:<height>:<resolution>:<seed>``, reused under ``--keep``).
 """
 
@@ -145,13 +148,16 @@ def clip_line(r: dict) -> str:
             f"(samples {r['samples_on_chosen']:.2f})  branches {r['separation_deg']:5.1f} deg apart  "
             f"mixture z {pred:.2f}  sigma (deg, phi theta): smoothed {np.round(r['sigma_deg'], 2)} "
             f"of which spread {np.round(r['spread_deg'], 2)}, raw {np.round(r['raw_sigma_deg'], 2)} "
-            f"of which common {np.round(r['raw_common_deg'], 2)} | smoothed z RMS {np.sqrt(np.mean(zs**2, 0)).round(2)} "
+            f"of which common {np.round(r['raw_common_deg'], 2)} | smoothed z RMS "
+            f"{np.sqrt(np.mean(zs**2, 0)).round(2)} "
             f"raw z RMS {np.sqrt(np.mean(zr**2, 0)).round(2)}")
 
 
-def calibration(rs: list[dict], edges: tuple[float, ...] = (0.0, 0.6, 0.7, 0.8, 0.9, 0.99, 1.0001)) -> list[str]:
-    """Lines: per bin of ``w``, the clips, their mean ``w`` and the fraction on the chosen
-    branch (with its binomial standard error)."""
+def calibration(rs: list[dict],
+                edges: tuple[float, ...] = (0.0, 0.6, 0.7, 0.8, 0.9, 0.99, 1.0001)) -> list[str]:
+    """Lines: over all clips and per bin of ``w``, the clips, their mean ``w`` and the fraction
+    with the truth on the chosen branch (with the spread a calibrated ``w`` gives it), the
+    fraction of samples, and the log score of ``w`` against its expectation."""
     w = np.array([r["w"] for r in rs])
     on = np.array([r["on_chosen"] for r in rs], dtype=float)
     samples = np.array([r["samples_on_chosen"] for r in rs])

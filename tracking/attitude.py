@@ -73,8 +73,9 @@ RAW_ITERATIONS = 6
 LIFT_SIGMA = float(np.radians(15.0))
 #: The first seconds of the track over which the branches are compared with the lift direction:
 #: the release, where :data:`LIFT_SIGMA` is a statement about the throw. Later the flight's own
-#: dynamics carry the disc 10-30 deg further from the lift direction within 0.6 s (it pitches up
-#: and rolls over), which the prior does not describe.
+#: dynamics move the disc from the lift direction (RMS 20 deg at release, 28 deg 0.6 s later over
+#: throws drawn from the prior), which the prior does not describe: compared over a whole clip
+#: the weight was overconfident (``docs/attitude.md``).
 RELEASE_S = 0.1
 #: A branch less probable than this is dropped rather than mixed in.
 MIN_BRANCH = 0.01
