@@ -23,8 +23,9 @@ pooled normalised errors. Usage::
     python scripts/attitude_branch_calibration.py --keep /tmp/att_acc --reference 1 2 3
 
 ``--draw prior`` draws the attitudes from the weight's own prior instead (:func:`throw_set`);
-``--pool`` pools saved ``--out`` files; ``--reference`` scores the reference throw's renders instead (seeds; ``scripts/attitude_accuracy.py``
-case names ``single:<height>:<resolution>:<seed>``, reused under ``--keep``).
+``--pool`` pools saved ``--out`` files; ``--reference`` scores the reference throw's renders
+instead (its seeds; ``scripts/attitude_accuracy.py`` case names
+``single:<height>:<resolution>:<seed>``, reused under ``--keep``).
 """
 
 from __future__ import annotations
@@ -131,11 +132,11 @@ def score_clip(folder: Path) -> dict:
 
 
 def zstats(rs: list[dict], kind: str) -> str:
-    """Pooled normalised errors (phi, theta): std and RMS, and the RMS error in degrees."""
-    e = np.concatenate([np.array(r[kind]["e"]) for r in rs])
-    z = e / np.concatenate([np.array(r[kind]["s"]) for r in rs])
-    return (f"z std {z.std(0).round(2)} RMS {np.sqrt(np.mean(z**2, 0)).round(2)}, error RMS "
-            f"{np.degrees(np.sqrt(np.mean(e**2, 0))).round(2)} deg")
+    """Pooled normalised errors (phi, theta) of the clips' ``kind`` attitudes: the RMS error
+    (deg) and the std and RMS of ``(estimate - truth) / sigma``."""
+    from attitude_held_prior import pooled
+
+    return pooled([(np.array(r[kind]["e"]), np.array(r[kind]["s"])) for r in rs])
 
 
 def clip_line(r: dict) -> str:
