@@ -311,6 +311,7 @@ def test_open_stereo_attitude_is_accurate_and_honest(open_stereo):
     assert float(np.sqrt(np.mean((e / tr.attitude_sigma) ** 2))) <= 2.0
     # both cameras' imaging parameters are estimated (two cameras), within the rendered range
     assert not tr.summary["attitude"]["held_imaging"] and tr.raw_attitude_common is None
+    assert tr.summary["attitude"]["branch_weight"] is None  # two cameras: no mirror branch
     for v in tr.summary["attitude"]["imaging"].values():
         assert 0.0 < v["blur_px2"] < 1.0 and 0.85 < v["squash"] < 1.1
 
@@ -327,6 +328,10 @@ def test_edge_on_single_camera_gives_a_wide_sigma_not_a_wrong_angle(edge_on_mono
     assert np.degrees(np.median(tr.attitude_sigma[:, 0])) >= 1.0           # wide
     assert np.mean(np.abs(z) < 3) >= 0.99 and np.mean(np.abs(zr) < 3) >= 0.99
     assert tr.summary["attitude"]["held_imaging"]
+    # edge-on the two branches nearly coincide, so the flight's motion hardly prefers either:
+    # both are kept, mixed
+    print("branch weight", tr.summary["attitude"]["branch_weight"])
+    assert 0.3 < tr.summary["attitude"]["branch_weight"] < 0.7
     common = tr.raw_attitude_common
     assert common is not None and common.shape[:2] == (len(tr.raw_attitude_t), 2)
 
