@@ -34,7 +34,7 @@ def test_branch_weight_is_calibrated_over_throws_drawn_from_its_prior() -> None:
     within 3 of its standard errors, and where ``p > 0.8`` the truth chosen at least ``p - 0.05``
     of the time. Comparing over the whole clip (the flight's dynamics carry the disc 10-30 deg
     further from the lift direction than the prior, which is about the release) fails both:
-    ``p`` 0.91 where the truth is chosen 0.78-0.80 of the time, pooled 4-7 standard errors
+    ``p`` 0.91-0.92 where the truth is chosen 0.78-0.80 of the time, pooled 4-7 standard errors
     overconfident."""
     throws = branch_calibration.throw_set(600, 0, draw="prior")
     t = np.arange(73) / 120.0
