@@ -208,12 +208,15 @@ class DiscAssociator:
         """Detect and associate in one frame (``t`` flight time, s)."""
         self.result.frames_read += 1
         self._budget = MAX_MEASURED
-        if self.locked is not None:
+        lock = self.locked
+        if lock is not None:
             self._process_locked(index, t, fg)
         else:
             self._process_search(index, t, fg)
         if not (self.result.detections and self.result.detections[-1].frame == index):
             self._undetected.append((index, t, fg))
+        if lock is not None and self.locked is None and lock.misses:
+            self._fit_ahead()  # the lock lost (a person hides the disc, or it left the view)
         if self._pending and (self.locked is None or len(self.locked.dets) >= DEEP_FIT):
             self._deep_look_back()  # enough of the tracklet to extrapolate, or its lock ended
         used = MAX_MEASURED - self._budget
@@ -390,11 +393,29 @@ class DiscAssociator:
         found = [replace(d, tracklet=self._tracklet) for d in found]
         self.result.detections.extend(found)
 
-    def _fit_gaps(self, dets: list[Detection], frames) -> list[Detection]:
-        """The walk of fits back (:func:`tracking.fit_walk.fit_gaps`) before ``dets``' measured
-        detections without one before them, from up to :data:`DEEP_FIT` of them."""
-        return fit_gaps(dets, frames, n_from=DEEP_FIT, sigma_px=self.sigma_px, q_px=self.q_px,
-                        sensitivity=LOCKED_SENSITIVITY)
+    def _fit_gaps(self, dets: list[Detection], frames, *, back: bool = True) -> list[Detection]:
+        """The walks of fits (:func:`tracking.fit_walk.fit_gaps`, from up to :data:`DEEP_FIT`
+        measured detections) through ``frames``: back before ``dets``' measured detections
+        without one before them (with ``back``), then forward after those without one after
+        them, up to the frames the walks back fitted."""
+        def walk(have: list[Detection], step: int) -> list[Detection]:
+            return fit_gaps(have, frames, n_from=DEEP_FIT, sigma_px=self.sigma_px, q_px=self.q_px,
+                            sensitivity=LOCKED_SENSITIVITY, step=step)
+        behind = walk(dets, -1) if back else []
+        return behind + walk(dets + behind, 1)
+
+    def _fit_ahead(self) -> None:
+        """The walk of fits forward (:meth:`_fit_gaps`) from the current tracklet's last
+        detection through the frames after it (all without a detection, kept since its
+        confirmation: :data:`DEEP_FRAMES` at most), when its lock is lost or the clip ends
+        (beside a person about to hide it the disc's outline merges with the person's). The
+        frames the lock coasted through before it took the disc again are not walked."""
+        own = [d for d in self.result.detections if d.tracklet == self._tracklet]
+        if not own:
+            return
+        last = max(d.frame for d in own)
+        fits = self._fit_gaps(own, [f for f in self._undetected if f[0] > last], back=False)
+        self.result.detections.extend(replace(d, tracklet=self._tracklet) for d in fits)
 
     @staticmethod
     def _choose(h: Hypothesis, blobs: list[Blob], *, manoeuvre: bool = True) -> Blob | None:
@@ -502,6 +523,8 @@ class DiscAssociator:
         """Keep the flight's chain of tracklets without jumps off it
         (:mod:`tracking.tracklets`) with its fits, and return the camera's track with the gaps
         between its detections."""
+        if self.locked is not None:
+            self._fit_ahead()
         if self._pending:
             self._deep_look_back()
         dets = sorted(self.result.detections, key=lambda d: d.frame)

@@ -53,39 +53,45 @@ def fit_known(h: Hypothesis, fg: Foreground, *, sensitivity: float) -> Blob | No
 
 
 def fit_gaps(dets: list[Detection], frames, *, n_from: int, sigma_px: float, q_px: float,
-             sensitivity: float) -> list[Detection]:
+             sensitivity: float, step: int = -1) -> list[Detection]:
     """The disc fitted (:func:`fit_known`) in the frames of ``frames`` ((index, t,
-    Foreground), time order) before each of ``dets``' measured detections (a tracklet's, in
-    frame order) that has no detection before it: followed backwards from the up to
-    ``n_from`` measured detections from there on with a filter of pixel noise ``sigma_px``
-    (px) and white-jerk density ``q_px`` (px^2/s^5), each fit updating it, through
-    consecutive frames down to the detection before (or the end of ``frames``), ending after
-    :data:`FIT_MISSES` frames in a row without a fit."""
-    measured = [d for d in dets if not fitted(d)]
+    Foreground), time order) beside ``dets``' measured detections (a tracklet's, in frame
+    order): with ``step`` -1 before each one that has no detection in the frame before it,
+    with ``step`` +1 after each one with none in the frame after it. Followed away from it
+    (backwards in time for -1, forwards for +1) from the up to ``n_from`` measured detections
+    on its other side with a filter of pixel noise ``sigma_px`` (px) and white-jerk density
+    ``q_px`` (px^2/s^5), each fit updating it, through consecutive frames up to the next
+    detection that way (or the end of ``frames``), ending after :data:`FIT_MISSES` frames in
+    a row without a fit."""
+    if step not in (-1, 1):
+        raise ValueError(f"step must be -1 (backwards) or +1 (forwards), not {step!r}")
+    measured = sorted((d for d in dets if not fitted(d)), key=lambda d: d.frame)
     have = {d.frame for d in dets}
     by_frame = {f[0]: f for f in frames}
     out: list[Detection] = []
     for i, d in enumerate(measured):
-        if d.frame - 1 in have or d.frame - 1 not in by_frame:
+        if d.frame + step in have or d.frame + step not in by_frame:
             continue
-        # the filter run backwards in time (t -> -t) through the measured detections
-        rev = [Detection(m.frame, -m.t, m.blob) for m in measured[i:i + n_from][::-1]]
-        back = Hypothesis(rev[0], sigma_px=sigma_px, q_px=q_px)
-        for m in rev[1:]:
-            back.predict(m.t)
-            back.accept(m)
-        index, misses = d.frame - 1, 0
+        # the filter run in the walk's time (t -> step t) through the measured detections
+        # behind the walk's start, ending at d
+        src = measured[i:i + n_from][::-1] if step < 0 else measured[max(0, i + 1 - n_from):i + 1]
+        run = [Detection(m.frame, step * m.t, m.blob) for m in src]
+        walk = Hypothesis(run[0], sigma_px=sigma_px, q_px=q_px)
+        for m in run[1:]:
+            walk.predict(m.t)
+            walk.accept(m)
+        index, misses = d.frame + step, 0
         while index in by_frame and index not in have and misses < FIT_MISSES:
             _, t, fg = by_frame[index]
-            back.predict(-t)
-            fit = fit_known(back, fg, sensitivity=sensitivity)
-            index -= 1
+            walk.predict(step * t)
+            fit = fit_known(walk, fg, sensitivity=sensitivity)
             if fit is None:
                 misses += 1
-                continue
-            back.accept(Detection(index + 1, -t, fit))
-            out.append(Detection(index + 1, t, fit))
-            misses = 0
+            else:
+                walk.accept(Detection(index, step * t, fit))
+                out.append(Detection(index, t, fit))
+                misses = 0
+            index += step
     return out
 
 
