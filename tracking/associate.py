@@ -24,12 +24,14 @@ person who hid the disc for up to :data:`COAST_S`, and ending at the held disc: 
 look back (a camera facing the thrower sees the disc fly off in front of the thrower's
 body, where the search never confirms it).
 
-After each look back, the frames before every measured detection of the tracklet that has
-none before it are walked backwards with the known disc's fit (:mod:`tracking.fit_walk`):
-beside the follow-through hand no blob of the disc is measured. The fits enter neither the
-look backs nor the lock nor the choice of the flight; :meth:`DiscAssociator.finish` adds those
-within :data:`tracking.fit_walk.FIT_GATE_PX` of the measured flight's polynomial, none before
-a hold's end.
+After each look back, the frames it looked through before every measured detection of the
+tracklet that has none before it are walked backwards with the known disc's fit
+(:mod:`tracking.fit_walk`), then those after every one that has none after it forwards: beside
+the follow-through hand, and beside a person about to hide the disc, no blob of it is measured.
+When a lock is lost (and at the clip's end) the frames after its last detection are walked
+forwards the same way. The fits enter neither the look backs nor the lock nor the choice of the
+flight; :meth:`DiscAssociator.finish` adds those within :data:`tracking.fit_walk.FIT_GATE_PX`
+of the measured flight's polynomial, none before a hold's end.
 
 Locked mode: detection runs at full resolution only in a region of interest around the
 prediction; a blob is accepted if its Mahalanobis distance ``d^2 = r^T S^-1 r`` is inside the

@@ -1,14 +1,16 @@
-"""The walk of the known disc's fits back from a tracklet's measured detections.
+"""The walks of the known disc's fits away from a tracklet's measured detections.
 
-Beside the follow-through hand the disc's pieces merge with the hand's: no blob of it is
-measured, and the look backs (:meth:`tracking.associate.DiscAssociator._look_back`) stop
-there. Before each measured detection of a tracklet that has none before it, the frames are
-walked backwards in time with the known disc's fit (:func:`tracking.disc_fit.fit_known_disc`:
-the track's own length, width, direction and colour key about where its filter expects the
-disc), each fit updating that filter, until :data:`FIT_MISSES` frames in a row have none
-(:func:`fit_gaps`). The fits enter neither the look backs nor the lock nor the choice of the
-flight; :func:`with_fits` adds to the chosen flight those within :data:`FIT_GATE_PX` of its
-measured polynomial. A fit carries no shape: its ``minor`` is nan (:func:`fitted`).
+Beside the follow-through hand the disc's pieces merge with the hand's, and beside a person
+about to hide it with the person's: no blob of it is measured, and the look backs
+(:meth:`tracking.associate.DiscAssociator._look_back`) and the lock stop there. From each
+measured detection of a tracklet with none in the frame before it (``step`` -1) or after it
+(``step`` +1) the frames are walked that way with the known disc's fit
+(:func:`tracking.disc_fit.fit_known_disc`: the track's own length, width, direction and colour
+key about where its filter expects the disc), each fit updating that filter, until
+:data:`FIT_MISSES` frames in a row have none or a detection is reached (:func:`fit_gaps`).
+The fits enter neither the look backs nor the lock nor the choice of the flight;
+:func:`with_fits` adds to the chosen flight those within :data:`FIT_GATE_PX` of its measured
+polynomial. A fit carries no shape: its ``minor`` is nan (:func:`fitted`).
 """
 
 from __future__ import annotations
@@ -24,7 +26,7 @@ from .tracklets import extrapolated
 __all__ = ["FIT_GATE_PX", "FIT_MISSES", "fit_gaps", "fit_known", "fitted", "with_fits"]
 
 FIT_GATE_PX = 4.0  # px: a fitted detection this far off its flight's measured polynomial is dropped
-FIT_MISSES = 2  # frames in a row without a fit that end a walk of fits back
+FIT_MISSES = 2  # frames in a row without a fit that end a walk of fits
 
 
 def fitted(d: Detection) -> bool:
