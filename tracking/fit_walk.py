@@ -57,7 +57,7 @@ def fit_known(h: Hypothesis, fg: Foreground, *, sensitivity: float) -> Blob | No
 def fit_gaps(dets: list[Detection], frames, *, n_from: int, sigma_px: float, q_px: float,
              sensitivity: float, step: int = -1) -> list[Detection]:
     """The disc fitted (:func:`fit_known`) in the frames of ``frames`` ((index, t,
-    Foreground), time order) beside ``dets``' measured detections (a tracklet's, in frame
+    Foreground), time order) beside ``dets``' measured detections (a tracklet's, any
     order): with ``step`` -1 before each one that has no detection in the frame before it,
     with ``step`` +1 after each one with none in the frame after it. Followed away from it
     (backwards in time for -1, forwards for +1) from the up to ``n_from`` measured detections
