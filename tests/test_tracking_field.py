@@ -14,8 +14,8 @@ What is asserted (figures per clip in docs/detection.md):
 * no detection of the disc in the hand, and ``track.json``'s first free-flight frame is after
   the release;
 * the share of frames with the disc in view and unoccluded where it is found: the issue's
-  95 % per camera on the 1080p clips, a floor of 90 % on the 720p one (cam0 0.94: the two
-  frames after the release are out of reach next to the thrower's hand);
+  95 % per camera (measured 0.96 / 1.00, 0.97 / 1.00 and 0.98: the two frames after the
+  release are out of reach next to the thrower's hand);
 * stereo: the 3D track's error and honesty against the truth; mono: its error, with no depth
   taken from the outlines of partial (keyed beside the hand) detections.
 """
@@ -38,8 +38,7 @@ CLIPS = {  # name: (rig maker, resolution, seed)
     "mono1080": (single_rig, (1920, 1080), 5),
 }
 HOLD = 0.3  # s of the clip in the thrower's hand (the swing)
-RATE_FLOOR = 0.9  # measured 0.94 / 1.00 on the 720p stereo clip (docs/detection.md)
-RATE_TARGET = 0.95  # the issue's, met on the 1080p clips (stereo 0.97 / 1.00, mono 0.98)
+RATE_TARGET = 0.95  # the issue's, per camera (docs/detection.md)
 
 
 @pytest.fixture(scope="module", params=list(CLIPS))
@@ -96,7 +95,7 @@ def test_the_disc_is_found_in_most_frames_it_is_in_view(clip):
         rows = [r for r in truth if r["camera"] == cam and in_view(r)]
         rates[cam] = sum((cam, int(r["frame"])) in found for r in rows) / len(rows)
     print(name, "detection rate", rates)
-    assert min(rates.values()) >= (RATE_TARGET if "1080" in name else RATE_FLOOR), rates
+    assert min(rates.values()) >= RATE_TARGET, rates
 
 
 def test_the_disc_beside_the_follow_through_hand_is_fitted_to_the_truth(clip):
