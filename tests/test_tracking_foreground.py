@@ -19,8 +19,9 @@ from synthetic_video import DiscPainter, render_background
 from synthetic_video.disc_image import pixel_truth
 from synthetic_video.timing import subframe_offsets
 from tracking import Camera
-from tracking.associate import MAX_MEASURED, CameraTrack, Detection, DiscAssociator
+from tracking.associate import MAX_MEASURED, Detection, DiscAssociator
 from tracking.background import BackgroundModel
+from tracking.camera_track import CameraTrack
 from tracking.detect import measure_blobs
 from tracking.detect_video import deblurred_axes
 

@@ -30,8 +30,10 @@ tracklet that has none before it are walked backwards with the known disc's fit
 the follow-through hand, and beside a person about to hide the disc, no blob of it is measured.
 When a lock is lost (and at the clip's end) the frames after its last detection are walked
 forwards the same way. The fits enter neither the look backs nor the lock nor the choice of the
-flight; :meth:`DiscAssociator.finish` adds those within :data:`tracking.fit_walk.FIT_GATE_PX`
-of the measured flight's polynomial, none before a hold's end.
+flight; :meth:`DiscAssociator.finish` chooses the flight (:mod:`tracking.flight_choice`) and
+adds those within :data:`tracking.fit_walk.FIT_GATE_PX` of the measured flight's polynomial,
+none before a hold's last detection and between it and the flight's first only those on the
+flight (:func:`tracking.release.fits_on_flight`).
 
 Locked mode: detection runs at full resolution only in a region of interest around the
 prediction; a blob is accepted if its Mahalanobis distance ``d^2 = r^T S^-1 r`` is inside the
@@ -51,14 +53,14 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from dataclasses import dataclass, field, replace
-
-import numpy as np
+from dataclasses import replace
 
 from .background import Foreground
+from .camera_track import CameraTrack
 from .candidates import BLUR_ALLOWANCE, box_around, coarse_candidates
 from .detect import Blob, measure_blobs
-from .fit_walk import fit_gaps, fitted, with_fits
+from .fit_walk import fit_gaps, fitted
+from .flight_choice import choose_flight
 from .hypothesis import (
     CONFIRM_HITS,
     GATE_CHI2,
@@ -66,10 +68,9 @@ from .hypothesis import (
     SIZE_TOL,
     Detection,
     Hypothesis,
-    median,
 )
-from .release import MAX_ACCEL_LENGTHS, driven, fits_on_flight, flight_start, free_flight_start
-from .tracklets import drop_jumps, drop_stopped, extrapolated, flight_chain, link_tolerance
+from .release import MAX_ACCEL_LENGTHS
+from .tracklets import extrapolated, link_tolerance
 
 WIDE_GATE_CHI2 = 100.0  # locked: a lone blob of the disc's size and colour within 10 sigma
 MIN_DISC_SPEED = 4.0  # m/s: slower than this a blob is not taken for a flying disc
@@ -103,76 +104,6 @@ def min_relative_speed(diameter: float, *, min_speed: float = MIN_DISC_SPEED) ->
     ~10.4 (the default) and up.
     """
     return 0.7 * min_speed / diameter
-
-
-@dataclass
-class CameraTrack:
-    """Result of tracking the disc in one camera's video.
-
-    Attributes
-    ----------
-    camera : str
-    detections : list of Detection
-        The disc's detections in frame order.
-    frames_read : int
-    last_frame : int
-        Index of the last frame read (-1: none).
-    rejected_blobs : int
-        Measured blobs not taken as the disc.
-    measured : int
-        Sub-pixel blob measurements made (the expensive step).
-    max_measured : int
-        The most made in one frame (bounded by :data:`MAX_MEASURED`).
-    skipped_candidates : int
-        Coarse candidates left unmeasured by the per-frame cap.
-    lookback_measured : int
-        Sub-pixel measurements made looking back from newly confirmed tracks (at most
-        :data:`MAX_MEASURED` per looked-back frame, :data:`BACKTRACK` frames per confirmation).
-    shifts : (n, 2) ndarray
-        Each frame's translation against the background (where it is compared), px: the
-        camera's shake and whatever else the registration aligns (a swaying tree line).
-    camera_shifts : (n, 2) ndarray
-        The camera's own part of ``shifts`` (:attr:`tracking.background.Foreground.camera`),
-        px: what the camera moved.
-    dropped_tracklets : int
-        Detections of tracklets that do not continue the flight, and single jumps off it
-        (:mod:`tracking.tracklets`).
-    held : list of Detection
-        Detections before free flight (the disc in the thrower's hand), not in ``detections``.
-    free_flight : Detection or None
-        The first detection in free flight (:mod:`tracking.release`).
-    """
-
-    camera: str
-    detections: list[Detection] = field(default_factory=list)
-    frames_read: int = 0
-    last_frame: int = -1
-    rejected_blobs: int = 0
-    measured: int = 0
-    max_measured: int = 0
-    skipped_candidates: int = 0
-    lookback_measured: int = 0
-    shifts: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
-    camera_shifts: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
-    dropped_tracklets: int = 0
-    held: list[Detection] = field(default_factory=list)
-    free_flight: Detection | None = None
-
-    @property
-    def gaps(self) -> list[dict]:
-        """Runs of frames without a detection between the track's ``detections`` (frame order):
-        dicts of ``camera``, ``from_frame``, ``to_frame``, ``from_t``, ``to_t`` (s) and
-        ``missing_frames``; and one ``at_end`` (``to_frame``, ``to_t`` None) after the last
-        detection to :attr:`last_frame` if the clip goes on without the disc."""
-        dets, cam = self.detections, self.camera
-        out = [{"camera": cam, "from_frame": int(a.frame), "to_frame": int(b.frame),
-                "from_t": float(a.t), "to_t": float(b.t), "missing_frames": int(b.frame - a.frame - 1)}
-               for a, b in zip(dets[:-1], dets[1:], strict=True) if b.frame - a.frame > 1]
-        if dets and self.last_frame > dets[-1].frame:
-            out.append({"camera": cam, "from_frame": int(dets[-1].frame), "to_frame": None,
-                        "from_t": float(dets[-1].t), "to_t": None,
-                        "missing_frames": int(self.last_frame - dets[-1].frame), "at_end": True})
-        return out
 
 
 class DiscAssociator:
@@ -528,42 +459,10 @@ class DiscAssociator:
             self._fit_ahead()
         if self._pending:
             self._deep_look_back()
-        dets = sorted(self.result.detections, key=lambda d: d.frame)
-        # the flight is chosen from the measured detections alone; the fits are added to it
-        fits = [d for d in dets if fitted(d)]
-        dets = [d for d in dets if not fitted(d)]
-        pieces: dict[int, list[Detection]] = {}
-        for d in dets:
-            pieces.setdefault(d.tracklet, []).append(d)
-        flights = []
-        for piece in sorted(pieces.values(), key=lambda p: p[0].frame):
-            # a tracklet that begins in the hand: its hold is not flight; one that accelerates
-            # as no flying disc can (a hand's swing, a body followed) is not the disc's
-            t, uv = np.array([d.t for d in piece]), np.array([[d.blob.u, d.blob.v] for d in piece])
-            k = free_flight_start(t, uv, np.array([d.blob.major for d in piece]),
-                                  accel_lengths=self.max_accel)
-            k = k or flight_start(t, uv, np.array([d.blob.major for d in piece]))
-            if k:  # no fit before a hold's end (the disc beside the hand may still be held);
-                # between its last detection and the flight's first only those on the flight
-                own = piece[0].tracklet
-                between = [f for f in fits if f.tracklet == own
-                           and piece[k - 1].frame < f.frame < piece[k].frame]
-                j = fits_on_flight(t[k:], uv[k:], np.array([d.blob.major for d in piece[k:]]),
-                                   np.array([f.t for f in between]),
-                                   np.array([[f.blob.u, f.blob.v] for f in between]))
-                keep = {f.frame for f in between[j:]}
-                fits = [f for f in fits if f.tracklet != own or f.frame > piece[k].frame
-                        or f.frame in keep]
-            self.result.held.extend(piece[:k])
-            major = median([d.blob.major for d in piece[k:]])
-            if not driven(t[k:], uv[k:], major, accel_lengths=self.max_accel):
-                flights.append(piece[k:])
-        # the deep look back saw the disc still in the hand before this frame: no flight there
-        flights = [p for p in flights if p[-1].frame >= self._released]
-        flights = drop_stopped(flights, [p[0].tracklet in self._stopped for p in flights])
-        kept = drop_jumps(flight_chain(flights))
-        self.result.dropped_tracklets = len(dets) - len(kept) - len(self.result.held)
-        self.result.detections = with_fits(kept, [f for f in fits if f.frame >= self._released],
-                                           n_near=DEEP_FIT)
+        flight, held, dropped = choose_flight(self.result.detections, max_accel=self.max_accel,
+                                              released=self._released, stopped=self._stopped,
+                                              n_near=DEEP_FIT)
+        self.result.detections, self.result.dropped_tracklets = flight, dropped
+        self.result.held.extend(held)
         return self.result
 

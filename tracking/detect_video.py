@@ -25,9 +25,10 @@ import numpy as np
 
 from dynamics.userwarnings import warning
 
-from .associate import CameraTrack, DiscAssociator, min_relative_speed
+from .associate import DiscAssociator, min_relative_speed
 from .background import BackgroundModel
 from .camera import Camera
+from .camera_track import CameraTrack
 from .detect import axes_from_moments
 from .release import free_flight_start
 from .tracklets import drop_jumps

@@ -16,6 +16,7 @@ polynomial. A fit carries no shape: its ``minor`` is nan (:func:`fitted`).
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 from .background import Foreground
 from .detect import Blob
@@ -54,8 +55,9 @@ def fit_known(h: Hypothesis, fg: Foreground, *, sensitivity: float) -> Blob | No
     return blob if blob is not None and h.innovation(blob) < GATE_CHI2 else None
 
 
-def fit_gaps(dets: list[Detection], frames, *, n_from: int, sigma_px: float, q_px: float,
-             sensitivity: float, step: int = -1) -> list[Detection]:
+def fit_gaps(dets: list[Detection], frames: Sequence[tuple[int, float, Foreground]], *,
+             n_from: int, sigma_px: float, q_px: float, sensitivity: float, step: int = -1
+             ) -> list[Detection]:
     """The disc fitted (:func:`fit_known`) in the frames of ``frames`` ((index, t,
     Foreground), time order) beside ``dets``' measured detections (a tracklet's, any
     order): with ``step`` -1 before each one that has no detection in the frame before it,
