@@ -130,8 +130,9 @@ def shift_check(inp: dict, imaging: np.ndarray) -> dict:
         common_t, ia, ip = np.intersect1d(att.raw_t, plus.raw_t, return_indices=True)
         _, jm, im = np.intersect1d(common_t, minus.raw_t, return_indices=True)
         shift = 0.5 * (plus.raw_angles[ip[jm]] - minus.raw_angles[im])
-        # its effect on the chosen branch (the first two common columns are sqrt(w) of them)
-        c = att.common[ia[jm], :, i]
+        # its linear effect on the chosen branch: the common columns 2i, 2i + 1 are sqrt(w) of
+        # its two-point directions p / sqrt(2), -m / sqrt(2) (tracking.attitude._two_point)
+        c = (att.common[ia[jm], :, 2 * i] + att.common[ia[jm], :, 2 * i + 1]) / np.sqrt(2.0)
         ratio.append(float(np.sum(shift * c) / np.sum(c * c)))
     return {"ratio": ratio, "raw_rms_deg": np.degrees(np.sqrt(np.mean(e**2, 0))),
             "own_sigma_deg": np.degrees(np.median(own, 0)),

@@ -19,12 +19,48 @@ import pytest
 from dynamics import REFERENCE_THROW
 from synthetic_video import render_throw, single_rig
 from tracking import estimate_attitude, track_attitude
+from tracking.attitude import _two_point, _with_mirror
 from tracking.attitude_filter import IMAGING_PRIOR
 
 _spec = importlib.util.spec_from_file_location(
     "attitude_held_prior", Path(__file__).resolve().parents[1] / "scripts" / "attitude_held_prior.py")
 held_prior = importlib.util.module_from_spec(_spec)
 _spec.loader.exec_module(held_prior)
+
+
+def test_held_parameters_common_term_is_the_two_points_second_moment() -> None:
+    """A held parameter's effect one sigma either side becomes common directions whose second
+    moment, across samples, is the two-point rule's ``(p p^T + m m^T) / 2`` (enumerated here);
+    a linear response keeps its one-sigma change; an edge-on, one-sided response (the openness
+    as the square root of a blur held at 0) lands near the Gaussian prior's exact moment."""
+    rng = np.random.default_rng(3)
+    a = rng.normal(size=(6, 2)) * 0.05                   # per-sample effect direction, rad
+    angles = rng.uniform(-0.3, 0.3, (6, 2))
+    rays = rng.normal(size=(6, 3)) + [0.0, 10.0, -3.0]   # lines of sight, m
+    s = 0.3                                              # the blur's prior sigma, px^2
+
+    def common(plus: np.ndarray, minus: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        _, cov, c = _with_mirror(angles, np.zeros((6, 2, 2)), _two_point(plus, minus), rays, 1.0)
+        C = c.reshape(12, -1)                            # (sample, angle) x direction
+        return cov, C @ C.T
+
+    for plus, minus in ((a * np.sqrt(s), np.zeros_like(a)),          # one-sided: edge-on
+                        (a * s, -a * s),                              # linear: open
+                        (a * s, a * 0.3 * s)):                        # curved
+        cov, second = common(plus, minus)
+        p, m = plus.reshape(-1), minus.reshape(-1)
+        truth = 0.5 * (np.outer(p, p) + np.outer(m, m))               # the two points, 1/2 each
+        np.testing.assert_allclose(second, truth, rtol=1e-12, atol=1e-18)
+        np.testing.assert_allclose(cov, [truth[2 * i:2 * i + 2, 2 * i:2 * i + 2] for i in range(6)],
+                                   rtol=1e-12, atol=1e-18)
+    # linear: the one-sigma change itself (the larger side's rule agrees there)
+    _, second = common(a * s, -a * s)
+    np.testing.assert_allclose(second, np.outer(a * s, a * s), rtol=1e-12, atol=1e-18)
+    # one-sided, b ~ N(0, s^2): E[(a sqrt(max(b, 0)))^2] = a^2 s / sqrt(2 pi); the two points give
+    # a^2 s / 2 (1.25x), the larger side alone a^2 s (2.5x)
+    _, second = common(a * np.sqrt(s), np.zeros_like(a))
+    ratio = np.trace(second) / (np.sum(a**2) * s / np.sqrt(2.0 * np.pi))
+    assert 1.2 < ratio < 1.3, ratio
 
 
 @pytest.fixture(scope="module")

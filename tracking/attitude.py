@@ -112,9 +112,9 @@ class AttitudeResult:
         Innovation log-likelihood of the last smoothing.
     common : (m, 2, r) array or None
         One camera: ``r`` error directions of the raw attitudes (rad) common to the whole clip
-        (one sigma of each held imaging parameter on each branch, weighted, and the spread
-        between the branches, :func:`_with_mirror`), which ``raw_cov`` (and ``cov``, likewise)
-        includes as ``sum_r c_r c_r^T``; None with two or more cameras.
+        (each held imaging parameter's two directions of :func:`_two_point` on each branch,
+        weighted, and the spread between the branches, :func:`_with_mirror`), which ``raw_cov``
+        (and ``cov``, likewise) includes as ``sum_r c_r c_r^T``; None with two or more cameras.
     noise_at_bounds : list of dict
         The noise parameters the search left at an edge of their range
         (:meth:`tracking.attitude_filter.AttitudeFilter.at_bounds`).
@@ -346,8 +346,9 @@ def estimate_attitude(cameras: list[Camera], t: np.ndarray, positions: np.ndarra
         # clip, and so is which of the two branches is right (a single camera never tells which
         # side the disc leans): all go into every covariance, and the raw attitudes keep their
         # directions for the fit. Each parameter's effect is found by smoothing (and solving the
-        # raw attitudes) again with it one sigma either side: where the disc is seen nearly
-        # edge-on the openness follows the blur nonlinearly (as its square root).
+        # raw attitudes) again with it one sigma either side, and counted as the two points'
+        # second moment (_two_point): where the disc is seen nearly edge-on the openness follows
+        # the blur nonlinearly (as its square root), so one side moves and the other barely.
         held, raw_held = [], []
         for i in range(2):
             sm, raw = [], []
@@ -364,14 +365,15 @@ def estimate_attitude(cameras: list[Camera], t: np.ndarray, positions: np.ndarra
                 sm.append(a - ref)
                 raw.append(_raw_attitudes(model, w, kk, cc, scale, filt.use, a, im[cc], noise)[1]
                            - raw_angles)
-            held.append(_one_sigma(*sm))
-            raw_held.append(_one_sigma(*raw))
+            held.append(_two_point(*sm))
+            raw_held.append(_two_point(*raw))
         filt.x0[filt.istatic:] = imaging.T.reshape(-1)
         rays = positions - cameras[int(cc[0])].center
         weight = _branch_weight(t, ref, velocities, rays)
         branch = ref
-        ref, cov, _ = _with_mirror(ref, cov, np.stack(held, axis=2), rays, weight)
-        raw_angles, raw_cov, common = _with_mirror(raw_angles, raw_cov, np.stack(raw_held, axis=2),
+        ref, cov, _ = _with_mirror(ref, cov, np.concatenate(held, axis=2), rays, weight)
+        raw_angles, raw_cov, common = _with_mirror(raw_angles, raw_cov,
+                                                   np.concatenate(raw_held, axis=2),
                                                    rays[groups], weight)
     used = np.zeros(len(k), dtype=bool)
     used[order] = filt.use
@@ -407,12 +409,18 @@ def _linearise(filt: AttitudeFilter, model: ShapeModel, w: np.ndarray, ref: np.n
     return basis, Ji
 
 
-def _one_sigma(plus: np.ndarray, minus: np.ndarray) -> np.ndarray:
-    """One sigma's effect (k, 2) of a parameter from the changes ``plus`` and ``minus`` (k, 2) it
-    makes one sigma either side: per sample the larger, signed as ``plus`` (where the response is
-    one-sided, e.g. an openness that cannot go below edge-on, the side that moves counts)."""
-    big = np.linalg.norm(plus, axis=1) >= np.linalg.norm(minus, axis=1)
-    return np.where(big[:, None], plus, -minus)
+def _two_point(plus: np.ndarray, minus: np.ndarray) -> np.ndarray:
+    """One parameter's error directions (k, 2, 2) from the changes ``plus`` and ``minus`` (k, 2)
+    it makes one sigma either side: ``plus / sqrt(2)`` and ``-minus / sqrt(2)``.
+
+    Under a prior symmetric about the held value, the two points +-sigma (weight 1/2 each) give
+    the error's second moment across samples ``i, j`` as ``(p_i p_j^T + m_i m_j^T) / 2``, which
+    two independent N(0, 1) along these directions reproduce exactly. Where the response is
+    linear (``minus = -plus``) both directions are ``plus / sqrt(2)`` and together count as
+    ``plus``; where it is one-sided (an openness that cannot go below edge-on: one side moves,
+    the other barely) the moving side counts ``1 / sqrt(2)`` of its change.
+    """
+    return np.stack([plus, -minus], axis=2) / np.sqrt(2.0)
 
 
 def mirror_angles(angles: np.ndarray, rays: np.ndarray) -> np.ndarray:
@@ -449,9 +457,9 @@ def _with_mirror(angles: np.ndarray, cov: np.ndarray, held: np.ndarray, rays: np
                  weight: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """One camera's attitudes as the two-branch mixture, with its held imaging parameters' errors.
 
-    ``weight`` on branch ``a`` (``angles`` (k, 2), covariance ``cov`` (k, 2, 2) and, per held
-    parameter, its one-sigma effect ``held`` (k, 2, p)), ``1 - weight`` on its mirror ``b``
-    (:func:`mirror_angles`; ``cov`` and ``held`` mapped by its Jacobian ``J``). Returns the mean
+    ``weight`` on branch ``a`` (``angles`` (k, 2), covariance ``cov`` (k, 2, 2) and the held
+    parameters' error directions ``held`` (k, 2, p), :func:`_two_point`), ``1 - weight`` on its
+    mirror ``b`` (:func:`mirror_angles`; ``cov`` and ``held`` mapped by its Jacobian ``J``). Returns the mean
     ``w a + (1 - w) b``, the covariance ``w cov + (1 - w) J cov J^T + sum_r c_r c_r^T`` and the
     error directions ``c`` (k, 2, r) common to the clip: ``sqrt(w) held``, ``sqrt(1 - w) J
     held`` and the branches' spread ``sqrt(w (1 - w)) (a - b)`` (those that are not zero). Where
