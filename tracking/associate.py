@@ -264,11 +264,7 @@ class DiscAssociator:
         disc's range, and so its image length, changed over the coast). Each looked-back
         frame has its own measurement budget."""
         first = dets[0]
-        rev = [Detection(d.frame, -d.t, d.blob) for d in reversed(dets)]
-        back = Hypothesis(rev[0], sigma_px=self.sigma_px, q_px=self.q_px)
-        for d in rev[1:]:
-            back.predict(d.t)
-            back.accept(d)
+        back = Hypothesis.through(dets[::-1], step=-1, sigma_px=self.sigma_px, q_px=self.q_px)
         found: list[Detection] = []
         expected = first.frame - 1
         held_from = None  # the first frame after a shorter disc just before a detection

@@ -42,7 +42,7 @@ def fit_known(h: Hypothesis, fg: Foreground, *, sensitivity: float) -> Blob | No
     threshold scale ``sensitivity``), taken inside the gate; None without a key or measured
     detections."""
     key = h.chroma()
-    own = [d.blob for d in h.dets if math.isfinite(d.blob.minor)][-KEY_DETECTIONS:]
+    own = [d.blob for d in h.dets if not fitted(d)][-KEY_DETECTIONS:]
     if key is None or not own or not math.isfinite(h.major):
         return None
     # the direction's mean over the detections, on doubled angles (0 and 180 deg alike)
@@ -79,11 +79,7 @@ def fit_gaps(dets: list[Detection], frames: Sequence[tuple[int, float, Foregroun
         # the filter run in the walk's time (t -> step t) through the measured detections
         # behind the walk's start, ending at d
         src = measured[i:i + n_from][::-1] if step < 0 else measured[max(0, i + 1 - n_from):i + 1]
-        run = [Detection(m.frame, step * m.t, m.blob) for m in src]
-        walk = Hypothesis(run[0], sigma_px=sigma_px, q_px=q_px)
-        for m in run[1:]:
-            walk.predict(m.t)
-            walk.accept(m)
+        walk = Hypothesis.through(src, step=step, sigma_px=sigma_px, q_px=q_px)
         index, misses = d.frame + step, 0
         while index in by_frame and index not in have and misses < FIT_MISSES:
             _, t, fg = by_frame[index]

@@ -78,6 +78,20 @@ class Hypothesis:
         self.majors = [det.blob.major]
         self.manoeuvres: list[int] = []  # frames (about) of wide-gate updates
 
+    @classmethod
+    def through(cls, dets: list[Detection], *, step: int, sigma_px: float, q_px: float
+                ) -> Hypothesis:
+        """A filter run through ``dets`` in the order given, in the time ``step * t`` (s):
+        ``step`` -1 with ``dets`` latest first follows them backwards in time (the
+        constant-acceleration model with white jerk reversed in time is the same model), +1
+        with them in time order forwards. Its detections carry the times ``step * t``."""
+        run = [Detection(d.frame, step * d.t, d.blob) for d in dets]
+        h = cls(run[0], sigma_px=sigma_px, q_px=q_px)
+        for d in run[1:]:
+            h.predict(d.t)
+            h.accept(d)
+        return h
+
     def _sigma(self, major: float) -> float:
         return max(self.sigma0, 0.03 * major) if math.isfinite(major) else self.sigma0
 
